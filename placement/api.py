@@ -1,0 +1,215 @@
+"""The public API: ``select_sensors(k, strategy)`` and the pieces it is made of.
+
+This module and the CLI are the composition root: they find strategies and surrogates by
+name through :mod:`placement.registry`, importing them only when asked.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+from . import registry
+from .candidates import Candidate
+from .constraints import Constraints
+from .datasets import PoseDataset, Windows
+from .scorers import MaskedScorer, Scorer
+from .selection import Selection
+from .sites import PRESETS
+
+#: The built-in dataset's default size: about 3.5 minutes of motion per subject.
+DEFAULT_SYNTHETIC = {"n_subjects": 10, "trials": 2, "duration": 6.0}
+
+
+def load_dataset(spec: str | PoseDataset, *, seed: int = 0, **params: Any) -> PoseDataset:
+    """A dataset from a spec string or an existing :class:`PoseDataset`.
+
+    ``"synthetic"`` is the built-in activity dataset
+    (:func:`placement.synthetic.synthetic_dataset`; ``params`` go to it).
+    """
+    if isinstance(spec, PoseDataset):
+        return spec
+    if spec == "synthetic":
+        from .synthetic import synthetic_dataset
+
+        return synthetic_dataset(**{**DEFAULT_SYNTHETIC, **params}, seed=seed)
+    raise ValueError(f"unknown dataset {spec!r}; use 'synthetic' or pass a PoseDataset")
+
+
+@dataclass
+class Workbench:
+    """Everything the main path builds before a strategy runs: data, surrogate, scorer."""
+
+    dataset: PoseDataset
+    train: Windows
+    val: Windows
+    test: Windows
+    surrogate: Any
+    scorer: Scorer
+    training: dict[str, Any]
+    config: dict[str, Any] = field(default_factory=dict)
+
+
+def prepare(
+    dataset: str | PoseDataset = "synthetic",
+    surrogate: str = "transformer",
+    *,
+    seed: int = 0,
+    size: str = "small",
+    any_subset: bool = False,
+    window: int = 64,
+    stride: int = 32,
+    normalization: str = "global",
+    objective: str = "loc_rot_err",
+    train: Mapping[str, Any] | None = None,
+    surrogate_params: Mapping[str, Any] | None = None,
+    dataset_params: Mapping[str, Any] | None = None,
+    cache_dir: str | Path | None = None,
+    progress: bool = True,
+) -> Workbench:
+    """Load data, split by subject, cut windows, train (or load) a surrogate, build a scorer.
+
+    Parameters
+    ----------
+    dataset : str or PoseDataset
+        ``"synthetic"`` or your own :class:`PoseDataset` (e.g. from
+        :func:`placement.datasets.from_arrays`).
+    surrogate : str
+        A registered surrogate (``"transformer"``, ``"birnn"``).
+    seed : int
+        Seeds data generation, the split and training.
+    size : str
+        Surrogate preset: ``"small"`` (CPU-friendly) or ``"paper"``.
+    any_subset : bool
+        Train with random site masks so the masked scorer is in distribution for any subset.
+    window, stride : int
+        Window length and stride in frames (60 Hz).
+    normalization : {"global", "root_relative"}
+    objective : str
+        Metric the scorer minimises.
+    train : mapping, optional
+        Fields of :class:`surrogates.training.TrainConfig`.
+    surrogate_params, dataset_params : mapping, optional
+        Passed to the surrogate constructor and the dataset generator.
+    cache_dir : path, optional
+        Trained-model cache (default ``$IMUOPT_CACHE`` or ``~/.cache/imuoptimize``);
+        ``""`` disables it.
+    progress : bool
+    """
+    from surrogates.training import TrainConfig, train_cached
+
+    data = load_dataset(dataset, seed=seed, **dict(dataset_params or {}))
+    tr, va, te = data.split(seed=seed)
+    kw = {"normalization": normalization}
+    train_w, val_w = tr.windows(window, stride, **kw), va.windows(window, stride, **kw)
+    test_w = te.windows(window, stride, **kw)
+    model_cls = registry.load("surrogate", surrogate)
+    model = model_cls(
+        len(data.pool), size=size, any_subset=any_subset, **dict(surrogate_params or {})
+    )
+    tcfg = TrainConfig(**{"seed": seed, "any_subset": any_subset, **dict(train or {})})
+    model, info = train_cached(model, train_w, val_w, tcfg, cache_dir=cache_dir, progress=progress)
+    scorer = MaskedScorer(model, val_w, objective=objective)
+    if not info.get("cached"):
+        scorer.cost.trainings += 1
+    config = {
+        "dataset": dataset if isinstance(dataset, str) else dataset.name,
+        "dataset_params": dict(dataset_params or {}),
+        "surrogate": surrogate,
+        "size": size,
+        "any_subset": any_subset,
+        "surrogate_config": model.config,
+        "train": asdict(tcfg),
+        "window": window,
+        "stride": stride,
+        "normalization": normalization,
+        "objective": objective,
+        "seed": seed,
+        "split_subjects": {"train": tr.subjects, "val": va.subjects, "test": te.subjects},
+    }
+    return Workbench(data, train_w, val_w, test_w, model, scorer, info, config)
+
+
+def select_sensors(
+    k: int,
+    strategy: str = "ablation",
+    *,
+    dataset: str | PoseDataset = "synthetic",
+    surrogate: str = "transformer",
+    seed: int = 0,
+    pool: Sequence[str] | None = None,
+    constraints: Constraints | Mapping | None = None,
+    budget: Any = None,
+    strategy_params: Mapping[str, Any] | None = None,
+    references: Sequence[str] = ("dip6", "all24"),
+    workbench: Workbench | None = None,
+    **prepare_kwargs: Any,
+) -> Selection:
+    """Choose ``k`` sensor sites with a search strategy.
+
+    Parameters
+    ----------
+    k : int
+        Number of sensors (1 <= k <= pool size).
+    strategy : str
+        A registered strategy (``imuopt strategies`` lists them).
+    dataset, surrogate, seed, **prepare_kwargs
+        See :func:`prepare`.
+    pool : sequence of str, optional
+        Candidate sites (a subset of the dataset's); all by default.
+    constraints : Constraints or dict, optional
+    budget : strategies.Budget or dict, optional
+    strategy_params : mapping, optional
+        Constructor arguments of the strategy.
+    references : sequence of str
+        Presets scored beside the choice, with the same scorer (``"all24"`` is every site).
+    workbench : Workbench, optional
+        Reuse data, surrogate and scorer from :func:`prepare` instead of building them.
+
+    Returns
+    -------
+    Selection
+        ``sites``, ``score``, ``importances``/``ranking`` where the strategy has them,
+        ``references``, ``cost``, ``seed`` and the full ``config``.
+
+    Examples
+    --------
+    >>> sel = select_sensors(6, "ablation")          # doctest: +SKIP
+    >>> sel.sites                                     # doctest: +SKIP
+    """
+    from strategies.base import Budget, check_k
+
+    start = time.perf_counter()
+    strategy_cls = registry.load("strategy", strategy)
+    wb = workbench or prepare(dataset, surrogate, seed=seed, **prepare_kwargs)
+    n_pool = len(pool) if pool is not None else len(wb.scorer.pool)
+    check_k(k, n_pool)
+    if isinstance(constraints, Mapping):
+        constraints = Constraints.from_dict(constraints)
+    if isinstance(budget, Mapping):
+        budget = Budget(**budget)
+    strat = strategy_cls(**dict(strategy_params or {}))
+    sel = strat.select(wb.scorer, k, pool=pool, constraints=constraints, budget=budget, seed=seed)
+    for name in references:
+        if name in PRESETS and set(PRESETS[name]) <= set(wb.scorer.pool.names):
+            cand = Candidate.from_sites(wb.scorer.pool, PRESETS[name])
+            sel.references[name] = {"sites": list(cand.sites), "score": wb.scorer.score_one(cand)}
+    sel.config.update({"main": wb.config, "surrogate_training": _training_summary(wb.training)})
+    sel.cost["total_seconds"] = round(time.perf_counter() - start, 3)
+    return sel
+
+
+def _training_summary(info: Mapping[str, Any]) -> dict[str, Any]:
+    hist = info.get("history", [])
+    best = info.get("best_epoch", -1)
+    return {
+        "cached": info.get("cached", False),
+        "epochs": len(hist),
+        "best_epoch": best,
+        "train_loss": hist[best]["train_loss"] if hist else None,
+        "val_loss": info.get("best_val_loss"),
+        "seconds": info.get("seconds"),
+    }

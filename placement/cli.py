@@ -1,0 +1,141 @@
+"""``imuopt``: the command-line interface.
+
+imuopt select --k 6 --strategy ablation [--surrogate birnn|transformer] [--seed 0] [--out DIR]
+imuopt show ACTIVITY --out strip.png
+imuopt strategies
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from . import registry
+
+
+def _cmd_select(args: argparse.Namespace) -> int:
+    from .api import select_sensors
+    from .plotting import importance_bars
+
+    dataset_params = json.loads(args.dataset_params) if args.dataset_params else None
+    strategy_params = json.loads(args.strategy_params) if args.strategy_params else None
+    train = json.loads(args.train) if args.train else None
+    sel = select_sensors(
+        args.k,
+        args.strategy,
+        dataset=args.dataset,
+        surrogate=args.surrogate,
+        seed=args.seed,
+        size=args.size,
+        any_subset=args.any_subset,
+        dataset_params=dataset_params,
+        strategy_params=strategy_params,
+        train=train,
+        pool=args.pool,
+        cache_dir=args.cache_dir,
+        progress=not args.quiet,
+    )
+    training = sel.config["surrogate_training"]
+    print(
+        f"surrogate: {args.surrogate} ({'loaded from cache' if training['cached'] else 'trained'}"
+        f", val loss {training['val_loss']:.5f})"
+    )
+    print(f"strategy: {sel.strategy}, k={sel.k}, seed={sel.seed}, objective={sel.objective}")
+    print(f"\nchosen sites: {', '.join(sel.sites)}\n")
+    if sel.importances:
+        print(sel.to_frame().to_string(float_format=lambda v: f"{v:.5f}"))
+        print()
+    print(sel.summary(("loc_rot_err", "global_rot_err", "sip_err", "ang_err", "pos_err")))
+    print(f"\ncost: {sel.cost}")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    stem = f"selection-{sel.strategy}-{args.surrogate}-k{sel.k}-seed{sel.seed}"
+    path = sel.save(out / f"{stem}.json")
+    print(f"wrote {path}")
+    if sel.importances:
+        png = out / f"{stem}-importance.png"
+        importance_bars(
+            sel.importances, sel.sites, png, title=f"{sel.strategy} importance ({args.surrogate})"
+        )
+        print(f"wrote {png}")
+    return 0
+
+
+def _cmd_show(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from .activities import generate_motion
+    from .plotting import stick_figure_strip
+    from .skeleton import Skeleton
+
+    rng = np.random.default_rng(args.seed)
+    body = Skeleton.random(rng)
+    motion = generate_motion(args.activity, body, rng, duration=args.duration)
+    stick_figure_strip(motion, body, args.out, n_frames=args.frames)
+    print(f"wrote {args.out}")
+    return 0
+
+
+def _cmd_strategies(args: argparse.Namespace) -> int:
+    rows = []
+    for name in registry.names("strategy"):
+        cls = registry.load("strategy", name)
+        rows.append((name, cls.summary, cls.cost_hint))
+    width = max(len(r[0]) for r in rows)
+    for name, summary, cost in rows:
+        print(f"{name:<{width}}  {summary}\n{'':<{width}}  cost: {cost}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from .activities import ACTIVITIES
+
+    p = argparse.ArgumentParser(prog="imuopt", description="Data-driven IMU sensor placement.")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    s = sub.add_parser("select", help="choose k sensor sites")
+    s.add_argument("--k", type=int, default=6, help="number of sensors (default 6)")
+    s.add_argument("--strategy", default="ablation", help="see `imuopt strategies`")
+    s.add_argument("--surrogate", default="transformer", help="transformer or birnn")
+    s.add_argument("--size", default="small", help="surrogate size preset: small or paper")
+    s.add_argument(
+        "--any-subset", action="store_true", help="train the surrogate with random site masks"
+    )
+    s.add_argument("--dataset", default="synthetic")
+    s.add_argument("--dataset-params", help="JSON, e.g. '{\"n_subjects\": 4}'")
+    s.add_argument("--strategy-params", help="JSON constructor arguments of the strategy")
+    s.add_argument("--train", help="JSON TrainConfig fields, e.g. '{\"epochs\": 2}'")
+    s.add_argument("--pool", nargs="+", help="candidate sites (default: all)")
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--out", default="imuopt-out", help="output folder (JSON, PNG)")
+    s.add_argument("--cache-dir", default=None, help="trained-model cache ('' disables)")
+    s.add_argument("--quiet", action="store_true", help="no progress bars")
+    s.set_defaults(func=_cmd_select)
+
+    sh = sub.add_parser("show", help="draw stick figures of a synthetic activity")
+    sh.add_argument("activity", choices=sorted(ACTIVITIES))
+    sh.add_argument("--out", default="activity.png")
+    sh.add_argument("--frames", type=int, default=8)
+    sh.add_argument("--duration", type=float, default=4.0)
+    sh.add_argument("--seed", type=int, default=0)
+    sh.set_defaults(func=_cmd_show)
+
+    st = sub.add_parser("strategies", help="list registered strategies and their cost")
+    st.set_defaults(func=_cmd_strategies)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except (ValueError, KeyError, TypeError) as exc:
+        msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
+        print(f"imuopt: error: {msg}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,326 @@
+"""Datasets of IMU recordings with pose ground truth: splits by subject, fixed-length windows.
+
+A :class:`PoseDataset` holds :class:`Recording` objects whose IMUs all cover the same site pool.
+Splits are by subject, never by window, so no person is seen in training and validation.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from .imu import FEATURES_PER_SITE, IMU, imu_features, synthesize
+from .motion import TARGET_FPS, Motion
+from .sites import N_JOINTS, SMPL_SITES, Site, SitePool
+
+
+@dataclass(frozen=True, eq=False)
+class Recording:
+    """One sequence: IMU signals and (optionally) the pose they came from.
+
+    Parameters
+    ----------
+    imu : IMU
+        Orientation (T, S, 3, 3) and acceleration (T, S, 3).
+    pose : ndarray, shape (T, 24, 3, 3) or None
+        Local joint rotations (ground truth).
+    subject, activity, source : str
+    """
+
+    imu: IMU
+    pose: np.ndarray | None
+    subject: str
+    activity: str
+    source: str
+
+    @property
+    def n_frames(self) -> int:
+        return self.imu.acceleration.shape[0]
+
+
+@dataclass(frozen=True, eq=False)
+class Windows:
+    """Fixed-length windows ready for a surrogate.
+
+    Attributes
+    ----------
+    x : Tensor, shape (N, W, S, 12)
+        Features per site: 9 orientation entries then 3 scaled accelerations.
+    y : Tensor, shape (N, W, 24, 3, 3)
+        Local joint rotations.
+    subjects, activities, sources : ndarray of str, shape (N,)
+    pool : SitePool
+    fps : float
+    """
+
+    x: torch.Tensor
+    y: torch.Tensor
+    subjects: np.ndarray
+    activities: np.ndarray
+    sources: np.ndarray
+    pool: SitePool
+    fps: float
+
+    def __len__(self) -> int:
+        return self.x.shape[0]
+
+    @property
+    def flat(self) -> torch.Tensor:
+        """Features as (N, W, S*12), site i owning columns 12*i..12*i+11."""
+        return self.x.flatten(-2)
+
+    def select(self, index: np.ndarray | torch.Tensor) -> Windows:
+        idx = np.asarray(index)
+        t = torch.as_tensor(idx)
+        return Windows(
+            self.x[t],
+            self.y[t],
+            self.subjects[idx],
+            self.activities[idx],
+            self.sources[idx],
+            self.pool,
+            self.fps,
+        )
+
+    def where(self, activity: str | None = None, subject: str | None = None) -> Windows:
+        keep = np.ones(len(self), dtype=bool)
+        if activity is not None:
+            keep &= self.activities == activity
+        if subject is not None:
+            keep &= self.subjects == subject
+        return self.select(np.nonzero(keep)[0])
+
+    def fingerprint(self) -> str:
+        h = hashlib.sha1()
+        h.update(self.x.numpy().tobytes())
+        h.update(self.y.numpy().tobytes())
+        h.update(",".join(self.pool.names).encode())
+        return h.hexdigest()[:16]
+
+
+class PoseDataset:
+    """A collection of recordings over one site pool.
+
+    Parameters
+    ----------
+    recordings : iterable of Recording
+    pool : SitePool
+    name : str
+    """
+
+    def __init__(self, recordings: Iterable[Recording], pool: SitePool, name: str = "dataset"):
+        self.recordings = list(recordings)
+        self.pool = pool
+        self.name = name
+        for r in self.recordings:
+            if r.imu.sites != pool.names:
+                raise ValueError(
+                    f"recording {r.subject}/{r.activity} has sites {r.imu.sites}, expected "
+                    f"the dataset pool {pool.names}"
+                )
+
+    def __len__(self) -> int:
+        return len(self.recordings)
+
+    def __repr__(self) -> str:
+        return (
+            f"PoseDataset({self.name!r}, {len(self)} recordings, {self.n_frames} frames, "
+            f"{len(self.subjects)} subjects, {len(self.activities)} activities)"
+        )
+
+    @property
+    def subjects(self) -> list[str]:
+        return sorted({r.subject for r in self.recordings})
+
+    @property
+    def activities(self) -> list[str]:
+        return sorted({r.activity for r in self.recordings})
+
+    @property
+    def n_frames(self) -> int:
+        return sum(r.n_frames for r in self.recordings)
+
+    def subset(
+        self, subjects: Iterable[str] | None = None, activities: Iterable[str] | None = None
+    ) -> PoseDataset:
+        subj = set(subjects) if subjects is not None else None
+        act = set(activities) if activities is not None else None
+        recs = [
+            r
+            for r in self.recordings
+            if (subj is None or r.subject in subj) and (act is None or r.activity in act)
+        ]
+        return PoseDataset(recs, self.pool, self.name)
+
+    def split(
+        self, val: float = 0.2, test: float = 0.2, seed: int = 0
+    ) -> tuple[PoseDataset, PoseDataset, PoseDataset]:
+        """Split by subject into train, validation and test.
+
+        Each of validation and test gets at least one subject when the fraction is positive;
+        with fewer than 3 subjects a ``ValueError`` says so.
+        """
+        subjects = self.subjects
+        n_val = max(1, round(val * len(subjects))) if val > 0 else 0
+        n_test = max(1, round(test * len(subjects))) if test > 0 else 0
+        if len(subjects) - n_val - n_test < 1:
+            raise ValueError(
+                f"{len(subjects)} subjects cannot be split into train/val/test by subject; "
+                f"generate more subjects or set val/test to 0"
+            )
+        order = list(np.random.default_rng(seed).permutation(subjects))
+        test_s, val_s, train_s = (
+            order[:n_test],
+            order[n_test : n_test + n_val],
+            order[n_test + n_val :],
+        )
+        return self.subset(train_s), self.subset(val_s), self.subset(test_s)
+
+    def windows(
+        self, length: int = 64, stride: int | None = None, *, normalization: str = "global"
+    ) -> Windows:
+        """Cut every recording into windows of ``length`` frames every ``stride`` frames.
+
+        Recordings shorter than ``length`` are skipped.  Features are normalised per
+        :func:`placement.imu.imu_features`.
+        """
+        stride = stride or length // 2
+        if length < 4 or stride < 1:
+            raise ValueError(f"window length must be >= 4 and stride >= 1; got {length}, {stride}")
+        root = self.pool.names.index("pelvis") if "pelvis" in self.pool.names else None
+        xs, ys, subj, act, src = [], [], [], [], []
+        for r in self.recordings:
+            if r.pose is None:
+                raise ValueError(f"recording {r.subject}/{r.activity} has no pose ground truth")
+            feats = imu_features(
+                r.imu.orientation, r.imu.acceleration, normalization=normalization, root=root
+            )
+            pose = torch.from_numpy(r.pose)
+            for start in range(0, r.n_frames - length + 1, stride):
+                xs.append(feats[start : start + length])
+                ys.append(pose[start : start + length])
+                subj.append(r.subject)
+                act.append(r.activity)
+                src.append(r.source)
+        if not xs:
+            raise ValueError(
+                f"no recording of {self.name!r} is at least {length} frames long; "
+                f"use shorter windows"
+            )
+        fps = self.recordings[0].imu.fps
+        return Windows(
+            torch.stack(xs),
+            torch.stack(ys).float(),
+            np.array(subj),
+            np.array(act),
+            np.array(src),
+            self.pool,
+            fps,
+        )
+
+
+def from_motions(
+    motions: Iterable[Motion],
+    bodies: dict[str, object] | object,
+    pool: SitePool = SMPL_SITES,
+    *,
+    smoothing: int = 1,
+    name: str = "motions",
+) -> PoseDataset:
+    """Synthesise IMUs for ``motions`` and wrap them as a dataset.
+
+    ``bodies`` is one body model for all, or a dict subject -> body model.
+    """
+    recs = []
+    for m in motions:
+        body = bodies[m.subject] if isinstance(bodies, dict) else bodies
+        imu = synthesize(m, body, pool, smoothing=smoothing)
+        recs.append(Recording(imu, m.resample(imu.fps).rotations, m.subject, m.activity, m.source))
+    return PoseDataset(recs, pool, name)
+
+
+def from_arrays(
+    poses: np.ndarray,
+    sites: Sequence[str],
+    *,
+    imu: np.ndarray | None = None,
+    orientation: np.ndarray | None = None,
+    acceleration: np.ndarray | None = None,
+    subjects: Sequence[str] | None = None,
+    activities: Sequence[str] | None = None,
+    fps: float = TARGET_FPS,
+    joints: Sequence[int] | None = None,
+    name: str = "arrays",
+) -> PoseDataset:
+    """A dataset from the user's own arrays.
+
+    Parameters
+    ----------
+    poses : ndarray, shape (N, T, 24, 3, 3)
+        Local joint rotations.
+    sites : sequence of str
+        Name of each of the S sensors.  SMPL joint names map to their joint; other names
+        need ``joints``.
+    imu : ndarray, shape (N, T, S, 12), optional
+        Orientation (9, row-major) then acceleration (3, m/s^2) per sensor.  Give either this
+        or ``orientation`` and ``acceleration``.
+    orientation : ndarray, shape (N, T, S, 3, 3), optional
+    acceleration : ndarray, shape (N, T, S, 3), optional, m/s^2
+    subjects, activities : sequence of str, length N, optional
+        Labels; each sequence is its own subject by default.
+    fps : float
+    joints : sequence of int, optional
+        SMPL joint index of each sensor when ``sites`` are not SMPL joint names.
+    """
+    poses = np.asarray(poses, dtype=np.float32)
+    if poses.ndim != 5 or poses.shape[2:] != (N_JOINTS, 3, 3):
+        raise ValueError(f"poses must be (N, T, 24, 3, 3) local rotations; got {poses.shape}")
+    n, t = poses.shape[:2]
+    s = len(sites)
+    if imu is not None:
+        imu = np.asarray(imu, dtype=np.float32)
+        if imu.shape != (n, t, s, FEATURES_PER_SITE):
+            raise ValueError(
+                f"imu must be (N, T, S, 12) = {(n, t, s, 12)} (9 orientation entries then 3 "
+                f"acceleration per sensor); got {imu.shape}"
+            )
+        orientation = imu[..., :9].reshape(n, t, s, 3, 3)
+        acceleration = imu[..., 9:]
+    if orientation is None or acceleration is None:
+        raise ValueError("give imu=(N,T,S,12) or both orientation=(N,T,S,3,3) and acceleration")
+    orientation = np.asarray(orientation, dtype=np.float32)
+    acceleration = np.asarray(acceleration, dtype=np.float32)
+    if orientation.shape != (n, t, s, 3, 3) or acceleration.shape != (n, t, s, 3):
+        raise ValueError(
+            f"orientation must be {(n, t, s, 3, 3)} and acceleration {(n, t, s, 3)}; got "
+            f"{orientation.shape} and {acceleration.shape}"
+        )
+    for label, arr in (
+        ("poses", poses),
+        ("orientation", orientation),
+        ("acceleration", acceleration),
+    ):
+        if not np.isfinite(arr).all():
+            raise ValueError(f"{label} holds NaN or inf values; fill or drop those frames first")
+    if joints is None:
+        joints = [SMPL_SITES.index(name) for name in sites]
+    pool = SitePool(Site(name, int(j)) for name, j in zip(sites, joints))
+    subjects = list(subjects) if subjects is not None else [f"seq{i:04d}" for i in range(n)]
+    activities = list(activities) if activities is not None else ["unknown"] * n
+    if len(subjects) != n or len(activities) != n:
+        raise ValueError(f"subjects and activities need one label per sequence (N={n})")
+    recs = [
+        Recording(
+            IMU(orientation[i], acceleration[i], pool.names, fps),
+            poses[i],
+            subjects[i],
+            activities[i],
+            name,
+        )
+        for i in range(n)
+    ]
+    return PoseDataset(recs, pool, name)

@@ -1,0 +1,175 @@
+"""Synthetic IMUs from motion, and the input normalisation that turns IMUs into features.
+
+Orientation of a sensor is the global rotation of its joint (identity sensor-to-bone offset).
+Acceleration is the second finite difference of its mounting point,
+``a[t] = (p[t-n] + p[t+n] - 2 p[t]) / (n dt)^2`` (REFERENCE §2): ``n=1`` is the IMUOptimize
+paper's equation (1), ``n=4`` is TransPose/PIP's smoothing.  It is free acceleration (gravity
+removed) in the global frame, m/s^2.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from .body import BodyModel
+from .motion import TARGET_FPS, Motion
+from .sites import SMPL_SITES, SitePool
+
+#: Acceleration is divided by this before it enters a model (TransPose, IMUPoser).
+ACC_SCALE = 30.0
+#: Features per site: 9 orientation-matrix entries (row-major) then 3 acceleration components.
+FEATURES_PER_SITE = 12
+
+
+@dataclass(frozen=True, eq=False)
+class IMU:
+    """IMU signals of S sites.
+
+    Parameters
+    ----------
+    orientation : ndarray, shape (T, S, 3, 3)
+        Sensor-to-global rotation.
+    acceleration : ndarray, shape (T, S, 3)
+        Free acceleration in the global frame, m/s^2.
+    sites : tuple of str
+        Site names, in the order of axis 1.
+    fps : float
+    """
+
+    orientation: np.ndarray
+    acceleration: np.ndarray
+    sites: tuple[str, ...]
+    fps: float
+
+    def __post_init__(self) -> None:
+        t, s = self.acceleration.shape[:2]
+        if self.orientation.shape != (t, s, 3, 3) or self.acceleration.shape != (t, s, 3):
+            raise ValueError(
+                f"IMU needs orientation (T,S,3,3) and acceleration (T,S,3) with the same T "
+                f"and S; got {self.orientation.shape} and {self.acceleration.shape}"
+            )
+        if len(self.sites) != s:
+            raise ValueError(f"IMU has {s} sensors but {len(self.sites)} site names")
+
+
+def finite_difference_acceleration(
+    positions: torch.Tensor, fps: float, smoothing: int = 1
+) -> torch.Tensor:
+    """Second finite difference of positions along time.
+
+    Parameters
+    ----------
+    positions : Tensor, shape (T, ..., 3)
+        Metres.
+    fps : float
+    smoothing : int
+        Half-width ``n`` of the difference.  Frames closer than ``n`` to an end fall back to
+        ``n=1`` (as TransPose); the first and last frame copy their neighbour.
+
+    Returns
+    -------
+    Tensor, shape (T, ..., 3), m/s^2.
+    """
+    if smoothing < 1:
+        raise ValueError(f"smoothing must be a positive integer; got {smoothing}")
+    t = positions.shape[0]
+    if t < 3:
+        raise ValueError(f"need at least 3 frames for a second difference; got {t}")
+    dt = 1.0 / fps
+    acc = torch.empty_like(positions)
+    p = positions
+    acc[1:-1] = (p[:-2] + p[2:] - 2 * p[1:-1]) / dt**2
+    n = smoothing
+    if n > 1 and t > 2 * n:
+        acc[n:-n] = (p[: -2 * n] + p[2 * n :] - 2 * p[n:-n]) / (n * dt) ** 2
+    acc[0], acc[-1] = acc[1], acc[-2]
+    return acc
+
+
+def synthesize(
+    motion: Motion,
+    body: BodyModel,
+    sites: SitePool = SMPL_SITES,
+    *,
+    smoothing: int = 1,
+    fps: float = TARGET_FPS,
+) -> IMU:
+    """Synthesise IMU orientation and acceleration for ``sites`` from a Motion.
+
+    The motion is resampled to ``fps`` (60 Hz by default) first.
+
+    Parameters
+    ----------
+    motion : Motion
+    body : BodyModel
+        Gives global rotations and mounting points.
+    sites : SitePool
+    smoothing : int
+        Finite-difference half-width ``n`` (1 = paper, 4 = TransPose).
+    fps : float
+
+    Returns
+    -------
+    IMU
+        Orientation (T, S, 3, 3) and acceleration (T, S, 3) at ``fps``.
+    """
+    motion = motion.resample(fps)
+    rot = torch.from_numpy(motion.rotations).double()
+    trans = torch.from_numpy(motion.translation).double()
+    glob, _ = body.forward_kinematics(rot, trans)
+    mounts = body.mount_points(rot, trans, sites)
+    acc = finite_difference_acceleration(mounts, fps, smoothing)
+    ori = glob[:, list(sites.joints)]
+    return IMU(ori.float().numpy(), acc.float().numpy(), sites.names, fps)
+
+
+def imu_features(
+    orientation: np.ndarray | torch.Tensor,
+    acceleration: np.ndarray | torch.Tensor,
+    *,
+    normalization: str = "global",
+    root: int | None = None,
+    acc_scale: float = ACC_SCALE,
+) -> torch.Tensor:
+    """Turn IMU signals into model features ``(..., S, 12)``.
+
+    Parameters
+    ----------
+    orientation : array, shape (..., S, 3, 3)
+    acceleration : array, shape (..., S, 3), m/s^2
+    normalization : {"global", "root_relative"}
+        ``"global"`` (the IMUOptimize paper, IMUPoser): global orientation and acceleration.
+        ``"root_relative"`` (TransPose): with root sensor r, leaf orientation ``R_r^T R``,
+        leaf acceleration ``R_r^T (a - a_r)``, root acceleration ``R_r^T a_r``, root
+        orientation unchanged.  Needs ``root``, the root sensor's position on axis -3.
+    acc_scale : float
+        Acceleration is divided by this (m/s^2 per unit).
+
+    Returns
+    -------
+    Tensor, shape (..., S, 12), float32
+    """
+    ori = torch.as_tensor(orientation, dtype=torch.float32)
+    acc = torch.as_tensor(acceleration, dtype=torch.float32)
+    if normalization == "root_relative":
+        if root is None:
+            raise ValueError(
+                "root_relative normalisation needs a root sensor: include 'pelvis' in the pool "
+                "or use normalization='global'"
+            )
+        r_inv = ori[..., root : root + 1, :, :].transpose(-1, -2)
+        a_root = acc[..., root : root + 1, :]
+        leaf_acc = acc - a_root
+        leaf_acc[..., root, :] = a_root[..., 0, :]
+        acc = (r_inv @ leaf_acc.unsqueeze(-1)).squeeze(-1)
+        new_ori = r_inv @ ori
+        new_ori[..., root, :, :] = ori[..., root, :, :]
+        ori = new_ori
+    elif normalization != "global":
+        raise ValueError(
+            f"unknown normalization {normalization!r}; use 'global' or 'root_relative'"
+        )
+    return torch.cat((ori.flatten(-2), acc / acc_scale), dim=-1)

@@ -1,0 +1,111 @@
+"""Pose-error metrics (DIP / TransPose evaluators and the IMUOptimize paper; REFERENCE §4).
+
+All functions take local joint rotations ``(B, T, 24, 3, 3)``.  Each metric is averaged over
+frames and joints within a sequence (window), then over sequences.
+
+====================  ======  ==========================================================
+name                  unit    definition
+====================  ======  ==========================================================
+``mse``               --      mean squared error of the 3x3 local rotation matrices
+``loc_rot_err``       deg     angle between predicted and true local rotations, 24 joints
+``global_rot_err``    deg     angle between global rotations, 24 joints, root included
+``sip_err``           deg     global angle over hips and shoulders [1, 2, 16, 17], with the
+                              ignored-joint convention (below)
+``ang_err``           deg     global angle over all 24 joints, ignored-joint convention
+``pos_err``           cm      root-aligned joint position distance, ignored-joint convention
+``jitter``            10² m/s³  mean ‖third difference · fps³‖ of predicted joint positions
+====================  ======  ==========================================================
+
+Ignored-joint convention: the local rotations of the root, ankles, feet, wrists and hands
+(:data:`IGNORED_JOINTS`) are set to identity in prediction and truth before global rotations
+are computed, so the errors are root-relative and ignore the hard-to-see extremities.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+
+from .body import BodyModel
+from .rotations import angle_between
+from .skeleton import Skeleton
+
+IGNORED_JOINTS = (0, 7, 8, 10, 11, 20, 21, 22, 23)
+SIP_JOINTS = (1, 2, 16, 17)
+
+#: metric name -> unit, in the order reports show them.
+METRICS: dict[str, str] = {
+    "mse": "",
+    "loc_rot_err": "deg",
+    "global_rot_err": "deg",
+    "sip_err": "deg",
+    "ang_err": "deg",
+    "pos_err": "cm",
+    "jitter": "10^2 m/s^3",
+}
+
+_DEG = 180.0 / math.pi
+
+
+def _with_ignored_identity(local: torch.Tensor) -> torch.Tensor:
+    out = local.clone()
+    out[..., list(IGNORED_JOINTS), :, :] = torch.eye(3, dtype=local.dtype, device=local.device)
+    return out
+
+
+def per_window_errors(
+    pred: torch.Tensor,
+    true: torch.Tensor,
+    *,
+    body: BodyModel | None = None,
+    fps: float = 60.0,
+) -> dict[str, torch.Tensor]:
+    """Every metric of :data:`METRICS` per window.
+
+    Parameters
+    ----------
+    pred, true : Tensor, shape (B, T, 24, 3, 3)
+        Local joint rotations.
+    body : BodyModel, optional
+        Skeleton used for global rotations and positions; a 1.70 m :class:`Skeleton` by default.
+    fps : float
+        Frame rate, for jitter.
+
+    Returns
+    -------
+    dict of str to Tensor of shape (B,)
+    """
+    if pred.shape != true.shape or pred.shape[-3:] != (24, 3, 3) or pred.ndim != 5:
+        raise ValueError(
+            f"pred and true must both be (B, T, 24, 3, 3); got {tuple(pred.shape)} and "
+            f"{tuple(true.shape)}"
+        )
+    body = body or Skeleton()
+    pred, true = pred.double(), true.double()
+    zero = torch.zeros(pred.shape[:2] + (3,), dtype=pred.dtype)
+    out = {
+        "mse": ((pred - true) ** 2).mean(dim=(1, 2, 3, 4)),
+        "loc_rot_err": angle_between(pred, true).mean(dim=(1, 2)) * _DEG,
+    }
+    gp, _ = body.forward_kinematics(pred, zero)
+    gt, _ = body.forward_kinematics(true, zero)
+    out["global_rot_err"] = angle_between(gp, gt).mean(dim=(1, 2)) * _DEG
+    gp_i, jp_i = body.forward_kinematics(_with_ignored_identity(pred), zero)
+    gt_i, jt_i = body.forward_kinematics(_with_ignored_identity(true), zero)
+    ang = angle_between(gp_i, gt_i) * _DEG
+    out["sip_err"] = ang[..., list(SIP_JOINTS)].mean(dim=(1, 2))
+    out["ang_err"] = ang.mean(dim=(1, 2))
+    out["pos_err"] = (jp_i - jt_i).norm(dim=-1).mean(dim=(1, 2)) * 100.0
+    if pred.shape[1] >= 4:
+        _, jp = body.forward_kinematics(pred, zero)
+        third = jp[:, 3:] - 3 * jp[:, 2:-1] + 3 * jp[:, 1:-2] - jp[:, :-3]
+        out["jitter"] = (third * fps**3).norm(dim=-1).mean(dim=(1, 2)) / 100.0
+    else:
+        out["jitter"] = torch.full((pred.shape[0],), float("nan"), dtype=pred.dtype)
+    return {k: v.float() for k, v in out.items()}
+
+
+def pose_errors(pred: torch.Tensor, true: torch.Tensor, **kwargs) -> dict[str, float]:
+    """Mean of :func:`per_window_errors` over windows, as plain floats."""
+    return {k: float(v.mean()) for k, v in per_window_errors(pred, true, **kwargs).items()}

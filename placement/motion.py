@@ -1,0 +1,115 @@
+"""Motion: one sequence of SMPL-topology poses, validated on construction."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial.transform import Rotation, Slerp
+
+from .sites import N_JOINTS
+
+#: All synthesis and learning runs at this rate (the anchors' convention, REFERENCE §2).
+TARGET_FPS = 60.0
+
+
+@dataclass(frozen=True, eq=False)
+class Motion:
+    """One motion sequence.
+
+    Parameters
+    ----------
+    rotations : ndarray, shape (T, 24, 3, 3)
+        Local joint rotations (joint 0 is the root's global orientation), y-up frame.
+    translation : ndarray, shape (T, 3)
+        Root (pelvis) position in metres.
+    fps : float
+        Frames per second.
+    subject, activity, source : str
+        Labels used for splits and per-activity reports.
+    meta : dict
+        Free-form extra information (e.g. generator parameters).
+
+    Raises
+    ------
+    ValueError
+        When a shape is wrong, a value is not finite, or a matrix is not a rotation.
+    """
+
+    rotations: np.ndarray
+    translation: np.ndarray
+    fps: float
+    subject: str = "unknown"
+    activity: str = "unknown"
+    source: str = "unknown"
+    meta: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        rot = np.asarray(self.rotations, dtype=np.float32)
+        trans = np.asarray(self.translation, dtype=np.float32)
+        if rot.ndim != 4 or rot.shape[1:] != (N_JOINTS, 3, 3):
+            raise ValueError(
+                f"Motion.rotations must have shape (T, 24, 3, 3) (local joint rotation "
+                f"matrices); got {rot.shape}. Convert axis-angle (T, 72) with "
+                f"scipy.spatial.transform.Rotation.from_rotvec(x.reshape(-1, 3)).as_matrix()."
+            )
+        if trans.shape != (rot.shape[0], 3):
+            raise ValueError(
+                f"Motion.translation must have shape (T, 3) with T={rot.shape[0]} matching "
+                f"rotations; got {trans.shape}"
+            )
+        if rot.shape[0] < 2:
+            raise ValueError("a Motion needs at least 2 frames")
+        if not np.isfinite(self.fps) or self.fps <= 0:
+            raise ValueError(f"Motion.fps must be a positive number; got {self.fps}")
+        for name, arr in (("rotations", rot), ("translation", trans)):
+            bad = ~np.isfinite(arr)
+            if bad.any():
+                frames = np.unique(np.nonzero(bad)[0])
+                raise ValueError(
+                    f"Motion.{name} holds {int(bad.sum())} NaN/inf values (first frames: "
+                    f"{frames[:5].tolist()}); fill or trim them before building a Motion"
+                )
+        err = np.abs(np.einsum("tjki,tjkl->tjil", rot, rot) - np.eye(3)).max(axis=(-1, -2))
+        det = np.linalg.det(rot)
+        if err.max() > 1e-3 or np.abs(det - 1).max() > 1e-3:
+            t, j = np.unravel_index(np.argmax(err + np.abs(det - 1)), err.shape)
+            raise ValueError(
+                f"Motion.rotations are not all rotation matrices: frame {t}, joint {j} has "
+                f"|R^T R - I| = {err[t, j]:.3g} and det = {det[t, j]:.3g} (tolerance 1e-3)"
+            )
+        object.__setattr__(self, "rotations", rot)
+        object.__setattr__(self, "translation", trans)
+        object.__setattr__(self, "fps", float(self.fps))
+
+    @property
+    def n_frames(self) -> int:
+        return self.rotations.shape[0]
+
+    @property
+    def duration(self) -> float:
+        """Length in seconds."""
+        return self.n_frames / self.fps
+
+    def resample(self, fps: float = TARGET_FPS) -> Motion:
+        """Resample to ``fps``.
+
+        Integer-multiple rates are decimated (every n-th frame, as the anchors do at 120 Hz);
+        other rates are interpolated: rotations by slerp, translation linearly.
+        """
+        if abs(self.fps - fps) < 1e-6:
+            return self
+        ratio = self.fps / fps
+        if abs(ratio - round(ratio)) < 1e-6 and round(ratio) >= 1:
+            step = int(round(ratio))
+            return self._replace(self.rotations[::step], self.translation[::step], fps)
+        t_src = np.arange(self.n_frames) / self.fps
+        t_new = np.arange(0.0, t_src[-1] + 1e-9, 1.0 / fps)
+        rot = np.empty((len(t_new), N_JOINTS, 3, 3), dtype=np.float32)
+        for j in range(N_JOINTS):
+            rot[:, j] = Slerp(t_src, Rotation.from_matrix(self.rotations[:, j]))(t_new).as_matrix()
+        trans = np.stack([np.interp(t_new, t_src, self.translation[:, i]) for i in range(3)], -1)
+        return self._replace(rot, trans, fps)
+
+    def _replace(self, rot: np.ndarray, trans: np.ndarray, fps: float) -> Motion:
+        return Motion(rot, trans, fps, self.subject, self.activity, self.source, dict(self.meta))

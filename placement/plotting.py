@@ -1,0 +1,124 @@
+"""Figures: stick-figure strips of motion and per-site importance bars."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from .motion import Motion
+from .sites import PARENTS
+from .skeleton import Skeleton
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def stick_figure_strip(
+    motion: Motion,
+    body: Skeleton | None = None,
+    path: str | Path | None = None,
+    *,
+    n_frames: int = 8,
+    views: Sequence[str] = ("front", "side"),
+    highlight: Sequence[int] = (),
+):
+    """Draw evenly spaced frames of a motion as stick figures.
+
+    Parameters
+    ----------
+    motion : Motion
+    body : Skeleton, optional
+        Defaults to a 1.70 m skeleton.
+    path : path, optional
+        Where to save a PNG.  The figure is returned either way.
+    n_frames : int
+        Frames in the strip (columns).
+    views : sequence of {"front", "side"}
+        One row per view.  The camera follows the body's heading so the figure always
+        faces the viewer in the front view.
+    highlight : sequence of int
+        Joints to mark with a dot (e.g. chosen sensor sites).
+    """
+    plt = _pyplot()
+    body = body or Skeleton()
+    rot = torch.from_numpy(motion.rotations).double()
+    glob, joints = body.forward_kinematics(rot, torch.from_numpy(motion.translation).double())
+    joints = joints.numpy()
+    frames = np.linspace(0, motion.n_frames - 1, n_frames).round().astype(int)
+    fig, axes = plt.subplots(
+        len(views), n_frames, figsize=(1.6 * n_frames, 2.8 * len(views)), squeeze=False
+    )
+    for col, f in enumerate(frames):
+        fwd = glob[f, 0, :, 2].numpy()
+        heading = np.arctan2(fwd[0], fwd[2])
+        for row, view in enumerate(views):
+            ax = axes[row, col]
+            p = joints[f] - joints[f, 0] * np.array([1, 0, 1])
+            c, s = np.cos(heading), np.sin(heading)
+            lateral = p[:, 0] * c - p[:, 2] * s  # subject's left
+            depth = p[:, 0] * s + p[:, 2] * c  # subject's forward
+            u = -lateral if view == "front" else depth
+            for j in range(1, len(PARENTS)):
+                colour = "tab:blue" if "left" in _side(j) else "tab:red" if _side(j) else "k"
+                ax.plot(u[[PARENTS[j], j]], p[[PARENTS[j], j], 1], color=colour, lw=2)
+            if len(highlight):
+                ax.plot(u[list(highlight)], p[list(highlight), 1], "o", color="orange", ms=5)
+            ax.axhline(0, color="0.7", lw=0.8)
+            ax.set_xlim(-1.0, 1.0)
+            ax.set_ylim(-0.05, 2.1)
+            ax.set_aspect("equal")
+            ax.set_xticks([])
+            ax.set_yticks([])
+            if row == 0:
+                ax.set_title(f"{f / motion.fps:.1f} s", fontsize=8)
+            if col == 0:
+                ax.set_ylabel(view)
+    fig.suptitle(f"{motion.activity} ({motion.subject}; blue = left, red = right)", fontsize=10)
+    fig.tight_layout()
+    if path is not None:
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+    return fig
+
+
+def _side(j: int) -> str:
+    from .sites import JOINT_NAMES
+
+    name = JOINT_NAMES[j]
+    return "left" if name.startswith("left") else "right" if name.startswith("right") else ""
+
+
+def importance_bars(
+    importances: Mapping[str, float],
+    selected: Sequence[str] = (),
+    path: str | Path | None = None,
+    *,
+    title: str = "Per-site importance",
+    ylabel: str = "importance (loss increase when removed)",
+):
+    """Bar chart of per-site importances, sorted, chosen sites highlighted (paper figs 1-10)."""
+    plt = _pyplot()
+    items = sorted(importances.items(), key=lambda kv: kv[1], reverse=True)
+    names = [k for k, _ in items]
+    values = [v for _, v in items]
+    colours = ["tab:orange" if n in selected else "tab:gray" for n in names]
+    fig, ax = plt.subplots(figsize=(max(6, 0.35 * len(names)), 3.6))
+    ax.bar(range(len(names)), values, color=colours)
+    ax.set_xticks(range(len(names)))
+    ax.set_xticklabels(names, rotation=70, ha="right", fontsize=8)
+    ax.set_ylabel(ylabel, fontsize=8)
+    ax.set_title(title + (" (orange = selected)" if selected else ""), fontsize=10)
+    fig.tight_layout()
+    if path is not None:
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+    return fig

@@ -1,0 +1,41 @@
+"""Rotation helpers shared by the pipeline (torch, batched over leading dimensions)."""
+
+from __future__ import annotations
+
+import torch
+
+
+def rotation_6d_to_matrix(d6: torch.Tensor) -> torch.Tensor:
+    """Map the 6D representation (Zhou et al. 2019) to rotation matrices.
+
+    Parameters
+    ----------
+    d6 : Tensor, shape (..., 6)
+        Two 3-vectors, the first two columns of the rotation before orthonormalisation.
+
+    Returns
+    -------
+    Tensor, shape (..., 3, 3)
+    """
+    a1, a2 = d6[..., :3], d6[..., 3:]
+    b1 = torch.nn.functional.normalize(a1, dim=-1)
+    b2 = torch.nn.functional.normalize(a2 - (b1 * a2).sum(-1, keepdim=True) * b1, dim=-1)
+    b3 = torch.cross(b1, b2, dim=-1)
+    return torch.stack((b1, b2, b3), dim=-1)
+
+
+def rotation_angle(r: torch.Tensor) -> torch.Tensor:
+    """Rotation angle in radians of rotation matrices ``(..., 3, 3)`` -> ``(...)``."""
+    trace = r.diagonal(dim1=-2, dim2=-1).sum(-1)
+    return torch.acos(((trace - 1.0) / 2.0).clamp(-1.0, 1.0))
+
+
+def angle_between(r1: torch.Tensor, r2: torch.Tensor) -> torch.Tensor:
+    """Geodesic angle in radians between two batches of rotation matrices."""
+    return rotation_angle(r1.transpose(-1, -2) @ r2)
+
+
+def orthonormality_error(r: torch.Tensor) -> torch.Tensor:
+    """Largest deviation of ``R^T R`` from identity, per matrix ``(..., 3, 3)`` -> ``(...)``."""
+    eye = torch.eye(3, dtype=r.dtype, device=r.device)
+    return (r.transpose(-1, -2) @ r - eye).abs().amax(dim=(-1, -2))

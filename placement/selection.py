@@ -1,0 +1,138 @@
+"""Selection: what a strategy returns."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+
+@dataclass
+class Selection:
+    """The outcome of a placement search.
+
+    Attributes
+    ----------
+    sites : tuple of str
+        The chosen sites (``support_`` in sklearn's terms), pool order.
+    k : int
+    strategy : str
+    pool : tuple of str
+        Sites the search chose from.
+    score : dict of str to float
+        Scorer metrics of the chosen placement (see :data:`placement.metrics.METRICS`).
+    objective : str
+        The metric the search minimised.
+    importances : dict of str to float or None
+        Per-site importance where the strategy has one (higher = more useful).
+    ranking : list of str or None
+        All pool sites, most useful first, where the strategy has an order.
+    trace : list of dict
+        Every candidate the strategy evaluated, in order: ``{"sites": [...], "score": {...}}``.
+    cost : dict
+        ``evaluations`` (scorer calls that computed), ``cache_hits``, ``trainings``, ``seconds``.
+    seed : int
+    config : dict
+        Everything needed to reproduce the run.
+    references : dict of str to dict
+        Scores of reference placements (e.g. ``dip6``, ``all24``) under the same scorer.
+    extra : dict
+        Strategy-specific results (e.g. a Pareto front).
+    """
+
+    sites: tuple[str, ...]
+    k: int
+    strategy: str
+    pool: tuple[str, ...]
+    score: dict[str, float]
+    objective: str
+    importances: dict[str, float] | None = None
+    ranking: list[str] | None = None
+    trace: list[dict] = field(default_factory=list)
+    cost: dict[str, float] = field(default_factory=dict)
+    seed: int = 0
+    config: dict[str, Any] = field(default_factory=dict)
+    references: dict[str, dict] = field(default_factory=dict)
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def support_(self) -> tuple[str, ...]:
+        return self.sites
+
+    @property
+    def ranking_(self) -> list[str] | None:
+        return self.ranking
+
+    def get_support(self) -> list[bool]:
+        """Boolean mask over :attr:`pool`, as sklearn's ``get_support()``."""
+        return [s in self.sites for s in self.pool]
+
+    def to_frame(self):
+        """One row per pool site: ``selected``, ``importance``, ``rank`` (1 = best)."""
+        import pandas as pd
+
+        rank = {s: i + 1 for i, s in enumerate(self.ranking or [])}
+        rows = [
+            {
+                "site": s,
+                "selected": s in self.sites,
+                "importance": (self.importances or {}).get(s, float("nan")),
+                "rank": rank.get(s, pd.NA),
+            }
+            for s in self.pool
+        ]
+        frame = pd.DataFrame(rows).set_index("site")
+        if self.ranking:
+            frame = frame.sort_values("rank")
+        return frame
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["sites"] = list(self.sites)
+        d["pool"] = list(self.pool)
+        return d
+
+    def to_json(self, **kwargs) -> str:
+        return json.dumps(self.to_dict(), indent=kwargs.pop("indent", 2), default=_jsonable)
+
+    def save(self, path: str | Path) -> Path:
+        """Write as JSON (atomically: a partial file never replaces a good one)."""
+        path = Path(path)
+        tmp = path.with_suffix(path.suffix + ".tmp")
+        tmp.write_text(self.to_json())
+        tmp.replace(path)
+        return path
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> Selection:
+        d = dict(d)
+        d["sites"] = tuple(d["sites"])
+        d["pool"] = tuple(d["pool"])
+        return cls(**d)
+
+    @classmethod
+    def load(cls, path: str | Path) -> Selection:
+        return cls.from_dict(json.loads(Path(path).read_text()))
+
+    def summary(self, metrics: Sequence[str] = ("loc_rot_err", "ang_err", "pos_err")) -> str:
+        """A short table: chosen sites and their score beside the references."""
+        rows = [("chosen", self.sites, self.score)]
+        rows += [
+            (name, tuple(r.get("sites", ())), r["score"]) for name, r in self.references.items()
+        ]
+        head = f"{'placement':<12} " + " ".join(f"{m:>14}" for m in metrics) + "  sites"
+        lines = [head]
+        for name, sites, score in rows:
+            vals = " ".join(f"{score.get(m, float('nan')):>14.3f}" for m in metrics)
+            lines.append(f"{name:<12} {vals}  {', '.join(sites)}")
+        return "\n".join(lines)
+
+
+def _jsonable(obj):
+    if hasattr(obj, "tolist"):
+        return obj.tolist()
+    if isinstance(obj, (set, frozenset, tuple)):
+        return sorted(obj) if isinstance(obj, (set, frozenset)) else list(obj)
+    return str(obj)

@@ -1,0 +1,40 @@
+"""A fixed placement (a preset or a list of sites) as a strategy, to score habits beside
+searches."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+from .base import SearchContext, SearchResult, Strategy
+
+
+class FixedStrategy(Strategy):
+    """Return a given placement.
+
+    Parameters
+    ----------
+    sites : str or sequence of str
+        A preset name (``"dip6"``, ``"imuposer"``, ``"paper_birnn6"``,
+        ``"paper_transformer6"``) or site names.
+    """
+
+    name = "fixed"
+    summary = "a preset or given placement (e.g. DIP-IMU's six), to score beside searches"
+    cost_hint = "1 scorer evaluation"
+
+    def __init__(self, sites: str | Sequence[str] = "dip6"):
+        self.sites = sites if isinstance(sites, str) else list(sites)
+
+    def search(self, ctx: SearchContext) -> SearchResult:
+        cand = ctx.candidate(ctx.pool.resolve(self.sites))
+        if len(cand) != ctx.k:
+            raise ValueError(
+                f"fixed placement {list(cand.sites)} has {len(cand)} sites but k={ctx.k}; "
+                f"pass k={len(cand)}"
+            )
+        if bad := ctx.constraints.violations(cand):
+            raise ValueError(
+                f"fixed placement {list(cand.sites)} breaks the constraints: " + "; ".join(bad)
+            )
+        ctx.evaluate([cand])
+        return SearchResult(cand)

@@ -1,0 +1,148 @@
+"""Surrogates: a network plus the masking convention that lets it run on any candidate.
+
+Masking convention: an absent site's 12 features are zero.  A real sensor never reads an
+all-zero rotation matrix, so presence is recoverable from the input itself; an ``any_subset``
+surrogate appends that presence indicator (one channel per site) to its input, so the model
+knows which sites it is missing.  Captum's ablation (which also writes zeros) therefore agrees
+with the masked scorer.
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import torch
+from torch import nn
+
+from placement.imu import FEATURES_PER_SITE
+from placement.rotations import rotation_6d_to_matrix
+
+from .networks import BiRNN, Transformer
+
+
+class PoseSurrogate(nn.Module):
+    """Base class: (B, T, S*12) IMU features -> (B, T, 24, 3, 3) local joint rotations.
+
+    Parameters
+    ----------
+    n_sites : int
+        S, the pool size the model reads.
+    size : str
+        A key of :attr:`PRESETS` (``"small"``: trains on 2 CPU cores in about a minute;
+        ``"paper"``: the published size).
+    any_subset : bool
+        Whether the model is given the site-presence indicator (train it with random site
+        masks: :class:`surrogates.training.TrainConfig` ``any_subset=True``).
+    **overrides
+        Any network hyper-parameter of the preset.
+    """
+
+    arch: ClassVar[str] = ""
+    PRESETS: ClassVar[dict[str, dict[str, Any]]] = {}
+
+    def __init__(
+        self, n_sites: int, size: str = "small", any_subset: bool = False, **overrides: Any
+    ):
+        super().__init__()
+        if size not in self.PRESETS:
+            raise ValueError(f"unknown size {size!r} for {self.arch}; sizes: {list(self.PRESETS)}")
+        unknown = set(overrides) - set(self.PRESETS[size])
+        if unknown:
+            raise TypeError(
+                f"unknown {self.arch} parameters {sorted(unknown)}; "
+                f"known: {sorted(self.PRESETS[size])}"
+            )
+        self.n_sites = int(n_sites)
+        self.any_subset = bool(any_subset)
+        self.size = size
+        self.hparams = {**self.PRESETS[size], **overrides}
+        n_in = self.n_sites * FEATURES_PER_SITE + (self.n_sites if any_subset else 0)
+        self.net = self.build(n_in, **self.hparams)
+
+    def build(self, n_in: int, **hparams: Any) -> nn.Module:
+        raise NotImplementedError
+
+    @property
+    def config(self) -> dict[str, Any]:
+        """Everything needed to rebuild the model (stored in checkpoints and cache keys)."""
+        return {
+            "arch": self.arch,
+            "n_sites": self.n_sites,
+            "size": self.size,
+            "any_subset": self.any_subset,
+            **self.hparams,
+        }
+
+    @property
+    def n_parameters(self) -> int:
+        return sum(p.numel() for p in self.parameters())
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, T, S*12) -> (B, T, 24, 3, 3)."""
+        if x.ndim != 3 or x.shape[-1] != self.n_sites * FEATURES_PER_SITE:
+            raise ValueError(
+                f"{self.arch} surrogate expects (B, T, {self.n_sites * FEATURES_PER_SITE}) "
+                f"features ({self.n_sites} sites x 12); got {tuple(x.shape)}"
+            )
+        if self.any_subset:
+            present = x.unflatten(-1, (self.n_sites, FEATURES_PER_SITE)).abs().sum(-1) > 0
+            x = torch.cat((x, present.to(x.dtype)), dim=-1)
+        d6 = self.net(x)
+        return rotation_6d_to_matrix(d6.unflatten(-1, (24, 6)))
+
+    @torch.no_grad()
+    def predict(self, x: torch.Tensor) -> torch.Tensor:
+        was_training = self.training
+        self.eval()
+        try:
+            return self(x)
+        finally:
+            self.train(was_training)
+
+    def loss_per_example(self, x: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
+        """Mean squared error of the 3x3 rotation matrices per example, shape (B,)."""
+        return ((self(x) - y) ** 2).mean(dim=(1, 2, 3, 4))
+
+    def save(self, path, **extra: Any) -> None:
+        """Write a checkpoint readable with ``torch.load(weights_only=True)``."""
+        torch.save({"config": self.config, "state": self.state_dict(), **extra}, path)
+
+    @classmethod
+    def load(cls, path) -> tuple[PoseSurrogate, dict[str, Any]]:
+        """Rebuild a surrogate from :meth:`save`'s checkpoint (safe: weights only)."""
+        from placement import registry
+
+        ckpt = torch.load(path, weights_only=True, map_location="cpu")
+        config = dict(ckpt["config"])
+        arch = config.pop("arch")
+        model_cls = registry.load("surrogate", arch)
+        model = model_cls(**config)
+        model.load_state_dict(ckpt["state"])
+        model.eval()
+        return model, {k: v for k, v in ckpt.items() if k not in ("config", "state")}
+
+
+class BiRNNSurrogate(PoseSurrogate):
+    """The paper's BiRNN (LSTM).  ``small``: hidden 128; ``paper``: hidden 1024."""
+
+    arch = "birnn"
+    PRESETS = {
+        "small": {"hidden": 128, "layers": 2, "dropout": 0.1},
+        "paper": {"hidden": 1024, "layers": 2, "dropout": 0.1},
+    }
+
+    def build(self, n_in, **h):
+        return BiRNN(n_in, h["hidden"], h["layers"], h["dropout"])
+
+
+class TransformerSurrogate(PoseSurrogate):
+    """The paper's Transformer encoder.  ``small``: d 128, 3 layers; ``paper``: d 512, 6."""
+
+    arch = "transformer"
+    PRESETS = {
+        "small": {"d_model": 128, "layers": 3, "heads": 4, "ff": 512, "dropout": 0.1},
+        "paper": {"d_model": 512, "layers": 6, "heads": 4, "ff": 2048, "dropout": 0.1},
+    }
+
+    def build(self, n_in, **h):
+        return Transformer(n_in, h["d_model"], h["layers"], h["heads"], h["ff"], h["dropout"])
