@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import torch
+from scipy.interpolate import CubicSpline
 from scipy.spatial.transform import Rotation
 
 from .motion import TARGET_FPS, Motion
@@ -284,6 +285,25 @@ def _smooth_noise(rng: np.random.Generator, t: np.ndarray, shape: tuple, amplitu
     return (amp[None] * np.sin(arg)).sum(axis=1)
 
 
+def _decorrelate(angles: np.ndarray, t: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Give every joint its own smooth timing and amplitude drift.
+
+    Each joint's curves are re-evaluated (cubic spline, so still C2) at ``t + w_j(t)``, a slow
+    time warp of up to 60 ms, and scaled by ``1 + m_j(t)``, a slow drift of up to 10 %: left
+    and right limbs are then no longer scaled copies of each other.
+    """
+    n_joints = angles.shape[1]
+    warp = 0.06 * np.sin(2 * np.pi * rng.uniform(0.1, 0.4, n_joints) * t[:, None]
+                         + rng.uniform(0, 2 * np.pi, n_joints))
+    drift = 0.10 * np.sin(2 * np.pi * rng.uniform(0.05, 0.3, n_joints) * t[:, None]
+                          + rng.uniform(0, 2 * np.pi, n_joints))
+    spline = CubicSpline(t, angles, axis=0)
+    out = np.empty_like(angles)
+    for j in range(n_joints):
+        out[:, j] = spline(t + warp[:, j])[:, j] * (1.0 + drift[:, j, None])
+    return out
+
+
 def _soft_min(x: torch.Tensor, dim: int, temperature: float) -> torch.Tensor:
     return -temperature * torch.logsumexp(-x / temperature, dim=dim)
 
@@ -335,6 +355,7 @@ def generate_motion(
     )
     pose = Pose(n)
     ACTIVITIES[activity](pose, trial)
+    pose.angles = _decorrelate(pose.angles, t, rng)
     pose.angles += _smooth_noise(rng, t, (N_JOINTS, 3), noise_deg)
     pose.yaw += float(rng.uniform(-180, 180)) + _smooth_noise(rng, t, (), 5.0)
 
@@ -356,7 +377,7 @@ def generate_motion(
     _, joints = skeleton.forward_kinematics(rot_t, torch.zeros(n, 3, dtype=rot_t.dtype))
     rest_h = skeleton.height * np.array([0.039, 0.039, 0.012, 0.012])
     foot_y = joints[:, [7, 8, 10, 11], 1] - torch.from_numpy(rest_h)
-    lowest = _soft_min(foot_y, dim=1, temperature=0.01).numpy()
+    lowest = _soft_min(foot_y, dim=1, temperature=0.03).numpy()
     translation[:, 1] = -lowest + pose.hop
     meta = {"tempo": trial.tempo, "amp": trial.amp, "asym": trial.asym, "variant": trial.variant}
     return Motion(

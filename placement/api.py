@@ -184,9 +184,8 @@ def select_sensors(
 
     start = time.perf_counter()
     strategy_cls = registry.load("strategy", strategy)
+    check_k(k, _pool_size(workbench, dataset, pool))  # before any training
     wb = workbench or prepare(dataset, surrogate, seed=seed, **prepare_kwargs)
-    n_pool = len(pool) if pool is not None else len(wb.scorer.pool)
-    check_k(k, n_pool)
     if isinstance(constraints, Mapping):
         constraints = Constraints.from_dict(constraints)
     if isinstance(budget, Mapping):
@@ -200,6 +199,18 @@ def select_sensors(
     sel.config.update({"main": wb.config, "surrogate_training": _training_summary(wb.training)})
     sel.cost["total_seconds"] = round(time.perf_counter() - start, 3)
     return sel
+
+
+def _pool_size(workbench: Workbench | None, dataset, pool) -> int:
+    if pool is not None:
+        return len(pool)
+    if workbench is not None:
+        return len(workbench.scorer.pool)
+    if isinstance(dataset, PoseDataset):
+        return len(dataset.pool)
+    from .sites import SMPL_SITES
+
+    return len(SMPL_SITES)
 
 
 def _training_summary(info: Mapping[str, Any]) -> dict[str, Any]:

@@ -22,6 +22,7 @@ def _cmd_select(args: argparse.Namespace) -> int:
     dataset_params = json.loads(args.dataset_params) if args.dataset_params else None
     strategy_params = json.loads(args.strategy_params) if args.strategy_params else None
     train = json.loads(args.train) if args.train else None
+    surrogate_params = json.loads(args.surrogate_params) if args.surrogate_params else None
     sel = select_sensors(
         args.k,
         args.strategy,
@@ -33,6 +34,7 @@ def _cmd_select(args: argparse.Namespace) -> int:
         dataset_params=dataset_params,
         strategy_params=strategy_params,
         train=train,
+        surrogate_params=surrogate_params,
         pool=args.pool,
         cache_dir=args.cache_dir,
         progress=not args.quiet,
@@ -106,6 +108,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--dataset", default="synthetic")
     s.add_argument("--dataset-params", help="JSON, e.g. '{\"n_subjects\": 4}'")
     s.add_argument("--strategy-params", help="JSON constructor arguments of the strategy")
+    s.add_argument("--surrogate-params", help='JSON network overrides, e.g. \'{"layers": 1}\'')
     s.add_argument("--train", help="JSON TrainConfig fields, e.g. '{\"epochs\": 2}'")
     s.add_argument("--pool", nargs="+", help="candidate sites (default: all)")
     s.add_argument("--seed", type=int, default=0)

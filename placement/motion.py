@@ -46,7 +46,7 @@ class Motion:
 
     def __post_init__(self) -> None:
         rot = np.asarray(self.rotations, dtype=np.float32)
-        trans = np.asarray(self.translation, dtype=np.float32)
+        trans = np.asarray(self.translation, dtype=np.float64)
         if rot.ndim != 4 or rot.shape[1:] != (N_JOINTS, 3, 3):
             raise ValueError(
                 f"Motion.rotations must have shape (T, 24, 3, 3) (local joint rotation "

@@ -1,0 +1,72 @@
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from placement.motion import Motion
+
+
+def _motion(t=10, fps=60.0):
+    rot = np.tile(np.eye(3), (t, 24, 1, 1))
+    return Motion(rot, np.zeros((t, 3)), fps)
+
+
+def test_valid_motion():
+    m = _motion()
+    assert m.n_frames == 10 and m.duration == pytest.approx(10 / 60)
+    assert m.rotations.dtype == np.float32
+
+
+@pytest.mark.parametrize(
+    "rot_shape, trans_shape, match",
+    [((10, 23, 3, 3), (10, 3), r"\(T, 24, 3, 3\)"), ((10, 72), (10, 3), "axis-angle"),
+     ((10, 24, 3, 3), (9, 3), "translation")],
+)  # fmt: skip
+def test_bad_shapes_say_what_is_wrong(rot_shape, trans_shape, match):
+    with pytest.raises(ValueError, match=match):
+        Motion(np.zeros(rot_shape), np.zeros(trans_shape), 60)
+
+
+def test_nan_is_refused_with_frame():
+    rot = np.tile(np.eye(3), (10, 24, 1, 1))
+    rot[4, 3, 0, 0] = np.nan
+    with pytest.raises(ValueError, match=r"NaN.*\[4\]"):
+        Motion(rot, np.zeros((10, 3)), 60)
+
+
+def test_non_rotation_is_refused():
+    rot = np.tile(np.eye(3), (10, 24, 1, 1))
+    rot[2, 5] *= 1.1
+    with pytest.raises(ValueError, match="frame 2, joint 5"):
+        Motion(rot, np.zeros((10, 3)), 60)
+    rot = np.tile(np.eye(3), (10, 24, 1, 1))
+    rot[2, 5, 0, 0] = -1  # a reflection: orthonormal but det -1
+    with pytest.raises(ValueError, match="not all rotation"):
+        Motion(rot, np.zeros((10, 3)), 60)
+
+
+def test_bad_fps():
+    with pytest.raises(ValueError, match="fps"):
+        _motion(fps=0)
+
+
+def test_resample_decimates_integer_multiples():
+    m = _motion(t=120, fps=120)
+    r = m.resample(60)
+    assert r.n_frames == 60 and r.fps == 60
+
+
+def test_resample_interpolates_other_rates():
+    t = 200
+    fps = 59.94
+    angle = np.linspace(0, 1.0, t)
+    rot = np.tile(np.eye(3), (t, 24, 1, 1))
+    rot[:, 4] = Rotation.from_rotvec(angle[:, None] * [1, 0, 0]).as_matrix()
+    trans = np.stack([angle, angle, angle], -1)
+    r = Motion(rot, trans, fps).resample(60)
+    assert r.fps == 60
+    assert r.n_frames == int((t - 1) / fps * 60) + 1
+    times = np.arange(r.n_frames) / 60
+    expected = np.interp(times, np.arange(t) / fps, angle)
+    got = Rotation.from_matrix(r.rotations[:, 4]).as_rotvec()[:, 0]
+    np.testing.assert_allclose(got, expected, atol=1e-5)
+    np.testing.assert_allclose(r.translation[:, 0], expected, atol=1e-5)

@@ -1,0 +1,90 @@
+import pytest
+import torch
+
+from placement import registry
+from surrogates.model import BiRNNSurrogate, PoseSurrogate, TransformerSurrogate
+from surrogates.training import TrainConfig, cache_key, evaluate_loss, fit, train_cached
+
+from .conftest import TINY_NET
+
+
+@pytest.mark.parametrize("cls", [TransformerSurrogate, BiRNNSurrogate])
+def test_output_is_rotations_of_right_shape(cls):
+    m = cls(24, **TINY_NET[cls.arch])
+    out = m.predict(torch.randn(2, 10, 288))
+    assert out.shape == (2, 10, 24, 3, 3)
+    eye = torch.eye(3).expand_as(out)
+    assert torch.allclose(out.transpose(-1, -2) @ out, eye, atol=1e-5)
+
+
+def test_registered_by_entry_points():
+    assert {"birnn", "transformer"} <= set(registry.names("surrogate"))
+    assert registry.load("surrogate", "birnn") is BiRNNSurrogate
+    with pytest.raises(KeyError, match="registered: birnn"):
+        registry.load("surrogate", "gru")
+
+
+def test_paper_presets_have_published_sizes():
+    birnn = BiRNNSurrogate(24, size="paper")
+    trans = TransformerSurrogate(24, size="paper")
+    # REFERENCE §5: 42.7 M and 19.2 M with a 24*9 head; our 6D head is 24*6 wide
+    assert 42.0e6 < birnn.n_parameters < 43.0e6
+    assert 18.5e6 < trans.n_parameters < 19.5e6
+    assert birnn.hparams["hidden"] == 1024 and trans.hparams["layers"] == 6
+
+
+def test_bad_inputs_and_parameters():
+    m = TransformerSurrogate(24, **TINY_NET["transformer"])
+    with pytest.raises(ValueError, match="288"):
+        m(torch.randn(2, 10, 100))
+    with pytest.raises(TypeError, match="unknown transformer parameters"):
+        TransformerSurrogate(24, hidden=3)
+    with pytest.raises(ValueError, match="unknown size"):
+        BiRNNSurrogate(24, size="huge")
+
+
+def test_any_subset_model_sees_presence():
+    m = TransformerSurrogate(3, any_subset=True, **TINY_NET["transformer"])
+    assert m.net.embed.in_features == 3 * 12 + 3
+    x = torch.randn(1, 5, 36)
+    x_masked = x.clone()
+    x_masked[..., 12:24] = 0
+    assert not torch.allclose(m.predict(x), m.predict(x_masked))
+
+
+def test_training_reduces_loss_and_is_seeded(transformer_workbench):
+    wb = transformer_workbench
+    losses = []
+    for _ in range(2):
+        torch.manual_seed(123)  # global state must not matter: fit seeds itself
+        m = TransformerSurrogate(24, **TINY_NET["transformer"])
+        before = evaluate_loss(m, wb.val)
+        info = fit(m, wb.train, wb.val, TrainConfig(epochs=2, batch_size=16, seed=4),
+                   progress=False)  # fmt: skip
+        losses.append(info["history"][-1]["val_loss"])
+        assert info["best_val_loss"] < before
+    assert losses[0] == losses[1]
+
+
+def test_checkpoint_round_trip_is_weights_only(tmp_path):
+    m = BiRNNSurrogate(5, **TINY_NET["birnn"])
+    m.save(tmp_path / "m.pt", info={"epochs": 3})
+    torch.load(tmp_path / "m.pt", weights_only=True)  # loads under the safe unpickler
+    loaded, extra = PoseSurrogate.load(tmp_path / "m.pt")
+    assert extra["info"] == {"epochs": 3}
+    x = torch.randn(1, 4, 60)
+    assert torch.equal(loaded.predict(x), m.predict(x))
+
+
+def test_training_cache_skips_the_second_training(transformer_workbench, tmp_path):
+    wb = transformer_workbench
+    cfg = TrainConfig(epochs=1, batch_size=16)
+    m1, info1 = train_cached(TransformerSurrogate(24, **TINY_NET["transformer"]), wb.train,
+                             wb.val, cfg, cache_dir=tmp_path, progress=False)  # fmt: skip
+    m2, info2 = train_cached(TransformerSurrogate(24, **TINY_NET["transformer"]), wb.train,
+                             wb.val, cfg, cache_dir=tmp_path, progress=False)  # fmt: skip
+    assert not info1["cached"] and info2["cached"]
+    x = wb.val.flat[:2]
+    assert torch.equal(m1.predict(x), m2.predict(x))
+    other = cache_key(m1, wb.train, wb.val, TrainConfig(epochs=2, batch_size=16))
+    assert other != info1["key"]
