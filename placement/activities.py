@@ -293,10 +293,14 @@ def _decorrelate(angles: np.ndarray, t: np.ndarray, rng: np.random.Generator) ->
     and right limbs are then no longer scaled copies of each other.
     """
     n_joints = angles.shape[1]
-    warp = 0.06 * np.sin(2 * np.pi * rng.uniform(0.1, 0.4, n_joints) * t[:, None]
-                         + rng.uniform(0, 2 * np.pi, n_joints))
-    drift = 0.10 * np.sin(2 * np.pi * rng.uniform(0.05, 0.3, n_joints) * t[:, None]
-                          + rng.uniform(0, 2 * np.pi, n_joints))
+    warp = 0.06 * np.sin(
+        2 * np.pi * rng.uniform(0.1, 0.4, n_joints) * t[:, None]
+        + rng.uniform(0, 2 * np.pi, n_joints)
+    )
+    drift = 0.10 * np.sin(
+        2 * np.pi * rng.uniform(0.05, 0.3, n_joints) * t[:, None]
+        + rng.uniform(0, 2 * np.pi, n_joints)
+    )
     spline = CubicSpline(t, angles, axis=0)
     out = np.empty_like(angles)
     for j in range(n_joints):

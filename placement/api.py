@@ -64,7 +64,9 @@ def prepare(
     stride: int = 32,
     normalization: str = "global",
     objective: str = "loc_rot_err",
+    scorer: str = "masked",
     train: Mapping[str, Any] | None = None,
+    retrain: Mapping[str, Any] | None = None,
     surrogate_params: Mapping[str, Any] | None = None,
     dataset_params: Mapping[str, Any] | None = None,
     cache_dir: str | Path | None = None,
@@ -90,8 +92,15 @@ def prepare(
     normalization : {"global", "root_relative"}
     objective : str
         Metric the scorer minimises.
+    scorer : {"masked", "retrain"}
+        ``"masked"``: one surrogate trained on the whole pool, absent sites zeroed (cheap).
+        ``"retrain"``: a fresh surrogate per candidate, trained on only its sites (slow; the
+        ground truth).  No whole-pool surrogate is trained then.
     train : mapping, optional
-        Fields of :class:`surrogates.training.TrainConfig`.
+        Fields of :class:`surrogates.training.TrainConfig` for the whole-pool surrogate.
+    retrain : mapping, optional
+        For ``scorer="retrain"``: TrainConfig fields of each candidate's training (default
+        5 epochs) and ``n_jobs``.
     surrogate_params, dataset_params : mapping, optional
         Passed to the surrogate constructor and the dataset generator.
     cache_dir : path, optional
@@ -107,14 +116,36 @@ def prepare(
     train_w, val_w = tr.windows(window, stride, **kw), va.windows(window, stride, **kw)
     test_w = te.windows(window, stride, **kw)
     model_cls = registry.load("surrogate", surrogate)
-    model = model_cls(
-        len(data.pool), size=size, any_subset=any_subset, **dict(surrogate_params or {})
-    )
     tcfg = TrainConfig(**{"seed": seed, "any_subset": any_subset, **dict(train or {})})
-    model, info = train_cached(model, train_w, val_w, tcfg, cache_dir=cache_dir, progress=progress)
-    scorer = MaskedScorer(model, val_w, objective=objective)
-    if not info.get("cached"):
-        scorer.cost.trainings += 1
+    if scorer == "masked":
+        model = model_cls(
+            len(data.pool), size=size, any_subset=any_subset, **dict(surrogate_params or {})
+        )
+        model, info = train_cached(
+            model, train_w, val_w, tcfg, cache_dir=cache_dir, progress=progress
+        )
+        the_scorer: Scorer = MaskedScorer(model, val_w, objective=objective)
+        if not info.get("cached"):
+            the_scorer.cost.trainings += 1
+    elif scorer == "retrain":
+        from surrogates.retrain import RetrainScorer
+
+        opts = {"epochs": 5, "seed": seed, **dict(retrain or {})}
+        n_jobs = opts.pop("n_jobs", 1)
+        model, info = None, {}
+        the_scorer = RetrainScorer(
+            train_w,
+            val_w,
+            surrogate,
+            size=size,
+            surrogate_params=surrogate_params,
+            train_config=TrainConfig(**opts),
+            objective=objective,
+            cache_dir=cache_dir,
+            n_jobs=n_jobs,
+        )
+    else:
+        raise ValueError(f"unknown scorer {scorer!r}; use 'masked' or 'retrain'")
     config = {
         "dataset": dataset if isinstance(dataset, str) else dataset.name,
         "dataset_params": dict(dataset_params or {}),
@@ -130,7 +161,8 @@ def prepare(
         "seed": seed,
         "split_subjects": {"train": tr.subjects, "val": va.subjects, "test": te.subjects},
     }
-    return Workbench(data, train_w, val_w, test_w, model, scorer, info, config)
+    config["scorer"] = the_scorer.describe()
+    return Workbench(data, train_w, val_w, test_w, model, the_scorer, info, config)
 
 
 def select_sensors(

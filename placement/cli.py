@@ -23,6 +23,13 @@ def _cmd_select(args: argparse.Namespace) -> int:
     strategy_params = json.loads(args.strategy_params) if args.strategy_params else None
     train = json.loads(args.train) if args.train else None
     surrogate_params = json.loads(args.surrogate_params) if args.surrogate_params else None
+    constraints = json.loads(args.constraints) if args.constraints else {}
+    if args.required:
+        constraints["required"] = args.required
+    if args.forbidden:
+        constraints["forbidden"] = args.forbidden
+    budget = {"evaluations": args.budget} if args.budget else None
+    retrain = json.loads(args.retrain) if args.retrain else None
     sel = select_sensors(
         args.k,
         args.strategy,
@@ -35,6 +42,10 @@ def _cmd_select(args: argparse.Namespace) -> int:
         strategy_params=strategy_params,
         train=train,
         surrogate_params=surrogate_params,
+        constraints=constraints or None,
+        budget=budget,
+        scorer=args.scorer,
+        retrain=retrain,
         pool=args.pool,
         cache_dir=args.cache_dir,
         progress=not args.quiet,
@@ -108,9 +119,17 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--dataset", default="synthetic")
     s.add_argument("--dataset-params", help="JSON, e.g. '{\"n_subjects\": 4}'")
     s.add_argument("--strategy-params", help="JSON constructor arguments of the strategy")
-    s.add_argument("--surrogate-params", help='JSON network overrides, e.g. \'{"layers": 1}\'')
+    s.add_argument("--surrogate-params", help="JSON network overrides, e.g. '{\"layers\": 1}'")
     s.add_argument("--train", help="JSON TrainConfig fields, e.g. '{\"epochs\": 2}'")
     s.add_argument("--pool", nargs="+", help="candidate sites (default: all)")
+    s.add_argument("--required", nargs="+", help="sites every placement must hold")
+    s.add_argument("--forbidden", nargs="+", help="sites no placement may hold")
+    s.add_argument(
+        "--constraints", help="JSON Constraints (required, forbidden, groups, site_cost, max_cost)"
+    )
+    s.add_argument("--budget", type=int, help="maximum scorer evaluations")
+    s.add_argument("--scorer", default="masked", choices=["masked", "retrain"])
+    s.add_argument("--retrain", help='JSON retraining options, e.g. \'{"epochs": 3, "n_jobs": 2}\'')
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--out", default="imuopt-out", help="output folder (JSON, PNG)")
     s.add_argument("--cache-dir", default=None, help="trained-model cache ('' disables)")

@@ -90,29 +90,52 @@ class Constraints:
         """Pool sites not forbidden, in pool order."""
         return tuple(n for n in pool.names if n not in self.forbidden)
 
-    def completable(self, partial: Candidate, k: int) -> bool:
-        """Whether ``partial`` can be grown to a feasible k-site placement.
+    def completable(self, partial: Candidate, k: int, allowed: Iterable[str] | None = None) -> bool:
+        """Whether ``partial`` can be grown to a feasible k-site placement (from ``allowed``).
 
         A greedy completion (fill group minimums with the cheapest eligible sites, then the
         cheapest remaining) decides; it is exact without overlapping groups.
         """
-        return self.complete(partial, k, partial.pool.names) is not None
+        return self.complete(partial, k, partial.pool.names, allowed) is not None
 
-    def complete(self, partial: Candidate, k: int, preference: Sequence[str]) -> Candidate | None:
+    def complete(
+        self,
+        partial: Candidate,
+        k: int,
+        preference: Sequence[str],
+        allowed: Iterable[str] | None = None,
+    ) -> Candidate | None:
         """Grow ``partial`` to k sites, taking sites in ``preference`` order where feasible.
 
-        Returns ``None`` when no feasible completion is found.
+        Parameters
+        ----------
+        partial : Candidate
+            Sites already chosen.
+        k : int
+        preference : sequence of str
+            Most wanted first; pool sites not listed come after, in pool order.
+        allowed : iterable of str, optional
+            Only these sites may be added (all non-forbidden pool sites by default).
+
+        Returns
+        -------
+        Candidate or None
+            ``None`` when no feasible completion is found.
         """
         pool = partial.pool
+        usable = set(pool.names) - self.forbidden
+        if allowed is not None:
+            usable &= set(allowed) | partial.members
         if len(partial) > k or self.forbidden & partial.members:
+            return None
+        if not self.required <= usable | partial.members:
             return None
         for g in self.groups:
             if g.max is not None and len(g.sites & partial.members) > g.max:
                 return None
+        order = [s for s in preference if s in usable]
+        order += [s for s in pool.names if s in usable and s not in set(order)]
         current = partial
-        order = [s for s in preference if s not in self.forbidden] + [
-            s for s in pool.names if s not in preference and s not in self.forbidden
-        ]
         for req in sorted(self.required - current.members):
             current = current.add(req)
         if len(current) > k:
@@ -122,36 +145,35 @@ class Constraints:
                 if site in current.members:
                     continue
                 trial = current.add(site)
-                if self._can_finish(trial, k):
+                if self._can_finish(trial, k, usable):
                     current = trial
                     break
             else:
                 return None
         return current if self.satisfied(current) else None
 
-    def _can_finish(self, partial: Candidate, k: int) -> bool:
+    def _can_finish(self, partial: Candidate, k: int, usable: set[str]) -> bool:
         members = set(partial.members)
         if len(members) > k:
             return False
         for g in self.groups:
             if g.max is not None and len(g.sites & members) > g.max:
                 return False
-        free = [s for s in partial.pool.names if s not in members and s not in self.forbidden]
+        free = [s for s in partial.pool.names if s not in members and s in usable]
         free.sort(key=lambda s: self.site_cost.get(s, 1.0))
         # satisfy each group's minimum with its cheapest eligible sites
         for g in self.groups:
             need = g.min - len(g.sites & members)
-            for s in [s for s in free if s in g.sites][: max(need, 0)]:
+            for s in [s for s in free if s in g.sites and s not in members][: max(need, 0)]:
                 members.add(s)
             if len(g.sites & members) < g.min:
                 return False
         if len(members) > k:
             return False
-        rest = [s for s in free if s not in members]
-        for s in rest:
+        for s in free:
             if len(members) >= k:
                 break
-            if any(
+            if s in members or any(
                 g.max is not None and s in g.sites and len(g.sites & members) >= g.max
                 for g in self.groups
             ):

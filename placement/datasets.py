@@ -86,6 +86,14 @@ class Windows:
             self.fps,
         )
 
+    def with_sites(self, sites: Sequence[str]) -> Windows:
+        """Only ``sites`` (in pool order), e.g. to train a surrogate on one candidate."""
+        pool = self.pool.subset(sites)
+        idx = torch.tensor([self.pool.index(n) for n in pool.names])
+        return Windows(
+            self.x[:, :, idx], self.y, self.subjects, self.activities, self.sources, pool, self.fps
+        )
+
     def where(self, activity: str | None = None, subject: str | None = None) -> Windows:
         keep = np.ones(len(self), dtype=bool)
         if activity is not None:

@@ -100,9 +100,10 @@ class SearchContext:
         return self.budget.evaluations - self.evaluations_used
 
     def can_evaluate(self, n: int = 1) -> bool:
+        """Whether ``n`` more uncached evaluations fit, keeping one back for the final score."""
         left = self.remaining_evaluations()
         out_of_time = self.budget.seconds is not None and self.seconds_used >= self.budget.seconds
-        return not out_of_time and (left is None or left >= n)
+        return not out_of_time and (left is None or left - 1 >= n)
 
     # -- evaluation -------------------------------------------------------------------------
     def evaluate(self, candidates: Sequence[Candidate]) -> list[dict[str, float]]:
@@ -128,6 +129,13 @@ class SearchContext:
     def objective(self, candidates: Sequence[Candidate]) -> list[float]:
         """The scorer's objective for each candidate (lower is better)."""
         return [s[self.scorer.objective] for s in self.evaluate(candidates)]
+
+    def evaluate_final(self, candidate: Candidate) -> dict[str, float]:
+        """Score the returned placement (the evaluation the budget keeps back for it)."""
+        score = self.scorer.score_one(candidate)
+        if not any(t["sites"] == list(candidate.sites) for t in self.trace):
+            self.trace.append({"sites": list(candidate.sites), "score": score})
+        return score
 
 
 class Strategy(ABC):
@@ -172,6 +180,7 @@ class Strategy(ABC):
             Sites to choose from; the scorer's whole pool by default.
         constraints : Constraints, optional
         budget : Budget, optional
+            One evaluation is kept back for scoring the returned placement.
         seed : int
 
         Returns
@@ -205,7 +214,7 @@ class Strategy(ABC):
                 f"strategy {self.name!r} returned an invalid placement {list(cand.sites)}: "
                 f"{'; '.join(inner.violations(cand)) or f'{len(cand)} sites, k={k}'}"
             )
-        score = scorer.score_one(cand)
+        score = ctx.evaluate_final(cand)
         cost = scorer.cost.since(ctx.start_cost)
         cost["seconds"] = round(ctx.seconds_used, 4)
         cost.update(result.extra_cost)

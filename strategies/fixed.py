@@ -36,5 +36,4 @@ class FixedStrategy(Strategy):
             raise ValueError(
                 f"fixed placement {list(cand.sites)} breaks the constraints: " + "; ".join(bad)
             )
-        ctx.evaluate([cand])
         return SearchResult(cand)

@@ -11,8 +11,12 @@ from placement.synthetic import synthetic_dataset
 
 torch.set_num_threads(2)
 
-TINY_DATA = {"n_subjects": 5, "trials": 1, "duration": 3.0,
-             "activities": ["walk", "squat", "waving", "kicks"]}  # fmt: skip
+TINY_DATA = {
+    "n_subjects": 5,
+    "trials": 1,
+    "duration": 3.0,
+    "activities": ["walk", "squat", "waving", "kicks"],
+}
 TINY_NET = {
     "transformer": {"d_model": 32, "layers": 1, "heads": 2, "ff": 64},
     "birnn": {"hidden": 32, "layers": 1},
@@ -33,15 +37,32 @@ def cache_dir(tmp_path_factory):
 @pytest.fixture(scope="session", params=["transformer", "birnn"])
 def workbench(request, tiny_dataset, cache_dir):
     arch = request.param
-    return prepare(tiny_dataset, arch, seed=0, window=32, stride=16, train=TINY_TRAIN,
-                   surrogate_params=TINY_NET[arch], cache_dir=cache_dir, progress=False)  # fmt: skip
+    return prepare(
+        tiny_dataset,
+        arch,
+        seed=0,
+        window=32,
+        stride=16,
+        train=TINY_TRAIN,
+        surrogate_params=TINY_NET[arch],
+        cache_dir=cache_dir,
+        progress=False,
+    )
 
 
 @pytest.fixture(scope="session")
 def transformer_workbench(tiny_dataset, cache_dir):
-    return prepare(tiny_dataset, "transformer", seed=0, window=32, stride=16, train=TINY_TRAIN,
-                   surrogate_params=TINY_NET["transformer"], cache_dir=cache_dir,
-                   progress=False)  # fmt: skip
+    return prepare(
+        tiny_dataset,
+        "transformer",
+        seed=0,
+        window=32,
+        stride=16,
+        train=TINY_TRAIN,
+        surrogate_params=TINY_NET["transformer"],
+        cache_dir=cache_dir,
+        progress=False,
+    )
 
 
 @pytest.fixture

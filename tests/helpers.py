@@ -7,8 +7,16 @@ from scipy.spatial.transform import Rotation
 
 from placement.datasets import from_arrays
 
-SIGNAL_POOL = ["pelvis", "spine3", "head", "left_wrist", "right_wrist", "left_knee",
-               "right_knee", "left_foot"]  # fmt: skip
+SIGNAL_POOL = [
+    "pelvis",
+    "spine3",
+    "head",
+    "left_wrist",
+    "right_wrist",
+    "left_knee",
+    "right_knee",
+    "left_foot",
+]
 
 
 def signal_dataset(signal=("left_wrist", "right_knee"), n=60, t=24, seed=0, pool=SIGNAL_POOL):
@@ -24,5 +32,6 @@ def signal_dataset(signal=("left_wrist", "right_knee"), n=60, t=24, seed=0, pool
     idx = [pool.index(name) for name in signal]
     poses = np.stack([ori[:, :, idx[j % len(idx)]] for j in range(24)], axis=2)
     subjects = [f"p{i % 10}" for i in range(n)]
-    return from_arrays(poses, pool, orientation=ori, acceleration=acc, subjects=subjects,
-                       name="signal")  # fmt: skip
+    return from_arrays(
+        poses, pool, orientation=ori, acceleration=acc, subjects=subjects, name="signal"
+    )

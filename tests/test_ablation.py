@@ -11,9 +11,16 @@ from .helpers import signal_dataset
 
 @pytest.fixture(scope="module")
 def signal_workbench(tmp_path_factory):
-    return prepare(signal_dataset(), "transformer", window=24, stride=24, cache_dir="",
-                   surrogate_params={"d_model": 32, "layers": 1, "heads": 2, "ff": 64},
-                   train={"epochs": 25, "batch_size": 8, "patience": 25}, progress=False)  # fmt: skip
+    return prepare(
+        signal_dataset(),
+        "transformer",
+        window=24,
+        stride=24,
+        cache_dir="",
+        surrogate_params={"d_model": 32, "layers": 1, "heads": 2, "ff": 64},
+        train={"epochs": 25, "batch_size": 8, "patience": 25},
+        progress=False,
+    )
 
 
 def test_ablation_finds_the_sites_that_carry_the_signal(signal_workbench):
@@ -70,9 +77,18 @@ def test_fixed_strategy_scores_a_preset(transformer_workbench):
 
 
 def test_select_sensors_reports_and_records(tiny_dataset, cache_dir):
-    sel = select_sensors(3, "ablation", dataset=tiny_dataset, surrogate="birnn", seed=1,
-                         window=32, train={"epochs": 1}, surrogate_params={"hidden": 16},
-                         cache_dir=cache_dir, progress=False)  # fmt: skip
+    sel = select_sensors(
+        3,
+        "ablation",
+        dataset=tiny_dataset,
+        surrogate="birnn",
+        seed=1,
+        window=32,
+        train={"epochs": 1},
+        surrogate_params={"hidden": 16},
+        cache_dir=cache_dir,
+        progress=False,
+    )
     assert len(set(sel.sites)) == 3 and set(sel.sites) <= set(sel.pool)
     assert set(sel.references) == {"dip6", "all24"}
     assert sel.config["main"]["surrogate"] == "birnn" and sel.seed == 1

@@ -8,8 +8,14 @@ from placement.imu import synthesize
 from placement.skeleton import Skeleton
 
 # Generous anatomical limits on the local rotation angle of each joint, degrees.
-MAX_ANGLE = {"left_knee": 150, "right_knee": 150, "left_hip": 130, "right_hip": 130,
-             "left_elbow": 150, "right_elbow": 150}  # fmt: skip
+MAX_ANGLE = {
+    "left_knee": 150,
+    "right_knee": 150,
+    "left_hip": 130,
+    "right_hip": 130,
+    "left_elbow": 150,
+    "right_elbow": 150,
+}
 DEFAULT_MAX = 100  # spine, neck, head, collars, wrists, ankles, feet, hands
 SHOULDER_MAX = 180
 
@@ -38,9 +44,11 @@ def test_joint_angles_within_human_ranges(motions):
 
     _, ms = motions
     for act, m in ms.items():
-        angles = np.degrees(np.linalg.norm(
-            Rotation.from_matrix(m.rotations[:, 1:].reshape(-1, 3, 3)).as_rotvec(), axis=-1
-        )).reshape(m.n_frames, 23)  # fmt: skip
+        angles = np.degrees(
+            np.linalg.norm(
+                Rotation.from_matrix(m.rotations[:, 1:].reshape(-1, 3, 3)).as_rotvec(), axis=-1
+            )
+        ).reshape(m.n_frames, 23)
         for j, name in enumerate(JOINT_NAMES[1:]):
             limit = SHOULDER_MAX if "shoulder" in name else MAX_ANGLE.get(name, DEFAULT_MAX)
             assert angles[:, j].max() < limit, (act, name, angles[:, j].max())
@@ -90,12 +98,15 @@ def test_motion_is_twice_differentiable(activity):
 def test_feet_stay_on_the_ground_and_walkers_travel(motions):
     body, ms = motions
     for act, m in ms.items():
-        _, joints = body.forward_kinematics(torch.tensor(m.rotations).double(),
-                                            torch.tensor(m.translation).double())  # fmt: skip
+        _, joints = body.forward_kinematics(
+            torch.tensor(m.rotations).double(), torch.tensor(m.translation).double()
+        )
         lowest = joints[:, [7, 8, 10, 11], 1].min(1).values.numpy()
         assert lowest.min() > -0.05 and lowest.max() < 0.25, act
-    travel = {a: np.linalg.norm(m.translation[-1, [0, 2]] - m.translation[0, [0, 2]])
-              for a, m in ms.items()}  # fmt: skip
+    travel = {
+        a: np.linalg.norm(m.translation[-1, [0, 2]] - m.translation[0, [0, 2]])
+        for a, m in ms.items()
+    }
     assert travel["walk"] > 2.0 and travel["jog"] > 4.0
     assert travel["squat"] < 0.05 and travel["waving"] < 0.05
 

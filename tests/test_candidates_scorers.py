@@ -37,12 +37,18 @@ def test_candidate_errors():
 
 def test_constraints_violations_and_completion():
     legs = Group("legs", frozenset({"left_knee", "right_knee", "left_ankle", "right_ankle"}), 2, 2)
-    c = Constraints(required={"pelvis"}, forbidden={"head"}, groups=[legs],
-                    site_cost={"pelvis": 3.0}, max_cost=6.0)  # fmt: skip
+    c = Constraints(
+        required={"pelvis"},
+        forbidden={"head"},
+        groups=[legs],
+        site_cost={"pelvis": 3.0},
+        max_cost=6.0,
+    )
     good = Candidate.from_sites(SMPL_SITES, ["pelvis", "left_knee", "right_ankle", "spine3"])
     assert c.satisfied(good) and c.cost(good.members) == 6.0
-    bad = Candidate.from_sites(SMPL_SITES, ["head", "left_knee", "spine3", "neck", "spine1",
-                                            "spine2", "left_collar"])  # fmt: skip
+    bad = Candidate.from_sites(
+        SMPL_SITES, ["head", "left_knee", "spine3", "neck", "spine1", "spine2", "left_collar"]
+    )
     msgs = " ".join(c.violations(bad))
     for part in ("missing required", "forbidden", "group 'legs'", "exceeds"):
         assert part in msgs

@@ -7,15 +7,31 @@ from placement.cli import main
 TINY = [
     "--dataset-params",
     json.dumps({"n_subjects": 4, "trials": 1, "duration": 2.0, "activities": ["walk", "squat"]}),
-    "--train", json.dumps({"epochs": 1, "batch_size": 16}),
-    "--surrogate-params", json.dumps({"d_model": 16, "layers": 1, "heads": 2, "ff": 32}),
+    "--train",
+    json.dumps({"epochs": 1, "batch_size": 16}),
+    "--surrogate-params",
+    json.dumps({"d_model": 16, "layers": 1, "heads": 2, "ff": 32}),
     "--quiet",
-]  # fmt: skip
+]
 
 
 def test_select_end_to_end(tmp_path, capsys):
-    rc = main(["select", "--k", "4", "--strategy", "ablation", "--seed", "3",
-               "--out", str(tmp_path), "--cache-dir", str(tmp_path / "cache"), *TINY])  # fmt: skip
+    rc = main(
+        [
+            "select",
+            "--k",
+            "4",
+            "--strategy",
+            "ablation",
+            "--seed",
+            "3",
+            "--out",
+            str(tmp_path),
+            "--cache-dir",
+            str(tmp_path / "cache"),
+            *TINY,
+        ]
+    )
     assert rc == 0
     out = capsys.readouterr().out
     assert "chosen sites:" in out and "dip6" in out and "all24" in out
@@ -28,8 +44,20 @@ def test_select_end_to_end(tmp_path, capsys):
     png = (tmp_path / f"{stem}-importance.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 5000
     # a second run loads the trained surrogate from the cache
-    main(["select", "--k", "4", "--seed", "3", "--out", str(tmp_path),
-          "--cache-dir", str(tmp_path / "cache"), *TINY])  # fmt: skip
+    main(
+        [
+            "select",
+            "--k",
+            "4",
+            "--seed",
+            "3",
+            "--out",
+            str(tmp_path),
+            "--cache-dir",
+            str(tmp_path / "cache"),
+            *TINY,
+        ]
+    )
     assert "loaded from cache" in capsys.readouterr().out
 
 

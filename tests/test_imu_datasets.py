@@ -10,10 +10,16 @@ from placement.synthetic import synthetic_dataset
 def test_synthetic_dataset_labels_and_determinism(tiny_dataset):
     assert len(tiny_dataset) == 5 * 4
     assert tiny_dataset.activities == sorted(["walk", "squat", "waving", "kicks"])
-    again = synthetic_dataset(n_subjects=5, trials=1, duration=3.0,
-                              activities=["walk", "squat", "waving", "kicks"], seed=0)  # fmt: skip
-    np.testing.assert_array_equal(again.recordings[3].imu.acceleration,
-                                  tiny_dataset.recordings[3].imu.acceleration)  # fmt: skip
+    again = synthetic_dataset(
+        n_subjects=5,
+        trials=1,
+        duration=3.0,
+        activities=["walk", "squat", "waving", "kicks"],
+        seed=0,
+    )
+    np.testing.assert_array_equal(
+        again.recordings[3].imu.acceleration, tiny_dataset.recordings[3].imu.acceleration
+    )
 
 
 def test_split_is_by_subject(tiny_dataset):
@@ -72,11 +78,16 @@ def _arrays(n=4, t=40, s=3):
 def test_from_arrays_both_layouts():
     poses, imu = _arrays()
     a = from_arrays(poses, ["pelvis", "head", "left_wrist"], imu=imu)
-    b = from_arrays(poses, ["pelvis", "head", "left_wrist"],
-                    orientation=imu[..., :9].reshape(4, 40, 3, 3, 3),
-                    acceleration=imu[..., 9:])  # fmt: skip
+    b = from_arrays(
+        poses,
+        ["pelvis", "head", "left_wrist"],
+        orientation=imu[..., :9].reshape(4, 40, 3, 3, 3),
+        acceleration=imu[..., 9:],
+    )
     assert a.pool.joints == (0, 15, 20)
-    np.testing.assert_array_equal(a.recordings[1].imu.acceleration, b.recordings[1].imu.acceleration)
+    np.testing.assert_array_equal(
+        a.recordings[1].imu.acceleration, b.recordings[1].imu.acceleration
+    )
     w = a.windows(20, 20)
     assert w.x.shape == (8, 20, 3, 12)
     torch.testing.assert_close(w.x[0, :, :, 9:], torch.from_numpy(imu[0, :20, :, 9:]) / 30)

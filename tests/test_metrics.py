@@ -16,8 +16,9 @@ def _identity(b=2, t=8):
 
 
 def _rot(deg, axis=(1, 0, 0)):
-    return torch.tensor(Rotation.from_rotvec(np.radians(deg) * np.array(axis)).as_matrix(),
-                        dtype=torch.float32)  # fmt: skip
+    return torch.tensor(
+        Rotation.from_rotvec(np.radians(deg) * np.array(axis)).as_matrix(), dtype=torch.float32
+    )
 
 
 def test_identical_poses_have_zero_error():
@@ -106,8 +107,11 @@ def test_shape_errors():
 
 
 @settings(max_examples=30, deadline=None)
-@given(st.lists(st.floats(-5, 5), min_size=6, max_size=6).filter(
-    lambda v: np.linalg.norm(v[:3]) > 0.1 and np.linalg.norm(np.cross(v[:3], v[3:])) > 0.1))
+@given(
+    st.lists(st.floats(-5, 5), min_size=6, max_size=6).filter(
+        lambda v: np.linalg.norm(v[:3]) > 0.1 and np.linalg.norm(np.cross(v[:3], v[3:])) > 0.1
+    )
+)
 def test_6d_to_matrix_is_a_rotation(v):
     r = rotation_6d_to_matrix(torch.tensor([v], dtype=torch.float64))[0]
     assert torch.allclose(r.T @ r, torch.eye(3, dtype=torch.float64), atol=1e-9)

@@ -35,8 +35,9 @@ def test_rest_skeleton_proportions():
 def test_mounting_points_are_off_the_joint_centre():
     body = Skeleton()
     rest = body.rest_joints()
-    mounts = body.mount_points(torch.tensor(_identity(1)), torch.zeros(1, 3, dtype=torch.float64),
-                               SMPL_SITES)[0].numpy()  # fmt: skip
+    mounts = body.mount_points(
+        torch.tensor(_identity(1)), torch.zeros(1, 3, dtype=torch.float64), SMPL_SITES
+    )[0].numpy()
     dist = np.linalg.norm(mounts - rest, axis=1)
     assert (dist > 0.01).all()
     # the shin sensor sits between knee and ankle, in front of the bone
@@ -57,8 +58,9 @@ def test_constant_root_acceleration_is_recovered_in_m_per_s2(smoothing):
     a = np.array([0.0, -9.81, 2.0])  # a free-fall-like motion: gravity is not added back
     trans = 0.5 * time[:, None] ** 2 * a
     imu = synthesize(Motion(_identity(t), trans, fps), Skeleton(), smoothing=smoothing)
-    np.testing.assert_allclose(imu.acceleration, np.broadcast_to(a, imu.acceleration.shape),
-                               atol=2e-3)  # fmt: skip
+    np.testing.assert_allclose(
+        imu.acceleration, np.broadcast_to(a, imu.acceleration.shape), atol=2e-3
+    )
 
 
 def test_spinning_segment_gives_centripetal_acceleration():

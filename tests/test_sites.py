@@ -28,8 +28,14 @@ def test_presets_are_valid_distinct_sites():
         assert len(set(sites)) == len(sites), name
         assert SMPL_SITES.resolve(name) == tuple(sites)
     assert len(preset("dip6")) == 6 and "pelvis" in preset("dip6")
-    assert set(preset("paper_transformer6")) == {"pelvis", "spine3", "spine2", "left_foot",
-                                                 "right_hip", "left_knee"}  # fmt: skip
+    assert set(preset("paper_transformer6")) == {
+        "pelvis",
+        "spine3",
+        "spine2",
+        "left_foot",
+        "right_hip",
+        "left_knee",
+    }
     with pytest.raises(KeyError, match="presets"):
         preset("dip7")
 

@@ -59,8 +59,9 @@ def test_training_reduces_loss_and_is_seeded(transformer_workbench):
         torch.manual_seed(123)  # global state must not matter: fit seeds itself
         m = TransformerSurrogate(24, **TINY_NET["transformer"])
         before = evaluate_loss(m, wb.val)
-        info = fit(m, wb.train, wb.val, TrainConfig(epochs=2, batch_size=16, seed=4),
-                   progress=False)  # fmt: skip
+        info = fit(
+            m, wb.train, wb.val, TrainConfig(epochs=2, batch_size=16, seed=4), progress=False
+        )
         losses.append(info["history"][-1]["val_loss"])
         assert info["best_val_loss"] < before
     assert losses[0] == losses[1]
@@ -79,10 +80,22 @@ def test_checkpoint_round_trip_is_weights_only(tmp_path):
 def test_training_cache_skips_the_second_training(transformer_workbench, tmp_path):
     wb = transformer_workbench
     cfg = TrainConfig(epochs=1, batch_size=16)
-    m1, info1 = train_cached(TransformerSurrogate(24, **TINY_NET["transformer"]), wb.train,
-                             wb.val, cfg, cache_dir=tmp_path, progress=False)  # fmt: skip
-    m2, info2 = train_cached(TransformerSurrogate(24, **TINY_NET["transformer"]), wb.train,
-                             wb.val, cfg, cache_dir=tmp_path, progress=False)  # fmt: skip
+    m1, info1 = train_cached(
+        TransformerSurrogate(24, **TINY_NET["transformer"]),
+        wb.train,
+        wb.val,
+        cfg,
+        cache_dir=tmp_path,
+        progress=False,
+    )
+    m2, info2 = train_cached(
+        TransformerSurrogate(24, **TINY_NET["transformer"]),
+        wb.train,
+        wb.val,
+        cfg,
+        cache_dir=tmp_path,
+        progress=False,
+    )
     assert not info1["cached"] and info2["cached"]
     x = wb.val.flat[:2]
     assert torch.equal(m1.predict(x), m2.predict(x))

@@ -1,0 +1,100 @@
+"""Per-site attribution of a trained surrogate with Captum, shared by ablation and Shapley.
+
+Each site of the scorer's pool is one feature group (its 12 features; REFERENCE §7: a feature
+mask of shape (1, 1, S*12) holding ``arange(S*12) // 12``).  The forward is the per-example
+loss (a scalar forward is silently wrong with ``perturbations_per_eval > 1``) and the targets
+travel through ``additional_forward_args``.  Sites outside the search pool are zeroed first and
+share one extra group whose attribution is dropped.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from tqdm.auto import tqdm
+
+from placement.imu import FEATURES_PER_SITE
+
+from .base import SearchContext
+
+
+def require_model(ctx: SearchContext, strategy: str):
+    model, windows = getattr(ctx.scorer, "model", None), getattr(ctx.scorer, "windows", None)
+    if model is None or windows is None:
+        raise TypeError(
+            f"the {strategy} strategy attributes a trained surrogate, so it needs a masked "
+            f"scorer (got {type(ctx.scorer).__name__}); use scorer='masked'"
+        )
+    return model, windows
+
+
+def site_attributions(
+    ctx: SearchContext,
+    method,
+    *,
+    strategy: str,
+    batch_size: int = 64,
+    progress: bool = False,
+    passes_per_batch=None,
+    **attribute_kwargs,
+) -> tuple[dict[str, float], int]:
+    """Mean per-site attribution of the loss, sign flipped so that higher = more useful.
+
+    Parameters
+    ----------
+    ctx : SearchContext
+    method : type
+        A Captum perturbation attribution class (``FeatureAblation``,
+        ``ShapleyValueSampling``).
+    strategy : str
+        Name for error messages.
+    batch_size : int
+        Windows per ``attribute`` call.
+    passes_per_batch : callable, optional
+        ``n_groups -> forward passes`` for one call, to count cost.
+    **attribute_kwargs
+        Passed to ``attribute`` (e.g. ``perturbations_per_eval``, ``n_samples``).
+
+    Returns
+    -------
+    importances : dict of str to float
+        For each search-pool site, the mean loss *reduction* its presence brings.
+    forward_passes : int
+    """
+    model, windows = require_model(ctx, strategy)
+    full = ctx.scorer.pool
+    in_pool = torch.tensor([n in ctx.pool.names for n in full.names])
+    n_in = int(in_pool.sum())
+    group = torch.full((len(full),), n_in)
+    group[in_pool] = torch.arange(n_in)
+    n_groups = n_in + int((~in_pool).any())
+    feature_mask = group.repeat_interleave(FEATURES_PER_SITE).view(1, 1, -1)
+    x = (windows.x * in_pool.to(windows.x.dtype)[:, None]).flatten(-2)
+    y = windows.y
+    model.eval()
+    explainer = method(model.loss_per_example)
+    total = torch.zeros(n_groups, dtype=torch.float64)
+    passes = 0
+    for i in tqdm(range(0, len(x), batch_size), desc=strategy, disable=not progress, leave=False):
+        xb, yb = x[i : i + batch_size], y[i : i + batch_size]
+        with torch.no_grad():
+            attr = explainer.attribute(
+                xb,
+                baselines=0.0,
+                feature_mask=feature_mask,
+                additional_forward_args=(yb,),
+                **attribute_kwargs,
+            )
+        per_group = torch.zeros(n_groups, dtype=torch.float64)
+        # every feature of a group holds the group's attribution: read one per site
+        per_group.index_add_(0, group, attr[:, 0, ::FEATURES_PER_SITE].double().sum(0))
+        total -= per_group  # attribution is in loss units: presence lowers the loss
+        passes += passes_per_batch(n_groups) if passes_per_batch else 0
+    pool_sites = [n for n in full.names if n in ctx.pool.names]
+    importance = (total / len(x)).tolist()
+    return {n: importance[i] for i, n in enumerate(pool_sites)}, passes
+
+
+def ceil_div(a: int, b: int) -> int:
+    return math.ceil(a / b)

@@ -1,0 +1,63 @@
+"""Every feasible k-subset: the true optimum of the scorer, for small pools."""
+
+from __future__ import annotations
+
+from math import comb
+
+from placement.constraints import feasible_subsets
+
+from .base import SearchContext, SearchResult, Strategy
+
+
+class ExhaustiveStrategy(Strategy):
+    """Score every feasible k-subset and return the best.
+
+    Parameters
+    ----------
+    max_candidates : int
+        Refuse (with an error naming the count) when the pool has more k-subsets than this.
+    batch : int
+        Candidates per scorer call.
+    """
+
+    name = "exhaustive"
+    summary = "every feasible k-subset: the scorer's true optimum, for small pools"
+    cost_hint = "C(N, k) scorer evaluations (refused above max_candidates)"
+
+    def __init__(self, max_candidates: int = 5000, batch: int = 64):
+        self.max_candidates = max_candidates
+        self.batch = batch
+
+    def search(self, ctx: SearchContext) -> SearchResult:
+        n = len(ctx.constraints.allowed(ctx.scorer.pool))
+        total = comb(n, ctx.k)
+        if total > self.max_candidates:
+            raise ValueError(
+                f"exhaustive search over C({n}, {ctx.k}) = {total:,} placements exceeds "
+                f"max_candidates={self.max_candidates:,}; shrink the pool, forbid sites, or use "
+                f"a search strategy (backward, optuna)"
+            )
+        left = ctx.remaining_evaluations()
+        if left is not None and total > left:
+            raise ValueError(
+                f"exhaustive search needs up to {total} evaluations but the budget allows {left}"
+            )
+        best, best_value = None, float("inf")
+        batch = []
+        for cand in feasible_subsets(ctx.scorer.pool, ctx.k, ctx.constraints):
+            batch.append(cand)
+            if len(batch) == self.batch:
+                best, best_value = self._take(ctx, batch, best, best_value)
+                batch = []
+        if batch:
+            best, best_value = self._take(ctx, batch, best, best_value)
+        if best is None:
+            raise ValueError(f"no k={ctx.k} placement satisfies {ctx.constraints.describe()}")
+        return SearchResult(best, extra={"n_candidates": total})
+
+    @staticmethod
+    def _take(ctx, batch, best, best_value):
+        for cand, value in zip(batch, ctx.objective(batch)):
+            if value < best_value:
+                best, best_value = cand, value
+        return best, best_value

@@ -1,0 +1,142 @@
+"""Greedy backward elimination and forward selection over scorer evaluations."""
+
+from __future__ import annotations
+
+from placement.candidates import Candidate
+
+from .base import BudgetExhausted, SearchContext, SearchResult, Strategy
+
+
+class BackwardStrategy(Strategy):
+    """Greedy backward elimination: from every allowed site down to k.
+
+    At each step every removable site is tried and the one whose removal hurts the objective
+    least goes.  The elimination order is a full ranking: the k survivors are ranked by how
+    much removing each from the final set would hurt (k more evaluations), then the eliminated
+    sites, last removed first.  Importance is the objective increase the site's removal caused
+    (or would cause, for survivors).
+
+    If the budget runs out, the remaining surplus is removed by the last step's scores without
+    evaluating, and ``extra["budget_exhausted"]`` is set.
+    """
+
+    name = "backward"
+    summary = "greedy backward elimination from the whole pool; records the elimination order"
+    cost_hint = "about (N^2 - k^2)/2 + k scorer evaluations for a pool of N"
+
+    def __init__(self, rank_survivors: bool = True):
+        self.rank_survivors = rank_survivors
+
+    def search(self, ctx: SearchContext) -> SearchResult:
+        c = ctx.constraints
+        current = ctx.candidate(c.allowed(ctx.scorer.pool))
+        importances: dict[str, float] = {}
+        eliminated: list[str] = []
+        exhausted = False
+        last: dict[str, float] = {}
+        while len(current) > ctx.k:
+            options = [
+                s
+                for s in current.sites
+                if s not in c.required
+                and c.completable(
+                    Candidate(current.pool, c.required), ctx.k, allowed=current.members - {s}
+                )
+            ]
+            if not options:
+                raise ValueError(
+                    f"backward elimination cannot reach a feasible placement under {c.describe()}"
+                )
+            try:
+                base = ctx.objective([current])[0]
+                scores = ctx.objective([current.remove(s) for s in options])
+            except BudgetExhausted:
+                exhausted = True
+                break
+            last = {s: v - base for s, v in zip(options, scores)}
+            drop = min(options, key=last.get)
+            importances[drop] = last[drop]
+            eliminated.append(drop)
+            current = current.remove(drop)
+        if exhausted:
+            # finish without evaluating: least harmful first by the last scores we have
+            order = sorted(current.sites, key=lambda s: last.get(s, 0.0), reverse=True)
+            done = c.complete(
+                Candidate(current.pool, c.required), ctx.k, order, allowed=current.members
+            )
+            if done is None:
+                raise BudgetExhausted("budget ran out before backward elimination finished")
+            eliminated += [s for s in order[::-1] if s not in done.members]
+            current = done
+        survivors = list(current.sites)
+        if self.rank_survivors and len(current) > 1 and not exhausted:
+            try:
+                base = ctx.objective([current])[0]
+                scores = ctx.objective([current.remove(s) for s in survivors])
+                importances.update({s: v - base for s, v in zip(survivors, scores)})
+                survivors.sort(key=importances.get, reverse=True)
+            except BudgetExhausted:
+                exhausted = True
+        ranking = survivors + eliminated[::-1]
+        return SearchResult(
+            current,
+            importances or None,
+            ranking,
+            extra={"elimination_order": eliminated, "budget_exhausted": exhausted},
+        )
+
+
+class ForwardStrategy(Strategy):
+    """Greedy forward selection: from the required sites (or none) up to k.
+
+    At each step every feasible addition is tried and the best kept.  The order of addition is
+    the ranking; importance is the objective decrease each addition brought (the first site's
+    is measured against the worst single site).  If the budget runs out, the set is completed
+    from the last step's scores without evaluating.
+    """
+
+    name = "forward"
+    summary = "greedy forward selection from the required sites up to k"
+    cost_hint = "about k*N - k^2/2 scorer evaluations for a pool of N"
+
+    def search(self, ctx: SearchContext) -> SearchResult:
+        c = ctx.constraints
+        pool = ctx.scorer.pool
+        current = Candidate(pool, frozenset(c.required))
+        order: list[str] = list(current.sites)
+        importances: dict[str, float] = {}
+        prev: float | None = ctx.objective([current])[0] if len(current) else None
+        last: dict[str, float] = {}
+        exhausted = False
+        while len(current) < ctx.k:
+            options = [
+                s
+                for s in c.allowed(pool)
+                if s not in current.members and c.completable(current.add(s), ctx.k)
+            ]
+            if not options:
+                raise ValueError(
+                    f"forward selection cannot extend {list(current.sites)} under {c.describe()}"
+                )
+            try:
+                scores = ctx.objective([current.add(s) for s in options])
+            except BudgetExhausted:
+                exhausted = True
+                break
+            last = dict(zip(options, scores))
+            best = min(options, key=last.get)
+            reference = prev if prev is not None else max(scores)
+            importances[best] = reference - last[best]
+            prev = last[best]
+            order.append(best)
+            current = current.add(best)
+        if exhausted:
+            pref = sorted(last, key=last.get) if last else list(c.allowed(pool))
+            done = c.complete(current, ctx.k, pref)
+            if done is None:
+                raise BudgetExhausted("budget ran out before forward selection finished")
+            order += [s for s in pref if s in done.members and s not in order]
+            current = done
+        return SearchResult(
+            current, importances or None, order, extra={"budget_exhausted": exhausted}
+        )

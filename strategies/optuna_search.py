@@ -1,0 +1,211 @@
+"""Optuna search over k-subsets, single- or multi-objective, with persistent studies.
+
+Encoding (REFERENCE §7): one float in [0, 1] per allowed site; the candidate is the k sites
+with the largest floats that, together, satisfy the constraints.  Every trial therefore yields
+a valid placement and the search space never changes between trials (Optuna refuses dynamic
+categorical choices).  Duplicate placements are answered by the scorer's cache at no cost.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import optuna
+
+from placement.candidates import Candidate
+from placement.sites import PRESETS
+
+from .base import SearchContext, SearchResult, Strategy
+
+SAMPLERS = ("tpe", "random", "qmc", "gp", "nsgaii")
+
+
+def make_storage(storage: str | None):
+    """``None``: in memory; ``journal:PATH`` or a ``.log``/``.journal`` path: a journal file
+    (safe for several processes); anything else: an RDB URL (``sqlite:///f.db``,
+    ``postgresql://...``)."""
+    if storage is None:
+        return None
+    if storage.startswith("journal:") or storage.endswith((".log", ".journal")):
+        from optuna.storages import JournalStorage
+        from optuna.storages.journal import JournalFileBackend
+
+        path = storage.removeprefix("journal:")
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        return JournalStorage(JournalFileBackend(path))
+    return storage
+
+
+def make_sampler(name: str, seed: int, multi: bool):
+    if name == "tpe":
+        return optuna.samplers.TPESampler(seed=seed, multivariate=True)
+    if name == "random":
+        return optuna.samplers.RandomSampler(seed=seed)
+    if name == "qmc":
+        return optuna.samplers.QMCSampler(seed=seed)
+    if name == "gp":
+        return optuna.samplers.GPSampler(seed=seed)
+    if name == "nsgaii":
+        return optuna.samplers.NSGAIISampler(seed=seed)
+    raise ValueError(f"unknown sampler {name!r}; choose from {', '.join(SAMPLERS)}")
+
+
+class OptunaStrategy(Strategy):
+    """Optuna search for the best k-subset.
+
+    Parameters
+    ----------
+    n_trials : int
+        Total trials of the study (all workers and resumed runs together).
+    sampler : str
+        ``"tpe"`` (default), ``"random"``, ``"qmc"``, ``"gp"``; ``"nsgaii"`` for
+        multi-objective (the default there).
+    warm_start : sequence of str
+        Presets or site lists enqueued as the first trials (skipped when they do not fit).
+    storage : str or None
+        ``None`` (in memory), ``journal:PATH`` (several processes can share it), or an RDB URL.
+    study_name : str or None
+        Defaults to a name derived from k, pool, constraints and scorer, so the same search
+        resumes by itself with ``load_if_exists``.
+    multi_objective : None, "count" or "cost"
+        Minimise (error, sensor count) or (error, total site cost) over placements of 1..k
+        sites; the Pareto front is returned in ``extra["pareto_front"]`` and the Selection
+        holds the best k-site placement.
+    callbacks : sequence of callables
+        Passed to ``study.optimize``.
+    """
+
+    name = "optuna"
+    summary = "Optuna (TPE) over k-subsets; warm start, resumable/shared studies, Pareto mode"
+    cost_hint = "up to n_trials scorer evaluations (duplicates free)"
+
+    def __init__(
+        self,
+        n_trials: int = 60,
+        sampler: str | None = None,
+        warm_start: Sequence[str] = ("dip6",),
+        storage: str | None = None,
+        study_name: str | None = None,
+        multi_objective: str | None = None,
+        callbacks: Sequence[Callable] = (),
+    ):
+        if multi_objective not in (None, "count", "cost"):
+            raise ValueError("multi_objective must be None, 'count' or 'cost'")
+        self.n_trials = n_trials
+        self.sampler = sampler or ("nsgaii" if multi_objective else "tpe")
+        self.warm_start = tuple(warm_start)
+        self.storage = storage
+        self.study_name = study_name
+        self.multi_objective = multi_objective
+        self.callbacks = tuple(callbacks)
+        make_sampler(self.sampler, 0, bool(multi_objective))  # validate early
+
+    def get_params(self):
+        params = super().get_params()
+        params["callbacks"] = [getattr(cb, "__name__", type(cb).__name__) for cb in self.callbacks]
+        return params
+
+    def _default_study_name(self, ctx: SearchContext) -> str:
+        key = json.dumps(
+            {
+                "k": ctx.k,
+                "pool": ctx.pool.names,
+                "constraints": ctx.constraints.to_dict(),
+                "scorer": ctx.scorer.describe(),
+                "multi": self.multi_objective,
+                "sampler": self.sampler,
+                "seed": ctx.seed,
+            },
+            sort_keys=True,
+            default=str,
+        )
+        return "imuopt-" + hashlib.sha1(key.encode()).hexdigest()[:12]
+
+    def search(self, ctx: SearchContext) -> SearchResult:
+        optuna.logging.set_verbosity(optuna.logging.WARNING)
+        c = ctx.constraints
+        pool = ctx.scorer.pool
+        allowed = list(c.allowed(pool))
+        required = Candidate(pool, frozenset(c.required))
+        multi = self.multi_objective is not None
+        k_min = max(1, len(c.required))
+        study = optuna.create_study(
+            study_name=self.study_name or self._default_study_name(ctx),
+            storage=make_storage(self.storage),
+            sampler=make_sampler(self.sampler, ctx.seed, multi),
+            directions=["minimize", "minimize"] if multi else ["minimize"],
+            load_if_exists=True,
+        )
+
+        def decode(trial) -> Candidate | None:
+            weights = {s: trial.suggest_float(f"w_{s}", 0.0, 1.0) for s in allowed}
+            n = trial.suggest_int("n_sites", k_min, ctx.k) if multi else ctx.k
+            order = sorted(allowed, key=lambda s: -weights[s])
+            return c.complete(required, n, order)
+
+        def objective(trial):
+            cand = decode(trial)
+            if cand is None:
+                raise optuna.TrialPruned("no feasible placement for these weights")
+            if not ctx.scorer.cached(cand) and not ctx.can_evaluate(1):
+                trial.study.stop()
+                raise optuna.TrialPruned("budget spent")
+            value = ctx.objective([cand])[0]
+            trial.set_user_attr("sites", list(cand.sites))
+            trial.set_user_attr("worker", os.getpid())
+            if not multi:
+                return value
+            size = len(cand) if self.multi_objective == "count" else c.cost(cand.members)
+            return value, size
+
+        if not study.trials:
+            self._enqueue_warm_start(study, ctx, allowed, multi)
+        done = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
+        if len(done) < self.n_trials:
+            study.optimize(
+                objective,
+                n_trials=self.n_trials - len(done),
+                callbacks=[optuna.study.MaxTrialsCallback(self.n_trials), *self.callbacks],
+            )
+        complete = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
+        if not complete:
+            raise ValueError("no Optuna trial completed: raise the budget or n_trials")
+        at_k = [t for t in complete if len(t.user_attrs["sites"]) == ctx.k]
+        if not at_k:
+            raise ValueError(f"no trial reached k={ctx.k} sites; raise n_trials")
+        best = min(at_k, key=lambda t: t.values[0])
+        extra = {
+            "study_name": study.study_name,
+            "n_trials": len(study.trials),
+            "n_complete": len(complete),
+            "workers": sorted({t.user_attrs.get("worker") for t in complete}),
+        }
+        if multi:
+            extra["pareto_front"] = sorted(
+                (
+                    {
+                        "sites": t.user_attrs["sites"],
+                        "error": t.values[0],
+                        self.multi_objective: t.values[1],
+                    }
+                    for t in study.best_trials
+                ),
+                key=lambda d: d[self.multi_objective],
+            )
+        return SearchResult(ctx.candidate(best.user_attrs["sites"]), extra=extra)
+
+    def _enqueue_warm_start(self, study, ctx, allowed, multi) -> None:
+        for spec in self.warm_start:
+            sites = PRESETS.get(spec, spec) if isinstance(spec, str) else spec
+            if not set(sites) <= set(allowed):
+                continue
+            params = {f"w_{s}": (1.0 if s in sites else 0.0) for s in allowed}
+            if multi:
+                params["n_sites"] = ctx.k
+            study.enqueue_trial(params, skip_if_exists=True)
+        if multi and not self.warm_start:
+            study.enqueue_trial({"n_sites": ctx.k})

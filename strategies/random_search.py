@@ -1,0 +1,50 @@
+"""Random feasible k-subsets: the baseline every search must beat."""
+
+from __future__ import annotations
+
+from placement.candidates import Candidate
+
+from .base import BudgetExhausted, SearchContext, SearchResult, Strategy
+
+
+class RandomStrategy(Strategy):
+    """Score distinct random feasible k-subsets; return the best.
+
+    Parameters
+    ----------
+    n_candidates : int
+        How many to score (fewer if the budget or the number of feasible subsets is smaller).
+    """
+
+    name = "random"
+    summary = "distinct random feasible k-subsets under the same budget: the baseline"
+    cost_hint = "n_candidates scorer evaluations"
+
+    def __init__(self, n_candidates: int = 50):
+        self.n_candidates = n_candidates
+
+    def search(self, ctx: SearchContext) -> SearchResult:
+        c = ctx.constraints
+        allowed = list(c.allowed(ctx.scorer.pool))
+        start = Candidate(ctx.scorer.pool, frozenset(c.required))
+        seen: set[frozenset[str]] = set()
+        best, best_value = None, float("inf")
+        misses = 0
+        while len(seen) < self.n_candidates and misses < 50 * self.n_candidates:
+            order = [allowed[i] for i in ctx.rng.permutation(len(allowed))]
+            cand = c.complete(start, ctx.k, order)
+            if cand is None:
+                raise ValueError(f"no feasible placement under {c.describe()}")
+            if cand.members in seen:
+                misses += 1
+                continue
+            try:
+                value = ctx.objective([cand])[0]
+            except BudgetExhausted:
+                break
+            seen.add(cand.members)
+            if value < best_value:
+                best, best_value = cand, value
+        if best is None:
+            raise BudgetExhausted("the budget did not allow a single evaluation")
+        return SearchResult(best, extra={"n_candidates": len(seen)})
