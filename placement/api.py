@@ -110,16 +110,25 @@ def prepare(
     """
     from surrogates.training import TrainConfig, train_cached
 
+    if scorer not in ("masked", "retrain"):
+        raise ValueError(f"unknown scorer {scorer!r}; use 'masked' or 'retrain'")
     data = load_dataset(dataset, seed=seed, **dict(dataset_params or {}))
     tr, va, te = data.split(seed=seed)
     kw = {"normalization": normalization}
     train_w, val_w = tr.windows(window, stride, **kw), va.windows(window, stride, **kw)
     test_w = te.windows(window, stride, **kw)
-    model_cls = registry.load("surrogate", surrogate)
+    from surrogates.model import build_surrogate
+
+    registry.load("surrogate", surrogate)  # fail early on an unknown name
     tcfg = TrainConfig(**{"seed": seed, "any_subset": any_subset, **dict(train or {})})
     if scorer == "masked":
-        model = model_cls(
-            len(data.pool), size=size, any_subset=any_subset, **dict(surrogate_params or {})
+        model = build_surrogate(
+            surrogate,
+            len(data.pool),
+            seed=seed,
+            size=size,
+            any_subset=any_subset,
+            **dict(surrogate_params or {}),
         )
         model, info = train_cached(
             model, train_w, val_w, tcfg, cache_dir=cache_dir, progress=progress
@@ -145,14 +154,14 @@ def prepare(
             n_jobs=n_jobs,
         )
     else:
-        raise ValueError(f"unknown scorer {scorer!r}; use 'masked' or 'retrain'")
+        raise AssertionError(scorer)
     config = {
         "dataset": dataset if isinstance(dataset, str) else dataset.name,
         "dataset_params": dict(dataset_params or {}),
         "surrogate": surrogate,
         "size": size,
         "any_subset": any_subset,
-        "surrogate_config": model.config,
+        "surrogate_config": model.config if model is not None else None,
         "train": asdict(tcfg),
         "window": window,
         "stride": stride,

@@ -137,6 +137,8 @@ class ForwardStrategy(Strategy):
                 raise BudgetExhausted("budget ran out before forward selection finished")
             order += [s for s in pref if s in done.members and s not in order]
             current = done
-        return SearchResult(
-            current, importances or None, order, extra={"budget_exhausted": exhausted}
-        )
+        # the sites never added follow, best of the last round first
+        rest = sorted((s for s in last if s not in order), key=last.get)
+        rest += [s for s in c.allowed(pool) if s not in order and s not in rest]
+        extra = {"budget_exhausted": exhausted, "added_order": order}
+        return SearchResult(current, importances or None, order + rest, extra=extra)

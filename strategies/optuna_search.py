@@ -3,7 +3,10 @@
 Encoding (REFERENCE §7): one float in [0, 1] per allowed site; the candidate is the k sites
 with the largest floats that, together, satisfy the constraints.  Every trial therefore yields
 a valid placement and the search space never changes between trials (Optuna refuses dynamic
-categorical choices).  Duplicate placements are answered by the scorer's cache at no cost.
+categorical choices).  Samplers propose many weight vectors with the same top k; a proposal
+whose placement was already evaluated is repaired to its best unseen single-swap neighbour
+(weakest member out, strongest outsider in), and pruned when it has none, so every scored
+trial is a new placement.
 """
 
 from __future__ import annotations
@@ -12,6 +15,7 @@ import hashlib
 import json
 import os
 from collections.abc import Callable, Sequence
+from math import comb
 from pathlib import Path
 
 import optuna
@@ -54,13 +58,35 @@ def make_sampler(name: str, seed: int, multi: bool):
     raise ValueError(f"unknown sampler {name!r}; choose from {', '.join(SAMPLERS)}")
 
 
+def _distinct(study) -> int:
+    """Distinct placements among the study's finished trials."""
+    done = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,))
+    return len({tuple(t.user_attrs.get("sites", ())) for t in done})
+
+
+class _StopAtDistinct:
+    """Stop once the study (across every worker sharing it) holds n distinct placements."""
+
+    def __init__(self, n: int):
+        self.n = n
+
+    def __call__(self, study, trial) -> None:
+        if _distinct(study) >= self.n:
+            study.stop()
+
+
 class OptunaStrategy(Strategy):
     """Optuna search for the best k-subset.
 
     Parameters
     ----------
     n_trials : int
-        Total trials of the study (all workers and resumed runs together).
+        Distinct placements the study evaluates (all workers and resumed runs together; at
+        most the number of k-subsets).  A trial that proposes a placement already evaluated
+        is pruned without scoring: it does not count, and the sampler learns to look
+        elsewhere.  ``max_trials`` bounds all trials.
+    max_trials : int or None
+        Upper bound on all trials, duplicates included (default ``10 * n_trials``).
     sampler : str
         ``"tpe"`` (default), ``"random"``, ``"qmc"``, ``"gp"``; ``"nsgaii"`` for
         multi-objective (the default there).
@@ -77,31 +103,38 @@ class OptunaStrategy(Strategy):
         holds the best k-site placement.
     callbacks : sequence of callables
         Passed to ``study.optimize``.
+    worker : int
+        Index of this process among several sharing one study: it offsets the sampler's seed
+        so the workers do not propose the same placements in lock-step.
     """
 
     name = "optuna"
     summary = "Optuna (TPE) over k-subsets; warm start, resumable/shared studies, Pareto mode"
-    cost_hint = "up to n_trials scorer evaluations (duplicates free)"
+    cost_hint = "n_trials scorer evaluations (duplicate proposals are free)"
 
     def __init__(
         self,
         n_trials: int = 60,
+        max_trials: int | None = None,
         sampler: str | None = None,
         warm_start: Sequence[str] = ("dip6",),
         storage: str | None = None,
         study_name: str | None = None,
         multi_objective: str | None = None,
         callbacks: Sequence[Callable] = (),
+        worker: int = 0,
     ):
         if multi_objective not in (None, "count", "cost"):
             raise ValueError("multi_objective must be None, 'count' or 'cost'")
         self.n_trials = n_trials
+        self.max_trials = max_trials or 10 * n_trials
         self.sampler = sampler or ("nsgaii" if multi_objective else "tpe")
         self.warm_start = tuple(warm_start)
         self.storage = storage
         self.study_name = study_name
         self.multi_objective = multi_objective
         self.callbacks = tuple(callbacks)
+        self.worker = worker
         make_sampler(self.sampler, 0, bool(multi_objective))  # validate early
 
     def get_params(self):
@@ -136,40 +169,63 @@ class OptunaStrategy(Strategy):
         study = optuna.create_study(
             study_name=self.study_name or self._default_study_name(ctx),
             storage=make_storage(self.storage),
-            sampler=make_sampler(self.sampler, ctx.seed, multi),
+            sampler=make_sampler(self.sampler, ctx.seed + 7919 * self.worker, multi),
             directions=["minimize", "minimize"] if multi else ["minimize"],
             load_if_exists=True,
         )
 
-        def decode(trial) -> Candidate | None:
+        def decode(trial) -> tuple[Candidate | None, bool]:
+            """The trial's placement and whether it was repaired to avoid a repeat."""
             weights = {s: trial.suggest_float(f"w_{s}", 0.0, 1.0) for s in allowed}
             n = trial.suggest_int("n_sites", k_min, ctx.k) if multi else ctx.k
             order = sorted(allowed, key=lambda s: -weights[s])
-            return c.complete(required, n, order)
+            cand = c.complete(required, n, order)
+            if cand is None or cand.members not in seen:
+                return cand, False
+            # repair: the best single swap (weakest member out, strongest outsider in) that
+            # gives a feasible placement not yet evaluated
+            members = sorted((s for s in cand.members if s not in c.required), key=weights.get)
+            outsiders = [s for s in order if s not in cand.members]
+            for out in members:
+                for inn in outsiders:
+                    alt = cand.remove(out).add(inn)
+                    if alt.members not in seen and c.satisfied(alt):
+                        return alt, True
+            return cand, False
 
         def objective(trial):
-            cand = decode(trial)
+            # other workers sharing the study may have evaluated placements meanwhile
+            seen.update(frozenset(t.user_attrs["sites"]) for t in trial.study.get_trials(
+                deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,)))  # fmt: skip
+            cand, repaired = decode(trial)
             if cand is None:
                 raise optuna.TrialPruned("no feasible placement for these weights")
+            trial.set_user_attr("sites", list(cand.sites))
+            trial.set_user_attr("repaired", repaired)
+            if cand.members in seen:
+                # a repeat teaches nothing; pruned, it steers the sampler to unseen placements
+                raise optuna.TrialPruned("placement already evaluated")
             if not ctx.scorer.cached(cand) and not ctx.can_evaluate(1):
                 trial.study.stop()
                 raise optuna.TrialPruned("budget spent")
+            seen.add(cand.members)
             value = ctx.objective([cand])[0]
-            trial.set_user_attr("sites", list(cand.sites))
             trial.set_user_attr("worker", os.getpid())
             if not multi:
                 return value
             size = len(cand) if self.multi_objective == "count" else c.cost(cand.members)
             return value, size
 
+        seen = {frozenset(t.user_attrs["sites"]) for t in study.get_trials(
+            deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,))}  # fmt: skip
+        target = min(self.n_trials, comb(len(allowed), ctx.k) if not multi else self.n_trials)
         if not study.trials:
             self._enqueue_warm_start(study, ctx, allowed, multi)
-        done = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
-        if len(done) < self.n_trials:
+        if _distinct(study) < target and len(study.trials) < self.max_trials:
             study.optimize(
                 objective,
-                n_trials=self.n_trials - len(done),
-                callbacks=[optuna.study.MaxTrialsCallback(self.n_trials), *self.callbacks],
+                n_trials=self.max_trials - len(study.trials),
+                callbacks=[_StopAtDistinct(target), *self.callbacks],
             )
         complete = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
         if not complete:

@@ -20,6 +20,16 @@ from placement.rotations import rotation_6d_to_matrix
 from .networks import BiRNN, Transformer
 
 
+def build_surrogate(arch: str, n_sites: int, *, seed: int = 0, **kwargs: Any) -> PoseSurrogate:
+    """A registered surrogate with weights initialised from ``seed`` (global RNG untouched)."""
+    from placement import registry
+
+    cls = registry.load("surrogate", arch)
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(seed)
+        return cls(n_sites, **kwargs)
+
+
 class PoseSurrogate(nn.Module):
     """Base class: (B, T, S*12) IMU features -> (B, T, 24, 3, 3) local joint rotations.
 

@@ -23,6 +23,7 @@ from placement.datasets import Windows
 from placement.metrics import pose_errors
 from placement.scorers import Scorer
 
+from .model import build_surrogate
 from .training import TRAINING_VERSION, TrainConfig, default_cache_dir, fit
 
 
@@ -36,7 +37,7 @@ def _train_and_score(
     threads: int,
 ) -> dict[str, float]:
     torch.set_num_threads(threads)
-    model = registry.load("surrogate", arch)(len(train.pool), size=size, **params)
+    model = build_surrogate(arch, len(train.pool), seed=config.seed, size=size, **params)
     fit(model, train, val, config, progress=False)
     with torch.no_grad():
         pred = torch.cat([model.predict(val.flat[i : i + 256]) for i in range(0, len(val), 256)])

@@ -9,6 +9,8 @@ import torch
 from placement.api import prepare
 from placement.synthetic import synthetic_dataset
 
+from .helpers import signal_dataset
+
 torch.set_num_threads(2)
 
 TINY_DATA = {
@@ -68,3 +70,38 @@ def transformer_workbench(tiny_dataset, cache_dir):
 @pytest.fixture
 def rng():
     return np.random.default_rng(0)
+
+
+SIGNAL_NET = {"d_model": 32, "layers": 1, "heads": 2, "ff": 64}
+SIGNAL_TRAIN = {"epochs": 25, "batch_size": 8, "patience": 25}
+
+
+@pytest.fixture(scope="session")
+def signal_workbench():
+    """A surrogate on data where only left_wrist and right_knee determine the pose."""
+    return prepare(
+        signal_dataset(),
+        "transformer",
+        window=24,
+        stride=24,
+        cache_dir="",
+        surrogate_params=SIGNAL_NET,
+        train=SIGNAL_TRAIN,
+        progress=False,
+    )
+
+
+@pytest.fixture(scope="session")
+def nested_workbench():
+    """Signal split 12/8/4 joints over left_wrist, right_knee, head: the optimum is nested."""
+    data = signal_dataset(("left_wrist", "right_knee", "head"), shares=(12, 8, 4))
+    return prepare(
+        data,
+        "transformer",
+        window=24,
+        stride=24,
+        cache_dir="",
+        surrogate_params=SIGNAL_NET,
+        train=SIGNAL_TRAIN,
+        progress=False,
+    )

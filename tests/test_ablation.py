@@ -1,26 +1,10 @@
 import pytest
 import torch
 
-from placement.api import prepare, select_sensors
+from placement.api import select_sensors
 from placement.constraints import Constraints
 from strategies.ablation import AblationStrategy
 from strategies.fixed import FixedStrategy
-
-from .helpers import signal_dataset
-
-
-@pytest.fixture(scope="module")
-def signal_workbench(tmp_path_factory):
-    return prepare(
-        signal_dataset(),
-        "transformer",
-        window=24,
-        stride=24,
-        cache_dir="",
-        surrogate_params={"d_model": 32, "layers": 1, "heads": 2, "ff": 64},
-        train={"epochs": 25, "batch_size": 8, "patience": 25},
-        progress=False,
-    )
 
 
 def test_ablation_finds_the_sites_that_carry_the_signal(signal_workbench):

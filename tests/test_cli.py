@@ -82,3 +82,50 @@ def test_strategies_lists_registered(capsys):
 def test_unknown_activity_is_an_argparse_error():
     with pytest.raises(SystemExit):
         main(["show", "moonwalk"])
+
+
+STRATEGY_PARAMS = {
+    "optuna": {"n_trials": 8},
+    "shapley": {"n_samples": 2},
+    "random": {"n_candidates": 5},
+    "fixed": {"sites": ["pelvis", "head"]},
+}
+
+
+@pytest.mark.parametrize(
+    "strategy",
+    ["ablation", "backward", "forward", "shapley", "optuna", "exhaustive", "random", "fixed"],
+)
+def test_every_strategy_from_the_command_line(strategy, tmp_path, capsys):
+    params = json.dumps(STRATEGY_PARAMS.get(strategy, {}))
+    rc = main(
+        [
+            "select",
+            "--k",
+            "2",
+            "--strategy",
+            strategy,
+            "--strategy-params",
+            params,
+            "--out",
+            str(tmp_path),
+            "--cache-dir",
+            str(tmp_path.parent / "cli-cache"),
+            *TINY,
+        ]
+    )
+    assert rc == 0
+    out = capsys.readouterr().out
+    assert "chosen sites:" in out
+    saved = json.loads(next(tmp_path.glob("selection-*.json")).read_text())
+    assert saved["strategy"] == strategy and len(saved["sites"]) == 2
+
+
+def test_constraints_from_the_command_line(tmp_path, capsys):
+    rc = main(["select", "--k", "3", "--strategy", "forward", "--required", "head",
+               "--forbidden", "pelvis", "--budget", "60", "--out", str(tmp_path),
+               "--cache-dir", str(tmp_path / "cache"), *TINY])  # fmt: skip
+    assert rc == 0
+    saved = json.loads(next(tmp_path.glob("selection-*.json")).read_text())
+    assert "head" in saved["sites"] and "pelvis" not in saved["sites"]
+    assert saved["cost"]["evaluations"] <= 60

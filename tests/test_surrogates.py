@@ -101,3 +101,19 @@ def test_training_cache_skips_the_second_training(transformer_workbench, tmp_pat
     assert torch.equal(m1.predict(x), m2.predict(x))
     other = cache_key(m1, wb.train, wb.val, TrainConfig(epochs=2, batch_size=16))
     assert other != info1["key"]
+
+
+def test_initialisation_is_seeded_whatever_the_global_rng():
+    from surrogates.model import build_surrogate
+
+    torch.manual_seed(1)
+    a = build_surrogate("birnn", 4, seed=3, **TINY_NET["birnn"])
+    state = torch.random.get_rng_state()
+    torch.manual_seed(99)
+    b = build_surrogate("birnn", 4, seed=3, **TINY_NET["birnn"])
+    assert all(torch.equal(p, q) for p, q in zip(a.parameters(), b.parameters()))
+    c = build_surrogate("birnn", 4, seed=4, **TINY_NET["birnn"])
+    assert not all(torch.equal(p, q) for p, q in zip(a.parameters(), c.parameters()))
+    torch.manual_seed(1)
+    build_surrogate("birnn", 4, seed=3, **TINY_NET["birnn"])
+    assert torch.equal(torch.random.get_rng_state(), state)  # the global stream is untouched
