@@ -18,25 +18,79 @@ from .constraints import Constraints
 from .datasets import PoseDataset, Windows
 from .scorers import MaskedScorer, Scorer
 from .selection import Selection
-from .sites import PRESETS
 
 #: The built-in dataset's default size: about 3.5 minutes of motion per subject.
 DEFAULT_SYNTHETIC = {"n_subjects": 10, "trials": 2, "duration": 6.0}
 
 
-def load_dataset(spec: str | PoseDataset, *, seed: int = 0, **params: Any) -> PoseDataset:
+def load_dataset(
+    spec: str | PoseDataset, *, seed: int = 0, body: str | None = None, **params: Any
+) -> PoseDataset:
     """A dataset from a spec string or an existing :class:`PoseDataset`.
 
-    ``"synthetic"`` is the built-in activity dataset
-    (:func:`placement.synthetic.synthetic_dataset`; ``params`` go to it).
+    ``"synthetic"``
+        the built-in activities (:func:`placement.synthetic.synthetic_dataset`; ``params`` go
+        to it);
+    ``"amass:PATH"``
+        AMASS sequences (:func:`placement.amass.amass_dataset`), on SMPL bodies when ``body``
+        is ``"smpl:MODEL_PATH"``, else on the built-in skeleton;
+    ``"dip:PATH"``, ``"totalcapture:PATH"``
+        real IMU recordings (:mod:`placement.realimu`);
+    ``"deepmimic"``
+        the 15 mocap clips shipped with pybullet (:mod:`placement.deepmimic`).
     """
     if isinstance(spec, PoseDataset):
         return spec
-    if spec == "synthetic":
+    kind, _, path = spec.partition(":")
+    if kind == "synthetic":
         from .synthetic import synthetic_dataset
 
         return synthetic_dataset(**{**DEFAULT_SYNTHETIC, **params}, seed=seed)
-    raise ValueError(f"unknown dataset {spec!r}; use 'synthetic' or pass a PoseDataset")
+    if kind == "amass" and path:
+        from .amass import amass_dataset
+
+        return amass_dataset(path, body=parse_body(body), **params)
+    if kind == "dip" and path:
+        from .realimu import dip_imu_dataset
+
+        return dip_imu_dataset(path, **params)
+    if kind == "totalcapture" and path:
+        from .realimu import totalcapture_dataset
+
+        return totalcapture_dataset(path, **params)
+    if kind == "deepmimic":
+        from .deepmimic import deepmimic_dataset
+
+        return deepmimic_dataset(**params)
+    raise ValueError(
+        f"unknown dataset {spec!r}; use 'synthetic', 'amass:PATH', 'dip:PATH', "
+        f"'totalcapture:PATH', 'deepmimic', or pass a PoseDataset"
+    )
+
+
+def parse_body(spec: str | None) -> str | None:
+    """``None``/``"skeleton"`` -> None (built-in skeleton); ``"smpl:PATH"`` -> PATH."""
+    if spec in (None, "", "skeleton"):
+        return None
+    kind, _, path = spec.partition(":")
+    if kind != "smpl":
+        raise ValueError(f"unknown body {spec!r}; use 'skeleton' or 'smpl:PATH'")
+    from .smpl import find_model_file
+
+    return str(find_model_file(path or None))
+
+
+def evaluate(surrogate: Any, windows: Windows, batch_size: int = 256) -> dict[str, float]:
+    """Metrics of a trained surrogate on windows over the same pool (e.g. real IMUs)."""
+    import torch
+
+    from .metrics import pose_errors
+
+    with torch.no_grad():
+        x = windows.flat
+        pred = torch.cat([surrogate.predict(x[i : i + batch_size])
+                          for i in range(0, len(x), batch_size)])  # fmt: skip
+    return pose_errors(pred, windows.y, fps=windows.fps)
 
 
 @dataclass
@@ -69,6 +123,7 @@ def prepare(
     retrain: Mapping[str, Any] | None = None,
     surrogate_params: Mapping[str, Any] | None = None,
     dataset_params: Mapping[str, Any] | None = None,
+    body: str | None = None,
     cache_dir: str | Path | None = None,
     progress: bool = True,
 ) -> Workbench:
@@ -102,7 +157,9 @@ def prepare(
         For ``scorer="retrain"``: TrainConfig fields of each candidate's training (default
         5 epochs) and ``n_jobs``.
     surrogate_params, dataset_params : mapping, optional
-        Passed to the surrogate constructor and the dataset generator.
+        Passed to the surrogate constructor and the dataset loader.
+    body : str, optional
+        ``"skeleton"`` (default) or ``"smpl:PATH"`` for datasets synthesised on bodies (AMASS).
     cache_dir : path, optional
         Trained-model cache (default ``$IMUOPT_CACHE`` or ``~/.cache/imuoptimize``);
         ``""`` disables it.
@@ -112,8 +169,9 @@ def prepare(
 
     if scorer not in ("masked", "retrain"):
         raise ValueError(f"unknown scorer {scorer!r}; use 'masked' or 'retrain'")
-    data = load_dataset(dataset, seed=seed, **dict(dataset_params or {}))
-    tr, va, te = data.split(seed=seed)
+    data = load_dataset(dataset, seed=seed, body=body, **dict(dataset_params or {}))
+    tr, va, te = (data.split_by_subjects(data.preferred_split) if data.preferred_split
+                  else data.split(seed=seed))  # fmt: skip
     kw = {"normalization": normalization}
     train_w, val_w = tr.windows(window, stride, **kw), va.windows(window, stride, **kw)
     test_w = te.windows(window, stride, **kw)
@@ -158,6 +216,7 @@ def prepare(
     config = {
         "dataset": dataset if isinstance(dataset, str) else dataset.name,
         "dataset_params": dict(dataset_params or {}),
+        "body": body or "skeleton",
         "surrogate": surrogate,
         "size": size,
         "any_subset": any_subset,
@@ -185,7 +244,7 @@ def select_sensors(
     constraints: Constraints | Mapping | None = None,
     budget: Any = None,
     strategy_params: Mapping[str, Any] | None = None,
-    references: Sequence[str] = ("dip6", "all24"),
+    references: Sequence[str] = ("dip6", "all"),
     workbench: Workbench | None = None,
     **prepare_kwargs: Any,
 ) -> Selection:
@@ -206,7 +265,8 @@ def select_sensors(
     strategy_params : mapping, optional
         Constructor arguments of the strategy.
     references : sequence of str
-        Presets scored beside the choice, with the same scorer (``"all24"`` is every site).
+        Presets scored beside the choice, with the same scorer; ``"all"`` is the whole pool
+        (reported as ``all24`` for the SMPL joints, ``all17`` for DIP-IMU's sensors).
     workbench : Workbench, optional
         Reuse data, surrogate and scorer from :func:`prepare` instead of building them.
 
@@ -233,9 +293,12 @@ def select_sensors(
         budget = Budget(**budget)
     strat = strategy_cls(**dict(strategy_params or {}))
     sel = strat.select(wb.scorer, k, pool=pool, constraints=constraints, budget=budget, seed=seed)
+    pool_ = wb.scorer.pool
+    named = {**pool_.named_presets(), f"all{len(pool_)}": pool_.names}
     for name in references:
-        if name in PRESETS and set(PRESETS[name]) <= set(wb.scorer.pool.names):
-            cand = Candidate.from_sites(wb.scorer.pool, PRESETS[name])
+        name = f"all{len(pool_)}" if name == "all" else name
+        if name in named:
+            cand = Candidate.from_sites(pool_, named[name])
             sel.references[name] = {"sites": list(cand.sites), "score": wb.scorer.score_one(cand)}
     sel.config.update({"main": wb.config, "surrogate_training": _training_summary(wb.training)})
     sel.cost["total_seconds"] = round(time.perf_counter() - start, 3)

@@ -46,6 +46,7 @@ def _cmd_select(args: argparse.Namespace) -> int:
         budget=budget,
         scorer=args.scorer,
         retrain=retrain,
+        body=args.body,
         pool=args.pool,
         cache_dir=args.cache_dir,
         progress=not args.quiet,
@@ -79,15 +80,33 @@ def _cmd_select(args: argparse.Namespace) -> int:
 def _cmd_show(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from .activities import generate_motion
+    from .activities import ACTIVITIES, generate_motion
     from .plotting import stick_figure_strip
     from .skeleton import Skeleton
 
-    rng = np.random.default_rng(args.seed)
-    body = Skeleton.random(rng)
-    motion = generate_motion(args.activity, body, rng, duration=args.duration)
+    if args.clip:
+        from .deepmimic import deepmimic_motions
+
+        motion, body = deepmimic_motions([args.clip])[0], Skeleton()
+    elif args.activity:
+        if args.activity not in ACTIVITIES:
+            raise KeyError(f"unknown activity {args.activity!r}; activities: "
+                           f"{', '.join(ACTIVITIES)}")  # fmt: skip
+        rng = np.random.default_rng(args.seed)
+        body = Skeleton.random(rng)
+        motion = generate_motion(args.activity, body, rng, duration=args.duration)
+    else:
+        raise ValueError("name an ACTIVITY or a DeepMimic --clip")
     stick_figure_strip(motion, body, args.out, n_frames=args.frames)
     print(f"wrote {args.out}")
+    return 0
+
+
+def _cmd_convert(args: argparse.Namespace) -> int:
+    from .smpl import convert_smpl
+
+    out = convert_smpl(args.src, args.dst)
+    print(f"wrote {out}")
     return 0
 
 
@@ -116,7 +135,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument(
         "--any-subset", action="store_true", help="train the surrogate with random site masks"
     )
-    s.add_argument("--dataset", default="synthetic")
+    s.add_argument(
+        "--dataset",
+        default="synthetic",
+        help="synthetic, amass:PATH, dip:PATH, totalcapture:PATH or deepmimic",
+    )
+    s.add_argument("--body", default=None, help="skeleton (default) or smpl:PATH (for AMASS)")
     s.add_argument("--dataset-params", help="JSON, e.g. '{\"n_subjects\": 4}'")
     s.add_argument("--strategy-params", help="JSON constructor arguments of the strategy")
     s.add_argument("--surrogate-params", help="JSON network overrides, e.g. '{\"layers\": 1}'")
@@ -137,12 +161,18 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=_cmd_select)
 
     sh = sub.add_parser("show", help="draw stick figures of a synthetic activity")
-    sh.add_argument("activity", choices=sorted(ACTIVITIES))
+    sh.add_argument("activity", nargs="?", help=f"one of {', '.join(ACTIVITIES)}")
+    sh.add_argument("--clip", help="a DeepMimic clip instead (walk, run, cartwheel, ...)")
     sh.add_argument("--out", default="activity.png")
     sh.add_argument("--frames", type=int, default=8)
     sh.add_argument("--duration", type=float, default=4.0)
     sh.add_argument("--seed", type=int, default=0)
     sh.set_defaults(func=_cmd_show)
+
+    cv = sub.add_parser("convert-smpl", help="rewrite an SMPL model file as a plain .npz")
+    cv.add_argument("src", help="SMPL .pkl (chumpy or plain) or .npz")
+    cv.add_argument("dst", help="output .npz")
+    cv.set_defaults(func=_cmd_convert)
 
     st = sub.add_parser("strategies", help="list registered strategies and their cost")
     st.set_defaults(func=_cmd_strategies)
@@ -153,7 +183,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (ValueError, KeyError, TypeError) as exc:
+    except (ValueError, KeyError, TypeError, FileNotFoundError, ImportError) as exc:
         msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
         print(f"imuopt: error: {msg}", file=sys.stderr)
         return 2

@@ -124,6 +124,10 @@ class PoseDataset:
         self.recordings = list(recordings)
         self.pool = pool
         self.name = name
+        #: subject lists {"train", "val", "test"} a source prescribes (e.g. DIP-IMU's), or None
+        self.preferred_split: dict[str, list[str]] | None = None
+        #: names of sequences a loader dropped, and why it may have (see the loader)
+        self.dropped: list[str] = []
         for r in self.recordings:
             if r.imu.sites != pool.names:
                 raise ValueError(
@@ -187,6 +191,17 @@ class PoseDataset:
             order[n_test + n_val :],
         )
         return self.subset(train_s), self.subset(val_s), self.subset(test_s)
+
+    def split_by_subjects(
+        self, subjects: dict[str, Sequence[str]]
+    ) -> tuple[PoseDataset, PoseDataset, PoseDataset]:
+        """Split by given subject lists ``{"train": [...], "val": [...], "test": [...]}``."""
+        parts = tuple(self.subset(subjects.get(k, [])) for k in ("train", "val", "test"))
+        for key, part in zip(("train", "val"), parts):
+            if len(part) == 0:
+                raise ValueError(f"the {key} split is empty: none of {subjects.get(key)} is in "
+                                 f"{self.name!r} (subjects: {self.subjects})")  # fmt: skip
+        return parts
 
     def windows(
         self, length: int = 64, stride: int | None = None, *, normalization: str = "global"

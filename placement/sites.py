@@ -57,10 +57,14 @@ class SitePool(Sequence[Site]):
     ----------
     sites : iterable of Site
         The candidate sites, in feature order.
+    presets : mapping of str to sequence of str, optional
+        Named placements of this pool (e.g. DIP-IMU's six among its 17 real sensors); the
+        global :data:`PRESETS` apply where all their sites are in the pool.
     """
 
-    def __init__(self, sites: Iterable[Site]):
+    def __init__(self, sites: Iterable[Site], presets: dict[str, Sequence[str]] | None = None):
         self._sites = tuple(sites)
+        self.presets = {k: tuple(v) for k, v in (presets or {}).items()}
         self._index = {s.name: i for i, s in enumerate(self._sites)}
         if len(self._index) != len(self._sites):
             raise ValueError("site names in a pool must be unique")
@@ -120,16 +124,24 @@ class SitePool(Sequence[Site]):
         Duplicates raise, since a placement cannot hold a site twice.
         """
         if isinstance(sites, str):
-            sites = preset(sites) if sites in PRESETS else [sites]
+            named = self.named_presets()
+            sites = named[sites] if sites in named else [sites]
         names = tuple(self.names[self.index(s)] for s in sites)
         if len(set(names)) != len(names):
             raise ValueError(f"duplicate sites in {list(names)}")
         return names
 
+    def named_presets(self) -> dict[str, tuple[str, ...]]:
+        """Presets usable with this pool: its own, then the global ones it fully contains."""
+        out = {k: v for k, v in PRESETS.items() if set(v) <= set(self.names)}
+        out.update(self.presets)
+        return out
+
     def subset(self, names: Iterable[str]) -> SitePool:
         """A new pool holding only ``names``, in this pool's order."""
         keep = {self.names[self.index(n)] for n in names}
-        return SitePool(s for s in self._sites if s.name in keep)
+        presets = {k: v for k, v in self.presets.items() if set(v) <= keep}
+        return SitePool((s for s in self._sites if s.name in keep), presets)
 
 
 #: The default pool: one site per SMPL joint, named as the joint.

@@ -21,7 +21,6 @@ from pathlib import Path
 import optuna
 
 from placement.candidates import Candidate
-from placement.sites import PRESETS
 
 from .base import SearchContext, SearchResult, Strategy
 
@@ -256,7 +255,8 @@ class OptunaStrategy(Strategy):
 
     def _enqueue_warm_start(self, study, ctx, allowed, multi) -> None:
         for spec in self.warm_start:
-            sites = PRESETS.get(spec, spec) if isinstance(spec, str) else spec
+            named = ctx.scorer.pool.named_presets()
+            sites = named.get(spec, spec) if isinstance(spec, str) else spec
             if not set(sites) <= set(allowed):
                 continue
             params = {f"w_{s}": (1.0 if s in sites else 0.0) for s in allowed}

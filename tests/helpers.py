@@ -62,3 +62,77 @@ class AdditiveScorer(Scorer):
             err = 100.0 - sum(self.weights[s] for s in c.sites)
             out.append({m: err for m in METRICS})
         return out
+
+
+def make_smpl_arrays(n_vertices: int = 6890, seed: int = 0) -> dict[str, np.ndarray]:
+    """A model in SMPL's format and size: 24 joints, 6,890 vertices scattered around the
+    built-in skeleton, random shape and pose blend shapes, skinning weights and faces."""
+    from placement.sites import PARENTS
+    from placement.skeleton import Skeleton
+
+    rng = np.random.default_rng(seed)
+    joints = Skeleton().rest_joints() + np.array([0.0, 0.9, 0.0])
+    v = n_vertices
+    owner = np.arange(v) % 24
+    offsets = rng.normal(0, 0.04, size=(v, 3))
+    for j in range(24):  # centre each joint's vertices on it, so the regressor is exact
+        offsets[owner == j] -= offsets[owner == j].mean(0)
+    v_template = joints[owner] + offsets
+    weights = np.zeros((v, 24))
+    weights[np.arange(v), owner] = rng.uniform(0.6, 1.0, v)
+    parent = np.array([max(PARENTS[j], 0) for j in owner])
+    weights[np.arange(v), parent] += 1 - weights[np.arange(v), owner]
+    j_reg = np.zeros((24, v))
+    j_reg[owner, np.arange(v)] = 1.0 / np.bincount(owner)[owner]
+    kintree = np.array([[2**32 - 1] + list(PARENTS[1:]), list(range(24))], dtype=np.int64)
+    return {
+        "v_template": v_template,
+        "shapedirs": rng.normal(0, 0.01, size=(v, 3, 10)).astype(np.float32),
+        "posedirs": rng.normal(0, 0.002, size=(v, 3, 207)).astype(np.float32),
+        "J_regressor": j_reg,
+        "weights": weights,
+        "kintree_table": kintree,
+        "f": rng.integers(0, v, size=(2 * v, 3)),
+    }
+
+
+def write_chumpy_pickle(arrays: dict[str, np.ndarray], path) -> None:
+    """Write ``arrays`` as the original SMPL ``.pkl`` does: protocol 2, ``shapedirs`` and
+    ``weights`` as chumpy ``Ch`` objects, ``J_regressor`` as a scipy CSC matrix."""
+    import pickle
+    import sys
+    import types
+
+    from scipy import sparse
+
+    module = types.ModuleType("chumpy.ch")
+
+    class Ch:  # pickled under chumpy's name; chumpy itself is never imported
+        def __init__(self, x):
+            self.x = x
+
+        def __reduce__(self):
+            import copyreg
+
+            return (copyreg._reconstructor, (Ch, object, None),
+                    {"x": self.x, "_dirty_vars": set(), "_itr": None})  # fmt: skip
+
+    Ch.__module__, Ch.__qualname__ = "chumpy.ch", "Ch"
+    module.Ch = Ch
+    saved = {k: sys.modules.get(k) for k in ("chumpy", "chumpy.ch")}
+    sys.modules["chumpy"] = types.ModuleType("chumpy")
+    sys.modules["chumpy.ch"] = module
+    try:
+        data = dict(arrays)
+        data["shapedirs"] = Ch(arrays["shapedirs"])
+        data["weights"] = Ch(arrays["weights"])
+        data["J_regressor"] = sparse.csc_matrix(arrays["J_regressor"])
+        data["bs_style"], data["bs_type"] = "lbs", "lrotmin"
+        with open(path, "wb") as f:
+            pickle.dump(data, f, protocol=2)
+    finally:
+        for k, mod in saved.items():
+            if mod is None:
+                sys.modules.pop(k, None)
+            else:
+                sys.modules[k] = mod

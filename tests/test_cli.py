@@ -79,9 +79,9 @@ def test_strategies_lists_registered(capsys):
     assert "ablation" in out and "fixed" in out and "cost:" in out
 
 
-def test_unknown_activity_is_an_argparse_error():
-    with pytest.raises(SystemExit):
-        main(["show", "moonwalk"])
+def test_unknown_activity_is_a_clear_error(capsys):
+    assert main(["show", "moonwalk"]) == 2
+    assert "unknown activity 'moonwalk'" in capsys.readouterr().err
 
 
 STRATEGY_PARAMS = {

@@ -1,0 +1,71 @@
+"""Compare every registered strategy at one k on the built-in data with the masked scorer.
+
+    python -m benchmarks.strategies_table --k 6 [--surrogate transformer] [--seed 0]
+
+Prints a Markdown table: strategy, chosen sites, masked score (loc_rot_err, ang_err), scorer
+evaluations and seconds, with ``dip6`` as the reference.  All strategies share one trained
+surrogate and are timed in the same process.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+from placement import registry
+from placement.api import prepare
+from placement.scorers import MaskedScorer
+
+DEFAULT_PARAMS = {"fixed": {"sites": "dip6"}, "optuna": {"n_trials": 100}}
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--k", type=int, default=6)
+    p.add_argument("--surrogate", default="transformer")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--strategies", nargs="+", default=None)
+    p.add_argument("--json", help="also write the rows here")
+    args = p.parse_args(argv)
+    wb = prepare("synthetic", args.surrogate, seed=args.seed, progress=False)
+    rows = []
+    for name in args.strategies or registry.names("strategy"):
+        params = DEFAULT_PARAMS.get(name, {})
+        if name == "fixed" and args.k != 6:
+            continue
+        scorer = MaskedScorer(wb.surrogate, wb.val)  # fresh cache: each pays its own way
+        start = time.perf_counter()
+        try:
+            sel = registry.load("strategy", name)(**params).select(scorer, args.k, seed=args.seed)
+        except ValueError as exc:
+            rows.append({"strategy": name, "error": str(exc)})
+            continue
+        rows.append({
+            "strategy": name if name != "fixed" else "fixed (dip6)",
+            "sites": ", ".join(sel.sites),
+            "loc_rot_err": sel.score["loc_rot_err"],
+            "ang_err": sel.score["ang_err"],
+            "evaluations": sel.cost["evaluations"],
+            "forward_passes": sel.cost.get("forward_passes", 0),
+            "seconds": time.perf_counter() - start,
+        })  # fmt: skip
+    print(f"k={args.k}, surrogate={args.surrogate}, seed={args.seed}, "
+          f"val windows={len(wb.val)}")  # fmt: skip
+    print("| strategy | sites | loc_rot_err ° | ang_err ° | evaluations | forward passes | s |")
+    print("|---|---|---|---|---|---|---|")
+    for r in rows:
+        if "error" in r:
+            print(f"| {r['strategy']} | refused: {r['error']} | | | | | |")
+        else:
+            print(f"| {r['strategy']} | {r['sites']} | {r['loc_rot_err']:.2f} | "
+                  f"{r['ang_err']:.2f} | {r['evaluations']} | {r['forward_passes']} | "
+                  f"{r['seconds']:.1f} |")  # fmt: skip
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(rows, f, indent=2)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,188 @@
+"""AMASS: a folder of SMPL-H ``.npz`` sequences, IMUs synthesised on SMPL bodies.
+
+Layout: ``ROOT/<dataset>/<subject>/<sequence>.npz`` (ACCAD, CMU, BioMotionLab_NTroje,
+TotalCapture, ...).  The top folder becomes each recording's ``source``, so placements can be
+compared per dataset as the IMUOptimize paper does; the second folder is the subject.
+
+Per file (REFERENCE §1): ``poses`` (N, 156) axis-angle SMPL-H (the body is the first 66 numbers,
+SMPL joints 22/23 take SMPL-H's first finger joint of each hand, indices 22 and 37), ``trans``
+(N, 3), ``betas`` (first 10 used), ``mocap_framerate`` or ``mocap_frame_rate``.  AMASS is z-up:
+roots and translations are rotated by ``[[1,0,0],[0,0,1],[0,-1,0]]`` to SMPL's y-up.
+Sequences are resampled to 60 Hz (decimation for integer multiples, slerp otherwise); those of
+12 frames or fewer are dropped.  Synthesised IMUs are cached on disk.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from collections.abc import Iterable
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+from tqdm.auto import tqdm
+
+from .body import BodyModel
+from .datasets import PoseDataset, Recording
+from .imu import IMU, synthesize
+from .motion import Motion
+from .sites import SMPL_SITES, SitePool
+
+Z_UP_TO_Y_UP = np.array([[1.0, 0, 0], [0, 0, 1], [0, -1, 0]])
+MIN_FRAMES = 12
+
+
+def read_amass_file(path: str | Path) -> tuple[Motion, np.ndarray] | None:
+    """One AMASS sequence as a y-up Motion at its own rate, plus its betas (10,).
+
+    Returns ``None`` for files that hold no motion (e.g. ``shape.npz``).
+    """
+    path = Path(path)
+    try:
+        z = np.load(path, allow_pickle=False)
+    except ValueError as exc:
+        raise ValueError(f"{path}: not a plain-numpy AMASS file ({exc})") from None
+    with z:
+        if "poses" not in z.files:
+            return None
+        poses = np.asarray(z["poses"], dtype=np.float64)
+        trans = np.asarray(z["trans"], dtype=np.float64)
+        fps_key = next((k for k in ("mocap_framerate", "mocap_frame_rate") if k in z.files), None)
+        if fps_key is None:
+            raise ValueError(f"{path}: no mocap_framerate or mocap_frame_rate")
+        fps = float(z[fps_key])
+        betas = np.zeros(10)
+        if "betas" in z.files:
+            b = np.asarray(z["betas"], dtype=np.float64).ravel()[:10]
+            betas[: len(b)] = b
+    if poses.ndim != 2 or poses.shape[1] not in (72, 156, 165) or trans.shape != (len(poses), 3):
+        raise ValueError(f"{path}: poses must be (N, 156) or (N, 72) and trans (N, 3); "
+                         f"got {poses.shape} and {trans.shape}")  # fmt: skip
+    if poses.shape[1] == 72:
+        aa = poses.reshape(-1, 24, 3)
+    else:
+        aa = np.concatenate([poses[:, :66], poses[:, 66:69], poses[:, 111:114]], 1)
+        aa = aa.reshape(-1, 24, 3)
+    if not (np.isfinite(aa).all() and np.isfinite(trans).all()):
+        raise ValueError(f"{path}: poses or trans hold NaN/inf")
+    rot = Rotation.from_rotvec(aa.reshape(-1, 3)).as_matrix().reshape(-1, 24, 3, 3)
+    rot[:, 0] = Z_UP_TO_Y_UP @ rot[:, 0]
+    trans = trans @ Z_UP_TO_Y_UP.T
+    rel = path.parts
+    return Motion(
+        rot, trans, fps, activity=path.stem, source=rel[-3] if len(rel) >= 3 else ""
+    ), betas
+
+
+def _cache_key(path: Path, body_id: str, pool: SitePool, smoothing: int) -> str:
+    st = path.stat()
+    payload = [str(path.resolve()), st.st_size, st.st_mtime_ns, body_id, pool.names,
+               [s.vertex for s in pool], smoothing, 1]  # fmt: skip
+    return hashlib.sha1(json.dumps(payload).encode()).hexdigest()[:20]
+
+
+def amass_dataset(
+    root: str | Path,
+    body: str | Path | None = None,
+    *,
+    datasets: Iterable[str] | None = None,
+    pool: SitePool = SMPL_SITES,
+    smoothing: int = 1,
+    vertices: str = "max_weight",
+    max_files: int | None = None,
+    cache_dir: str | Path | None = None,
+    progress: bool = True,
+) -> PoseDataset:
+    """Load AMASS sequences and synthesise IMUs.
+
+    Parameters
+    ----------
+    root : path
+        The AMASS folder (holding one folder per dataset).
+    body : path or None
+        SMPL model file or folder (each sequence's betas shape it; see
+        :func:`placement.smpl.load_smpl_model`), or ``None`` for the built-in skeleton
+        (betas ignored).
+    datasets : iterable of str, optional
+        Top folders to load (all by default).
+    pool, smoothing
+        Sites to synthesise and the finite-difference half-width.
+    vertices : str
+        Mounting vertices (see :class:`placement.smpl.SMPLBody`).
+    max_files : int, optional
+        Stop after this many sequences (quick looks).
+    cache_dir : path, optional
+        Where synthesised IMUs are cached (``$IMUOPT_CACHE/amass``); ``""`` disables it.
+    """
+    root = Path(root)
+    if not root.is_dir():
+        raise FileNotFoundError(f"AMASS folder {root} does not exist")
+    files = sorted(root.glob("*/**/*.npz"))
+    if datasets is not None:
+        wanted = set(datasets)
+        files = [f for f in files if f.relative_to(root).parts[0] in wanted]
+    if max_files is not None:
+        files = files[:max_files]
+    if not files:
+        raise FileNotFoundError(f"no AMASS .npz files under {root}/<dataset>/...")
+    arrays = None
+    if body is not None:
+        from .smpl import load_smpl_model
+
+        arrays = load_smpl_model(body)
+    cache = None
+    if cache_dir != "":
+        base = Path(cache_dir) if cache_dir else Path(
+            os.environ.get("IMUOPT_CACHE", Path.home() / ".cache/imuoptimize"))  # fmt: skip
+        cache = base / "amass"
+    body_id = (
+        "skeleton"
+        if arrays is None
+        else hashlib.sha1(
+            np.ascontiguousarray(arrays["v_template"], dtype=np.float32).tobytes()
+        ).hexdigest()[:10]
+    )
+    recs = []
+    for path in tqdm(files, desc="AMASS", disable=not progress):
+        rel = path.relative_to(root).parts
+        dataset, subject = rel[0], "/".join(rel[:2]) if len(rel) > 2 else rel[0]
+        key = (
+            cache / f"{_cache_key(path, body_id + vertices, pool, smoothing)}.npz"
+            if cache
+            else None
+        )
+        if key is not None and key.exists():
+            with np.load(key, allow_pickle=False) as z:
+                imu = IMU(z["ori"], z["acc"], pool.names, float(z["fps"]))
+                pose = z["pose"]
+        else:
+            read = read_amass_file(path)
+            if read is None:
+                continue
+            motion, betas = read
+            motion = motion.resample(60.0)
+            if motion.n_frames <= MIN_FRAMES:
+                continue
+            b: BodyModel
+            if arrays is None:
+                from .skeleton import Skeleton
+
+                b = Skeleton()
+            else:
+                from .smpl import SMPLBody
+
+                b = SMPLBody(arrays, betas, vertices=vertices)
+            imu = synthesize(motion, b, pool, smoothing=smoothing)
+            pose = motion.rotations
+            if key is not None:
+                key.parent.mkdir(parents=True, exist_ok=True)
+                tmp = key.with_name(key.stem + f".{os.getpid()}.tmp.npz")
+                np.savez(tmp, ori=imu.orientation, acc=imu.acceleration, pose=pose, fps=imu.fps)
+                tmp.replace(key)
+        recs.append(Recording(imu, pose, subject, path.stem, dataset))
+    if not recs:
+        raise ValueError(f"no usable AMASS sequence under {root} (all shorter than "
+                         f"{MIN_FRAMES + 1} frames at 60 Hz, or without poses)")  # fmt: skip
+    return PoseDataset(recs, pool, "amass")

@@ -1,0 +1,151 @@
+"""Real human motion clips: the DeepMimic humanoid clips that ship with pybullet.
+
+``pybullet_data/data/motions/humanoid3d_*.txt`` (optional extra ``imuoptimize[mocap]``) hold
+15 motion-capture clips (walk, run, jump, kicks, punch, dances, cartwheel, backflip, crawl,
+get-ups, roll, spins; about 34 s).  Each is JSON with ``Frames``, every frame 44 numbers:
+[0] duration (s), [1:4] root position, [4:8] root orientation, [8:12] chest, [12:16] neck,
+[16:20] right hip, [20] right knee angle, [21:25] right ankle, [25:29] right shoulder,
+[29] right elbow angle, [30:34] left hip, [34] left knee, [35:39] left ankle, [39:43] left
+shoulder, [43] left elbow.  Quaternions are stored w first.
+
+Retargeting onto the SMPL skeleton
+----------------------------------
+The humanoid is y-up and faces +x with its right side towards +z, arms hanging at rest.
+SMPL is y-up, faces +z, its left towards +x, arms horizontal at rest.  So
+
+1. every DeepMimic global rotation G is mapped to SMPL's axes: ``C G C^T`` with
+   ``C = [[0, 0, -1], [0, 1, 0], [1, 0, 0]]`` (SMPL x = -DeepMimic z, SMPL z = DeepMimic x);
+   positions are mapped by ``C`` too;
+2. each SMPL segment's global rotation is that of its DeepMimic segment times the rest-pose
+   offset (the arms: a 90° rotation that lowers SMPL's T-pose arm to DeepMimic's rest);
+3. local SMPL rotations follow (``G_parent^T G``).  Joint map: root → pelvis; chest →
+   spine1, spine2, spine3 (a third of the chest rotation each); neck → neck; hips, knees
+   (revolute about the lateral axis), ankles, shoulders, elbows (revolute) → their SMPL
+   namesakes.  Collars, head, wrists, hands and feet have no counterpart: identity locally.
+
+``imuopt show --clip walk`` draws a clip, which is how this mapping was checked.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterable
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation, Slerp
+
+from .datasets import PoseDataset, from_motions
+from .motion import TARGET_FPS, Motion
+from .sites import SMPL_SITES, SitePool
+from .skeleton import Skeleton
+
+C = np.array([[0.0, 0, -1], [0, 1, 0], [1, 0, 0]])
+_Q = {"root": 4, "chest": 8, "neck": 12, "right_hip": 16, "right_ankle": 21,
+      "right_shoulder": 25, "left_hip": 30, "left_ankle": 35, "left_shoulder": 39}  # fmt: skip
+_ANGLE = {"right_knee": 20, "right_elbow": 29, "left_knee": 34, "left_elbow": 43}
+
+
+def clip_dir() -> Path:
+    try:
+        import pybullet_data
+    except ImportError:
+        raise ImportError(
+            "the DeepMimic clips ship with pybullet: pip install 'imuoptimize[mocap]'"
+        ) from None
+    return Path(pybullet_data.getDataPath()) / "data" / "motions"
+
+
+def clip_names() -> list[str]:
+    return sorted(p.stem.removeprefix("humanoid3d_") for p in clip_dir().glob("humanoid3d_*.txt"))
+
+
+def _quat(frames: np.ndarray, i: int) -> Rotation:
+    wxyz = frames[:, i : i + 4]
+    return Rotation.from_quat(wxyz[:, [1, 2, 3, 0]])
+
+
+def _to_smpl(r: Rotation) -> np.ndarray:
+    return C @ r.as_matrix() @ C.T
+
+
+def read_clip(path: str | Path, fps: float = TARGET_FPS) -> Motion:
+    """One DeepMimic clip retargeted to an SMPL-topology Motion at ``fps``."""
+    path = Path(path)
+    frames = np.asarray(json.loads(path.read_text())["Frames"], dtype=np.float64)
+    if frames.ndim != 2 or frames.shape[1] != 44:
+        raise ValueError(f"{path}: expected frames of 44 numbers, got {frames.shape}")
+    t = np.concatenate([[0.0], np.cumsum(frames[:-1, 0])])
+    t_new = np.arange(0.0, t[-1] + 1e-9, 1.0 / fps)
+
+    def resample_rot(r: Rotation) -> Rotation:
+        return Slerp(t, r)(t_new)
+
+    root = resample_rot(_quat(frames, _Q["root"]))
+    local = {k: resample_rot(_quat(frames, i)) for k, i in _Q.items() if k != "root"}
+    for k, i in _ANGLE.items():
+        angle = np.interp(t_new, t, frames[:, i])
+        local[k] = Rotation.from_rotvec(angle[:, None] * [0, 0, 1.0])
+    pos = np.stack([np.interp(t_new, t, frames[:, 1 + a]) for a in range(3)], -1)
+
+    g = {"root": root}
+    g["chest"] = root * local["chest"]
+    g["neck"] = g["chest"] * local["neck"]
+    for side in ("left", "right"):
+        g[f"{side}_hip"] = root * local[f"{side}_hip"]
+        g[f"{side}_knee"] = g[f"{side}_hip"] * local[f"{side}_knee"]
+        g[f"{side}_ankle"] = g[f"{side}_knee"] * local[f"{side}_ankle"]
+        g[f"{side}_shoulder"] = g["chest"] * local[f"{side}_shoulder"]
+        g[f"{side}_elbow"] = g[f"{side}_shoulder"] * local[f"{side}_elbow"]
+    n = len(t_new)
+    glob = np.tile(np.eye(3), (n, 24, 1, 1))
+    arm_down = {"left": Rotation.from_euler("z", -90, degrees=True).as_matrix(),
+                "right": Rotation.from_euler("z", 90, degrees=True).as_matrix()}  # fmt: skip
+    glob[:, 0] = _to_smpl(root)
+    chest = _to_smpl(g["chest"])
+    spine_local = Rotation.from_matrix(np.einsum("tji,tjk->tik", glob[:, 0], chest)).as_rotvec()
+    third = Rotation.from_rotvec(spine_local / 3).as_matrix()
+    glob[:, 3] = glob[:, 0] @ third
+    glob[:, 6] = glob[:, 3] @ third
+    glob[:, 9] = glob[:, 6] @ third
+    glob[:, 12] = _to_smpl(g["neck"])
+    for j in (13, 14):
+        glob[:, j] = glob[:, 9]
+    glob[:, 15] = glob[:, 12]
+    for side, (hip, knee, ankle, foot, sh, el, wr, hand) in {
+        "left": (1, 4, 7, 10, 16, 18, 20, 22), "right": (2, 5, 8, 11, 17, 19, 21, 23)
+    }.items():  # fmt: skip
+        glob[:, hip] = _to_smpl(g[f"{side}_hip"])
+        glob[:, knee] = _to_smpl(g[f"{side}_knee"])
+        glob[:, ankle] = _to_smpl(g[f"{side}_ankle"])
+        glob[:, foot] = glob[:, ankle]
+        glob[:, sh] = _to_smpl(g[f"{side}_shoulder"]) @ arm_down[side]
+        glob[:, el] = _to_smpl(g[f"{side}_elbow"]) @ arm_down[side]
+        glob[:, wr] = glob[:, el]
+        glob[:, hand] = glob[:, el]
+    from .sites import PARENTS
+
+    local_smpl = np.empty_like(glob)
+    local_smpl[:, 0] = glob[:, 0]
+    for j in range(1, 24):
+        local_smpl[:, j] = np.einsum("tji,tjk->tik", glob[:, PARENTS[j]], glob[:, j])
+    name = path.stem.removeprefix("humanoid3d_")
+    return Motion(local_smpl, pos @ C.T, fps, subject=f"deepmimic:{name}", activity=name,
+                  source="deepmimic")  # fmt: skip
+
+
+def deepmimic_motions(names: Iterable[str] | None = None, fps: float = TARGET_FPS) -> list[Motion]:
+    """The clips (all 15 by default) as Motions."""
+    available = clip_names()
+    names = list(names) if names is not None else available
+    for n in names:
+        if n not in available:
+            raise KeyError(f"unknown DeepMimic clip {n!r}; clips: {', '.join(available)}")
+    return [read_clip(clip_dir() / f"humanoid3d_{n}.txt", fps) for n in names]
+
+
+def deepmimic_dataset(names: Iterable[str] | None = None, *, body: Skeleton | None = None,
+                      pool: SitePool = SMPL_SITES, smoothing: int = 1) -> PoseDataset:  # fmt: skip
+    """The clips with IMUs synthesised on the built-in skeleton, each clip its own subject."""
+    motions = deepmimic_motions(names)
+    return from_motions(motions, body or Skeleton(), pool, smoothing=smoothing, name="deepmimic")

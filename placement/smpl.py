@@ -1,0 +1,220 @@
+"""SMPL bodies through smplx: safe model loading and subset skinning of mounting vertices.
+
+Model files are the user's (SMPL is distributed after registration).  Both the original
+``.pkl`` (whose arrays are chumpy objects: read with :mod:`placement.safe_pickle`, no chumpy or
+code execution needed) and plain ``.npz`` files load; smplx reads them through its
+``data_struct`` argument (its own ``.npz`` path fails, REFERENCE §7).
+
+:class:`SMPLBody` skins only the vertices that carry sensors, with the same maths as the full
+mesh (shape and pose blend shapes, linear blend skinning), so synthesis costs a few vertices per
+frame instead of 6,890.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from .body import BodyModel
+from .safe_pickle import safe_load
+from .sites import N_JOINTS, SitePool
+
+REQUIRED_KEYS = ("v_template", "shapedirs", "posedirs", "J_regressor", "weights",
+                 "kintree_table", "f")  # fmt: skip
+
+#: Hand-picked mounting vertices of the anchors' six sensors, by SMPL joint (REFERENCE §2).
+VERTEX_SETS: dict[str, dict[int, int]] = {
+    "transpose": {18: 1961, 19: 5424, 4: 1176, 5: 4662, 15: 411, 0: 3021},
+    "dip": {18: 1962, 19: 5431, 4: 1096, 5: 4583, 15: 412, 0: 3021},
+    "imuposer": {18: 1961, 19: 5424, 1: 876, 2: 4362, 15: 411, 0: 3021},
+}
+
+SMPL_HELP = (
+    "SMPL model files are distributed by the Max Planck Institute after free registration at "
+    "https://smpl.is.tue.mpg.de ('SMPL for Python'). Put SMPL_NEUTRAL.pkl (or SMPL_MALE.pkl / "
+    "SMPL_FEMALE.pkl, or an .npz made by `imuopt convert-smpl`) in {where} or pass its path, "
+    "e.g. --body smpl:/path/to/SMPL_NEUTRAL.pkl."
+)
+
+
+def default_model_dir() -> Path:
+    """``$IMUOPT_SMPL_DIR`` or ``~/.cache/imuoptimize/smpl``."""
+    return Path(os.environ.get("IMUOPT_SMPL_DIR", Path.home() / ".cache/imuoptimize/smpl"))
+
+
+def find_model_file(path: str | Path | None = None, gender: str = "neutral") -> Path:
+    """Resolve a model file from a file, a folder, or the default folder.
+
+    Raises
+    ------
+    FileNotFoundError
+        Saying where SMPL is obtained and where to put it.
+    """
+    where = Path(path) if path is not None else default_model_dir()
+    if where.is_file():
+        return where
+    if where.is_dir():
+        stem = f"SMPL_{gender.upper()}"
+        names = [f"{stem}.npz", f"{stem}.pkl", f"basicmodel_{gender[0]}_lbs_10_207_0_v1.0.0.pkl",
+                 f"basicModel_{gender[0]}_lbs_10_207_0_v1.0.0.pkl",
+                 "basicmodel_neutral_lbs_10_207_0_v1.1.0.pkl"]  # fmt: skip
+        for name in names:
+            if (where / name).is_file():
+                return where / name
+    raise FileNotFoundError(
+        f"no SMPL model file found at {where}. " + SMPL_HELP.format(where=where)
+    )
+
+
+def load_smpl_model(
+    path: str | Path | None = None, gender: str = "neutral"
+) -> dict[str, np.ndarray]:
+    """Load SMPL model arrays from ``.npz`` or ``.pkl`` (chumpy or plain), safely.
+
+    Returns
+    -------
+    dict
+        ``v_template`` (V, 3), ``shapedirs`` (V, 3, B), ``posedirs`` (V, 3, 207),
+        ``J_regressor`` (24, V) dense, ``weights`` (V, 24), ``kintree_table`` (2, 24),
+        ``f`` (F, 3).
+    """
+    file = find_model_file(path, gender)
+    if file.suffix == ".npz":
+        with np.load(file, allow_pickle=False) as z:
+            data = {k: z[k] for k in z.files}
+    elif file.suffix == ".pkl":
+        data = safe_load(file)
+    else:
+        raise ValueError(f"{file}: SMPL model files are .pkl or .npz")
+    missing = [k for k in REQUIRED_KEYS if k not in data]
+    if missing:
+        raise ValueError(f"{file} is not an SMPL model: missing {missing}")
+    out = {k: np.asarray(data[k]) for k in REQUIRED_KEYS}
+    out["J_regressor"] = np.asarray(out["J_regressor"], dtype=np.float64)
+    out["kintree_table"] = out["kintree_table"].astype(np.int64)
+    out["f"] = out["f"].astype(np.int64)
+    v = out["v_template"].shape[0]
+    expect = {"v_template": (v, 3), "J_regressor": (N_JOINTS, v), "weights": (v, N_JOINTS),
+              "kintree_table": (2, N_JOINTS)}  # fmt: skip
+    for key, shape in expect.items():
+        if out[key].shape != shape:
+            raise ValueError(f"{file}: {key} has shape {out[key].shape}, expected {shape}")
+    if out["shapedirs"].shape[:2] != (v, 3) or out["posedirs"].shape != (v, 3, 207):
+        raise ValueError(f"{file}: shapedirs must be (V, 3, B) and posedirs (V, 3, 207)")
+    return out
+
+
+def convert_smpl(src: str | Path, dst: str | Path) -> Path:
+    """Write a clean ``.npz`` (plain numpy, no pickle) from any SMPL model file."""
+    arrays = load_smpl_model(src)
+    dst = Path(dst)
+    np.savez(dst, **arrays)
+    return dst if dst.suffix == ".npz" else dst.with_suffix(dst.suffix + ".npz")
+
+
+def smplx_model(arrays: Mapping[str, np.ndarray], gender: str = "neutral", num_betas: int = 10,
+                dtype=torch.float64):  # fmt: skip
+    """An ``smplx.SMPL`` built from loaded arrays (through ``data_struct``)."""
+    import smplx
+    from smplx.utils import Struct
+
+    return smplx.SMPL(model_path="", data_struct=Struct(**arrays), gender=gender,
+                      num_betas=num_betas, dtype=dtype)  # fmt: skip
+
+
+@dataclass(eq=False)
+class SMPLBody(BodyModel):
+    """An SMPL body of given shape, skinning only its sensors' mounting vertices.
+
+    Parameters
+    ----------
+    arrays : mapping
+        From :func:`load_smpl_model`.
+    betas : sequence of float
+        Shape coefficients (the first 10 are used).
+    vertices : str or mapping of int to int
+        Mounting vertex per SMPL joint: ``"max_weight"`` (the IMUOptimize paper: per joint the
+        vertex with the largest skinning weight), a name of :data:`VERTEX_SETS` (its joints use
+        the named vertex, the others the largest weight), or your own joint -> vertex mapping.
+        A site's own ``vertex`` always wins.
+    """
+
+    arrays: Mapping[str, np.ndarray]
+    betas: Sequence[float] = ()
+    vertices: str | Mapping[int, int] = "max_weight"
+
+    def __post_init__(self) -> None:
+        self._model = smplx_model(self.arrays)
+        betas = np.zeros(10)
+        given = np.asarray(self.betas, dtype=np.float64).ravel()[:10]
+        betas[: len(given)] = given
+        self._betas = torch.from_numpy(betas)[None]
+        m = self._model
+        from smplx.lbs import blend_shapes, vertices2joints
+
+        with torch.no_grad():
+            self._v_shaped = (m.v_template + blend_shapes(self._betas.to(m.v_template.dtype),
+                                                          m.shapedirs))[0]  # fmt: skip
+            self._joints_rest = vertices2joints(m.J_regressor, self._v_shaped[None])[0]
+        self._parents = m.parents
+        weights = m.lbs_weights
+        self._default_vertex = {j: int(torch.argmax(weights[:, j])) for j in range(N_JOINTS)}
+        if isinstance(self.vertices, str) and self.vertices != "max_weight":
+            if self.vertices not in VERTEX_SETS:
+                raise KeyError(f"unknown vertex set {self.vertices!r}; known: max_weight, "
+                               f"{', '.join(VERTEX_SETS)}")  # fmt: skip
+            self._default_vertex.update(VERTEX_SETS[self.vertices])
+        elif isinstance(self.vertices, Mapping):
+            self._default_vertex.update({int(j): int(v) for j, v in self.vertices.items()})
+        n_vertices = self._v_shaped.shape[0]
+        bad = [v for v in self._default_vertex.values() if not 0 <= v < n_vertices]
+        if bad:
+            raise ValueError(f"vertex ids {bad} are outside the model's {n_vertices} vertices")
+
+    @property
+    def fingerprint(self) -> str:
+        h = hashlib.sha1()
+        for k in ("v_template", "shapedirs", "weights"):
+            h.update(np.ascontiguousarray(self.arrays[k], dtype=np.float32).tobytes())
+        h.update(self._betas.numpy().tobytes())
+        h.update(repr(sorted(self._default_vertex.items())).encode())
+        return "smpl-" + h.hexdigest()[:10]
+
+    def mount_vertex(self, site) -> int:
+        return site.vertex if site.vertex is not None else self._default_vertex[site.joint]
+
+    def _transforms(self, rotations: torch.Tensor):
+        from smplx.lbs import batch_rigid_transform
+
+        lead = rotations.shape[:-3]
+        rot = rotations.reshape(-1, N_JOINTS, 3, 3).to(self._v_shaped.dtype)
+        joints = self._joints_rest.expand(rot.shape[0], N_JOINTS, 3)
+        posed, transforms = batch_rigid_transform(rot, joints, self._parents, dtype=rot.dtype)
+        return lead, rot, posed, transforms
+
+    def forward_kinematics(self, rotations, translation):
+        rotations = torch.as_tensor(rotations)
+        lead, _, posed, transforms = self._transforms(rotations)
+        trans = torch.as_tensor(translation, dtype=posed.dtype).reshape(-1, 1, 3)
+        glob = transforms[..., :3, :3]
+        return glob.reshape(*lead, N_JOINTS, 3, 3), (posed + trans).reshape(*lead, N_JOINTS, 3)
+
+    def mount_points(self, rotations, translation, sites: SitePool):
+        rotations = torch.as_tensor(rotations)
+        idx = torch.tensor([self.mount_vertex(s) for s in sites])
+        lead, rot, _, transforms = self._transforms(rotations)
+        m = self._model
+        eye = torch.eye(3, dtype=rot.dtype)
+        pose_feature = (rot[:, 1:] - eye).reshape(rot.shape[0], -1)  # (B, 207)
+        posedirs = m.posedirs.view(-1, m.v_template.shape[0], 3)[:, idx]  # (207, n, 3)
+        v_posed = self._v_shaped[idx] + torch.einsum("bp,pnc->bnc", pose_feature, posedirs)
+        skin = torch.einsum("nj,bjrc->bnrc", m.lbs_weights[idx], transforms)  # (B, n, 4, 4)
+        v = (skin[..., :3, :3] @ v_posed.unsqueeze(-1)).squeeze(-1) + skin[..., :3, 3]
+        trans = torch.as_tensor(translation, dtype=v.dtype).reshape(-1, 1, 3)
+        return (v + trans).reshape(*lead, len(idx), 3)

@@ -1,0 +1,68 @@
+"""The DeepMimic mocap clips shipped with pybullet (the `mocap` extra)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+pytest.importorskip("pybullet_data", reason="install the mocap extra: pip install -e '.[mocap]'")
+
+from placement.cli import main  # noqa: E402
+from placement.deepmimic import clip_names, deepmimic_dataset, deepmimic_motions  # noqa: E402
+
+
+def test_all_fifteen_clips_load_as_valid_motions():
+    names = clip_names()
+    assert len(names) == 15 and {"walk", "run", "cartwheel", "backflip"} <= set(names)
+    motions = deepmimic_motions()
+    total = sum(m.duration for m in motions)
+    assert 30 < total < 36  # about 34 s of source motion, resampled to 60 Hz
+    assert all(m.fps == 60 and m.source == "deepmimic" for m in motions)
+
+
+def test_retargeted_walk_looks_like_walking():
+    walk = deepmimic_motions(["walk"])[0]
+    travel = walk.translation[-1] - walk.translation[0]
+    assert travel[2] > 0.8 and abs(travel[0]) < 0.3  # forward is SMPL +z
+    knee = np.degrees(np.linalg.norm(
+        Rotation.from_matrix(walk.rotations[:, [4, 5]].reshape(-1, 3, 3)).as_rotvec(), axis=-1
+    )).reshape(-1, 2)  # fmt: skip
+    assert knee.max() > 40  # the knees bend in swing...
+    # ... and the legs alternate: left and right knee flexion are out of phase
+    assert np.corrcoef(knee[:, 0], knee[:, 1])[0, 1] < 0
+    # arms hang down (retargeted from DeepMimic's rest), not in SMPL's T-pose
+    import torch
+
+    from placement.skeleton import Skeleton
+
+    _, joints = Skeleton().forward_kinematics(torch.tensor(walk.rotations).double(),
+                                              torch.tensor(walk.translation))  # fmt: skip
+    assert (joints[:, 20, 1] < joints[:, 16, 1] - 0.3).all()  # wrists well below shoulders
+
+
+def test_clips_as_a_dataset_and_from_the_cli(tmp_path):
+    ds = deepmimic_dataset(["walk", "run", "jump"])
+    assert len(ds) == 3 and ds.activities == ["jump", "run", "walk"]
+    out = tmp_path / "walk.png"
+    assert main(["show", "--clip", "walk", "--out", str(out), "--frames", "4"]) == 0
+    assert out.read_bytes()[:4] == b"\x89PNG"
+    rc = main(
+        [
+            "select",
+            "--k",
+            "2",
+            "--dataset",
+            "deepmimic",
+            "--train",
+            '{"epochs": 1}',
+            "--surrogate-params",
+            '{"d_model": 16, "layers": 1, "heads": 2, "ff": 32}',
+            "--quiet",
+            "--out",
+            str(tmp_path),
+            "--cache-dir",
+            str(tmp_path / "c"),
+        ]
+    )
+    assert rc == 0
