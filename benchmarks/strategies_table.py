@@ -29,38 +29,33 @@ def main(argv=None) -> int:
     p.add_argument("--json", help="also write the rows here")
     args = p.parse_args(argv)
     wb = prepare("synthetic", args.surrogate, seed=args.seed, progress=False)
+    print(f"k={args.k}, surrogate={args.surrogate}, seed={args.seed}, "
+          f"val windows={len(wb.val)}", flush=True)  # fmt: skip
+    print("| strategy | sites | loc_rot_err ° | ang_err ° | evaluations | forward passes | s |")
+    print("|---|---|---|---|---|---|---|", flush=True)
     rows = []
     for name in args.strategies or registry.names("strategy"):
         params = DEFAULT_PARAMS.get(name, {})
-        if name == "fixed" and args.k != 6:
-            continue
         scorer = MaskedScorer(wb.surrogate, wb.val)  # fresh cache: each pays its own way
         start = time.perf_counter()
+        label = "fixed (dip6)" if name == "fixed" else name
         try:
             sel = registry.load("strategy", name)(**params).select(scorer, args.k, seed=args.seed)
         except ValueError as exc:
-            rows.append({"strategy": name, "error": str(exc)})
+            rows.append({"strategy": label, "error": str(exc)})
+            print(f"| {label} | refused: {exc} | | | | | |", flush=True)
             continue
-        rows.append({
-            "strategy": name if name != "fixed" else "fixed (dip6)",
-            "sites": ", ".join(sel.sites),
-            "loc_rot_err": sel.score["loc_rot_err"],
-            "ang_err": sel.score["ang_err"],
-            "evaluations": sel.cost["evaluations"],
-            "forward_passes": sel.cost.get("forward_passes", 0),
-            "seconds": time.perf_counter() - start,
-        })  # fmt: skip
-    print(f"k={args.k}, surrogate={args.surrogate}, seed={args.seed}, "
-          f"val windows={len(wb.val)}")  # fmt: skip
-    print("| strategy | sites | loc_rot_err ° | ang_err ° | evaluations | forward passes | s |")
-    print("|---|---|---|---|---|---|---|")
-    for r in rows:
-        if "error" in r:
-            print(f"| {r['strategy']} | refused: {r['error']} | | | | | |")
-        else:
-            print(f"| {r['strategy']} | {r['sites']} | {r['loc_rot_err']:.2f} | "
-                  f"{r['ang_err']:.2f} | {r['evaluations']} | {r['forward_passes']} | "
-                  f"{r['seconds']:.1f} |")  # fmt: skip
+        r = {"strategy": label, "sites": ", ".join(sel.sites),
+             "loc_rot_err": sel.score["loc_rot_err"], "ang_err": sel.score["ang_err"],
+             "evaluations": sel.cost["evaluations"],
+             "forward_passes": sel.cost.get("forward_passes", 0),
+             "seconds": time.perf_counter() - start}  # fmt: skip
+        rows.append(r)
+        print(
+            f"| {r['strategy']} | {r['sites']} | {r['loc_rot_err']:.2f} | {r['ang_err']:.2f} "
+            f"| {r['evaluations']} | {r['forward_passes']} | {r['seconds']:.1f} |",
+            flush=True,
+        )
     if args.json:
         with open(args.json, "w") as f:
             json.dump(rows, f, indent=2)

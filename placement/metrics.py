@@ -54,51 +54,77 @@ def _with_ignored_identity(local: torch.Tensor) -> torch.Tensor:
     return out
 
 
+def _check_shape(x: torch.Tensor, name: str) -> None:
+    if x.ndim != 5 or x.shape[-3:] != (24, 3, 3):
+        raise ValueError(f"{name} must be (B, T, 24, 3, 3) local rotations; got {tuple(x.shape)}")
+
+
+def truth_kinematics(true: torch.Tensor, body: BodyModel | None = None) -> dict[str, torch.Tensor]:
+    """The ground-truth side of :func:`per_window_errors`, to compute once and reuse.
+
+    Returns global rotations with and without the ignored-joint convention and the
+    convention's joint positions, all float64.
+    """
+    body = body or Skeleton()
+    _check_shape(true, "true")
+    true = true.double()
+    zero = torch.zeros(true.shape[:2] + (3,), dtype=true.dtype)
+    glob, _ = body.forward_kinematics(true, zero)
+    glob_i, joints_i = body.forward_kinematics(_with_ignored_identity(true), zero)
+    return {"local": true, "glob": glob, "glob_i": glob_i, "joints_i": joints_i}
+
+
 def per_window_errors(
     pred: torch.Tensor,
-    true: torch.Tensor,
+    true: torch.Tensor | None,
     *,
     body: BodyModel | None = None,
     fps: float = 60.0,
+    truth: dict[str, torch.Tensor] | None = None,
 ) -> dict[str, torch.Tensor]:
     """Every metric of :data:`METRICS` per window.
 
     Parameters
     ----------
     pred, true : Tensor, shape (B, T, 24, 3, 3)
-        Local joint rotations.
+        Local joint rotations.  ``true`` may be ``None`` when ``truth`` is given.
     body : BodyModel, optional
         Skeleton used for global rotations and positions; a 1.70 m :class:`Skeleton` by default.
     fps : float
         Frame rate, for jitter.
+    truth : dict, optional
+        :func:`truth_kinematics` of ``true`` with the same body, reused across predictions.
 
     Returns
     -------
     dict of str to Tensor of shape (B,)
     """
+    body = body or Skeleton()
+    _check_shape(pred, "pred")
+    if truth is None:
+        if true is None:
+            raise ValueError("give true rotations or their truth_kinematics")
+        truth = truth_kinematics(true, body)
+    true = truth["local"]
     if pred.shape != true.shape or pred.shape[-3:] != (24, 3, 3) or pred.ndim != 5:
         raise ValueError(
             f"pred and true must both be (B, T, 24, 3, 3); got {tuple(pred.shape)} and "
             f"{tuple(true.shape)}"
         )
-    body = body or Skeleton()
-    pred, true = pred.double(), true.double()
+    pred = pred.double()
     zero = torch.zeros(pred.shape[:2] + (3,), dtype=pred.dtype)
     out = {
         "mse": ((pred - true) ** 2).mean(dim=(1, 2, 3, 4)),
         "loc_rot_err": angle_between(pred, true).mean(dim=(1, 2)) * _DEG,
     }
-    gp, _ = body.forward_kinematics(pred, zero)
-    gt, _ = body.forward_kinematics(true, zero)
-    out["global_rot_err"] = angle_between(gp, gt).mean(dim=(1, 2)) * _DEG
+    gp, jp = body.forward_kinematics(pred, zero)
+    out["global_rot_err"] = angle_between(gp, truth["glob"]).mean(dim=(1, 2)) * _DEG
     gp_i, jp_i = body.forward_kinematics(_with_ignored_identity(pred), zero)
-    gt_i, jt_i = body.forward_kinematics(_with_ignored_identity(true), zero)
-    ang = angle_between(gp_i, gt_i) * _DEG
+    ang = angle_between(gp_i, truth["glob_i"]) * _DEG
     out["sip_err"] = ang[..., list(SIP_JOINTS)].mean(dim=(1, 2))
     out["ang_err"] = ang.mean(dim=(1, 2))
-    out["pos_err"] = (jp_i - jt_i).norm(dim=-1).mean(dim=(1, 2)) * 100.0
+    out["pos_err"] = (jp_i - truth["joints_i"]).norm(dim=-1).mean(dim=(1, 2)) * 100.0
     if pred.shape[1] >= 4:
-        _, jp = body.forward_kinematics(pred, zero)
         third = jp[:, 3:] - 3 * jp[:, 2:-1] + 3 * jp[:, 1:-2] - jp[:, :-3]
         out["jitter"] = (third * fps**3).norm(dim=-1).mean(dim=(1, 2)) / 100.0
     else:
@@ -106,6 +132,6 @@ def per_window_errors(
     return {k: v.float() for k, v in out.items()}
 
 
-def pose_errors(pred: torch.Tensor, true: torch.Tensor, **kwargs) -> dict[str, float]:
+def pose_errors(pred: torch.Tensor, true: torch.Tensor | None, **kwargs) -> dict[str, float]:
     """Mean of :func:`per_window_errors` over windows, as plain floats."""
     return {k: float(v.mean()) for k, v in per_window_errors(pred, true, **kwargs).items()}

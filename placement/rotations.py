@@ -32,7 +32,9 @@ def rotation_angle(r: torch.Tensor) -> torch.Tensor:
 
 def angle_between(r1: torch.Tensor, r2: torch.Tensor) -> torch.Tensor:
     """Geodesic angle in radians between two batches of rotation matrices."""
-    return rotation_angle(r1.transpose(-1, -2) @ r2)
+    # trace(R1^T R2) = sum of elementwise products: no matrix product needed
+    trace = (r1 * r2).sum(dim=(-1, -2))
+    return torch.acos(((trace - 1.0) / 2.0).clamp(-1.0, 1.0))
 
 
 def orthonormality_error(r: torch.Tensor) -> torch.Tensor:

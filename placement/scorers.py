@@ -12,7 +12,7 @@ import torch
 
 from .candidates import Candidate
 from .datasets import Windows
-from .metrics import METRICS, pose_errors
+from .metrics import METRICS, pose_errors, truth_kinematics
 from .sites import SitePool
 
 
@@ -146,6 +146,7 @@ class MaskedScorer(Scorer):
         self.model = model
         self.windows = windows
         self.batch_size = batch_size
+        self._truth = None  # ground-truth kinematics, computed on first use
 
     @property
     def surrogate_kind(self) -> str:
@@ -169,9 +170,10 @@ class MaskedScorer(Scorer):
         return torch.cat(out)
 
     def _evaluate(self, candidates):
-        return [
-            pose_errors(self.predict(c), self.windows.y, fps=self.windows.fps) for c in candidates
-        ]
+        if self._truth is None:
+            self._truth = truth_kinematics(self.windows.y)
+        return [pose_errors(self.predict(c), None, truth=self._truth, fps=self.windows.fps)
+                for c in candidates]  # fmt: skip
 
     def describe(self) -> dict:
         return {

@@ -173,18 +173,22 @@ class Skeleton(BodyModel):
 
     def forward_kinematics(self, rotations, translation):
         rotations = torch.as_tensor(rotations)
-        translation = torch.as_tensor(translation, dtype=rotations.dtype)
-        offsets = torch.as_tensor(self.bone_offsets(), dtype=rotations.dtype)
-        glob = [rotations[..., 0, :, :]]
-        pos = [translation]
+        lead = rotations.shape[:-3]
+        rot = rotations.reshape(-1, N_JOINTS, 3, 3)
+        trans = torch.as_tensor(translation, dtype=rot.dtype).reshape(-1, 3)
+        offsets = torch.as_tensor(self.bone_offsets(), dtype=rot.dtype)
+        glob = torch.empty_like(rot)
+        pos = torch.empty(rot.shape[0], N_JOINTS, 3, dtype=rot.dtype)
+        glob[:, 0], pos[:, 0] = rot[:, 0], trans
+        # einsum on (B, 3, 3) is several times faster than batched @ for tiny matrices
         for j in range(1, N_JOINTS):
             p = PARENTS[j]
-            glob.append(glob[p] @ rotations[..., j, :, :])
-            pos.append(pos[p] + (glob[p] @ offsets[j].unsqueeze(-1)).squeeze(-1))
-        return torch.stack(glob, dim=-3), torch.stack(pos, dim=-2)
+            glob[:, j] = torch.einsum("bik,bkl->bil", glob[:, p], rot[:, j])
+            pos[:, j] = pos[:, p] + torch.einsum("bik,k->bi", glob[:, p], offsets[j])
+        return glob.reshape(*lead, N_JOINTS, 3, 3), pos.reshape(*lead, N_JOINTS, 3)
 
     def mount_points(self, rotations, translation, sites: SitePool):
         glob, joints = self.forward_kinematics(rotations, translation)
         idx = list(sites.joints)
         off = torch.as_tensor(self.mount_offsets()[idx], dtype=glob.dtype)
-        return joints[..., idx, :] + (glob[..., idx, :, :] @ off.unsqueeze(-1)).squeeze(-1)
+        return joints[..., idx, :] + torch.einsum("...sik,sk->...si", glob[..., idx, :, :], off)

@@ -1,0 +1,87 @@
+"""Benchmark configuration (TOML): the grid and the budgets shared by every run."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import sys
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+CONFIG_DIR = Path(__file__).parent / "configs"
+
+
+@dataclass
+class DatasetSpec:
+    """One dataset of the grid and its groups.
+
+    ``groups`` maps a group name to the activities (``group_by="activity"``), sources
+    (``"dataset"``, e.g. AMASS sub-datasets) or subjects (``"subject"``) it holds; an empty
+    list means every window.  Surrogates train on the whole training split; groups choose
+    the validation windows a search scores on and the test windows validation reports.
+    """
+
+    name: str
+    spec: str = "synthetic"
+    params: dict[str, Any] = field(default_factory=dict)
+    body: str | None = None
+    group_by: str = "activity"
+    groups: dict[str, list[str]] = field(default_factory=lambda: {"all": []})
+
+
+@dataclass
+class BenchmarkConfig:
+    name: str
+    datasets: list[DatasetSpec]
+    architectures: list[str] = field(default_factory=lambda: ["transformer", "birnn"])
+    strategies: list[str] = field(default_factory=lambda: ["ablation", "backward", "random"])
+    strategy_params: dict[str, dict[str, Any]] = field(default_factory=dict)
+    k: list[int] = field(default_factory=lambda: [6])
+    seeds: list[int] = field(default_factory=lambda: [0])
+    references: list[str] = field(
+        default_factory=lambda: ["all", "dip6", "paper_birnn6", "paper_transformer6", "random"]
+    )
+    validation_seeds: list[int] = field(default_factory=lambda: [0, 1])
+    fidelity_candidates: int = 0
+    window: int = 64
+    stride: int = 32
+    size: str = "small"
+    surrogate_params: dict[str, dict[str, Any]] = field(default_factory=dict)
+    train: dict[str, Any] = field(default_factory=dict)
+    retrain: dict[str, Any] = field(default_factory=lambda: {"epochs": 5})
+    site_cost: dict[str, float] = field(default_factory=dict)
+
+    def digest(self) -> str:
+        """Hash of everything that changes results (not the name)."""
+        d = asdict(self)
+        d.pop("name")
+        return hashlib.sha1(json.dumps(d, sort_keys=True, default=str).encode()).hexdigest()[:12]
+
+
+def load_config(path_or_name: str | Path) -> BenchmarkConfig:
+    """A config from a TOML path, or a shipped one by name (``quick``, ``full``)."""
+    path = Path(path_or_name)
+    if not path.exists() and (CONFIG_DIR / f"{path_or_name}.toml").exists():
+        path = CONFIG_DIR / f"{path_or_name}.toml"
+    if not path.exists():
+        shipped = ", ".join(p.stem for p in CONFIG_DIR.glob("*.toml"))
+        raise FileNotFoundError(f"no benchmark config {path_or_name!r}; shipped: {shipped}")
+    raw = tomllib.loads(path.read_text())
+    known = set(BenchmarkConfig.__dataclass_fields__)
+    unknown = set(raw) - known
+    if unknown:
+        raise ValueError(f"{path}: unknown keys {sorted(unknown)}; known: {sorted(known)}")
+    if not raw.get("datasets"):
+        raise ValueError(f"{path}: at least one [[datasets]] table is needed")
+    datasets = [DatasetSpec(**d) for d in raw.pop("datasets")]
+    for d in datasets:
+        if d.group_by not in ("activity", "dataset", "subject"):
+            raise ValueError(f"dataset {d.name}: group_by must be activity, dataset or subject")
+    raw.setdefault("name", path.stem)
+    return BenchmarkConfig(datasets=datasets, **raw)

@@ -1,0 +1,39 @@
+"""Statistics for the harness: confidence intervals and rank correlations."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+from scipy import stats
+
+
+def mean_ci(values: Sequence[float], level: float = 0.95) -> tuple[float, float, int]:
+    """Mean and half-width of the Student-t confidence interval of the mean.
+
+    Returns ``(mean, half_width, n)``; the half-width is NaN for fewer than two values.
+    """
+    x = np.asarray([v for v in values if v is not None and math.isfinite(v)], dtype=float)
+    n = len(x)
+    if n == 0:
+        return math.nan, math.nan, 0
+    if n == 1:
+        return float(x[0]), math.nan, 1
+    half = stats.t.ppf(0.5 + level / 2, n - 1) * x.std(ddof=1) / math.sqrt(n)
+    return float(x.mean()), float(half), n
+
+
+def rank_correlations(a: Sequence[float], b: Sequence[float]) -> dict[str, float]:
+    """Spearman's rho and Kendall's tau between two scorings of the same candidates."""
+    rho = stats.spearmanr(a, b).statistic
+    tau = stats.kendalltau(a, b).statistic
+    return {"spearman": float(rho), "kendall": float(tau), "n": len(a)}
+
+
+def fmt_ci(mean: float, half: float, digits: int = 2) -> str:
+    if math.isnan(mean):
+        return "–"
+    if math.isnan(half):
+        return f"{mean:.{digits}f}"
+    return f"{mean:.{digits}f} ± {half:.{digits}f}"
