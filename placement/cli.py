@@ -110,6 +110,27 @@ def _cmd_convert(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_benchmark(args: argparse.Namespace) -> int:
+    from benchmarks.config import load_config
+    from benchmarks.harness import run_benchmark
+    from benchmarks.report import write_results
+
+    config = load_config(args.config)
+    out = args.out or f"results/{config.name}"
+    run_benchmark(config, out, progress=not args.quiet)
+    paths = write_results(out)
+    print(f"wrote {paths['md']} and {paths['csv']}")
+    return 0
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from benchmarks.report import write_report
+
+    paths = write_report(args.results, by=args.by)
+    print(f"wrote {paths['html']} and {paths['md']}")
+    return 0
+
+
 def _cmd_strategies(args: argparse.Namespace) -> int:
     rows = []
     for name in registry.names("strategy"):
@@ -173,6 +194,17 @@ def build_parser() -> argparse.ArgumentParser:
     cv.add_argument("src", help="SMPL .pkl (chumpy or plain) or .npz")
     cv.add_argument("dst", help="output .npz")
     cv.set_defaults(func=_cmd_convert)
+
+    bm = sub.add_parser("benchmark", help="run (or resume) a benchmark grid")
+    bm.add_argument("config", help="a TOML file, or a shipped config: quick, full")
+    bm.add_argument("--out", help="results folder (default results/NAME)")
+    bm.add_argument("--quiet", action="store_true")
+    bm.set_defaults(func=_cmd_benchmark)
+
+    rp = sub.add_parser("report", help="per-group placement report of a benchmark")
+    rp.add_argument("results", help="a benchmark's results folder")
+    rp.add_argument("--by", default="activity", choices=["activity", "dataset", "subset"])
+    rp.set_defaults(func=_cmd_report)
 
     st = sub.add_parser("strategies", help="list registered strategies and their cost")
     st.set_defaults(func=_cmd_strategies)

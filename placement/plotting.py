@@ -66,7 +66,8 @@ def stick_figure_strip(
             c, s = np.cos(heading), np.sin(heading)
             lateral = p[:, 0] * c - p[:, 2] * s  # subject's left
             depth = p[:, 0] * s + p[:, 2] * c  # subject's forward
-            u = -lateral if view == "front" else depth
+            # front: facing the viewer, so the subject's left is on the viewer's right
+            u = lateral if view == "front" else depth
             for j in range(1, len(PARENTS)):
                 colour = "tab:blue" if "left" in _side(j) else "tab:red" if _side(j) else "k"
                 ax.plot(u[[PARENTS[j], j]], p[[PARENTS[j], j], 1], color=colour, lw=2)

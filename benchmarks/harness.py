@@ -1,0 +1,215 @@
+"""The benchmark harness: datasets × groups × architectures × strategies × k × seeds.
+
+Three phases, every run a record in a :class:`~benchmarks.store.ResultStore` (skipped when its
+record exists, so a killed benchmark resumes where it stopped):
+
+1. **search**: each strategy picks k sites with the masked scorer on the group's validation
+   windows (surrogates train once per dataset and architecture, on the whole training split);
+2. **validate**: every chosen placement and the references (all sites, ``dip6``, the paper's two
+   sixes, a random placement) get a fresh surrogate trained on only their sites, with the same
+   budget for all, for each validation seed; it is scored on every group's held-out *test*
+   windows, and its deployment cost is measured (sensors, site cost, parameters, latency);
+3. **fidelity**: over sampled candidates, rank correlation between the masked scorer (full-pool
+   and any-subset surrogates) and the retrain scorer.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm.auto import tqdm
+
+import placement
+from placement import registry
+from placement.api import evaluate, load_dataset
+from placement.candidates import Candidate
+from placement.datasets import Windows
+from placement.scorers import MaskedScorer
+from surrogates.model import build_surrogate
+from surrogates.retrain import RetrainScorer
+from surrogates.training import TrainConfig, fit, train_cached
+
+from .config import BenchmarkConfig, DatasetSpec
+from .stats import rank_correlations
+from .store import ResultStore, run_id
+
+
+def group_windows(w: Windows, spec: DatasetSpec, members: list[str]) -> Windows:
+    """The windows of one group (all when ``members`` is empty)."""
+    if not members:
+        return w
+    labels = {"activity": w.activities, "dataset": w.sources, "subject": w.subjects}[spec.group_by]
+    return w.select(np.nonzero(np.isin(labels, members))[0])
+
+
+def latency_ms_per_frame(model, n_sites: int, window: int, repeats: int = 7) -> float:
+    """Fastest of ``repeats`` forward passes over a batch of 8 windows, per frame (the minimum
+    is the least disturbed by other work on the machine)."""
+    x = torch.randn(8, window, n_sites * 12)
+    model.predict(x)
+    model.predict(x)
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        model.predict(x)
+        times.append(time.perf_counter() - start)
+    return float(np.min(times)) / (8 * window) * 1000.0
+
+
+def reference_placements(pool, k_values, references, seed: int = 0) -> dict[str, tuple[str, ...]]:
+    named = {**pool.named_presets(), f"all{len(pool)}": pool.names}
+    out = {}
+    for ref in references:
+        if ref == "random":
+            rng = np.random.default_rng(seed)
+            for k in k_values:
+                out[f"random{k}"] = tuple(sorted(rng.choice(pool.names, k, replace=False),
+                                                 key=pool.names.index))  # fmt: skip
+        elif ref == "all":
+            out[f"all{len(pool)}"] = pool.names
+        elif ref in named:
+            out[ref] = tuple(named[ref])
+    return out
+
+
+def run_benchmark(
+    config: BenchmarkConfig,
+    out: str | Path,
+    *,
+    progress: bool = True,
+    log: Callable[[str], None] = print,
+) -> ResultStore:
+    """Run (or resume) every phase of ``config``; results go to ``out/records``."""
+    store = ResultStore(out)
+    (Path(out) / "config.json").write_text(
+        __import__("json").dumps({"name": config.name, "digest": config.digest(),
+                                  **asdict(config)}, indent=1, default=str))  # fmt: skip
+    cache = Path(out) / "cache"
+    start = time.perf_counter()
+    counts = {"done": 0, "skipped": 0}
+    for ds in config.datasets:
+        data = load_dataset(ds.spec, seed=0, body=ds.body, **ds.params)
+        tr, va, te = (data.split_by_subjects(data.preferred_split) if data.preferred_split
+                      else data.split(seed=0))  # fmt: skip
+        kw = {"length": config.window, "stride": config.stride}
+        train_w, val_w, test_w = tr.windows(**kw), va.windows(**kw), te.windows(**kw)
+        pool = data.pool
+        log(f"[{ds.name}] {len(data)} recordings; windows train/val/test "
+            f"{len(train_w)}/{len(val_w)}/{len(test_w)}")  # fmt: skip
+        for arch in config.architectures:
+            params = config.surrogate_params.get(arch, {})
+            tcfg = TrainConfig(**{"seed": 0, **config.train})
+            model, _ = train_cached(
+                build_surrogate(arch, len(pool), size=config.size, **params), train_w, val_w,
+                tcfg, cache_dir=cache, progress=progress)  # fmt: skip
+            common = {"dataset": ds.name, "arch": arch, "config": config.digest()}
+            _search(config, ds, store, model, val_w, arch, common, counts, progress)
+            _validate(config, ds, store, pool, train_w, val_w, test_w, arch, common, counts,
+                      progress)  # fmt: skip
+            if config.fidelity_candidates:
+                _fidelity(config, store, pool, train_w, val_w, arch, model, common, cache,
+                          counts, progress)  # fmt: skip
+    log(f"benchmark {config.name!r}: {counts['done']} runs done, {counts['skipped']} already "
+        f"finished, {time.perf_counter() - start:.0f} s")  # fmt: skip
+    return store
+
+
+def _base(kind: str, common: dict) -> dict:
+    return {"kind": kind, **common, "version": placement.__version__}
+
+
+def _search(config, ds, store, model, val_w, arch, common, counts, progress):
+    jobs = [(g, s, k, seed) for g in ds.groups for s in config.strategies for k in config.k
+            for seed in config.seeds]  # fmt: skip
+    for group, strategy, k, seed in tqdm(jobs, desc=f"search {ds.name}/{arch}",
+                                         disable=not progress, leave=False):  # fmt: skip
+        params = config.strategy_params.get(strategy, {})
+        rid = run_id("search", {**common, "group": group, "strategy": strategy, "k": k,
+                                "seed": seed, "params": params})  # fmt: skip
+        if store.has(rid):
+            counts["skipped"] += 1
+            continue
+        scorer = MaskedScorer(model, group_windows(val_w, ds, ds.groups[group]))
+        sel = registry.load("strategy", strategy)(**params).select(scorer, k, seed=seed)
+        store.put(rid, {**_base("search", common), "group": group, "strategy": strategy,
+                        "k": k, "seed": seed, "sites": list(sel.sites),
+                        "importances": sel.importances, "ranking": sel.ranking,
+                        "score": sel.score, "cost": sel.cost, "params": params,
+                        "surrogate": scorer.surrogate_kind})  # fmt: skip
+        counts["done"] += 1
+
+
+def _validate(config, ds, store, pool, train_w, val_w, test_w, arch, common, counts, progress):
+    placements: dict[tuple[str, ...], set[str]] = {}
+    for rec in store.records("search"):
+        if rec["dataset"] == ds.name and rec["arch"] == arch and rec["config"] == common["config"]:
+            placements.setdefault(tuple(rec["sites"]), set()).add(rec["strategy"])
+    for label, sites in reference_placements(pool, config.k, config.references).items():
+        placements.setdefault(tuple(sites), set()).add(label)
+    params = config.surrogate_params.get(arch, {})
+    jobs = [(p, s) for p in sorted(placements) for s in config.validation_seeds]
+    for sites, vseed in tqdm(jobs, desc=f"validate {ds.name}/{arch}", disable=not progress,
+                             leave=False):  # fmt: skip
+        rid = run_id("validate", {**common, "sites": list(sites), "seed": vseed,
+                                  "retrain": config.retrain, "params": params})  # fmt: skip
+        if store.has(rid):
+            counts["skipped"] += 1
+            continue
+        tcfg = TrainConfig(**{**config.retrain, "seed": vseed})
+        model = build_surrogate(arch, len(sites), seed=vseed, size=config.size, **params)
+        info = fit(model, train_w.with_sites(sites), val_w.with_sites(sites), tcfg,
+                   progress=False)  # fmt: skip
+        test = test_w.with_sites(sites)
+        metrics = {g: evaluate(model, group_windows(test, ds, m)) for g, m in ds.groups.items()}
+        store.put(rid, {**_base("validate", common), "sites": list(sites), "seed": vseed,
+                        "labels": sorted(placements[sites]), "metrics": metrics,
+                        "n_sensors": len(sites),
+                        "site_cost": float(sum(config.site_cost.get(s, 1.0) for s in sites)),
+                        "n_params": model.n_parameters,
+                        "latency_ms_per_frame": latency_ms_per_frame(model, len(sites),
+                                                                     config.window),
+                        "train_seconds": info["seconds"]})  # fmt: skip
+        counts["done"] += 1
+
+
+def _fidelity(config, store, pool, train_w, val_w, arch, model, common, cache, counts, progress):
+    rid = run_id("fidelity", {**common, "n": config.fidelity_candidates,
+                              "retrain": config.retrain})  # fmt: skip
+    if store.has(rid):
+        counts["skipped"] += 1
+        return
+    params = config.surrogate_params.get(arch, {})
+    tcfg = TrainConfig(**{"seed": 0, **config.train, "any_subset": True})
+    anys, _ = train_cached(build_surrogate(arch, len(pool), size=config.size, any_subset=True,
+                                           **params), train_w, val_w, tcfg, cache_dir=cache,
+                           progress=progress)  # fmt: skip
+    rng = np.random.default_rng(0)
+    cands = []
+    while len(cands) < config.fidelity_candidates:
+        k = int(rng.integers(2, min(12, len(pool)) + 1))
+        c = Candidate(pool, frozenset(rng.choice(pool.names, k, replace=False)))
+        if c not in cands:
+            cands.append(c)
+    plain = MaskedScorer(model, val_w).score(cands)
+    any_subset = MaskedScorer(anys, val_w).score(cands)
+    retrain = RetrainScorer(train_w, val_w, arch, size=config.size, surrogate_params=params,
+                            train_config=TrainConfig(**{"seed": 0, **config.retrain}),
+                            cache_dir=cache).score(cands)  # fmt: skip
+    out = {}
+    for metric in ("loc_rot_err", "ang_err", "pos_err"):
+        truth = [r[metric] for r in retrain]
+        out[metric] = {
+            "full-pool": rank_correlations([p[metric] for p in plain], truth),
+            "any-subset": rank_correlations([a[metric] for a in any_subset], truth),
+        }
+    store.put(rid, {**_base("fidelity", common), "correlations": out,
+                    "candidates": [list(c.sites) for c in cands],
+                    "scores": {"full-pool": plain, "any-subset": any_subset,
+                               "retrain": retrain}})  # fmt: skip
+    counts["done"] += 1
+    _ = progress

@@ -1,0 +1,288 @@
+"""Tables, figures and per-group placement reports from a benchmark's results store."""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+import math
+from pathlib import Path
+
+import pandas as pd
+
+from placement.plotting import importance_bars
+
+from .figures import body_diagram, cost_vs_quality, error_vs_k
+from .stats import fmt_ci, mean_ci
+from .store import ResultStore
+
+METRIC_COLS = ("loc_rot_err", "global_rot_err", "pos_err", "sip_err", "jitter")
+UNITS = {"loc_rot_err": "°", "global_rot_err": "°", "pos_err": "cm", "sip_err": "°",
+         "jitter": "10² m/s³"}  # fmt: skip
+
+
+def _config(out: Path) -> dict:
+    path = out / "config.json"
+    return json.loads(path.read_text()) if path.exists() else {}
+
+
+def validation_frame(store: ResultStore) -> pd.DataFrame:
+    """One row per (validated placement, validation seed, test group)."""
+    rows = []
+    for r in store.records("validate"):
+        for group, metrics in r["metrics"].items():
+            rows.append({"dataset": r["dataset"], "arch": r["arch"], "sites": tuple(r["sites"]),
+                         "seed": r["seed"], "group": group, "labels": tuple(r["labels"]),
+                         "n_sensors": r["n_sensors"], "site_cost": r["site_cost"],
+                         "n_params": r["n_params"], "latency": r["latency_ms_per_frame"],
+                         **{m: metrics.get(m, math.nan) for m in METRIC_COLS}})  # fmt: skip
+    return pd.DataFrame(rows)
+
+
+def placement_table(store: ResultStore) -> pd.DataFrame:
+    """Every searched and reference placement with its retrained test error (mean, 95 % CI)."""
+    val = validation_frame(store)
+    if val.empty:
+        return pd.DataFrame()
+    rows = []
+
+    def stats_for(dataset, arch, sites, group):
+        sub = val[(val.dataset == dataset) & (val.arch == arch) & (val.sites == sites)
+                  & (val.group == group)]  # fmt: skip
+        out = {}
+        for m in METRIC_COLS:
+            mean, half, n = mean_ci(sub[m].tolist())
+            out[m], out[f"{m}_ci"], out["n_seeds"] = mean, half, n
+        if len(sub):
+            first = sub.iloc[0]
+            out.update(n_sensors=first.n_sensors, site_cost=first.site_cost,
+                       n_params=first.n_params, latency_ms=float(sub.latency.median()))  # fmt: skip
+        return out
+
+    for r in store.records("search"):
+        sites = tuple(r["sites"])
+        rows.append({"dataset": r["dataset"], "arch": r["arch"], "group": r["group"],
+                     "placement": r["strategy"], "k": r["k"], "seed": r["seed"],
+                     "sites": ", ".join(sites), "evaluations": r["cost"]["evaluations"],
+                     "forward_passes": r["cost"].get("forward_passes", 0),
+                     "search_seconds": r["cost"]["seconds"],
+                     **stats_for(r["dataset"], r["arch"], sites, r["group"])})  # fmt: skip
+    strategies = {r["strategy"] for r in store.records("search")}
+    refs = val.drop_duplicates(["dataset", "arch", "sites", "group"])
+    for _, ref in refs.iterrows():
+        for label in ref.labels:
+            if label in strategies:
+                continue
+            rows.append({"dataset": ref.dataset, "arch": ref.arch, "group": ref.group,
+                         "placement": label, "k": len(ref.sites), "seed": math.nan,
+                         "sites": ", ".join(ref.sites), "evaluations": 0, "forward_passes": 0,
+                         "search_seconds": 0.0,
+                         **stats_for(ref.dataset, ref.arch, ref.sites, ref.group)})  # fmt: skip
+    return pd.DataFrame(rows)
+
+
+def md_table(df: pd.DataFrame) -> str:
+    cols = list(df.columns)
+    lines = ["| " + " | ".join(map(str, cols)) + " |", "|" + "---|" * len(cols)]
+    for _, row in df.iterrows():
+        lines.append("| " + " | ".join(str(row[c]) for c in cols) + " |")
+    return "\n".join(lines)
+
+
+def _display(table: pd.DataFrame) -> pd.DataFrame:
+    out = pd.DataFrame({
+        "placement": table.placement, "k": table.k, "sites": table.sites,
+        **{f"{m} ({UNITS[m]})": [fmt_ci(a, b) for a, b in zip(table[m], table[f"{m}_ci"])]
+           for m in METRIC_COLS},
+        "evaluations": table.evaluations.astype(int), "search s": table.search_seconds.round(1),
+        "params": table.n_params.astype("Int64"), "ms/frame": table.latency_ms.round(4),
+    })  # fmt: skip
+    return out
+
+
+def _sorted(table: pd.DataFrame) -> pd.DataFrame:
+    is_ref = table.evaluations.eq(0) & table.search_seconds.eq(0)
+    return table.assign(_ref=is_ref).sort_values(["_ref", "k", "loc_rot_err"]).drop(columns="_ref")
+
+
+def fidelity_frame(store: ResultStore) -> pd.DataFrame:
+    rows = []
+    for r in store.records("fidelity"):
+        for metric, by_kind in r["correlations"].items():
+            for kind, c in by_kind.items():
+                rows.append({"dataset": r["dataset"], "arch": r["arch"], "metric": metric,
+                             "masked surrogate": kind, "spearman": round(c["spearman"], 3),
+                             "kendall": round(c["kendall"], 3), "candidates": c["n"]})  # fmt: skip
+    return pd.DataFrame(rows)
+
+
+def write_results(out: str | Path) -> dict[str, Path]:
+    """``results.csv``, ``results.md`` and the figures under ``figures/``."""
+    out = Path(out)
+    store = ResultStore(out)
+    table = placement_table(store)
+    if table.empty:
+        raise ValueError(f"no validated results in {out}: run the benchmark first")
+    figs = out / "figures"
+    figs.mkdir(exist_ok=True)
+    table.to_csv(out / "results.csv", index=False)
+    cfg = _config(out)
+    parts = [f"# Benchmark results: {cfg.get('name', out.name)}", "",
+             f"Config digest `{cfg.get('digest', '?')}`. Retrained test errors: mean ± 95 % CI "
+             f"over {len(cfg.get('validation_seeds', []))} training seeds, on held-out test "
+             "subjects the search never saw.", ""]  # fmt: skip
+    paths = {"csv": out / "results.csv"}
+    for (dataset, arch), sub in table[table.group == "all"].groupby(["dataset", "arch"]):
+        parts += [f"## {dataset} × {arch}", "", md_table(_display(_sorted(sub))), ""]
+        paths.update(_figures(store, table, dataset, arch, figs))
+        for key in ("importance", "body", "error_vs_k", "cost_vs_quality"):
+            p = paths.get(f"{key}-{dataset}-{arch}")
+            if p is not None:
+                parts += [f"![{key}](figures/{p.name})", ""]
+    fid = fidelity_frame(store)
+    if not fid.empty:
+        parts += ["## Scorer fidelity (rank correlation with the retrain scorer)", "",
+                  md_table(fid), ""]  # fmt: skip
+    (out / "results.md").write_text("\n".join(parts))
+    paths["md"] = out / "results.md"
+    return paths
+
+
+def _figures(store, table, dataset, arch, figs: Path, group: str = "all") -> dict[str, Path]:
+    paths = {}
+    tag = f"{dataset}-{arch}" + ("" if group == "all" else f"-{group}")
+    search = [r for r in store.records("search") if r["dataset"] == dataset
+              and r["arch"] == arch and r["group"] == group]  # fmt: skip
+    ranked = [r for r in search if r.get("importances")]
+    if ranked:
+        r = max(ranked, key=lambda r: (r["strategy"] == "ablation", r["k"]))
+        paths[f"importance-{tag}"] = figs / f"importance-{tag}.png"
+        importance_bars(
+            r["importances"],
+            r["sites"],
+            paths[f"importance-{tag}"],
+            title=f"{r['strategy']} importance, {dataset} / {arch} / {group}",
+        )
+    if search:
+        k_max = max(r["k"] for r in search)
+        panels = {r["strategy"]: r["sites"] for r in search if r["k"] == k_max and r["seed"] == 0}
+        panels.setdefault("dip6", ["pelvis", "head", "left_elbow", "right_elbow", "left_knee",
+                                   "right_knee"])  # fmt: skip
+        paths[f"body-{tag}"] = body_diagram(
+            panels, figs / f"body-{tag}.png", f"chosen sites, k={k_max}: {dataset} / {arch}"
+        )
+    sub = table[(table.dataset == dataset) & (table.arch == arch) & (table.group == group)]
+    strategies = set(r["strategy"] for r in search)
+    curves = {}
+    for s in strategies:
+        pts = sub[(sub.placement == s) & (sub.seed == 0)]
+        curves[s] = [(int(x.k), x.loc_rot_err, x.loc_rot_err_ci) for _, x in pts.iterrows()]
+    refs = {x.placement: x.loc_rot_err for _, x in sub[~sub.placement.isin(strategies)].iterrows()
+            if not x.placement.startswith("random")}  # fmt: skip
+    if curves:
+        paths[f"error_vs_k-{tag}"] = error_vs_k(curves, refs, figs / f"error_vs_k-{tag}.png",
+                                                "retrained loc_rot_err (°)",
+                                                f"{dataset} / {arch} / {group}")  # fmt: skip
+        points = {
+            s: [
+                (float(x.evaluations + x.forward_passes), x.loc_rot_err)
+                for _, x in sub[sub.placement == s].iterrows()
+            ]
+            for s in strategies
+        }
+        paths[f"cost_vs_quality-{tag}"] = cost_vs_quality(
+            points, figs / f"cost_vs_quality-{tag}.png",
+            "search cost (scorer evaluations + forward passes)", "retrained loc_rot_err (°)",
+            f"{dataset} / {arch} / {group}")  # fmt: skip
+    return paths
+
+
+def _groups_for(cfg: dict, by: str) -> list[tuple[str, str]]:
+    """(dataset, group) pairs that a report ``by`` covers."""
+    kind = {"activity": "activity", "dataset": "dataset", "subset": "subject"}[by]
+    pairs = []
+    for d in cfg.get("datasets", []):
+        if by == "dataset":
+            pairs.append((d["name"], "all"))
+        if d.get("group_by") == kind:
+            pairs += [(d["name"], g) for g in d["groups"] if g != "all"]
+    return pairs
+
+
+def write_report(out: str | Path, by: str = "activity") -> dict[str, Path]:
+    """A self-contained HTML page (figures embedded) and Markdown, one section per group."""
+    if by not in ("activity", "dataset", "subset"):
+        raise ValueError("by must be activity, dataset or subset")
+    out = Path(out)
+    store = ResultStore(out)
+    cfg = _config(out)
+    table = placement_table(store)
+    if table.empty:
+        raise ValueError(f"no validated results in {out}: run the benchmark first")
+    pairs = [p for p in _groups_for(cfg, by)
+             if not table[(table.dataset == p[0]) & (table.group == p[1])].empty]  # fmt: skip
+    if not pairs:
+        raise ValueError(f"the benchmark in {out} has no groups by {by}")
+    figs = out / "figures"
+    figs.mkdir(exist_ok=True)
+    md = [f"# Placement report by {by}: {cfg.get('name', out.name)}", "",
+          "Per group: the sites each strategy chose (masked scorer on the group's validation "
+          "windows), and the retrained error of that placement on the group's test windows "
+          "(mean ± 95 % CI over training seeds) against DIP-IMU's six.", ""]  # fmt: skip
+    body = []
+    chosen: dict[tuple, dict[str, set]] = {}
+    for dataset, group in pairs:
+        sub = table[(table.dataset == dataset) & (table.group == group)]
+        rows = []
+        for arch, g in sub.groupby("arch"):
+            dip = g[g.placement == "dip6"]
+            k_max = g[g.evaluations.gt(0) | g.search_seconds.gt(0)].k.max()
+            for _, r in g[(g.k == k_max) & ~g.placement.isin(["dip6"])].iterrows():
+                if r.placement.startswith(("all", "paper", "random")):
+                    continue
+                diff = (r.loc_rot_err - dip.loc_rot_err.iloc[0]) if len(dip) else math.nan
+                rows.append({"arch": arch, "strategy": r.placement, "k": int(r.k),
+                             "sites": r.sites,
+                             "loc_rot_err (°)": fmt_ci(r.loc_rot_err, r.loc_rot_err_ci),
+                             "dip6 (°)": fmt_ci(dip.loc_rot_err.iloc[0], dip.loc_rot_err_ci.iloc[0])
+                             if len(dip) else "–",
+                             "vs dip6 (°)": f"{diff:+.2f}"})  # fmt: skip
+                chosen.setdefault((arch, r.placement, int(r.k)), {})[f"{dataset}/{group}"] = set(
+                    r.sites.split(", "))  # fmt: skip
+        frame = pd.DataFrame(rows)
+        title = f"{dataset} / {group}"
+        md += [f"## {title}", "", md_table(frame) if len(frame) else "(no searches)", ""]
+        body += [f"<h2>{html.escape(title)}</h2>", frame.to_html(index=False, border=0)]
+        for arch in sorted(sub.arch.unique()):
+            paths = _figures(store, table, dataset, arch, figs, group)
+            for key in ("importance", "body"):
+                tag = f"{dataset}-{arch}" + ("" if group == "all" else f"-{group}")
+                p = paths.get(f"{key}-{tag}")
+                if p is not None:
+                    md.append(f"![{key} {arch}](figures/{p.name})")
+                    data = base64.b64encode(p.read_bytes()).decode()
+                    body.append(f'<img alt="{key} {arch}" src="data:image/png;base64,{data}">')
+        md.append("")
+    shared_rows = []
+    for (arch, strategy, k), by_group in sorted(chosen.items()):
+        if len(by_group) < 2:
+            continue
+        common = set.intersection(*by_group.values())
+        for g, sites in by_group.items():
+            shared_rows.append({"arch": arch, "strategy": strategy, "k": k, "group": g,
+                                "shared by all groups": ", ".join(sorted(common)) or "–",
+                                "specific to this group": ", ".join(sorted(sites - common))
+                                or "–"})  # fmt: skip
+    shared = pd.DataFrame(shared_rows)
+    md += ["## Shared and group-specific sites", "",
+           md_table(shared) if len(shared) else "(fewer than two groups)", ""]  # fmt: skip
+    body += ["<h2>Shared and group-specific sites</h2>", shared.to_html(index=False, border=0)]
+    page = ("<!doctype html><html><head><meta charset='utf-8'><title>Placement report</title>"
+            "<style>body{font-family:sans-serif;max-width:1200px;margin:auto}"
+            "table{border-collapse:collapse;font-size:12px}td,th{padding:2px 6px;"
+            "border-bottom:1px solid #ddd}img{max-width:100%}</style></head><body>"
+            f"<h1>Placement report by {html.escape(by)}: {html.escape(cfg.get('name', ''))}</h1>"
+            + "\n".join(body) + "</body></html>")  # fmt: skip
+    (out / f"report-{by}.html").write_text(page)
+    (out / f"report-{by}.md").write_text("\n".join(md))
+    return {"html": out / f"report-{by}.html", "md": out / f"report-{by}.md"}

@@ -1,0 +1,139 @@
+"""The benchmark harness: a tiny grid end to end, kill-and-resume, statistics, reports."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from benchmarks.config import load_config
+from benchmarks.harness import run_benchmark
+from benchmarks.report import placement_table, write_report, write_results
+from benchmarks.stats import mean_ci, rank_correlations
+from benchmarks.store import ResultStore
+
+ROOT = Path(__file__).resolve().parents[1]
+TINY = ROOT / "tests" / "configs" / "tiny.toml"
+# search: 3 groups x 2 strategies x 2 k; validate: distinct placements x 2 seeds; fidelity: 1
+
+
+@pytest.fixture(scope="module")
+def finished(tmp_path_factory):
+    out = tmp_path_factory.mktemp("bench")
+    run_benchmark(load_config(TINY), out, progress=False, log=lambda s: None)
+    return out
+
+
+def test_mean_ci_on_known_data():
+    mean, half, n = mean_ci([1.0, 2.0, 3.0, 4.0, 5.0])
+    # s = sqrt(2.5), t(0.975, 4) = 2.7764
+    assert (mean, n) == (3.0, 5) and half == pytest.approx(2.7764451 * math.sqrt(2.5 / 5))
+    assert math.isnan(mean_ci([2.0])[1]) and mean_ci([2.0])[0] == 2.0
+    assert mean_ci([])[2] == 0
+    assert mean_ci([1.0, float("nan"), 3.0])[0] == 2.0
+
+
+def test_rank_correlations():
+    assert rank_correlations([1, 2, 3, 4], [10, 20, 30, 40]) == {
+        "spearman": 1.0,
+        "kendall": 1.0,
+        "n": 4,
+    }
+    assert rank_correlations([1, 2, 3, 4], [4, 3, 2, 1])["kendall"] == -1.0
+
+
+def test_shipped_configs_load():
+    quick, full = load_config("quick"), load_config("full")
+    assert quick.name == "quick" and full.name == "full"
+    assert set(quick.architectures) == {"transformer", "birnn"}
+    assert {"dip6", "paper_birnn6", "paper_transformer6", "all", "random"} <= set(quick.references)
+    with pytest.raises(FileNotFoundError, match="quick"):
+        load_config("nonexistent")
+
+
+def test_bad_config_keys(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('strategy = ["ablation"]\n[[datasets]]\nname = "s"\n')
+    with pytest.raises(ValueError, match="unknown keys"):
+        load_config(bad)
+
+
+def test_tiny_grid_end_to_end(finished):
+    store = ResultStore(finished)
+    search = list(store.records("search"))
+    assert len(search) == 3 * 2 * 2
+    assert {r["group"] for r in search} == {"all", "legs", "arms"}
+    for r in search:
+        assert len(r["sites"]) == r["k"] and r["version"] and r["config"]
+        assert r["cost"]["evaluations"] >= 1
+    validate = list(store.records("validate"))
+    labels = {lab for r in validate for lab in r["labels"]}
+    assert {"all24", "dip6", "random2", "random3", "ablation", "random"} <= labels
+    assert {r["seed"] for r in validate} == {0, 1}
+    for r in validate:
+        assert set(r["metrics"]) == {"all", "legs", "arms"}
+        assert r["n_params"] > 0 and r["latency_ms_per_frame"] > 0
+        assert r["n_sensors"] == len(r["sites"]) == r["site_cost"]
+    (fid,) = store.records("fidelity")
+    assert set(fid["correlations"]["loc_rot_err"]) == {"full-pool", "any-subset"}
+    assert len(fid["candidates"]) == 5
+
+
+def test_results_tables_and_figures(finished):
+    paths = write_results(finished)
+    md = paths["md"].read_text()
+    assert "## synthetic × transformer" in md and "dip6" in md and "all24" in md
+    assert "± " in md and "Scorer fidelity" in md
+    table = placement_table(ResultStore(finished))
+    dip = table[(table.placement == "dip6") & (table.group == "all")].iloc[0]
+    assert dip.n_seeds == 2 and dip.loc_rot_err_ci > 0
+    for name in ("importance", "body", "error_vs_k", "cost_vs_quality"):
+        png = finished / "figures" / f"{name}-synthetic-transformer.png"
+        assert png.read_bytes()[:4] == b"\x89PNG", name
+
+
+def test_report_by_activity_is_self_contained(finished):
+    paths = write_report(finished, by="activity")
+    page = paths["html"].read_text()
+    assert (
+        page.count("data:image/png;base64,") >= 4 and "<img" in page and 'src="figures' not in page
+    )
+    md = paths["md"].read_text()
+    assert "## synthetic / legs" in md and "## synthetic / arms" in md
+    assert "Shared and group-specific sites" in md and "vs dip6" in md
+    by_dataset = write_report(finished, by="dataset")
+    assert "synthetic / all" in by_dataset["md"].read_text()
+    with pytest.raises(ValueError, match="no groups by subset"):
+        write_report(finished, by="subset")
+
+
+def test_benchmark_killed_midway_resumes_losing_nothing(tmp_path):
+    out = tmp_path / "bench"
+    cmd = [sys.executable, "-m", "placement.cli", "benchmark", str(TINY), "--out", str(out),
+           "--quiet"]  # fmt: skip
+    proc = subprocess.Popen(cmd, cwd=ROOT, start_new_session=True,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    records = out / "records"
+    deadline = time.time() + 240
+    while time.time() < deadline and len(list(records.glob("*.json"))) < 5:
+        time.sleep(0.2)
+    os.killpg(proc.pid, signal.SIGKILL)  # no chance to clean up, like a crash
+    proc.wait()
+    first = {p.name: p.read_bytes() for p in records.glob("*.json")}
+    assert 5 <= len(first) < 37, "killed too late to test resuming"
+    for content in first.values():
+        json.loads(content)  # every finished record is complete
+    rc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
+    assert rc.returncode == 0, rc.stderr[-2000:]
+    assert f"{len(first)} already finished" in rc.stdout
+    after = {p.name: p.read_bytes() for p in records.glob("*.json")}
+    assert len(after) == 37
+    for name, content in first.items():
+        assert after[name] == content  # nothing finished was redone or lost
