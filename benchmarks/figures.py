@@ -50,9 +50,13 @@ def body_diagram(panels: Mapping[str, Sequence[str]], path: str | Path, title: s
     return Path(path)
 
 
-def error_vs_k(curves: Mapping[str, Sequence[tuple[int, float, float]]],
-               references: Mapping[str, float], path: str | Path, ylabel: str,
-               title: str = "") -> Path:  # fmt: skip
+def error_vs_k(
+    curves: Mapping[str, Sequence[tuple[int, float, float]]],
+    references: Mapping[str, float],
+    path: str | Path,
+    ylabel: str,
+    title: str = "",
+) -> Path:
     """One line per strategy: (k, mean, CI half-width); references as horizontal lines."""
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(5.5, 3.6))
@@ -74,8 +78,13 @@ def error_vs_k(curves: Mapping[str, Sequence[tuple[int, float, float]]],
     return Path(path)
 
 
-def cost_vs_quality(points: Mapping[str, Sequence[tuple[float, float]]], path: str | Path,
-                    xlabel: str, ylabel: str, title: str = "") -> Path:  # fmt: skip
+def cost_vs_quality(
+    points: Mapping[str, Sequence[tuple[float, float]]],
+    path: str | Path,
+    xlabel: str,
+    ylabel: str,
+    title: str = "",
+) -> Path:
     """Scatter of (search cost, retrained error) per strategy."""
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(5.5, 3.6))

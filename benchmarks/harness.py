@@ -68,8 +68,9 @@ def reference_placements(pool, k_values, references, seed: int = 0) -> dict[str,
         if ref == "random":
             rng = np.random.default_rng(seed)
             for k in k_values:
-                out[f"random{k}"] = tuple(sorted(rng.choice(pool.names, k, replace=False),
-                                                 key=pool.names.index))  # fmt: skip
+                out[f"random{k}"] = tuple(
+                    sorted(rng.choice(pool.names, k, replace=False), key=pool.names.index)
+                )
         elif ref == "all":
             out[f"all{len(pool)}"] = pool.names
         elif ref in named:
@@ -87,35 +88,63 @@ def run_benchmark(
     """Run (or resume) every phase of ``config``; results go to ``out/records``."""
     store = ResultStore(out)
     (Path(out) / "config.json").write_text(
-        __import__("json").dumps({"name": config.name, "digest": config.digest(),
-                                  **asdict(config)}, indent=1, default=str))  # fmt: skip
+        __import__("json").dumps(
+            {"name": config.name, "digest": config.digest(), **asdict(config)},
+            indent=1,
+            default=str,
+        )
+    )
     cache = Path(out) / "cache"
     start = time.perf_counter()
     counts = {"done": 0, "skipped": 0}
     for ds in config.datasets:
         data = load_dataset(ds.spec, seed=0, body=ds.body, **ds.params)
-        tr, va, te = (data.split_by_subjects(data.preferred_split) if data.preferred_split
-                      else data.split(seed=0))  # fmt: skip
+        tr, va, te = (
+            data.split_by_subjects(data.preferred_split)
+            if data.preferred_split
+            else data.split(seed=0)
+        )
         kw = {"length": config.window, "stride": config.stride}
         train_w, val_w, test_w = tr.windows(**kw), va.windows(**kw), te.windows(**kw)
         pool = data.pool
-        log(f"[{ds.name}] {len(data)} recordings; windows train/val/test "
-            f"{len(train_w)}/{len(val_w)}/{len(test_w)}")  # fmt: skip
+        log(
+            f"[{ds.name}] {len(data)} recordings; windows train/val/test "
+            f"{len(train_w)}/{len(val_w)}/{len(test_w)}"
+        )
         for arch in config.architectures:
             params = config.surrogate_params.get(arch, {})
             tcfg = TrainConfig(**{"seed": 0, **config.train})
             model, _ = train_cached(
-                build_surrogate(arch, len(pool), size=config.size, **params), train_w, val_w,
-                tcfg, cache_dir=cache, progress=progress)  # fmt: skip
+                build_surrogate(arch, len(pool), size=config.size, **params),
+                train_w,
+                val_w,
+                tcfg,
+                cache_dir=cache,
+                progress=progress,
+            )
             common = {"dataset": ds.name, "arch": arch, "config": config.digest()}
             _search(config, ds, store, model, val_w, arch, common, counts, progress)
-            _validate(config, ds, store, pool, train_w, val_w, test_w, arch, common, counts,
-                      progress)  # fmt: skip
+            _validate(
+                config, ds, store, pool, train_w, val_w, test_w, arch, common, counts, progress
+            )
             if config.fidelity_candidates:
-                _fidelity(config, store, pool, train_w, val_w, arch, model, common, cache,
-                          counts, progress)  # fmt: skip
-    log(f"benchmark {config.name!r}: {counts['done']} runs done, {counts['skipped']} already "
-        f"finished, {time.perf_counter() - start:.0f} s")  # fmt: skip
+                _fidelity(
+                    config,
+                    store,
+                    pool,
+                    train_w,
+                    val_w,
+                    arch,
+                    model,
+                    common,
+                    cache,
+                    counts,
+                    progress,
+                )
+    log(
+        f"benchmark {config.name!r}: {counts['done']} runs done, {counts['skipped']} already "
+        f"finished, {time.perf_counter() - start:.0f} s"
+    )
     return store
 
 
@@ -124,23 +153,50 @@ def _base(kind: str, common: dict) -> dict:
 
 
 def _search(config, ds, store, model, val_w, arch, common, counts, progress):
-    jobs = [(g, s, k, seed) for g in ds.groups for s in config.strategies for k in config.k
-            for seed in config.seeds]  # fmt: skip
-    for group, strategy, k, seed in tqdm(jobs, desc=f"search {ds.name}/{arch}",
-                                         disable=not progress, leave=False):  # fmt: skip
+    jobs = [
+        (g, s, k, seed)
+        for g in ds.groups
+        for s in config.strategies
+        for k in config.k
+        for seed in config.seeds
+    ]
+    for group, strategy, k, seed in tqdm(
+        jobs, desc=f"search {ds.name}/{arch}", disable=not progress, leave=False
+    ):
         params = config.strategy_params.get(strategy, {})
-        rid = run_id("search", {**common, "group": group, "strategy": strategy, "k": k,
-                                "seed": seed, "params": params})  # fmt: skip
+        rid = run_id(
+            "search",
+            {
+                **common,
+                "group": group,
+                "strategy": strategy,
+                "k": k,
+                "seed": seed,
+                "params": params,
+            },
+        )
         if store.has(rid):
             counts["skipped"] += 1
             continue
         scorer = MaskedScorer(model, group_windows(val_w, ds, ds.groups[group]))
         sel = registry.load("strategy", strategy)(**params).select(scorer, k, seed=seed)
-        store.put(rid, {**_base("search", common), "group": group, "strategy": strategy,
-                        "k": k, "seed": seed, "sites": list(sel.sites),
-                        "importances": sel.importances, "ranking": sel.ranking,
-                        "score": sel.score, "cost": sel.cost, "params": params,
-                        "surrogate": scorer.surrogate_kind})  # fmt: skip
+        store.put(
+            rid,
+            {
+                **_base("search", common),
+                "group": group,
+                "strategy": strategy,
+                "k": k,
+                "seed": seed,
+                "sites": list(sel.sites),
+                "importances": sel.importances,
+                "ranking": sel.ranking,
+                "score": sel.score,
+                "cost": sel.cost,
+                "params": params,
+                "surrogate": scorer.surrogate_kind,
+            },
+        )
         counts["done"] += 1
 
 
@@ -153,41 +209,60 @@ def _validate(config, ds, store, pool, train_w, val_w, test_w, arch, common, cou
         placements.setdefault(tuple(sites), set()).add(label)
     params = config.surrogate_params.get(arch, {})
     jobs = [(p, s) for p in sorted(placements) for s in config.validation_seeds]
-    for sites, vseed in tqdm(jobs, desc=f"validate {ds.name}/{arch}", disable=not progress,
-                             leave=False):  # fmt: skip
-        rid = run_id("validate", {**common, "sites": list(sites), "seed": vseed,
-                                  "retrain": config.retrain, "params": params})  # fmt: skip
+    for sites, vseed in tqdm(
+        jobs, desc=f"validate {ds.name}/{arch}", disable=not progress, leave=False
+    ):
+        rid = run_id(
+            "validate",
+            {
+                **common,
+                "sites": list(sites),
+                "seed": vseed,
+                "retrain": config.retrain,
+                "params": params,
+            },
+        )
         if store.has(rid):
             counts["skipped"] += 1
             continue
         tcfg = TrainConfig(**{**config.retrain, "seed": vseed})
         model = build_surrogate(arch, len(sites), seed=vseed, size=config.size, **params)
-        info = fit(model, train_w.with_sites(sites), val_w.with_sites(sites), tcfg,
-                   progress=False)  # fmt: skip
+        info = fit(model, train_w.with_sites(sites), val_w.with_sites(sites), tcfg, progress=False)
         test = test_w.with_sites(sites)
         metrics = {g: evaluate(model, group_windows(test, ds, m)) for g, m in ds.groups.items()}
-        store.put(rid, {**_base("validate", common), "sites": list(sites), "seed": vseed,
-                        "labels": sorted(placements[sites]), "metrics": metrics,
-                        "n_sensors": len(sites),
-                        "site_cost": float(sum(config.site_cost.get(s, 1.0) for s in sites)),
-                        "n_params": model.n_parameters,
-                        "latency_ms_per_frame": latency_ms_per_frame(model, len(sites),
-                                                                     config.window),
-                        "train_seconds": info["seconds"]})  # fmt: skip
+        store.put(
+            rid,
+            {
+                **_base("validate", common),
+                "sites": list(sites),
+                "seed": vseed,
+                "labels": sorted(placements[sites]),
+                "metrics": metrics,
+                "n_sensors": len(sites),
+                "site_cost": float(sum(config.site_cost.get(s, 1.0) for s in sites)),
+                "n_params": model.n_parameters,
+                "latency_ms_per_frame": latency_ms_per_frame(model, len(sites), config.window),
+                "train_seconds": info["seconds"],
+            },
+        )
         counts["done"] += 1
 
 
 def _fidelity(config, store, pool, train_w, val_w, arch, model, common, cache, counts, progress):
-    rid = run_id("fidelity", {**common, "n": config.fidelity_candidates,
-                              "retrain": config.retrain})  # fmt: skip
+    rid = run_id("fidelity", {**common, "n": config.fidelity_candidates, "retrain": config.retrain})
     if store.has(rid):
         counts["skipped"] += 1
         return
     params = config.surrogate_params.get(arch, {})
     tcfg = TrainConfig(**{"seed": 0, **config.train, "any_subset": True})
-    anys, _ = train_cached(build_surrogate(arch, len(pool), size=config.size, any_subset=True,
-                                           **params), train_w, val_w, tcfg, cache_dir=cache,
-                           progress=progress)  # fmt: skip
+    anys, _ = train_cached(
+        build_surrogate(arch, len(pool), size=config.size, any_subset=True, **params),
+        train_w,
+        val_w,
+        tcfg,
+        cache_dir=cache,
+        progress=progress,
+    )
     rng = np.random.default_rng(0)
     cands = []
     while len(cands) < config.fidelity_candidates:
@@ -197,9 +272,15 @@ def _fidelity(config, store, pool, train_w, val_w, arch, model, common, cache, c
             cands.append(c)
     plain = MaskedScorer(model, val_w).score(cands)
     any_subset = MaskedScorer(anys, val_w).score(cands)
-    retrain = RetrainScorer(train_w, val_w, arch, size=config.size, surrogate_params=params,
-                            train_config=TrainConfig(**{"seed": 0, **config.retrain}),
-                            cache_dir=cache).score(cands)  # fmt: skip
+    retrain = RetrainScorer(
+        train_w,
+        val_w,
+        arch,
+        size=config.size,
+        surrogate_params=params,
+        train_config=TrainConfig(**{"seed": 0, **config.retrain}),
+        cache_dir=cache,
+    ).score(cands)
     out = {}
     for metric in ("loc_rot_err", "ang_err", "pos_err"):
         truth = [r[metric] for r in retrain]
@@ -207,9 +288,14 @@ def _fidelity(config, store, pool, train_w, val_w, arch, model, common, cache, c
             "full-pool": rank_correlations([p[metric] for p in plain], truth),
             "any-subset": rank_correlations([a[metric] for a in any_subset], truth),
         }
-    store.put(rid, {**_base("fidelity", common), "correlations": out,
-                    "candidates": [list(c.sites) for c in cands],
-                    "scores": {"full-pool": plain, "any-subset": any_subset,
-                               "retrain": retrain}})  # fmt: skip
+    store.put(
+        rid,
+        {
+            **_base("fidelity", common),
+            "correlations": out,
+            "candidates": [list(c.sites) for c in cands],
+            "scores": {"full-pool": plain, "any-subset": any_subset, "retrain": retrain},
+        },
+    )
     counts["done"] += 1
     _ = progress

@@ -17,8 +17,13 @@ from .stats import fmt_ci, mean_ci
 from .store import ResultStore
 
 METRIC_COLS = ("loc_rot_err", "global_rot_err", "pos_err", "sip_err", "jitter")
-UNITS = {"loc_rot_err": "°", "global_rot_err": "°", "pos_err": "cm", "sip_err": "°",
-         "jitter": "10² m/s³"}  # fmt: skip
+UNITS = {
+    "loc_rot_err": "°",
+    "global_rot_err": "°",
+    "pos_err": "cm",
+    "sip_err": "°",
+    "jitter": "10² m/s³",
+}
 
 
 def _config(out: Path) -> dict:
@@ -31,11 +36,21 @@ def validation_frame(store: ResultStore) -> pd.DataFrame:
     rows = []
     for r in store.records("validate"):
         for group, metrics in r["metrics"].items():
-            rows.append({"dataset": r["dataset"], "arch": r["arch"], "sites": tuple(r["sites"]),
-                         "seed": r["seed"], "group": group, "labels": tuple(r["labels"]),
-                         "n_sensors": r["n_sensors"], "site_cost": r["site_cost"],
-                         "n_params": r["n_params"], "latency": r["latency_ms_per_frame"],
-                         **{m: metrics.get(m, math.nan) for m in METRIC_COLS}})  # fmt: skip
+            rows.append(
+                {
+                    "dataset": r["dataset"],
+                    "arch": r["arch"],
+                    "sites": tuple(r["sites"]),
+                    "seed": r["seed"],
+                    "group": group,
+                    "labels": tuple(r["labels"]),
+                    "n_sensors": r["n_sensors"],
+                    "site_cost": r["site_cost"],
+                    "n_params": r["n_params"],
+                    "latency": r["latency_ms_per_frame"],
+                    **{m: metrics.get(m, math.nan) for m in METRIC_COLS},
+                }
+            )
     return pd.DataFrame(rows)
 
 
@@ -47,37 +62,64 @@ def placement_table(store: ResultStore) -> pd.DataFrame:
     rows = []
 
     def stats_for(dataset, arch, sites, group):
-        sub = val[(val.dataset == dataset) & (val.arch == arch) & (val.sites == sites)
-                  & (val.group == group)]  # fmt: skip
+        sub = val[
+            (val.dataset == dataset)
+            & (val.arch == arch)
+            & (val.sites == sites)
+            & (val.group == group)
+        ]
         out = {}
         for m in METRIC_COLS:
             mean, half, n = mean_ci(sub[m].tolist())
             out[m], out[f"{m}_ci"], out["n_seeds"] = mean, half, n
         if len(sub):
             first = sub.iloc[0]
-            out.update(n_sensors=first.n_sensors, site_cost=first.site_cost,
-                       n_params=first.n_params, latency_ms=float(sub.latency.median()))  # fmt: skip
+            out.update(
+                n_sensors=first.n_sensors,
+                site_cost=first.site_cost,
+                n_params=first.n_params,
+                latency_ms=float(sub.latency.median()),
+            )
         return out
 
     for r in store.records("search"):
         sites = tuple(r["sites"])
-        rows.append({"dataset": r["dataset"], "arch": r["arch"], "group": r["group"],
-                     "placement": r["strategy"], "k": r["k"], "seed": r["seed"],
-                     "sites": ", ".join(sites), "evaluations": r["cost"]["evaluations"],
-                     "forward_passes": r["cost"].get("forward_passes", 0),
-                     "search_seconds": r["cost"]["seconds"],
-                     **stats_for(r["dataset"], r["arch"], sites, r["group"])})  # fmt: skip
+        rows.append(
+            {
+                "dataset": r["dataset"],
+                "arch": r["arch"],
+                "group": r["group"],
+                "placement": r["strategy"],
+                "k": r["k"],
+                "seed": r["seed"],
+                "sites": ", ".join(sites),
+                "evaluations": r["cost"]["evaluations"],
+                "forward_passes": r["cost"].get("forward_passes", 0),
+                "search_seconds": r["cost"]["seconds"],
+                **stats_for(r["dataset"], r["arch"], sites, r["group"]),
+            }
+        )
     strategies = {r["strategy"] for r in store.records("search")}
     refs = val.drop_duplicates(["dataset", "arch", "sites", "group"])
     for _, ref in refs.iterrows():
         for label in ref.labels:
             if label in strategies:
                 continue
-            rows.append({"dataset": ref.dataset, "arch": ref.arch, "group": ref.group,
-                         "placement": label, "k": len(ref.sites), "seed": math.nan,
-                         "sites": ", ".join(ref.sites), "evaluations": 0, "forward_passes": 0,
-                         "search_seconds": 0.0,
-                         **stats_for(ref.dataset, ref.arch, ref.sites, ref.group)})  # fmt: skip
+            rows.append(
+                {
+                    "dataset": ref.dataset,
+                    "arch": ref.arch,
+                    "group": ref.group,
+                    "placement": label,
+                    "k": len(ref.sites),
+                    "seed": math.nan,
+                    "sites": ", ".join(ref.sites),
+                    "evaluations": 0,
+                    "forward_passes": 0,
+                    "search_seconds": 0.0,
+                    **stats_for(ref.dataset, ref.arch, ref.sites, ref.group),
+                }
+            )
     return pd.DataFrame(rows)
 
 
@@ -90,13 +132,21 @@ def md_table(df: pd.DataFrame) -> str:
 
 
 def _display(table: pd.DataFrame) -> pd.DataFrame:
-    out = pd.DataFrame({
-        "placement": table.placement, "k": table.k, "sites": table.sites,
-        **{f"{m} ({UNITS[m]})": [fmt_ci(a, b) for a, b in zip(table[m], table[f"{m}_ci"])]
-           for m in METRIC_COLS},
-        "evaluations": table.evaluations.astype(int), "search s": table.search_seconds.round(1),
-        "params": table.n_params.astype("Int64"), "ms/frame": table.latency_ms.round(4),
-    })  # fmt: skip
+    out = pd.DataFrame(
+        {
+            "placement": table.placement,
+            "k": table.k,
+            "sites": table.sites,
+            **{
+                f"{m} ({UNITS[m]})": [fmt_ci(a, b) for a, b in zip(table[m], table[f"{m}_ci"])]
+                for m in METRIC_COLS
+            },
+            "evaluations": table.evaluations.astype(int),
+            "search s": table.search_seconds.round(1),
+            "params": table.n_params.astype("Int64"),
+            "ms/frame": table.latency_ms.round(4),
+        }
+    )
     return out
 
 
@@ -110,9 +160,17 @@ def fidelity_frame(store: ResultStore) -> pd.DataFrame:
     for r in store.records("fidelity"):
         for metric, by_kind in r["correlations"].items():
             for kind, c in by_kind.items():
-                rows.append({"dataset": r["dataset"], "arch": r["arch"], "metric": metric,
-                             "masked surrogate": kind, "spearman": round(c["spearman"], 3),
-                             "kendall": round(c["kendall"], 3), "candidates": c["n"]})  # fmt: skip
+                rows.append(
+                    {
+                        "dataset": r["dataset"],
+                        "arch": r["arch"],
+                        "metric": metric,
+                        "masked surrogate": kind,
+                        "spearman": round(c["spearman"], 3),
+                        "kendall": round(c["kendall"], 3),
+                        "candidates": c["n"],
+                    }
+                )
     return pd.DataFrame(rows)
 
 
@@ -127,10 +185,14 @@ def write_results(out: str | Path) -> dict[str, Path]:
     figs.mkdir(exist_ok=True)
     table.to_csv(out / "results.csv", index=False)
     cfg = _config(out)
-    parts = [f"# Benchmark results: {cfg.get('name', out.name)}", "",
-             f"Config digest `{cfg.get('digest', '?')}`. Retrained test errors: mean ± 95 % CI "
-             f"over {len(cfg.get('validation_seeds', []))} training seeds, on held-out test "
-             "subjects the search never saw.", ""]  # fmt: skip
+    parts = [
+        f"# Benchmark results: {cfg.get('name', out.name)}",
+        "",
+        f"Config digest `{cfg.get('digest', '?')}`. Retrained test errors: mean ± 95 % CI "
+        f"over {len(cfg.get('validation_seeds', []))} training seeds, on held-out test "
+        "subjects the search never saw.",
+        "",
+    ]
     paths = {"csv": out / "results.csv"}
     for (dataset, arch), sub in table[table.group == "all"].groupby(["dataset", "arch"]):
         parts += [f"## {dataset} × {arch}", "", md_table(_display(_sorted(sub))), ""]
@@ -141,8 +203,12 @@ def write_results(out: str | Path) -> dict[str, Path]:
                 parts += [f"![{key}](figures/{p.name})", ""]
     fid = fidelity_frame(store)
     if not fid.empty:
-        parts += ["## Scorer fidelity (rank correlation with the retrain scorer)", "",
-                  md_table(fid), ""]  # fmt: skip
+        parts += [
+            "## Scorer fidelity (rank correlation with the retrain scorer)",
+            "",
+            md_table(fid),
+            "",
+        ]
     (out / "results.md").write_text("\n".join(parts))
     paths["md"] = out / "results.md"
     return paths
@@ -151,8 +217,11 @@ def write_results(out: str | Path) -> dict[str, Path]:
 def _figures(store, table, dataset, arch, figs: Path, group: str = "all") -> dict[str, Path]:
     paths = {}
     tag = f"{dataset}-{arch}" + ("" if group == "all" else f"-{group}")
-    search = [r for r in store.records("search") if r["dataset"] == dataset
-              and r["arch"] == arch and r["group"] == group]  # fmt: skip
+    search = [
+        r
+        for r in store.records("search")
+        if r["dataset"] == dataset and r["arch"] == arch and r["group"] == group
+    ]
     ranked = [r for r in search if r.get("importances")]
     if ranked:
         r = max(ranked, key=lambda r: (r["strategy"] == "ablation", r["k"]))
@@ -166,8 +235,9 @@ def _figures(store, table, dataset, arch, figs: Path, group: str = "all") -> dic
     if search:
         k_max = max(r["k"] for r in search)
         panels = {r["strategy"]: r["sites"] for r in search if r["k"] == k_max and r["seed"] == 0}
-        panels.setdefault("dip6", ["pelvis", "head", "left_elbow", "right_elbow", "left_knee",
-                                   "right_knee"])  # fmt: skip
+        panels.setdefault(
+            "dip6", ["pelvis", "head", "left_elbow", "right_elbow", "left_knee", "right_knee"]
+        )
         paths[f"body-{tag}"] = body_diagram(
             panels, figs / f"body-{tag}.png", f"chosen sites, k={k_max}: {dataset} / {arch}"
         )
@@ -177,12 +247,19 @@ def _figures(store, table, dataset, arch, figs: Path, group: str = "all") -> dic
     for s in strategies:
         pts = sub[(sub.placement == s) & (sub.seed == 0)]
         curves[s] = [(int(x.k), x.loc_rot_err, x.loc_rot_err_ci) for _, x in pts.iterrows()]
-    refs = {x.placement: x.loc_rot_err for _, x in sub[~sub.placement.isin(strategies)].iterrows()
-            if not x.placement.startswith("random")}  # fmt: skip
+    refs = {
+        x.placement: x.loc_rot_err
+        for _, x in sub[~sub.placement.isin(strategies)].iterrows()
+        if not x.placement.startswith("random")
+    }
     if curves:
-        paths[f"error_vs_k-{tag}"] = error_vs_k(curves, refs, figs / f"error_vs_k-{tag}.png",
-                                                "retrained loc_rot_err (°)",
-                                                f"{dataset} / {arch} / {group}")  # fmt: skip
+        paths[f"error_vs_k-{tag}"] = error_vs_k(
+            curves,
+            refs,
+            figs / f"error_vs_k-{tag}.png",
+            "retrained loc_rot_err (°)",
+            f"{dataset} / {arch} / {group}",
+        )
         points = {
             s: [
                 (float(x.evaluations + x.forward_passes), x.loc_rot_err)
@@ -191,9 +268,12 @@ def _figures(store, table, dataset, arch, figs: Path, group: str = "all") -> dic
             for s in strategies
         }
         paths[f"cost_vs_quality-{tag}"] = cost_vs_quality(
-            points, figs / f"cost_vs_quality-{tag}.png",
-            "search cost (scorer evaluations + forward passes)", "retrained loc_rot_err (°)",
-            f"{dataset} / {arch} / {group}")  # fmt: skip
+            points,
+            figs / f"cost_vs_quality-{tag}.png",
+            "search cost (scorer evaluations + forward passes)",
+            "retrained loc_rot_err (°)",
+            f"{dataset} / {arch} / {group}",
+        )
     return paths
 
 
@@ -219,16 +299,23 @@ def write_report(out: str | Path, by: str = "activity") -> dict[str, Path]:
     table = placement_table(store)
     if table.empty:
         raise ValueError(f"no validated results in {out}: run the benchmark first")
-    pairs = [p for p in _groups_for(cfg, by)
-             if not table[(table.dataset == p[0]) & (table.group == p[1])].empty]  # fmt: skip
+    pairs = [
+        p
+        for p in _groups_for(cfg, by)
+        if not table[(table.dataset == p[0]) & (table.group == p[1])].empty
+    ]
     if not pairs:
         raise ValueError(f"the benchmark in {out} has no groups by {by}")
     figs = out / "figures"
     figs.mkdir(exist_ok=True)
-    md = [f"# Placement report by {by}: {cfg.get('name', out.name)}", "",
-          "Per group: the sites each strategy chose (masked scorer on the group's validation "
-          "windows), and the retrained error of that placement on the group's test windows "
-          "(mean ± 95 % CI over training seeds) against DIP-IMU's six.", ""]  # fmt: skip
+    md = [
+        f"# Placement report by {by}: {cfg.get('name', out.name)}",
+        "",
+        "Per group: the sites each strategy chose (masked scorer on the group's validation "
+        "windows), and the retrained error of that placement on the group's test windows "
+        "(mean ± 95 % CI over training seeds) against DIP-IMU's six.",
+        "",
+    ]
     body = []
     chosen: dict[tuple, dict[str, set]] = {}
     for dataset, group in pairs:
@@ -241,14 +328,22 @@ def write_report(out: str | Path, by: str = "activity") -> dict[str, Path]:
                 if r.placement.startswith(("all", "paper", "random")):
                     continue
                 diff = (r.loc_rot_err - dip.loc_rot_err.iloc[0]) if len(dip) else math.nan
-                rows.append({"arch": arch, "strategy": r.placement, "k": int(r.k),
-                             "sites": r.sites,
-                             "loc_rot_err (°)": fmt_ci(r.loc_rot_err, r.loc_rot_err_ci),
-                             "dip6 (°)": fmt_ci(dip.loc_rot_err.iloc[0], dip.loc_rot_err_ci.iloc[0])
-                             if len(dip) else "–",
-                             "vs dip6 (°)": f"{diff:+.2f}"})  # fmt: skip
+                rows.append(
+                    {
+                        "arch": arch,
+                        "strategy": r.placement,
+                        "k": int(r.k),
+                        "sites": r.sites,
+                        "loc_rot_err (°)": fmt_ci(r.loc_rot_err, r.loc_rot_err_ci),
+                        "dip6 (°)": fmt_ci(dip.loc_rot_err.iloc[0], dip.loc_rot_err_ci.iloc[0])
+                        if len(dip)
+                        else "–",
+                        "vs dip6 (°)": f"{diff:+.2f}",
+                    }
+                )
                 chosen.setdefault((arch, r.placement, int(r.k)), {})[f"{dataset}/{group}"] = set(
-                    r.sites.split(", "))  # fmt: skip
+                    r.sites.split(", ")
+                )
         frame = pd.DataFrame(rows)
         title = f"{dataset} / {group}"
         md += [f"## {title}", "", md_table(frame) if len(frame) else "(no searches)", ""]
@@ -269,20 +364,33 @@ def write_report(out: str | Path, by: str = "activity") -> dict[str, Path]:
             continue
         common = set.intersection(*by_group.values())
         for g, sites in by_group.items():
-            shared_rows.append({"arch": arch, "strategy": strategy, "k": k, "group": g,
-                                "shared by all groups": ", ".join(sorted(common)) or "–",
-                                "specific to this group": ", ".join(sorted(sites - common))
-                                or "–"})  # fmt: skip
+            shared_rows.append(
+                {
+                    "arch": arch,
+                    "strategy": strategy,
+                    "k": k,
+                    "group": g,
+                    "shared by all groups": ", ".join(sorted(common)) or "–",
+                    "specific to this group": ", ".join(sorted(sites - common)) or "–",
+                }
+            )
     shared = pd.DataFrame(shared_rows)
-    md += ["## Shared and group-specific sites", "",
-           md_table(shared) if len(shared) else "(fewer than two groups)", ""]  # fmt: skip
+    md += [
+        "## Shared and group-specific sites",
+        "",
+        md_table(shared) if len(shared) else "(fewer than two groups)",
+        "",
+    ]
     body += ["<h2>Shared and group-specific sites</h2>", shared.to_html(index=False, border=0)]
-    page = ("<!doctype html><html><head><meta charset='utf-8'><title>Placement report</title>"
-            "<style>body{font-family:sans-serif;max-width:1200px;margin:auto}"
-            "table{border-collapse:collapse;font-size:12px}td,th{padding:2px 6px;"
-            "border-bottom:1px solid #ddd}img{max-width:100%}</style></head><body>"
-            f"<h1>Placement report by {html.escape(by)}: {html.escape(cfg.get('name', ''))}</h1>"
-            + "\n".join(body) + "</body></html>")  # fmt: skip
+    page = (
+        "<!doctype html><html><head><meta charset='utf-8'><title>Placement report</title>"
+        "<style>body{font-family:sans-serif;max-width:1200px;margin:auto}"
+        "table{border-collapse:collapse;font-size:12px}td,th{padding:2px 6px;"
+        "border-bottom:1px solid #ddd}img{max-width:100%}</style></head><body>"
+        f"<h1>Placement report by {html.escape(by)}: {html.escape(cfg.get('name', ''))}</h1>"
+        + "\n".join(body)
+        + "</body></html>"
+    )
     (out / f"report-{by}.html").write_text(page)
     (out / f"report-{by}.md").write_text("\n".join(md))
     return {"html": out / f"report-{by}.html", "md": out / f"report-{by}.md"}

@@ -29,8 +29,10 @@ def main(argv=None) -> int:
     p.add_argument("--json", help="also write the rows here")
     args = p.parse_args(argv)
     wb = prepare("synthetic", args.surrogate, seed=args.seed, progress=False)
-    print(f"k={args.k}, surrogate={args.surrogate}, seed={args.seed}, "
-          f"val windows={len(wb.val)}", flush=True)  # fmt: skip
+    print(
+        f"k={args.k}, surrogate={args.surrogate}, seed={args.seed}, val windows={len(wb.val)}",
+        flush=True,
+    )
     print("| strategy | sites | loc_rot_err ° | ang_err ° | evaluations | forward passes | s |")
     print("|---|---|---|---|---|---|---|", flush=True)
     rows = []
@@ -45,11 +47,15 @@ def main(argv=None) -> int:
             rows.append({"strategy": label, "error": str(exc)})
             print(f"| {label} | refused: {exc} | | | | | |", flush=True)
             continue
-        r = {"strategy": label, "sites": ", ".join(sel.sites),
-             "loc_rot_err": sel.score["loc_rot_err"], "ang_err": sel.score["ang_err"],
-             "evaluations": sel.cost["evaluations"],
-             "forward_passes": sel.cost.get("forward_passes", 0),
-             "seconds": time.perf_counter() - start}  # fmt: skip
+        r = {
+            "strategy": label,
+            "sites": ", ".join(sel.sites),
+            "loc_rot_err": sel.score["loc_rot_err"],
+            "ang_err": sel.score["ang_err"],
+            "evaluations": sel.cost["evaluations"],
+            "forward_passes": sel.cost.get("forward_passes", 0),
+            "seconds": time.perf_counter() - start,
+        }
         rows.append(r)
         print(
             f"| {r['strategy']} | {r['sites']} | {r['loc_rot_err']:.2f} | {r['ang_err']:.2f} "

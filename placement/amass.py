@@ -58,8 +58,10 @@ def read_amass_file(path: str | Path) -> tuple[Motion, np.ndarray] | None:
             b = np.asarray(z["betas"], dtype=np.float64).ravel()[:10]
             betas[: len(b)] = b
     if poses.ndim != 2 or poses.shape[1] not in (72, 156, 165) or trans.shape != (len(poses), 3):
-        raise ValueError(f"{path}: poses must be (N, 156) or (N, 72) and trans (N, 3); "
-                         f"got {poses.shape} and {trans.shape}")  # fmt: skip
+        raise ValueError(
+            f"{path}: poses must be (N, 156) or (N, 72) and trans (N, 3); "
+            f"got {poses.shape} and {trans.shape}"
+        )
     if poses.shape[1] == 72:
         aa = poses.reshape(-1, 24, 3)
     else:
@@ -78,8 +80,16 @@ def read_amass_file(path: str | Path) -> tuple[Motion, np.ndarray] | None:
 
 def _cache_key(path: Path, body_id: str, pool: SitePool, smoothing: int) -> str:
     st = path.stat()
-    payload = [str(path.resolve()), st.st_size, st.st_mtime_ns, body_id, pool.names,
-               [s.vertex for s in pool], smoothing, 1]  # fmt: skip
+    payload = [
+        str(path.resolve()),
+        st.st_size,
+        st.st_mtime_ns,
+        body_id,
+        pool.names,
+        [s.vertex for s in pool],
+        smoothing,
+        1,
+    ]
     return hashlib.sha1(json.dumps(payload).encode()).hexdigest()[:20]
 
 
@@ -134,8 +144,11 @@ def amass_dataset(
         arrays = load_smpl_model(body)
     cache = None
     if cache_dir != "":
-        base = Path(cache_dir) if cache_dir else Path(
-            os.environ.get("IMUOPT_CACHE", Path.home() / ".cache/imuoptimize"))  # fmt: skip
+        base = (
+            Path(cache_dir)
+            if cache_dir
+            else Path(os.environ.get("IMUOPT_CACHE", Path.home() / ".cache/imuoptimize"))
+        )
         cache = base / "amass"
     body_id = (
         "skeleton"
@@ -183,6 +196,8 @@ def amass_dataset(
                 tmp.replace(key)
         recs.append(Recording(imu, pose, subject, path.stem, dataset))
     if not recs:
-        raise ValueError(f"no usable AMASS sequence under {root} (all shorter than "
-                         f"{MIN_FRAMES + 1} frames at 60 Hz, or without poses)")  # fmt: skip
+        raise ValueError(
+            f"no usable AMASS sequence under {root} (all shorter than "
+            f"{MIN_FRAMES + 1} frames at 60 Hz, or without poses)"
+        )
     return PoseDataset(recs, pool, "amass")

@@ -88,8 +88,9 @@ def evaluate(surrogate: Any, windows: Windows, batch_size: int = 256) -> dict[st
 
     with torch.no_grad():
         x = windows.flat
-        pred = torch.cat([surrogate.predict(x[i : i + batch_size])
-                          for i in range(0, len(x), batch_size)])  # fmt: skip
+        pred = torch.cat(
+            [surrogate.predict(x[i : i + batch_size]) for i in range(0, len(x), batch_size)]
+        )
     return pose_errors(pred, windows.y, fps=windows.fps)
 
 
@@ -170,8 +171,11 @@ def prepare(
     if scorer not in ("masked", "retrain"):
         raise ValueError(f"unknown scorer {scorer!r}; use 'masked' or 'retrain'")
     data = load_dataset(dataset, seed=seed, body=body, **dict(dataset_params or {}))
-    tr, va, te = (data.split_by_subjects(data.preferred_split) if data.preferred_split
-                  else data.split(seed=seed))  # fmt: skip
+    tr, va, te = (
+        data.split_by_subjects(data.preferred_split)
+        if data.preferred_split
+        else data.split(seed=seed)
+    )
     kw = {"normalization": normalization}
     train_w, val_w = tr.windows(window, stride, **kw), va.windows(window, stride, **kw)
     test_w = te.windows(window, stride, **kw)

@@ -90,8 +90,9 @@ def _cmd_show(args: argparse.Namespace) -> int:
         motion, body = deepmimic_motions([args.clip])[0], Skeleton()
     elif args.activity:
         if args.activity not in ACTIVITIES:
-            raise KeyError(f"unknown activity {args.activity!r}; activities: "
-                           f"{', '.join(ACTIVITIES)}")  # fmt: skip
+            raise KeyError(
+                f"unknown activity {args.activity!r}; activities: {', '.join(ACTIVITIES)}"
+            )
         rng = np.random.default_rng(args.seed)
         body = Skeleton.random(rng)
         motion = generate_motion(args.activity, body, rng, duration=args.duration)

@@ -199,8 +199,10 @@ class PoseDataset:
         parts = tuple(self.subset(subjects.get(k, [])) for k in ("train", "val", "test"))
         for key, part in zip(("train", "val"), parts):
             if len(part) == 0:
-                raise ValueError(f"the {key} split is empty: none of {subjects.get(key)} is in "
-                                 f"{self.name!r} (subjects: {self.subjects})")  # fmt: skip
+                raise ValueError(
+                    f"the {key} split is empty: none of {subjects.get(key)} is in "
+                    f"{self.name!r} (subjects: {self.subjects})"
+                )
         return parts
 
     def windows(

@@ -41,8 +41,17 @@ from .sites import SMPL_SITES, SitePool
 from .skeleton import Skeleton
 
 C = np.array([[0.0, 0, -1], [0, 1, 0], [1, 0, 0]])
-_Q = {"root": 4, "chest": 8, "neck": 12, "right_hip": 16, "right_ankle": 21,
-      "right_shoulder": 25, "left_hip": 30, "left_ankle": 35, "left_shoulder": 39}  # fmt: skip
+_Q = {
+    "root": 4,
+    "chest": 8,
+    "neck": 12,
+    "right_hip": 16,
+    "right_ankle": 21,
+    "right_shoulder": 25,
+    "left_hip": 30,
+    "left_ankle": 35,
+    "left_shoulder": 39,
+}
 _ANGLE = {"right_knee": 20, "right_elbow": 29, "left_knee": 34, "left_elbow": 43}
 
 
@@ -99,8 +108,10 @@ def read_clip(path: str | Path, fps: float = TARGET_FPS) -> Motion:
         g[f"{side}_elbow"] = g[f"{side}_shoulder"] * local[f"{side}_elbow"]
     n = len(t_new)
     glob = np.tile(np.eye(3), (n, 24, 1, 1))
-    arm_down = {"left": Rotation.from_euler("z", -90, degrees=True).as_matrix(),
-                "right": Rotation.from_euler("z", 90, degrees=True).as_matrix()}  # fmt: skip
+    arm_down = {
+        "left": Rotation.from_euler("z", -90, degrees=True).as_matrix(),
+        "right": Rotation.from_euler("z", 90, degrees=True).as_matrix(),
+    }
     glob[:, 0] = _to_smpl(root)
     chest = _to_smpl(g["chest"])
     spine_local = Rotation.from_matrix(np.einsum("tji,tjk->tik", glob[:, 0], chest)).as_rotvec()
@@ -113,8 +124,9 @@ def read_clip(path: str | Path, fps: float = TARGET_FPS) -> Motion:
         glob[:, j] = glob[:, 9]
     glob[:, 15] = glob[:, 12]
     for side, (hip, knee, ankle, foot, sh, el, wr, hand) in {
-        "left": (1, 4, 7, 10, 16, 18, 20, 22), "right": (2, 5, 8, 11, 17, 19, 21, 23)
-    }.items():  # fmt: skip
+        "left": (1, 4, 7, 10, 16, 18, 20, 22),
+        "right": (2, 5, 8, 11, 17, 19, 21, 23),
+    }.items():
         glob[:, hip] = _to_smpl(g[f"{side}_hip"])
         glob[:, knee] = _to_smpl(g[f"{side}_knee"])
         glob[:, ankle] = _to_smpl(g[f"{side}_ankle"])
@@ -130,8 +142,9 @@ def read_clip(path: str | Path, fps: float = TARGET_FPS) -> Motion:
     for j in range(1, 24):
         local_smpl[:, j] = np.einsum("tji,tjk->tik", glob[:, PARENTS[j]], glob[:, j])
     name = path.stem.removeprefix("humanoid3d_")
-    return Motion(local_smpl, pos @ C.T, fps, subject=f"deepmimic:{name}", activity=name,
-                  source="deepmimic")  # fmt: skip
+    return Motion(
+        local_smpl, pos @ C.T, fps, subject=f"deepmimic:{name}", activity=name, source="deepmimic"
+    )
 
 
 def deepmimic_motions(names: Iterable[str] | None = None, fps: float = TARGET_FPS) -> list[Motion]:
@@ -144,8 +157,13 @@ def deepmimic_motions(names: Iterable[str] | None = None, fps: float = TARGET_FP
     return [read_clip(clip_dir() / f"humanoid3d_{n}.txt", fps) for n in names]
 
 
-def deepmimic_dataset(names: Iterable[str] | None = None, *, body: Skeleton | None = None,
-                      pool: SitePool = SMPL_SITES, smoothing: int = 1) -> PoseDataset:  # fmt: skip
+def deepmimic_dataset(
+    names: Iterable[str] | None = None,
+    *,
+    body: Skeleton | None = None,
+    pool: SitePool = SMPL_SITES,
+    smoothing: int = 1,
+) -> PoseDataset:
     """The clips with IMUs synthesised on the built-in skeleton, each clip its own subject."""
     motions = deepmimic_motions(names)
     return from_motions(motions, body or Skeleton(), pool, smoothing=smoothing, name="deepmimic")

@@ -37,15 +37,22 @@ DIP_SENSORS: tuple[tuple[str, int], ...] = (
 )  # fmt: skip
 
 #: TransPose's six (DIP indices [7, 8, 11, 12, 0, 2]).
-DIP6 = ("left_lower_arm", "right_lower_arm", "left_lower_leg", "right_lower_leg", "head",
-        "pelvis")  # fmt: skip
+DIP6 = ("left_lower_arm", "right_lower_arm", "left_lower_leg", "right_lower_leg", "head", "pelvis")
 
-DIP_POOL = SitePool((Site(n, j) for n, j in DIP_SENSORS),
-                    presets={"dip6": DIP6, "all17": tuple(n for n, _ in DIP_SENSORS)})  # fmt: skip
+DIP_POOL = SitePool(
+    (Site(n, j) for n, j in DIP_SENSORS),
+    presets={"dip6": DIP6, "all17": tuple(n for n, _ in DIP_SENSORS)},
+)
 
 #: TotalCapture's sensor order in DIP's preprocessing.
-TOTALCAPTURE_ORDER = ("left_lower_leg", "right_lower_leg", "left_lower_arm", "right_lower_arm",
-                      "head", "pelvis")  # fmt: skip
+TOTALCAPTURE_ORDER = (
+    "left_lower_leg",
+    "right_lower_leg",
+    "left_lower_arm",
+    "right_lower_arm",
+    "head",
+    "pelvis",
+)
 TOTALCAPTURE_POOL = DIP_POOL.subset(TOTALCAPTURE_ORDER)
 
 DIP_SPLIT = {
@@ -90,8 +97,10 @@ def _read(path: Path, keys: tuple[str, str, str], n_sensors: int):
     ori, acc, gt = (np.asarray(data[k], dtype=np.float64) for k in keys)
     n = len(gt)
     if ori.shape != (n, n_sensors, 3, 3) or acc.shape != (n, n_sensors, 3) or gt.shape != (n, 72):
-        raise ValueError(f"{path}: shapes {ori.shape}, {acc.shape}, {gt.shape}; expected "
-                         f"(N, {n_sensors}, 3, 3), (N, {n_sensors}, 3), (N, 72)")  # fmt: skip
+        raise ValueError(
+            f"{path}: shapes {ori.shape}, {acc.shape}, {gt.shape}; expected "
+            f"(N, {n_sensors}, 3, 3), (N, {n_sensors}, 3), (N, 72)"
+        )
     return ori, acc, gt
 
 
@@ -108,8 +117,9 @@ def dip_imu_dataset(root: str | Path) -> PoseDataset:
             dropped.append(f.name)
             continue
         ori, acc, pose = cleaned
-        recs.append(Recording(IMU(ori, acc, DIP_POOL.names, 60.0), pose, f.parent.name,
-                              f.stem, "dip"))  # fmt: skip
+        recs.append(
+            Recording(IMU(ori, acc, DIP_POOL.names, 60.0), pose, f.parent.name, f.stem, "dip")
+        )
     if not recs:
         raise ValueError(f"every DIP-IMU sequence under {root} was unusable: {dropped}")
     ds = PoseDataset(recs, DIP_POOL, "dip")
@@ -136,8 +146,11 @@ def totalcapture_dataset(root: str | Path, *, remove_bias: bool = True) -> PoseD
         if remove_bias:
             acc = acc - acc.mean(axis=0, keepdims=True)
         subject = f.stem.split("_")[0]
-        recs.append(Recording(IMU(ori, acc, TOTALCAPTURE_POOL.names, 60.0), pose, subject,
-                              f.stem, "totalcapture"))  # fmt: skip
+        recs.append(
+            Recording(
+                IMU(ori, acc, TOTALCAPTURE_POOL.names, 60.0), pose, subject, f.stem, "totalcapture"
+            )
+        )
     if not recs:
         raise ValueError(f"every TotalCapture sequence in {root} was unusable: {dropped}")
     ds = PoseDataset(recs, TOTALCAPTURE_POOL, "totalcapture")

@@ -27,8 +27,13 @@ _NUMPY = {
     ("_codecs", "encode"),  # protocol 2 stores bytes through it
 }
 _BUILTINS = {"object": object, "set": set, "frozenset": frozenset}  # inert constructors
-_SPARSE_MODULES = ("scipy.sparse.csc", "scipy.sparse._csc", "scipy.sparse.csr",
-                   "scipy.sparse._csr", "scipy.sparse.compressed")  # fmt: skip
+_SPARSE_MODULES = (
+    "scipy.sparse.csc",
+    "scipy.sparse._csc",
+    "scipy.sparse.csr",
+    "scipy.sparse._csr",
+    "scipy.sparse.compressed",
+)
 
 
 class _Placeholder:

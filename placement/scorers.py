@@ -172,8 +172,10 @@ class MaskedScorer(Scorer):
     def _evaluate(self, candidates):
         if self._truth is None:
             self._truth = truth_kinematics(self.windows.y)
-        return [pose_errors(self.predict(c), None, truth=self._truth, fps=self.windows.fps)
-                for c in candidates]  # fmt: skip
+        return [
+            pose_errors(self.predict(c), None, truth=self._truth, fps=self.windows.fps)
+            for c in candidates
+        ]
 
     def describe(self) -> dict:
         return {

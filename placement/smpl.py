@@ -25,8 +25,15 @@ from .body import BodyModel
 from .safe_pickle import safe_load
 from .sites import N_JOINTS, SitePool
 
-REQUIRED_KEYS = ("v_template", "shapedirs", "posedirs", "J_regressor", "weights",
-                 "kintree_table", "f")  # fmt: skip
+REQUIRED_KEYS = (
+    "v_template",
+    "shapedirs",
+    "posedirs",
+    "J_regressor",
+    "weights",
+    "kintree_table",
+    "f",
+)
 
 #: Hand-picked mounting vertices of the anchors' six sensors, by SMPL joint (REFERENCE §2).
 VERTEX_SETS: dict[str, dict[int, int]] = {
@@ -61,9 +68,13 @@ def find_model_file(path: str | Path | None = None, gender: str = "neutral") -> 
         return where
     if where.is_dir():
         stem = f"SMPL_{gender.upper()}"
-        names = [f"{stem}.npz", f"{stem}.pkl", f"basicmodel_{gender[0]}_lbs_10_207_0_v1.0.0.pkl",
-                 f"basicModel_{gender[0]}_lbs_10_207_0_v1.0.0.pkl",
-                 "basicmodel_neutral_lbs_10_207_0_v1.1.0.pkl"]  # fmt: skip
+        names = [
+            f"{stem}.npz",
+            f"{stem}.pkl",
+            f"basicmodel_{gender[0]}_lbs_10_207_0_v1.0.0.pkl",
+            f"basicModel_{gender[0]}_lbs_10_207_0_v1.0.0.pkl",
+            "basicmodel_neutral_lbs_10_207_0_v1.1.0.pkl",
+        ]
         for name in names:
             if (where / name).is_file():
                 return where / name
@@ -100,8 +111,12 @@ def load_smpl_model(
     out["kintree_table"] = out["kintree_table"].astype(np.int64)
     out["f"] = out["f"].astype(np.int64)
     v = out["v_template"].shape[0]
-    expect = {"v_template": (v, 3), "J_regressor": (N_JOINTS, v), "weights": (v, N_JOINTS),
-              "kintree_table": (2, N_JOINTS)}  # fmt: skip
+    expect = {
+        "v_template": (v, 3),
+        "J_regressor": (N_JOINTS, v),
+        "weights": (v, N_JOINTS),
+        "kintree_table": (2, N_JOINTS),
+    }
     for key, shape in expect.items():
         if out[key].shape != shape:
             raise ValueError(f"{file}: {key} has shape {out[key].shape}, expected {shape}")
@@ -118,14 +133,19 @@ def convert_smpl(src: str | Path, dst: str | Path) -> Path:
     return dst if dst.suffix == ".npz" else dst.with_suffix(dst.suffix + ".npz")
 
 
-def smplx_model(arrays: Mapping[str, np.ndarray], gender: str = "neutral", num_betas: int = 10,
-                dtype=torch.float64):  # fmt: skip
+def smplx_model(
+    arrays: Mapping[str, np.ndarray],
+    gender: str = "neutral",
+    num_betas: int = 10,
+    dtype=torch.float64,
+):
     """An ``smplx.SMPL`` built from loaded arrays (through ``data_struct``)."""
     import smplx
     from smplx.utils import Struct
 
-    return smplx.SMPL(model_path="", data_struct=Struct(**arrays), gender=gender,
-                      num_betas=num_betas, dtype=dtype)  # fmt: skip
+    return smplx.SMPL(
+        model_path="", data_struct=Struct(**arrays), gender=gender, num_betas=num_betas, dtype=dtype
+    )
 
 
 @dataclass(eq=False)
@@ -159,16 +179,19 @@ class SMPLBody(BodyModel):
         from smplx.lbs import blend_shapes, vertices2joints
 
         with torch.no_grad():
-            self._v_shaped = (m.v_template + blend_shapes(self._betas.to(m.v_template.dtype),
-                                                          m.shapedirs))[0]  # fmt: skip
+            self._v_shaped = (
+                m.v_template + blend_shapes(self._betas.to(m.v_template.dtype), m.shapedirs)
+            )[0]
             self._joints_rest = vertices2joints(m.J_regressor, self._v_shaped[None])[0]
         self._parents = m.parents
         weights = m.lbs_weights
         self._default_vertex = {j: int(torch.argmax(weights[:, j])) for j in range(N_JOINTS)}
         if isinstance(self.vertices, str) and self.vertices != "max_weight":
             if self.vertices not in VERTEX_SETS:
-                raise KeyError(f"unknown vertex set {self.vertices!r}; known: max_weight, "
-                               f"{', '.join(VERTEX_SETS)}")  # fmt: skip
+                raise KeyError(
+                    f"unknown vertex set {self.vertices!r}; known: max_weight, "
+                    f"{', '.join(VERTEX_SETS)}"
+                )
             self._default_vertex.update(VERTEX_SETS[self.vertices])
         elif isinstance(self.vertices, Mapping):
             self._default_vertex.update({int(j): int(v) for j, v in self.vertices.items()})

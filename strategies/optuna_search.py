@@ -194,8 +194,12 @@ class OptunaStrategy(Strategy):
 
         def objective(trial):
             # other workers sharing the study may have evaluated placements meanwhile
-            seen.update(frozenset(t.user_attrs["sites"]) for t in trial.study.get_trials(
-                deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,)))  # fmt: skip
+            seen.update(
+                frozenset(t.user_attrs["sites"])
+                for t in trial.study.get_trials(
+                    deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,)
+                )
+            )
             cand, repaired = decode(trial)
             if cand is None:
                 raise optuna.TrialPruned("no feasible placement for these weights")
@@ -215,8 +219,10 @@ class OptunaStrategy(Strategy):
             size = len(cand) if self.multi_objective == "count" else c.cost(cand.members)
             return value, size
 
-        seen = {frozenset(t.user_attrs["sites"]) for t in study.get_trials(
-            deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,))}  # fmt: skip
+        seen = {
+            frozenset(t.user_attrs["sites"])
+            for t in study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,))
+        }
         target = min(self.n_trials, comb(len(allowed), ctx.k) if not multi else self.n_trials)
         if not study.trials:
             self._enqueue_warm_start(study, ctx, allowed, multi)

@@ -12,12 +12,26 @@ from placement.metrics import METRICS
 from placement.scorers import Scorer
 from placement.sites import SitePool
 
-SIGNAL_POOL = ["pelvis", "spine3", "head", "left_wrist", "right_wrist", "left_knee",
-               "right_knee", "left_foot"]  # fmt: skip
+SIGNAL_POOL = [
+    "pelvis",
+    "spine3",
+    "head",
+    "left_wrist",
+    "right_wrist",
+    "left_knee",
+    "right_knee",
+    "left_foot",
+]
 
 
-def signal_dataset(signal=("left_wrist", "right_knee"), shares: Sequence[int] | None = None,
-                   n=60, t=24, seed=0, pool=SIGNAL_POOL):  # fmt: skip
+def signal_dataset(
+    signal=("left_wrist", "right_knee"),
+    shares: Sequence[int] | None = None,
+    n=60,
+    t=24,
+    seed=0,
+    pool=SIGNAL_POOL,
+):
     """A user-array dataset where only the sites in ``signal`` determine the pose.
 
     Joint j's local rotation is the orientation of one signal site: round-robin by default, or
@@ -36,8 +50,9 @@ def signal_dataset(signal=("left_wrist", "right_knee"), shares: Sequence[int] | 
         owner = [i for i, n_j in zip(idx, shares) for _ in range(n_j)]
     poses = np.stack([ori[:, :, owner[j]] for j in range(24)], axis=2)
     subjects = [f"p{i % 10}" for i in range(n)]
-    return from_arrays(poses, pool, orientation=ori, acceleration=acc, subjects=subjects,
-                       name="signal")  # fmt: skip
+    return from_arrays(
+        poses, pool, orientation=ori, acceleration=acc, subjects=subjects, name="signal"
+    )
 
 
 class AdditiveScorer(Scorer):
@@ -49,8 +64,9 @@ class AdditiveScorer(Scorer):
 
     name = "additive"
 
-    def __init__(self, weights: Mapping[str, float] | None = None,
-                 pool: Sequence[str] = SIGNAL_POOL):  # fmt: skip
+    def __init__(
+        self, weights: Mapping[str, float] | None = None, pool: Sequence[str] = SIGNAL_POOL
+    ):
         from placement.sites import SMPL_SITES
 
         super().__init__(SMPL_SITES.subset(pool) if not isinstance(pool, SitePool) else pool)
@@ -114,8 +130,11 @@ def write_chumpy_pickle(arrays: dict[str, np.ndarray], path) -> None:
         def __reduce__(self):
             import copyreg
 
-            return (copyreg._reconstructor, (Ch, object, None),
-                    {"x": self.x, "_dirty_vars": set(), "_itr": None})  # fmt: skip
+            return (
+                copyreg._reconstructor,
+                (Ch, object, None),
+                {"x": self.x, "_dirty_vars": set(), "_itr": None},
+            )
 
     Ch.__module__, Ch.__qualname__ = "chumpy.ch", "Ch"
     module.Ch = Ch

@@ -116,10 +116,19 @@ def test_report_by_activity_is_self_contained(finished):
 
 def test_benchmark_killed_midway_resumes_losing_nothing(tmp_path):
     out = tmp_path / "bench"
-    cmd = [sys.executable, "-m", "placement.cli", "benchmark", str(TINY), "--out", str(out),
-           "--quiet"]  # fmt: skip
-    proc = subprocess.Popen(cmd, cwd=ROOT, start_new_session=True,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    cmd = [
+        sys.executable,
+        "-m",
+        "placement.cli",
+        "benchmark",
+        str(TINY),
+        "--out",
+        str(out),
+        "--quiet",
+    ]
+    proc = subprocess.Popen(
+        cmd, cwd=ROOT, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
     records = out / "records"
     deadline = time.time() + 240
     while time.time() < deadline and len(list(records.glob("*.json"))) < 5:

@@ -122,9 +122,26 @@ def test_every_strategy_from_the_command_line(strategy, tmp_path, capsys):
 
 
 def test_constraints_from_the_command_line(tmp_path, capsys):
-    rc = main(["select", "--k", "3", "--strategy", "forward", "--required", "head",
-               "--forbidden", "pelvis", "--budget", "60", "--out", str(tmp_path),
-               "--cache-dir", str(tmp_path / "cache"), *TINY])  # fmt: skip
+    rc = main(
+        [
+            "select",
+            "--k",
+            "3",
+            "--strategy",
+            "forward",
+            "--required",
+            "head",
+            "--forbidden",
+            "pelvis",
+            "--budget",
+            "60",
+            "--out",
+            str(tmp_path),
+            "--cache-dir",
+            str(tmp_path / "cache"),
+            *TINY,
+        ]
+    )
     assert rc == 0
     saved = json.loads(next(tmp_path.glob("selection-*.json")).read_text())
     assert "head" in saved["sites"] and "pelvis" not in saved["sites"]

@@ -25,9 +25,11 @@ def test_retargeted_walk_looks_like_walking():
     walk = deepmimic_motions(["walk"])[0]
     travel = walk.translation[-1] - walk.translation[0]
     assert travel[2] > 0.8 and abs(travel[0]) < 0.3  # forward is SMPL +z
-    knee = np.degrees(np.linalg.norm(
-        Rotation.from_matrix(walk.rotations[:, [4, 5]].reshape(-1, 3, 3)).as_rotvec(), axis=-1
-    )).reshape(-1, 2)  # fmt: skip
+    knee = np.degrees(
+        np.linalg.norm(
+            Rotation.from_matrix(walk.rotations[:, [4, 5]].reshape(-1, 3, 3)).as_rotvec(), axis=-1
+        )
+    ).reshape(-1, 2)
     assert knee.max() > 40  # the knees bend in swing...
     # ... and the legs alternate: left and right knee flexion are out of phase
     assert np.corrcoef(knee[:, 0], knee[:, 1])[0, 1] < 0
@@ -36,8 +38,9 @@ def test_retargeted_walk_looks_like_walking():
 
     from placement.skeleton import Skeleton
 
-    _, joints = Skeleton().forward_kinematics(torch.tensor(walk.rotations).double(),
-                                              torch.tensor(walk.translation))  # fmt: skip
+    _, joints = Skeleton().forward_kinematics(
+        torch.tensor(walk.rotations).double(), torch.tensor(walk.translation)
+    )
     assert (joints[:, 20, 1] < joints[:, 16, 1] - 0.3).all()  # wrists well below shoulders
 
 

@@ -44,8 +44,9 @@ def test_interrupted_study_resumes_from_its_journal(tmp_path):
 
     first = AdditiveScorer()
     with pytest.raises(KeyboardInterrupt):
-        OptunaStrategy(n_trials=10, storage=journal, study_name="s",
-                       callbacks=[interrupt]).select(first, 2)  # fmt: skip
+        OptunaStrategy(n_trials=10, storage=journal, study_name="s", callbacks=[interrupt]).select(
+            first, 2
+        )
     assert first.cost.evaluations == 4
     before = optuna.load_study(study_name="s", storage=_storage(tmp_path)).trials
     done_before = [t for t in before if t.state == optuna.trial.TrialState.COMPLETE]
@@ -112,8 +113,7 @@ def test_pareto_front_of_error_against_sensor_count():
     assert counts == sorted(counts) and set(counts) <= {1, 2, 3}
     errors = [p["error"] for p in front]
     assert errors == sorted(errors, reverse=True)  # more sensors, lower error, non-dominated
-    costly = OptunaStrategy(n_trials=20, multi_objective="cost").select(
-        AdditiveScorer(weights), 2)  # fmt: skip
+    costly = OptunaStrategy(n_trials=20, multi_objective="cost").select(AdditiveScorer(weights), 2)
     assert all("cost" in p for p in costly.extra["pareto_front"])
 
 

@@ -17,7 +17,7 @@ from placement.realimu import (
     TOTALCAPTURE_ORDER,
     dip_imu_dataset,
     fill_nans,
-    totalcapture_dataset,  # fmt: skip
+    totalcapture_dataset,
 )
 
 from .helpers import make_smpl_arrays
@@ -34,8 +34,14 @@ def _amass_npz(path, n, fps, key="mocap_framerate", seed=0, hands=True):
         poses[:, 111:114] = [0.3, 0.2, 0.1]  # SMPL-H 37: right index finger 1
     trans = np.stack([0.5 * t, 0.1 * np.sin(t), 0.9 + 0.0 * t], -1)  # z-up: height is z
     path.parent.mkdir(parents=True, exist_ok=True)
-    np.savez(path, poses=poses, trans=trans, betas=rng.normal(size=16), gender="neutral",
-             **{key: np.array(fps)})  # fmt: skip
+    np.savez(
+        path,
+        poses=poses,
+        trans=trans,
+        betas=rng.normal(size=16),
+        gender="neutral",
+        **{key: np.array(fps)},
+    )
 
 
 @pytest.fixture(scope="module")
@@ -63,13 +69,16 @@ def test_amass_reading_conventions(amass_root):
     assert np.allclose(motion.translation[:, 1], 0.9) and motion.translation[-1, 0] > 0.9
     assert np.allclose(motion.translation[:, 2], -0.1 * np.sin(np.arange(240) / 120.0))
     # SMPL joints 22/23 come from SMPL-H joints 22 and 37
-    np.testing.assert_allclose(Rotation.from_matrix(motion.rotations[0, 22]).as_rotvec(),
-                               [0.1, 0.2, 0.3], atol=1e-6)  # fmt: skip
-    np.testing.assert_allclose(Rotation.from_matrix(motion.rotations[0, 23]).as_rotvec(),
-                               [0.3, 0.2, 0.1], atol=1e-6)  # fmt: skip
+    np.testing.assert_allclose(
+        Rotation.from_matrix(motion.rotations[0, 22]).as_rotvec(), [0.1, 0.2, 0.3], atol=1e-6
+    )
+    np.testing.assert_allclose(
+        Rotation.from_matrix(motion.rotations[0, 23]).as_rotvec(), [0.3, 0.2, 0.1], atol=1e-6
+    )
     # root rotated from z-up to y-up
-    np.testing.assert_allclose(motion.rotations[0, 0], [[1, 0, 0], [0, 0, 1], [0, -1, 0]],
-                               atol=1e-6)  # fmt: skip
+    np.testing.assert_allclose(
+        motion.rotations[0, 0], [[1, 0, 0], [0, 0, 1], [0, -1, 0]], atol=1e-6
+    )
     assert read_amass_file(amass_root / "CMU" / "03" / "shape.npz") is None
 
 
@@ -91,8 +100,7 @@ def test_amass_dataset_on_smpl_bodies(amass_root, smpl_file, tmp_path):
     again = amass_dataset(amass_root, body=smpl_file, cache_dir=tmp_path, progress=False)
     for a, b in zip(ds.recordings, again.recordings):
         np.testing.assert_array_equal(a.imu.acceleration, b.imu.acceleration)
-    only = amass_dataset(amass_root, body=smpl_file, datasets=["CMU"], cache_dir="",
-                         progress=False)  # fmt: skip
+    only = amass_dataset(amass_root, body=smpl_file, datasets=["CMU"], cache_dir="", progress=False)
     assert {r.source for r in only.recordings} == {"CMU"}
 
 
@@ -108,11 +116,28 @@ def test_amass_on_the_builtin_skeleton_and_errors(amass_root, tmp_path):
 
 
 def test_select_on_amass_with_smpl_from_the_cli(amass_root, smpl_file, tmp_path, capsys):
-    rc = main(["select", "--k", "2", "--dataset", f"amass:{amass_root}",
-               "--body", f"smpl:{smpl_file}", "--dataset-params", '{"progress": false}',
-               "--train", '{"epochs": 1}', "--surrogate-params",
-               '{"d_model": 16, "layers": 1, "heads": 2, "ff": 32}', "--quiet",
-               "--out", str(tmp_path), "--cache-dir", str(tmp_path / "c")])  # fmt: skip
+    rc = main(
+        [
+            "select",
+            "--k",
+            "2",
+            "--dataset",
+            f"amass:{amass_root}",
+            "--body",
+            f"smpl:{smpl_file}",
+            "--dataset-params",
+            '{"progress": false}',
+            "--train",
+            '{"epochs": 1}',
+            "--surrogate-params",
+            '{"d_model": 16, "layers": 1, "heads": 2, "ff": 32}',
+            "--quiet",
+            "--out",
+            str(tmp_path),
+            "--cache-dir",
+            str(tmp_path / "c"),
+        ]
+    )
     assert rc == 0, capsys.readouterr().err
     saved = json.loads(next(tmp_path.glob("selection-*.json")).read_text())
     assert saved["config"]["main"]["body"].startswith("smpl:")
@@ -156,9 +181,14 @@ def test_dip_imu_loading_and_nan_handling(dip_root):
     np.testing.assert_allclose(filled[20, 5], acc[19, 5] + (acc[22, 5] - acc[19, 5]) / 3)
     np.testing.assert_allclose(rec.imu.acceleration, filled[6:-6].astype(np.float32), rtol=1e-6)
     assert ds.preferred_split["test"] == ["s_09", "s_10"]
-    assert DIP_POOL.named_presets()["dip6"] == ("left_lower_arm", "right_lower_arm",
-                                                "left_lower_leg", "right_lower_leg", "head",
-                                                "pelvis")  # fmt: skip
+    assert DIP_POOL.named_presets()["dip6"] == (
+        "left_lower_arm",
+        "right_lower_arm",
+        "left_lower_leg",
+        "right_lower_leg",
+        "head",
+        "pelvis",
+    )
 
 
 def test_placement_among_the_17_real_sensors(dip_root, tmp_path):

@@ -23,20 +23,28 @@ def windows():
 
 def test_retrain_scores_the_signal_sites_best_and_caches_on_disk(windows, tmp_path):
     train, val = windows
-    scorer = RetrainScorer(train, val, "transformer", surrogate_params=SIGNAL_NET,
-                           train_config=CFG, cache_dir=tmp_path)  # fmt: skip
+    scorer = RetrainScorer(
+        train, val, "transformer", surrogate_params=SIGNAL_NET, train_config=CFG, cache_dir=tmp_path
+    )
     good = Candidate.from_sites(scorer.pool, ["left_wrist", "right_knee"])
     bad = Candidate.from_sites(scorer.pool, ["pelvis", "head"])
     s_good, s_bad = scorer.score([good, bad])
     assert s_good["loc_rot_err"] < 0.5 * s_bad["loc_rot_err"]
     assert scorer.cost.trainings == 2 and scorer.cost.evaluations == 2
     assert len(list((tmp_path / "retrain").glob("*.json"))) == 2
-    again = RetrainScorer(train, val, "transformer", surrogate_params=SIGNAL_NET,
-                          train_config=CFG, cache_dir=tmp_path)  # fmt: skip
+    again = RetrainScorer(
+        train, val, "transformer", surrogate_params=SIGNAL_NET, train_config=CFG, cache_dir=tmp_path
+    )
     assert again.score([good])[0] == s_good
     assert again.cost.trainings == 0  # read back from disk: nothing retrained
-    other = RetrainScorer(train, val, "transformer", surrogate_params=SIGNAL_NET,
-                          train_config=TrainConfig(epochs=2), cache_dir=tmp_path)  # fmt: skip
+    other = RetrainScorer(
+        train,
+        val,
+        "transformer",
+        surrogate_params=SIGNAL_NET,
+        train_config=TrainConfig(epochs=2),
+        cache_dir=tmp_path,
+    )
     assert other.key(good) != scorer.key(good)
 
 
@@ -45,9 +53,15 @@ def test_retrain_in_parallel_processes_matches_serial(windows, tmp_path):
     cands = [["left_wrist", "right_knee"], ["pelvis", "head"], ["left_wrist", "head"]]
     results = {}
     for n_jobs in (1, 2):
-        scorer = RetrainScorer(train, val, "birnn", surrogate_params={"hidden": 16, "layers": 1},
-                               train_config=TrainConfig(epochs=2, batch_size=8), cache_dir="",
-                               n_jobs=n_jobs)  # fmt: skip
+        scorer = RetrainScorer(
+            train,
+            val,
+            "birnn",
+            surrogate_params={"hidden": 16, "layers": 1},
+            train_config=TrainConfig(epochs=2, batch_size=8),
+            cache_dir="",
+            n_jobs=n_jobs,
+        )
         results[n_jobs] = scorer.score([Candidate.from_sites(scorer.pool, c) for c in cands])
         assert scorer.cost.trainings == 3
     for a, b in zip(results[1], results[2]):
@@ -58,17 +72,26 @@ def test_backward_with_the_retrain_scorer(windows, tmp_path):
     from strategies.greedy import ForwardStrategy
 
     train, val = windows
-    scorer = RetrainScorer(train, val, "transformer", surrogate_params=SIGNAL_NET,
-                           train_config=CFG, cache_dir=tmp_path)  # fmt: skip
+    scorer = RetrainScorer(
+        train, val, "transformer", surrogate_params=SIGNAL_NET, train_config=CFG, cache_dir=tmp_path
+    )
     sel = ForwardStrategy().select(scorer, 1, pool=["pelvis", "left_wrist", "head"])
     assert sel.sites == ("left_wrist",)
     assert sel.cost["trainings"] == 3 and sel.config["scorer"]["name"] == "retrain"
 
 
 def test_prepare_with_retrain_scorer_trains_no_whole_pool_model(tmp_path):
-    wb = prepare(signal_dataset(), "transformer", window=24, stride=24, scorer="retrain",
-                 surrogate_params=SIGNAL_NET, retrain={"epochs": 1}, cache_dir=tmp_path,
-                 progress=False)  # fmt: skip
+    wb = prepare(
+        signal_dataset(),
+        "transformer",
+        window=24,
+        stride=24,
+        scorer="retrain",
+        surrogate_params=SIGNAL_NET,
+        retrain={"epochs": 1},
+        cache_dir=tmp_path,
+        progress=False,
+    )
     assert wb.surrogate is None and isinstance(wb.scorer, RetrainScorer)
     assert wb.config["scorer"]["train"]["epochs"] == 1
     with pytest.raises(ValueError, match="unknown scorer"):
@@ -89,15 +112,28 @@ def test_random_site_masks_keep_at_least_one_site():
 
 
 def test_any_subset_surrogate_ranks_subsets(tmp_path):
-    kw = dict(window=24, stride=24, surrogate_params=SIGNAL_NET, cache_dir="", progress=False,
-              train={"epochs": 25, "batch_size": 8, "patience": 25})  # fmt: skip
+    kw = dict(
+        window=24,
+        stride=24,
+        surrogate_params=SIGNAL_NET,
+        cache_dir="",
+        progress=False,
+        train={"epochs": 25, "batch_size": 8, "patience": 25},
+    )
     data = signal_dataset(("left_wrist", "right_knee", "head"), shares=(12, 8, 4))
     anys = prepare(data, "transformer", any_subset=True, **kw)
     assert anys.scorer.surrogate_kind == "any-subset"
     assert anys.scorer.describe()["surrogate"] == "any-subset"
     assert anys.config["train"]["any_subset"] and anys.surrogate.any_subset
     pool = anys.scorer.pool
-    errs = [anys.scorer.score_one(Candidate.from_sites(pool, c))["loc_rot_err"]
-            for c in (["left_wrist", "right_knee", "head"], ["left_wrist", "right_knee"],
-                      ["left_wrist"], ["head"], ["pelvis"])]  # fmt: skip
+    errs = [
+        anys.scorer.score_one(Candidate.from_sites(pool, c))["loc_rot_err"]
+        for c in (
+            ["left_wrist", "right_knee", "head"],
+            ["left_wrist", "right_knee"],
+            ["left_wrist"],
+            ["head"],
+            ["pelvis"],
+        )
+    ]
     assert errs == sorted(errs)

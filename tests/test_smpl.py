@@ -101,9 +101,13 @@ def test_subset_skinning_equals_the_full_smplx_mesh(vertices, smpl_files):
     t = 6
     rot = torch.tensor(Rotation.random(t * 24, random_state=4).as_matrix().reshape(t, 24, 3, 3))
     trans = torch.tensor(rng.normal(size=(t, 3)))
-    full = smplx_model(arrays)(betas=torch.tensor(betas)[None].expand(t, 10),
-                               global_orient=rot[:, :1], body_pose=rot[:, 1:], transl=trans,
-                               pose2rot=False)  # fmt: skip
+    full = smplx_model(arrays)(
+        betas=torch.tensor(betas)[None].expand(t, 10),
+        global_orient=rot[:, :1],
+        body_pose=rot[:, 1:],
+        transl=trans,
+        pose2rot=False,
+    )
     idx = [body.mount_vertex(s) for s in SMPL_SITES]
     torch.testing.assert_close(body.mount_points(rot, trans, SMPL_SITES), full.vertices[:, idx])
     glob, joints = body.forward_kinematics(rot, trans)

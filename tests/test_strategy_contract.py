@@ -29,8 +29,16 @@ def fresh_scorer(wb) -> MaskedScorer:
 
 
 def test_every_builtin_is_registered():
-    assert {"ablation", "backward", "forward", "shapley", "optuna", "exhaustive", "random",
-            "fixed"} <= set(STRATEGIES)  # fmt: skip
+    assert {
+        "ablation",
+        "backward",
+        "forward",
+        "shapley",
+        "optuna",
+        "exhaustive",
+        "random",
+        "fixed",
+    } <= set(STRATEGIES)
 
 
 @pytest.mark.parametrize("name", STRATEGIES)
@@ -73,10 +81,10 @@ CONSTRAINTS = {
     "forbidden": Constraints(forbidden={"left_wrist", "right_knee"}),
     "group": Constraints(
         groups=[Group("legs", frozenset({"left_knee", "right_knee", "left_foot"}), min=2)]
-    ),  # fmt: skip
+    ),
     "group_max": Constraints(
         groups=[Group("arms", frozenset({"left_wrist", "right_wrist"}), max=0)]
-    ),  # fmt: skip
+    ),
     "cost": Constraints(site_cost={"left_wrist": 5.0, "right_knee": 5.0}, max_cost=7.0),
 }
 
