@@ -243,3 +243,21 @@ def test_real_files_are_read_safely(tmp_path):
         pickle.dump({"imu_ori": Evil()}, fh)
     with pytest.raises(pickle.UnpicklingError):
         dip_imu_dataset(tmp_path)
+
+
+def test_surrogate_trained_on_synthetic_evaluates_on_real_imus(dip_root):
+    """Synthesise the built-in activities at DIP's 17 sensor sites, train, and evaluate on the
+    (here generated) real recordings: the same pool, so the same surrogate reads both."""
+    from placement.api import evaluate, prepare
+    from placement.synthetic import synthetic_dataset
+
+    synth = synthetic_dataset(n_subjects=3, trials=1, duration=2.0, activities=["walk"],
+                              pool=DIP_POOL)  # fmt: skip
+    assert synth.pool == DIP_POOL
+    wb = prepare(synth, "transformer", window=16, stride=16, train={"epochs": 1},
+                 surrogate_params={"d_model": 16, "layers": 1, "heads": 2, "ff": 32},
+                 cache_dir="", progress=False)  # fmt: skip
+    real = dip_imu_dataset(dip_root).windows(16, 16)
+    errors = evaluate(wb.surrogate, real)
+    assert set(errors) >= {"loc_rot_err", "ang_err", "pos_err"}
+    assert all(np.isfinite(v) for v in errors.values())
