@@ -20,7 +20,7 @@ from placement.datasets import Windows
 from .model import PoseSurrogate
 
 #: Bump when training semantics change, so stale cached models are not reused.
-TRAINING_VERSION = 1
+TRAINING_VERSION = 2
 
 
 @dataclass(frozen=True)
