@@ -50,6 +50,17 @@ def body_diagram(panels: Mapping[str, Sequence[str]], path: str | Path, title: s
     return Path(path)
 
 
+def _finish(plt, fig, ax, path, xlabel: str, ylabel: str, title: str) -> Path:
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title, fontsize=10)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return Path(path)
+
+
 def error_vs_k(
     curves: Mapping[str, Sequence[tuple[int, float, float]]],
     references: Mapping[str, float],
@@ -68,14 +79,7 @@ def error_vs_k(
         ax.errorbar(k, m, yerr=h, marker="o", capsize=3, label=name)
     for i, (name, value) in enumerate(sorted(references.items())):
         ax.axhline(value, ls="--", lw=1, color=f"C{(i + 5) % 10}", label=name)
-    ax.set_xlabel("sensors k")
-    ax.set_ylabel(ylabel)
-    ax.set_title(title, fontsize=10)
-    ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return Path(path)
+    return _finish(plt, fig, ax, path, "sensors k", ylabel, title)
 
 
 def cost_vs_quality(
@@ -91,11 +95,4 @@ def cost_vs_quality(
     for name, pts in sorted(points.items()):
         ax.scatter([p[0] for p in pts], [p[1] for p in pts], label=name, s=40)
     ax.set_xscale("symlog")
-    ax.set_xlabel(xlabel)
-    ax.set_ylabel(ylabel)
-    ax.set_title(title, fontsize=10)
-    ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return Path(path)
+    return _finish(plt, fig, ax, path, xlabel, ylabel, title)

@@ -4,11 +4,10 @@ from __future__ import annotations
 
 from captum.attr import FeatureAblation
 
-from .attribution import ceil_div, site_attributions
-from .base import SearchContext, SearchResult, Strategy, choose_from_ranking
+from .attribution import AttributionStrategy, ceil_div
 
 
-class AblationStrategy(Strategy):
+class AblationStrategy(AttributionStrategy):
     """Rank sites by FeatureAblation importance on the validation windows; keep the top k.
 
     A site's importance is the mean increase of the surrogate's loss when its 12 features are
@@ -34,17 +33,10 @@ class AblationStrategy(Strategy):
         self.batch_size = batch_size
         self.progress = progress
 
-    def search(self, ctx: SearchContext) -> SearchResult:
-        ppe = self.perturbations_per_eval
-        importances, passes = site_attributions(
-            ctx,
-            FeatureAblation,
-            strategy=self.name,
-            batch_size=self.batch_size,
-            progress=self.progress,
-            perturbations_per_eval=ppe,
-            passes_per_batch=lambda groups: 1 + ceil_div(groups, ppe),
-        )
-        ranking = sorted(importances, key=importances.get, reverse=True)
-        cand = choose_from_ranking(ctx, ranking)
-        return SearchResult(cand, importances, ranking, extra_cost={"forward_passes": passes})
+    method = FeatureAblation
+
+    def attribute_kwargs(self) -> dict:
+        return {"perturbations_per_eval": self.perturbations_per_eval}
+
+    def passes_per_batch(self, n_groups: int) -> int:
+        return 1 + ceil_div(n_groups, self.perturbations_per_eval)

@@ -16,7 +16,7 @@ from tqdm.auto import tqdm
 
 from placement.imu import FEATURES_PER_SITE
 
-from .base import SearchContext
+from .base import SearchContext, SearchResult, Strategy, choose_from_ranking
 
 
 def require_model(ctx: SearchContext, strategy: str):
@@ -98,3 +98,32 @@ def site_attributions(
 
 def ceil_div(a: int, b: int) -> int:
     return math.ceil(a / b)
+
+
+class AttributionStrategy(Strategy):
+    """Rank sites by a Captum attribution of the surrogate's loss; keep the top k that satisfy
+    the constraints.  Subclasses set :attr:`method` and :meth:`passes_per_batch`."""
+
+    method: type
+    batch_size: int
+    progress: bool
+
+    def attribute_kwargs(self) -> dict:
+        return {}
+
+    def passes_per_batch(self, n_groups: int) -> int:
+        raise NotImplementedError
+
+    def search(self, ctx: SearchContext) -> SearchResult:
+        importances, passes = site_attributions(
+            ctx,
+            self.method,
+            strategy=self.name,
+            batch_size=self.batch_size,
+            progress=self.progress,
+            passes_per_batch=self.passes_per_batch,
+            **self.attribute_kwargs(),
+        )
+        ranking = sorted(importances, key=importances.get, reverse=True)
+        cand = choose_from_ranking(ctx, ranking)
+        return SearchResult(cand, importances, ranking, extra_cost={"forward_passes": passes})

@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import torch
 from captum.attr import ShapleyValueSampling
 
-from .attribution import ceil_div, site_attributions
-from .base import SearchContext, SearchResult, Strategy, choose_from_ranking
+from .attribution import AttributionStrategy, ceil_div
+from .base import SearchContext, SearchResult
 
 
-class ShapleyStrategy(Strategy):
+class ShapleyStrategy(AttributionStrategy):
     """Rank sites by sampled Shapley value of the surrogate's loss; keep the top k.
 
     Unlike one-shot ablation, which removes one site from the full set, a Shapley value
@@ -42,22 +43,15 @@ class ShapleyStrategy(Strategy):
         self.batch_size = batch_size
         self.progress = progress
 
+    method = ShapleyValueSampling
+
+    def attribute_kwargs(self) -> dict:
+        return {"n_samples": self.n_samples, "perturbations_per_eval": self.perturbations_per_eval}
+
+    def passes_per_batch(self, n_groups: int) -> int:
+        return 1 + self.n_samples * ceil_div(n_groups, self.perturbations_per_eval)
+
     def search(self, ctx: SearchContext) -> SearchResult:
         # captum draws its permutations from torch's global generator: seed it from the search
-        import torch
-
         torch.manual_seed(int(ctx.rng.integers(2**31)))
-        ppe = self.perturbations_per_eval
-        importances, passes = site_attributions(
-            ctx,
-            ShapleyValueSampling,
-            strategy=self.name,
-            batch_size=self.batch_size,
-            progress=self.progress,
-            n_samples=self.n_samples,
-            perturbations_per_eval=ppe,
-            passes_per_batch=lambda groups: 1 + self.n_samples * ceil_div(groups, ppe),
-        )
-        ranking = sorted(importances, key=importances.get, reverse=True)
-        cand = choose_from_ranking(ctx, ranking)
-        return SearchResult(cand, importances, ranking, extra_cost={"forward_passes": passes})
+        return super().search(ctx)
