@@ -8,6 +8,7 @@ import hashlib
 import json
 import os
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -81,8 +82,9 @@ def fit(
     val: Windows,
     config: TrainConfig = TrainConfig(),
     *,
-    sites_mask: torch.Tensor | None = None,
     progress: bool = True,
+    checkpoint: str | Path | None = None,
+    callbacks: Sequence[Callable[[int, dict[str, float]], None]] = (),
 ) -> dict[str, Any]:
     """Train ``model`` in place.
 
@@ -92,10 +94,15 @@ def fit(
     train, val : Windows
         Training and validation windows over the model's pool.
     config : TrainConfig
-    sites_mask : Tensor of bool, shape (S,), optional
-        Train on these sites only (the others always zero): a retrained candidate.
     progress : bool
         Show a tqdm bar.
+    checkpoint : path, optional
+        Saved after every epoch (model, optimiser, random states, history) and resumed from
+        when it exists, so an interrupted training continues where it stopped and ends with
+        the same weights as an uninterrupted one.  Removed when training finishes.
+    callbacks : sequence of callables
+        Called as ``callback(epoch, {"train_loss": ..., "val_loss": ...})`` after each epoch's
+        checkpoint.
 
     Returns
     -------
@@ -108,31 +115,37 @@ def fit(
         torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
     gen = torch.Generator().manual_seed(config.seed)
-    x_all = train.x
-    if sites_mask is not None:
-        x_all = x_all * sites_mask.to(x_all.dtype)[:, None]
-        val = Windows(
-            val.x * sites_mask.to(val.x.dtype)[:, None],
-            val.y,
-            val.subjects,
-            val.activities,
-            val.sources,
-            val.pool,
-            val.fps,
-        )
     opt = torch.optim.Adam(model.parameters(), lr=config.lr)
-    best, best_state, best_epoch, stale = float("inf"), None, -1, 0
-    history = []
-    start = time.perf_counter()
-    n, s = x_all.shape[0], x_all.shape[2]
-    bar = tqdm(range(config.epochs), desc=f"train {model.arch}", disable=not progress, leave=False)
+    state = {
+        "epoch": -1,
+        "best": float("inf"),
+        "best_state": None,
+        "best_epoch": -1,
+        "stale": 0,
+        "history": [],
+        "seconds": 0.0,
+    }
+    checkpoint = Path(checkpoint) if checkpoint is not None else None
+    if checkpoint is not None and checkpoint.exists():
+        saved = torch.load(checkpoint, weights_only=True)
+        model.load_state_dict(saved.pop("model"))
+        opt.load_state_dict(saved.pop("opt"))
+        torch.set_rng_state(saved.pop("torch_rng"))
+        gen.set_state(saved.pop("gen_rng"))
+        state.update(saved)
+    start = time.perf_counter() - state["seconds"]
+    n, s = train.x.shape[0], train.x.shape[2]
+    epochs = range(state["epoch"] + 1, config.epochs)
+    bar = tqdm(epochs, desc=f"train {model.arch}", disable=not progress, leave=False)
     for epoch in bar:
+        if state["stale"] >= config.patience:
+            break
         model.train()
         order = torch.randperm(n, generator=gen)
         running = 0.0
         for i in range(0, n, config.batch_size):
             idx = order[i : i + config.batch_size]
-            x = x_all[idx]
+            x = train.x[idx]
             if config.any_subset:
                 x = x * _random_site_mask(len(idx), s, gen).to(x.dtype)[:, None, :, None]
             loss = model.loss_per_example(x.flatten(-2), train.y[idx]).mean()
@@ -142,28 +155,50 @@ def fit(
             opt.step()
             running += loss.item() * len(idx)
         val_loss = evaluate_loss(model, val)
-        history.append({"epoch": epoch, "train_loss": running / n, "val_loss": val_loss})
+        losses = {"train_loss": running / n, "val_loss": val_loss}
+        state["history"].append({"epoch": epoch, **losses})
         bar.set_postfix(train=f"{running / n:.4f}", val=f"{val_loss:.4f}")
-        if val_loss < best - 1e-6:
-            best, best_state, best_epoch, stale = (
-                val_loss,
-                copy.deepcopy(model.state_dict()),
-                epoch,
-                0,
+        if val_loss < state["best"] - 1e-6:
+            state.update(
+                best=val_loss,
+                best_state=copy.deepcopy(model.state_dict()),
+                best_epoch=epoch,
+                stale=0,
             )
         else:
-            stale += 1
-            if stale >= config.patience:
-                break
-    if best_state is not None:
-        model.load_state_dict(best_state)
+            state["stale"] += 1
+        state["epoch"], state["seconds"] = epoch, time.perf_counter() - start
+        if checkpoint is not None:
+            _save_checkpoint(checkpoint, model, opt, gen, state)
+        for callback in callbacks:
+            callback(epoch, losses)
+    if state["best_state"] is not None:
+        model.load_state_dict(state["best_state"])
     model.eval()
+    if checkpoint is not None:
+        checkpoint.unlink(missing_ok=True)
     return {
-        "history": history,
-        "best_epoch": best_epoch,
-        "best_val_loss": best,
+        "history": state["history"],
+        "best_epoch": state["best_epoch"],
+        "best_val_loss": state["best"],
         "seconds": time.perf_counter() - start,
     }
+
+
+def _save_checkpoint(path: Path, model, opt, gen, state: dict) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + f".{os.getpid()}.tmp")
+    torch.save(
+        {
+            "model": model.state_dict(),
+            "opt": opt.state_dict(),
+            "torch_rng": torch.get_rng_state(),
+            "gen_rng": gen.get_state(),
+            **state,
+        },
+        tmp,
+    )
+    tmp.replace(path)  # a kill mid-write leaves the previous checkpoint intact
 
 
 def default_cache_dir() -> Path:
@@ -171,18 +206,11 @@ def default_cache_dir() -> Path:
     return Path(os.environ.get("IMUOPT_CACHE", Path.home() / ".cache" / "imuoptimize"))
 
 
-def cache_key(
-    model: PoseSurrogate,
-    train: Windows,
-    val: Windows,
-    config: TrainConfig,
-    sites_mask: torch.Tensor | None = None,
-) -> str:
+def cache_key(model: PoseSurrogate, train: Windows, val: Windows, config: TrainConfig) -> str:
     payload = {
         "model": model.config,
         "train": asdict(config) | {"threads": None},
         "data": [train.fingerprint(), val.fingerprint()],
-        "mask": None if sites_mask is None else sites_mask.int().tolist(),
         "version": TRAINING_VERSION,
         "torch": torch.__version__.split("+")[0],
     }
@@ -196,7 +224,6 @@ def train_cached(
     config: TrainConfig = TrainConfig(),
     *,
     cache_dir: str | Path | None = None,
-    sites_mask: torch.Tensor | None = None,
     progress: bool = True,
 ) -> tuple[PoseSurrogate, dict[str, Any]]:
     """Load the model from the cache if this exact training was done before, else fit it
@@ -205,15 +232,23 @@ def train_cached(
     Returns the trained model and its training info (``cached`` tells which happened).
     """
     if cache_dir == "":
-        info = fit(model, train, val, config, sites_mask=sites_mask, progress=progress)
+        info = fit(model, train, val, config, progress=progress)
         return model, {**info, "cached": False, "key": None}
     root = Path(cache_dir) if cache_dir is not None else default_cache_dir()
-    key = cache_key(model, train, val, config, sites_mask)
+    key = cache_key(model, train, val, config)
     path = root / "surrogates" / f"{model.arch}-{key}.pt"
     if path.exists():
         loaded, extra = PoseSurrogate.load(path)
         return loaded, {**extra.get("info", {}), "cached": True, "key": key, "path": str(path)}
-    info = fit(model, train, val, config, sites_mask=sites_mask, progress=progress)
+    # an interrupted training resumes from its per-epoch checkpoint
+    info = fit(
+        model,
+        train,
+        val,
+        config,
+        progress=progress,
+        checkpoint=path.with_name(path.stem + ".partial.pt"),
+    )
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(f".{os.getpid()}.tmp")
     model.save(tmp, info=_plain(info))

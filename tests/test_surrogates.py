@@ -117,3 +117,50 @@ def test_initialisation_is_seeded_whatever_the_global_rng():
     torch.manual_seed(1)
     build_surrogate("birnn", 4, seed=3, **TINY_NET["birnn"])
     assert torch.equal(torch.random.get_rng_state(), state)  # the global stream is untouched
+
+
+def test_interrupted_training_resumes_to_the_same_weights(transformer_workbench, tmp_path):
+    from surrogates.model import build_surrogate
+
+    wb = transformer_workbench
+    cfg = TrainConfig(epochs=4, batch_size=16, seed=2, patience=10)
+    whole = build_surrogate("transformer", 24, seed=1, **TINY_NET["transformer"])
+    info_whole = fit(whole, wb.train, wb.val, cfg, progress=False)
+
+    ckpt = tmp_path / "run.partial.pt"
+
+    def crash_after_second(epoch, losses):
+        if epoch == 1:
+            raise KeyboardInterrupt
+
+    first = build_surrogate("transformer", 24, seed=1, **TINY_NET["transformer"])
+    with pytest.raises(KeyboardInterrupt):
+        fit(
+            first,
+            wb.train,
+            wb.val,
+            cfg,
+            progress=False,
+            checkpoint=ckpt,
+            callbacks=[crash_after_second],
+        )
+    assert ckpt.exists()
+    torch.manual_seed(12345)  # whatever happened to the global RNG meanwhile
+    resumed = build_surrogate("transformer", 24, seed=1, **TINY_NET["transformer"])
+    seen = []
+    info = fit(
+        resumed,
+        wb.train,
+        wb.val,
+        cfg,
+        progress=False,
+        checkpoint=ckpt,
+        callbacks=[lambda e, _: seen.append(e)],
+    )
+    assert seen == [2, 3]  # only the epochs that had not finished ran
+    assert not ckpt.exists()
+    assert [h["val_loss"] for h in info["history"]] == [
+        h["val_loss"] for h in info_whole["history"]
+    ]
+    for p, q in zip(whole.parameters(), resumed.parameters()):
+        assert torch.equal(p, q)
