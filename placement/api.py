@@ -296,7 +296,15 @@ def select_sensors(
     if isinstance(budget, Mapping):
         budget = Budget(**budget)
     strat = strategy_cls(**dict(strategy_params or {}))
-    sel = strat.select(wb.scorer, k, pool=pool, constraints=constraints, budget=budget, seed=seed)
+    sel = strat.select(
+        wb.scorer,
+        k,
+        pool=pool,
+        constraints=constraints,
+        budget=budget,
+        seed=seed,
+        progress=prepare_kwargs.get("progress", True),
+    )
     pool_ = wb.scorer.pool
     named = {**pool_.named_presets(), f"all{len(pool_)}": pool_.names}
     for name in references:

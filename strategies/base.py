@@ -15,6 +15,7 @@ from dataclasses import asdict, dataclass, field
 from typing import Any, ClassVar
 
 import numpy as np
+from tqdm.auto import tqdm
 
 from placement.candidates import Candidate
 from placement.constraints import Constraints
@@ -65,6 +66,7 @@ class SearchContext:
         constraints: Constraints,
         budget: Budget,
         seed: int,
+        progress: bool = False,
     ):
         self.scorer = scorer
         self.k = k
@@ -76,6 +78,9 @@ class SearchContext:
         self.trace: list[dict] = []
         self.start_cost = scorer.cost.copy()
         self.start_time = time.perf_counter()
+        self.bar = tqdm(
+            total=budget.evaluations, desc="search", unit="eval", disable=not progress, leave=False
+        )
 
     # -- candidates -------------------------------------------------------------------------
     def candidate(self, sites: Iterable[str]) -> Candidate:
@@ -122,6 +127,7 @@ class SearchContext:
                 f"{self.seconds_used:.1f} s)"
             )
         scores = self.scorer.score(candidates)
+        self.bar.update(len(new))
         for c, s in zip(candidates, scores):
             self.trace.append({"sites": list(c.sites), "score": s})
         return scores
@@ -168,6 +174,7 @@ class Strategy(ABC):
         constraints: Constraints | None = None,
         budget: Budget | None = None,
         seed: int = 0,
+        progress: bool = False,
     ) -> Selection:
         """Choose ``k`` sites from ``pool``.
 
@@ -182,6 +189,8 @@ class Strategy(ABC):
         budget : Budget, optional
             One evaluation is kept back for scoring the returned placement.
         seed : int
+        progress : bool
+            Show a tqdm bar of scorer evaluations.
 
         Returns
         -------
@@ -206,8 +215,11 @@ class Strategy(ABC):
             constraints.site_cost,
             constraints.max_cost,
         )
-        ctx = SearchContext(scorer, k, pool, inner, budget, seed)
-        result = self.search(ctx)
+        ctx = SearchContext(scorer, k, pool, inner, budget, seed, progress)
+        try:
+            result = self.search(ctx)
+        finally:
+            ctx.bar.close()
         cand = result.candidate
         if len(cand) != k or not inner.satisfied(cand):
             raise RuntimeError(
