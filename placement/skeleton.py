@@ -177,15 +177,16 @@ class Skeleton(BodyModel):
         rot = rotations.reshape(-1, N_JOINTS, 3, 3)
         trans = torch.as_tensor(translation, dtype=rot.dtype).reshape(-1, 3)
         offsets = torch.as_tensor(self.bone_offsets(), dtype=rot.dtype)
-        glob = torch.empty_like(rot)
-        pos = torch.empty(rot.shape[0], N_JOINTS, 3, dtype=rot.dtype)
-        glob[:, 0], pos[:, 0] = rot[:, 0], trans
-        # einsum on (B, 3, 3) is several times faster than batched @ for tiny matrices
+        # one flat batch dimension: measured fastest against einsum and strided slices
+        glob, pos = [rot[:, 0]], [trans]
         for j in range(1, N_JOINTS):
             p = PARENTS[j]
-            glob[:, j] = torch.einsum("bik,bkl->bil", glob[:, p], rot[:, j])
-            pos[:, j] = pos[:, p] + torch.einsum("bik,k->bi", glob[:, p], offsets[j])
-        return glob.reshape(*lead, N_JOINTS, 3, 3), pos.reshape(*lead, N_JOINTS, 3)
+            glob.append(glob[p] @ rot[:, j])
+            pos.append(pos[p] + glob[p] @ offsets[j])
+        return (
+            torch.stack(glob, 1).reshape(*lead, N_JOINTS, 3, 3),
+            torch.stack(pos, 1).reshape(*lead, N_JOINTS, 3),
+        )
 
     def mount_points(self, rotations, translation, sites: SitePool):
         glob, joints = self.forward_kinematics(rotations, translation)
