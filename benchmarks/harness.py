@@ -15,6 +15,7 @@ record exists, so a killed benchmark resumes where it stopped):
 
 from __future__ import annotations
 
+import json
 import time
 from collections.abc import Callable
 from dataclasses import asdict
@@ -88,7 +89,7 @@ def run_benchmark(
     """Run (or resume) every phase of ``config``; results go to ``out/records``."""
     store = ResultStore(out)
     (Path(out) / "config.json").write_text(
-        __import__("json").dumps(
+        json.dumps(
             {"name": config.name, "digest": config.digest(), **asdict(config)},
             indent=1,
             default=str,
@@ -298,4 +299,3 @@ def _fidelity(config, store, pool, train_w, val_w, arch, model, common, cache, c
         },
     )
     counts["done"] += 1
-    _ = progress

@@ -27,6 +27,7 @@ class ResultStore:
         self.root = Path(root)
         self.dir = self.root / "records"
         self.dir.mkdir(parents=True, exist_ok=True)
+        self._read: dict[str, dict[str, Any]] = {}  # records never change once written
 
     def path(self, rid: str) -> Path:
         return self.dir / f"{rid}.json"
@@ -43,8 +44,11 @@ class ResultStore:
         tmp.replace(self.path(rid))
 
     def records(self, kind: str | None = None) -> Iterator[dict[str, Any]]:
+        """Finished records, parsed once per store object (reports ask many times)."""
         for p in sorted(self.dir.glob("*.json")):
-            rec = json.loads(p.read_text())
+            if p.name not in self._read:
+                self._read[p.name] = json.loads(p.read_text())
+            rec = self._read[p.name]
             if kind is None or rec.get("kind") == kind:
                 yield rec
 

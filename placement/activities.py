@@ -54,7 +54,6 @@ class Trial:
     asym: float  # right side amplitude relative to left
     phase: float  # radians
     variant: int  # activity-specific choice (e.g. which arm waves)
-    rng: np.random.Generator
 
     def cycle(self, base_hz: float) -> np.ndarray:
         return 2 * np.pi * base_hz * self.tempo * self.t + self.phase
@@ -355,7 +354,6 @@ def generate_motion(
         asym=float(rng.uniform(0.85, 1.15)),
         phase=float(rng.uniform(0, 2 * np.pi)),
         variant=int(rng.integers(0, 6)),
-        rng=rng,
     )
     pose = Pose(n)
     ACTIVITIES[activity](pose, trial)

@@ -25,6 +25,7 @@ from scipy.spatial.transform import Rotation
 from tqdm.auto import tqdm
 
 from .body import BodyModel
+from .cache import default_cache_dir
 from .datasets import PoseDataset, Recording
 from .imu import IMU, synthesize
 from .motion import Motion
@@ -142,14 +143,7 @@ def amass_dataset(
         from .smpl import load_smpl_model
 
         arrays = load_smpl_model(body)
-    cache = None
-    if cache_dir != "":
-        base = (
-            Path(cache_dir)
-            if cache_dir
-            else Path(os.environ.get("IMUOPT_CACHE", Path.home() / ".cache/imuoptimize"))
-        )
-        cache = base / "amass"
+    cache = None if cache_dir == "" else Path(cache_dir or default_cache_dir()) / "amass"
     body_id = (
         "skeleton"
         if arrays is None

@@ -9,7 +9,7 @@ import numpy as np
 import torch
 
 from .motion import Motion
-from .sites import PARENTS
+from .sites import JOINT_NAMES, PARENTS
 from .skeleton import Skeleton
 
 
@@ -92,8 +92,6 @@ def stick_figure_strip(
 
 
 def _side(j: int) -> str:
-    from .sites import JOINT_NAMES
-
     name = JOINT_NAMES[j]
     return "left" if name.startswith("left") else "right" if name.startswith("right") else ""
 

@@ -104,27 +104,33 @@ def _read(path: Path, keys: tuple[str, str, str], n_sensors: int):
     return ori, acc, gt
 
 
+def _load(files, keys, n_sensors, pool: SitePool, source: str, subject_of, prepare=None):
+    """Read, clean and wrap sequences; returns the dataset and the names of dropped files."""
+    recs, dropped = [], []
+    for f in files:
+        cleaned = _clean(*_read(f, keys, n_sensors))
+        if cleaned is None:
+            dropped.append(f.name)
+            continue
+        ori, acc, pose = cleaned
+        if prepare is not None:
+            ori, acc = prepare(ori, acc)
+        recs.append(Recording(IMU(ori, acc, pool.names, 60.0), pose, subject_of(f), f.stem, source))
+    if not recs:
+        raise ValueError(f"every {source} sequence was unusable: {dropped}")
+    ds = PoseDataset(recs, pool, source)
+    ds.dropped = dropped
+    return ds
+
+
 def dip_imu_dataset(root: str | Path) -> PoseDataset:
     """DIP-IMU from ``ROOT/s_XX/*.pkl`` over the 17 real sensor sites (:data:`DIP_POOL`)."""
     root = Path(root)
     files = sorted(root.glob("s_*/*.pkl"))
     if not files:
         raise FileNotFoundError(f"no DIP-IMU files under {root}/s_XX/*.pkl")
-    recs, dropped = [], []
-    for f in files:
-        cleaned = _clean(*_read(f, ("imu_ori", "imu_acc", "gt"), 17))
-        if cleaned is None:
-            dropped.append(f.name)
-            continue
-        ori, acc, pose = cleaned
-        recs.append(
-            Recording(IMU(ori, acc, DIP_POOL.names, 60.0), pose, f.parent.name, f.stem, "dip")
-        )
-    if not recs:
-        raise ValueError(f"every DIP-IMU sequence under {root} was unusable: {dropped}")
-    ds = PoseDataset(recs, DIP_POOL, "dip")
+    ds = _load(files, ("imu_ori", "imu_acc", "gt"), 17, DIP_POOL, "dip", lambda f: f.parent.name)
     ds.preferred_split = DIP_SPLIT
-    ds.dropped = dropped
     return ds
 
 
@@ -134,25 +140,18 @@ def totalcapture_dataset(root: str | Path, *, remove_bias: bool = True) -> PoseD
     files = sorted(root.glob("*.pkl"))
     if not files:
         raise FileNotFoundError(f"no TotalCapture .pkl files in {root}")
-    recs, dropped = [], []
-    for f in files:
-        cleaned = _clean(*_read(f, ("ori", "acc", "gt"), 6))
-        if cleaned is None:
-            dropped.append(f.name)
-            continue
-        ori, acc, pose = cleaned
-        order = [TOTALCAPTURE_ORDER.index(n) for n in TOTALCAPTURE_POOL.names]
+    order = [TOTALCAPTURE_ORDER.index(n) for n in TOTALCAPTURE_POOL.names]
+
+    def prepare(ori, acc):
         ori, acc = ori[:, order], acc[:, order]
-        if remove_bias:
-            acc = acc - acc.mean(axis=0, keepdims=True)
-        subject = f.stem.split("_")[0]
-        recs.append(
-            Recording(
-                IMU(ori, acc, TOTALCAPTURE_POOL.names, 60.0), pose, subject, f.stem, "totalcapture"
-            )
-        )
-    if not recs:
-        raise ValueError(f"every TotalCapture sequence in {root} was unusable: {dropped}")
-    ds = PoseDataset(recs, TOTALCAPTURE_POOL, "totalcapture")
-    ds.dropped = dropped
-    return ds
+        return ori, (acc - acc.mean(axis=0, keepdims=True)) if remove_bias else acc
+
+    return _load(
+        files,
+        ("ori", "acc", "gt"),
+        6,
+        TOTALCAPTURE_POOL,
+        "totalcapture",
+        lambda f: f.stem.split("_")[0],
+        prepare,
+    )

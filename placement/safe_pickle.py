@@ -39,8 +39,6 @@ _SPARSE_MODULES = (
 class _Placeholder:
     """Stands in for a chumpy array or a scipy sparse matrix while unpickling."""
 
-    kind = "object"
-
     def __setstate__(self, state: Any) -> None:
         self.state = state
 
@@ -49,11 +47,10 @@ class _Placeholder:
 
 
 class _Chumpy(_Placeholder):
-    kind = "chumpy"
+    pass
 
 
 class _Sparse(_Placeholder):
-    kind = "sparse"
     format = "csc"
 
 

@@ -43,7 +43,7 @@ def make_storage(storage: str | None):
     return storage
 
 
-def make_sampler(name: str, seed: int, multi: bool):
+def make_sampler(name: str, seed: int):
     if name == "tpe":
         return optuna.samplers.TPESampler(seed=seed, multivariate=True)
     if name == "random":
@@ -134,7 +134,7 @@ class OptunaStrategy(Strategy):
         self.multi_objective = multi_objective
         self.callbacks = tuple(callbacks)
         self.worker = worker
-        make_sampler(self.sampler, 0, bool(multi_objective))  # validate early
+        make_sampler(self.sampler, 0)  # validate early
 
     def get_params(self):
         params = super().get_params()
@@ -168,7 +168,7 @@ class OptunaStrategy(Strategy):
         study = optuna.create_study(
             study_name=self.study_name or self._default_study_name(ctx),
             storage=make_storage(self.storage),
-            sampler=make_sampler(self.sampler, ctx.seed + 7919 * self.worker, multi),
+            sampler=make_sampler(self.sampler, ctx.seed + 7919 * self.worker),
             directions=["minimize", "minimize"] if multi else ["minimize"],
             load_if_exists=True,
         )

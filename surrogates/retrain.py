@@ -18,13 +18,14 @@ from typing import Any
 import torch
 
 from placement import registry
+from placement.cache import default_cache_dir
 from placement.candidates import Candidate
 from placement.datasets import Windows
 from placement.metrics import pose_errors
 from placement.scorers import Scorer
 
 from .model import build_surrogate
-from .training import TRAINING_VERSION, TrainConfig, default_cache_dir, fit
+from .training import TRAINING_VERSION, TrainConfig, fit
 
 
 def _train_and_score(

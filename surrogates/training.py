@@ -16,6 +16,7 @@ from typing import Any
 import torch
 from tqdm.auto import tqdm
 
+from placement.cache import default_cache_dir
 from placement.datasets import Windows
 
 from .model import PoseSurrogate
@@ -199,11 +200,6 @@ def _save_checkpoint(path: Path, model, opt, gen, state: dict) -> None:
         tmp,
     )
     tmp.replace(path)  # a kill mid-write leaves the previous checkpoint intact
-
-
-def default_cache_dir() -> Path:
-    """``$IMUOPT_CACHE`` or ``~/.cache/imuoptimize``."""
-    return Path(os.environ.get("IMUOPT_CACHE", Path.home() / ".cache" / "imuoptimize"))
 
 
 def cache_key(model: PoseSurrogate, train: Windows, val: Windows, config: TrainConfig) -> str:
