@@ -9,9 +9,9 @@ import numpy as np
 import torch
 from scipy.spatial.transform import Rotation
 
-from placement.plotting import _pyplot
-from placement.sites import JOINT_NAMES, PARENTS
-from placement.skeleton import Skeleton
+from placement.body.skeleton import Skeleton
+from placement.core.sites import JOINT_NAMES, PARENTS
+from placement.plotting import new_figure
 
 
 def _front_pose() -> np.ndarray:
@@ -30,10 +30,10 @@ def body_diagram(panels: Mapping[str, Sequence[str]], path: str | Path, title: s
 
     ``panels`` maps a panel title (e.g. a strategy) to SMPL joint names.
     """
-    plt = _pyplot()
     j = _front_pose()
     u, v = j[:, 0], j[:, 1]  # the subject faces the viewer: their left (+x) is on the right
-    fig, axes = plt.subplots(1, len(panels), figsize=(2.2 * len(panels), 3.6), squeeze=False)
+    fig = new_figure(figsize=(2.2 * len(panels), 3.6))
+    axes = fig.subplots(1, len(panels), squeeze=False)
     for ax, (name, sites) in zip(axes[0], panels.items()):
         for k in range(1, 24):
             ax.plot(u[[PARENTS[k], k]], v[[PARENTS[k], k]], color="0.6", lw=2)
@@ -46,18 +46,16 @@ def body_diagram(panels: Mapping[str, Sequence[str]], path: str | Path, title: s
         fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
-    plt.close(fig)
     return Path(path)
 
 
-def _finish(plt, fig, ax, path, xlabel: str, ylabel: str, title: str) -> Path:
+def _finish(fig, ax, path, xlabel: str, ylabel: str, title: str) -> Path:
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
     ax.set_title(title, fontsize=10)
     ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
-    plt.close(fig)
     return Path(path)
 
 
@@ -69,8 +67,8 @@ def error_vs_k(
     title: str = "",
 ) -> Path:
     """One line per strategy: (k, mean, CI half-width); references as horizontal lines."""
-    plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(5.5, 3.6))
+    fig = new_figure(figsize=(5.5, 3.6))
+    ax = fig.subplots()
     for name, pts in sorted(curves.items()):
         pts = sorted(pts)
         k = [p[0] for p in pts]
@@ -79,7 +77,7 @@ def error_vs_k(
         ax.errorbar(k, m, yerr=h, marker="o", capsize=3, label=name)
     for i, (name, value) in enumerate(sorted(references.items())):
         ax.axhline(value, ls="--", lw=1, color=f"C{(i + 5) % 10}", label=name)
-    return _finish(plt, fig, ax, path, "sensors k", ylabel, title)
+    return _finish(fig, ax, path, "sensors k", ylabel, title)
 
 
 def cost_vs_quality(
@@ -90,9 +88,9 @@ def cost_vs_quality(
     title: str = "",
 ) -> Path:
     """Scatter of (search cost, retrained error) per strategy."""
-    plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(5.5, 3.6))
+    fig = new_figure(figsize=(5.5, 3.6))
+    ax = fig.subplots()
     for name, pts in sorted(points.items()):
         ax.scatter([p[0] for p in pts], [p[1] for p in pts], label=name, s=40)
     ax.set_xscale("symlog")
-    return _finish(plt, fig, ax, path, xlabel, ylabel, title)
+    return _finish(fig, ax, path, xlabel, ylabel, title)

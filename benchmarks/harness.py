@@ -26,14 +26,17 @@ import torch
 from tqdm.auto import tqdm
 
 import placement
-from placement import registry
-from placement.api import evaluate, load_dataset
-from placement.candidates import Candidate
-from placement.datasets import Windows
+from placement.api import load_dataset
+from placement.core import registry
+from placement.core.candidates import Candidate
+from placement.core.constraints import Constraints
+from placement.core.io import atomic_write_text, json_default
+from placement.data.windows import Windows
 from placement.scorers import MaskedScorer
+from placement.scorers.retrain import RetrainScorer
+from surrogates.evaluation import evaluate
 from surrogates.model import build_surrogate
-from surrogates.retrain import RetrainScorer
-from surrogates.training import TrainConfig, fit, train_cached
+from surrogates.training import TrainConfig, fit, train_surrogate
 
 from .config import BenchmarkConfig, DatasetSpec
 from .stats import rank_correlations
@@ -88,38 +91,33 @@ def run_benchmark(
 ) -> ResultStore:
     """Run (or resume) every phase of ``config``; results go to ``out/records``."""
     store = ResultStore(out)
-    (Path(out) / "config.json").write_text(
+    atomic_write_text(
+        Path(out) / "config.json",
         json.dumps(
             {"name": config.name, "digest": config.digest(), **asdict(config)},
             indent=1,
-            default=str,
-        )
+            default=json_default,
+        ),
     )
     cache = Path(out) / "cache"
     start = time.perf_counter()
     counts = {"done": 0, "skipped": 0}
     for ds in config.datasets:
         data = load_dataset(ds.spec, seed=0, body=ds.body, **ds.params)
-        tr, va, te = (
-            data.split_by_subjects(data.preferred_split)
-            if data.preferred_split
-            else data.split(seed=0)
-        )
-        kw = {"length": config.window, "stride": config.stride}
-        train_w, val_w, test_w = tr.windows(**kw), va.windows(**kw), te.windows(**kw)
+        train_w, val_w, test_w, _ = data.split_windows(config.window, config.stride, seed=0)
         pool = data.pool
         log(
             f"[{ds.name}] {len(data)} recordings; windows train/val/test "
             f"{len(train_w)}/{len(val_w)}/{len(test_w)}"
         )
         for arch in config.architectures:
-            params = config.surrogate_params.get(arch, {})
-            tcfg = TrainConfig(**{"seed": 0, **config.train})
-            model, _ = train_cached(
-                build_surrogate(arch, len(pool), size=config.size, **params),
+            model, _ = train_surrogate(
+                arch,
                 train_w,
                 val_w,
-                tcfg,
+                size=config.size,
+                surrogate_params=config.surrogate_params.get(arch, {}),
+                train=config.train,
                 cache_dir=cache,
                 progress=progress,
             )
@@ -180,7 +178,7 @@ def _search(config, ds, store, model, val_w, arch, common, counts, progress):
             counts["skipped"] += 1
             continue
         scorer = MaskedScorer(model, group_windows(val_w, ds, ds.groups[group]))
-        sel = registry.load("strategy", strategy)(**params).select(scorer, k, seed=seed)
+        sel = registry.load("strategy", strategy).from_params(params).select(scorer, k, seed=seed)
         store.put(
             rid,
             {
@@ -240,7 +238,7 @@ def _validate(config, ds, store, pool, train_w, val_w, test_w, arch, common, cou
                 "labels": sorted(placements[sites]),
                 "metrics": metrics,
                 "n_sensors": len(sites),
-                "site_cost": float(sum(config.site_cost.get(s, 1.0) for s in sites)),
+                "site_cost": Constraints(site_cost=config.site_cost).cost(sites),
                 "n_params": model.n_parameters,
                 "latency_ms_per_frame": latency_ms_per_frame(model, len(sites), config.window),
                 "train_seconds": info["seconds"],
@@ -255,12 +253,14 @@ def _fidelity(config, store, pool, train_w, val_w, arch, model, common, cache, c
         counts["skipped"] += 1
         return
     params = config.surrogate_params.get(arch, {})
-    tcfg = TrainConfig(**{"seed": 0, **config.train, "any_subset": True})
-    anys, _ = train_cached(
-        build_surrogate(arch, len(pool), size=config.size, any_subset=True, **params),
+    anys, _ = train_surrogate(
+        arch,
         train_w,
         val_w,
-        tcfg,
+        size=config.size,
+        any_subset=True,
+        surrogate_params=params,
+        train=config.train,
         cache_dir=cache,
         progress=progress,
     )

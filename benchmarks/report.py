@@ -10,6 +10,8 @@ from pathlib import Path
 
 import pandas as pd
 
+from placement.core.metric_names import unit_symbol
+from placement.core.sites import PRESETS
 from placement.plotting import importance_bars
 
 from .figures import body_diagram, cost_vs_quality, error_vs_k
@@ -17,13 +19,7 @@ from .stats import fmt_ci, mean_ci
 from .store import ResultStore
 
 METRIC_COLS = ("loc_rot_err", "global_rot_err", "pos_err", "sip_err", "jitter")
-UNITS = {
-    "loc_rot_err": "°",
-    "global_rot_err": "°",
-    "pos_err": "cm",
-    "sip_err": "°",
-    "jitter": "10² m/s³",
-}
+UNITS = {m: unit_symbol(m) for m in METRIC_COLS}
 
 
 def _config(out: Path) -> dict:
@@ -235,9 +231,7 @@ def _figures(store, table, dataset, arch, figs: Path, group: str = "all") -> dic
     if search:
         k_max = max(r["k"] for r in search)
         panels = {r["strategy"]: r["sites"] for r in search if r["k"] == k_max and r["seed"] == 0}
-        panels.setdefault(
-            "dip6", ["pelvis", "head", "left_elbow", "right_elbow", "left_knee", "right_knee"]
-        )
+        panels.setdefault("dip6", list(PRESETS["dip6"]))
         paths[f"body-{tag}"] = body_diagram(
             panels, figs / f"body-{tag}.png", f"chosen sites, k={k_max}: {dataset} / {arch}"
         )

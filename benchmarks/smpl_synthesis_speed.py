@@ -18,8 +18,8 @@ import numpy as np
 import torch
 from scipy.spatial.transform import Rotation
 
-from placement.sites import SMPL_SITES
-from placement.smpl import SMPLBody, load_smpl_model, smplx_model
+from placement.body.smpl import SMPLBody, load_smpl_model, smplx_model
+from placement.core.sites import SMPL_SITES
 
 
 def generated_model() -> dict[str, np.ndarray]:

@@ -6,18 +6,18 @@ then rename), so resuming skips exactly the finished runs and loses nothing fini
 
 from __future__ import annotations
 
-import hashlib
 import json
-import os
+import warnings
 from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
+from placement.core.io import atomic_write_text, content_hash, json_default, read_json
+
 
 def run_id(kind: str, payload: Mapping[str, Any]) -> str:
     """A stable id from what defines a run."""
-    digest = hashlib.sha1(json.dumps(payload, sort_keys=True, default=str).encode()).hexdigest()
-    return f"{kind}-{digest[:16]}"
+    return f"{kind}-{content_hash(payload)}"
 
 
 class ResultStore:
@@ -33,29 +33,32 @@ class ResultStore:
         return self.dir / f"{rid}.json"
 
     def has(self, rid: str) -> bool:
-        return self.path(rid).exists()
+        """Whether the run finished; an unreadable record (damaged on disk) is removed with a
+        warning, so the run is redone rather than breaking every report."""
+        path = self.path(rid)
+        return path.exists() and self._load(path) is not None
 
     def get(self, rid: str) -> dict[str, Any]:
         return json.loads(self.path(rid).read_text())
 
     def put(self, rid: str, record: Mapping[str, Any]) -> None:
-        tmp = self.dir / f".{rid}.{os.getpid()}.tmp"
-        tmp.write_text(json.dumps({"id": rid, **record}, indent=1, default=_plain))
-        tmp.replace(self.path(rid))
+        atomic_write_text(
+            self.path(rid), json.dumps({"id": rid, **record}, indent=1, default=json_default)
+        )
+
+    def _load(self, path: Path) -> dict[str, Any] | None:
+        if path.name not in self._read:
+            rec = read_json(path)
+            if not isinstance(rec, dict):
+                warnings.warn(f"benchmark record {path} is corrupt; removed it", stacklevel=3)
+                path.unlink(missing_ok=True)
+                return None
+            self._read[path.name] = rec
+        return self._read[path.name]
 
     def records(self, kind: str | None = None) -> Iterator[dict[str, Any]]:
         """Finished records, parsed once per store object (reports ask many times)."""
         for p in sorted(self.dir.glob("*.json")):
-            if p.name not in self._read:
-                self._read[p.name] = json.loads(p.read_text())
-            rec = self._read[p.name]
-            if kind is None or rec.get("kind") == kind:
+            rec = self._load(p)
+            if rec is not None and (kind is None or rec.get("kind") == kind):
                 yield rec
-
-
-def _plain(obj):
-    if hasattr(obj, "tolist"):
-        return obj.tolist()
-    if isinstance(obj, (set, frozenset)):
-        return sorted(obj)
-    return str(obj)

@@ -1,97 +1,161 @@
 """The public API: ``select_sensors(k, strategy)`` and the pieces it is made of.
 
-This module and the CLI are the composition root: they find strategies and surrogates by
-name through :mod:`placement.registry`, importing them only when asked.
+This module and the CLI are the composition root: they find strategies, surrogates, scorers,
+datasets and bodies by name through :mod:`placement.core.registry`, importing them only when
+asked.  Every input is checked before the expensive work (training) starts.
 """
 
 from __future__ import annotations
 
+import inspect
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from . import registry
-from .candidates import Candidate
-from .constraints import Constraints
-from .datasets import PoseDataset, Windows
-from .scorers import MaskedScorer, Scorer
-from .selection import Selection
+from placement.core import registry
+from placement.core.cache import resolve_cache_dir
+from placement.core.candidates import Candidate
+from placement.core.constraints import Constraints
+from placement.core.errors import IncompatibleError, InputError
+from placement.core.scoring import Scorer
+from placement.core.selection import Selection
+from placement.data.datasets import PoseDataset
+from placement.data.windows import Windows
 
-#: The built-in dataset's default size: about 3.5 minutes of motion per subject.
-DEFAULT_SYNTHETIC = {"n_subjects": 10, "trials": 2, "duration": 6.0}
+#: How subjects are split into (validation, test) fractions when a source prescribes no split.
+DEFAULT_SPLIT = (0.2, 0.2)
 
 
 def load_dataset(
-    spec: str | PoseDataset, *, seed: int = 0, body: str | None = None, **params: Any
+    spec: str | PoseDataset,
+    *,
+    seed: int = 0,
+    body: str | None = None,
+    progress: bool = False,
+    **params: Any,
 ) -> PoseDataset:
-    """A dataset from a spec string or an existing :class:`PoseDataset`.
+    """A dataset from a spec string ``NAME`` or ``NAME:PATH``, or an existing dataset.
+
+    ``NAME`` is a registered dataset source (entry-point group ``imuoptimize.datasets``):
 
     ``"synthetic"``
-        the built-in activities (:func:`placement.synthetic.synthetic_dataset`; ``params`` go
-        to it);
+        the built-in activities (:func:`placement.data.synthetic.synthetic_dataset`);
     ``"amass:PATH"``
-        AMASS sequences (:func:`placement.amass.amass_dataset`), on SMPL bodies when ``body``
-        is ``"smpl:MODEL_PATH"``, else on the built-in skeleton;
+        AMASS sequences (:func:`placement.data.amass.amass_dataset`), on SMPL bodies when
+        ``body`` is ``"smpl:MODEL_PATH"``, else on the built-in skeleton;
     ``"dip:PATH"``, ``"totalcapture:PATH"``
-        real IMU recordings (:mod:`placement.realimu`);
+        real IMU recordings (:mod:`placement.data.realimu`);
     ``"deepmimic"``
-        the 15 mocap clips shipped with pybullet (:mod:`placement.deepmimic`).
+        the 15 mocap clips shipped with pybullet (:mod:`placement.data.deepmimic`).
+
+    A source is a callable; its first parameter, when it has no default, takes ``PATH``, and
+    it receives ``seed``, ``body`` and ``progress`` when it has parameters of those names.
+    ``params`` go to it as keywords.
+
+    Raises
+    ------
+    InputError
+        For an unknown source, a missing or superfluous ``PATH``, a ``body`` given to a
+        source that synthesises on no body, or parameters the source does not take.
     """
     if isinstance(spec, PoseDataset):
+        if body not in (None, "", "skeleton"):
+            raise InputError(
+                f"body {body!r} is ignored for a dataset passed as a PoseDataset; synthesise "
+                f"it on that body yourself or drop the body"
+            )
         return spec
+    loader, path = _dataset_source(spec)
+    sig = inspect.signature(loader)
+    kwargs = dict(params)
+    unknown = [
+        k
+        for k in kwargs
+        if k not in sig.parameters
+        and not any(p.kind is p.VAR_KEYWORD for p in sig.parameters.values())
+    ]
+    if unknown:
+        known = [
+            n
+            for i, (n, p) in enumerate(sig.parameters.items())
+            if not (path and i == 0)
+            and n not in ("seed", "body", "progress")
+            and p.kind is not p.VAR_KEYWORD
+        ]
+        raise InputError(
+            f"dataset {spec.partition(':')[0]!r} takes no parameters {sorted(unknown)}; it "
+            f"takes {', '.join(known) or 'none'}"
+        )
+    if "seed" in sig.parameters:
+        kwargs["seed"] = seed
+    if "progress" in sig.parameters:
+        kwargs.setdefault("progress", progress)
+    body_value = parse_body(body)
+    if "body" in sig.parameters:
+        kwargs["body"] = body_value
+    elif body not in (None, "", "skeleton"):
+        raise InputError(
+            f"--body {body!r} is only used by datasets synthesised on a body model (amass:PATH); "
+            f"dataset {spec!r} does not use it: drop --body or choose such a dataset"
+        )
+    return loader(path, **kwargs) if path else loader(**kwargs)
+
+
+def _dataset_source(spec: str):
+    """The registered loader for ``spec`` and its PATH part (``""`` when none)."""
+    if not isinstance(spec, str):
+        raise InputError(f"a dataset is a spec string or a PoseDataset; got {type(spec).__name__}")
     kind, _, path = spec.partition(":")
-    if kind == "synthetic":
-        from .synthetic import synthetic_dataset
-
-        return synthetic_dataset(**{**DEFAULT_SYNTHETIC, **params}, seed=seed)
-    if kind == "amass" and path:
-        from .amass import amass_dataset
-
-        return amass_dataset(path, body=parse_body(body), **params)
-    if kind == "dip" and path:
-        from .realimu import dip_imu_dataset
-
-        return dip_imu_dataset(path, **params)
-    if kind == "totalcapture" and path:
-        from .realimu import totalcapture_dataset
-
-        return totalcapture_dataset(path, **params)
-    if kind == "deepmimic":
-        from .deepmimic import deepmimic_dataset
-
-        return deepmimic_dataset(**params)
-    raise ValueError(
-        f"unknown dataset {spec!r}; use 'synthetic', 'amass:PATH', 'dip:PATH', "
-        f"'totalcapture:PATH', 'deepmimic', or pass a PoseDataset"
+    try:
+        loader = registry.load("dataset", kind)
+    except KeyError as exc:
+        raise InputError(
+            f"unknown dataset {spec!r}; registered: {', '.join(registry.names('dataset'))} "
+            f"(as NAME or NAME:PATH), or pass a PoseDataset"
+        ) from exc
+    first = next(iter(inspect.signature(loader).parameters.values()), None)
+    needs_path = (
+        first is not None
+        and first.default is inspect.Parameter.empty
+        and first.kind
+        in (
+            inspect.Parameter.POSITIONAL_ONLY,
+            inspect.Parameter.POSITIONAL_OR_KEYWORD,
+        )
     )
+    if needs_path and not path:
+        raise InputError(f"dataset {kind!r} needs a path: use '{kind}:PATH'")
+    if path and not needs_path:
+        raise InputError(f"dataset {kind!r} takes no path; use '{kind}'")
+    return loader, path
 
 
-def parse_body(spec: str | None) -> str | None:
-    """``None``/``"skeleton"`` -> None (built-in skeleton); ``"smpl:PATH"`` -> PATH."""
+def parse_body(spec: str | None) -> Any:
+    """The value a dataset's ``body`` argument receives for a body spec ``NAME[:PATH]``.
+
+    ``None``/``""``/``"skeleton"`` give ``None`` (the built-in skeleton); ``"smpl:PATH"`` the
+    SMPL model file found at PATH (entry-point group ``imuoptimize.bodies``).
+    """
     if spec in (None, "", "skeleton"):
         return None
-    kind, _, path = spec.partition(":")
-    if kind != "smpl":
-        raise ValueError(f"unknown body {spec!r}; use 'skeleton' or 'smpl:PATH'")
-    from .smpl import find_model_file
-
-    return str(find_model_file(path or None))
+    kind, _, path = str(spec).partition(":")
+    try:
+        make = registry.load("body", kind)
+    except KeyError as exc:
+        raise InputError(
+            f"unknown body {spec!r}; registered: {', '.join(registry.names('body'))} "
+            f"(e.g. 'skeleton' or 'smpl:PATH')"
+        ) from exc
+    return make(path or None)
 
 
 def evaluate(surrogate: Any, windows: Windows, batch_size: int = 256) -> dict[str, float]:
     """Metrics of a trained surrogate on windows over the same pool (e.g. real IMUs)."""
-    import torch
+    from surrogates.evaluation import evaluate as _evaluate
 
-    from .metrics import pose_errors
-
-    with torch.no_grad():
-        x = windows.flat
-        pred = torch.cat(
-            [surrogate.predict(x[i : i + batch_size]) for i in range(0, len(x), batch_size)]
-        )
-    return pose_errors(pred, windows.y, fps=windows.fps)
+    return _evaluate(surrogate, windows, batch_size)
 
 
 @dataclass
@@ -117,6 +181,7 @@ def prepare(
     any_subset: bool = False,
     window: int = 64,
     stride: int = 32,
+    split: tuple[float, float] = DEFAULT_SPLIT,
     normalization: str = "global",
     objective: str = "loc_rot_err",
     scorer: str = "masked",
@@ -127,14 +192,15 @@ def prepare(
     body: str | None = None,
     cache_dir: str | Path | None = None,
     progress: bool = True,
+    dataset_spec: str | None = None,
 ) -> Workbench:
     """Load data, split by subject, cut windows, train (or load) a surrogate, build a scorer.
 
     Parameters
     ----------
     dataset : str or PoseDataset
-        ``"synthetic"`` or your own :class:`PoseDataset` (e.g. from
-        :func:`placement.datasets.from_arrays`).
+        A spec (``"synthetic"``, ``"amass:PATH"``, ...; see :func:`load_dataset`) or your own
+        :class:`PoseDataset` (e.g. from :func:`placement.data.datasets.from_arrays`).
     surrogate : str
         A registered surrogate (``"transformer"``, ``"birnn"``).
     seed : int
@@ -145,18 +211,20 @@ def prepare(
         Train with random site masks so the masked scorer is in distribution for any subset.
     window, stride : int
         Window length and stride in frames (60 Hz).
+    split : (float, float)
+        Fractions of subjects for validation and test, when the source prescribes no split.
     normalization : {"global", "root_relative"}
     objective : str
         Metric the scorer minimises.
-    scorer : {"masked", "retrain"}
-        ``"masked"``: one surrogate trained on the whole pool, absent sites zeroed (cheap).
-        ``"retrain"``: a fresh surrogate per candidate, trained on only its sites (slow; the
-        ground truth).  No whole-pool surrogate is trained then.
+    scorer : str
+        A registered scorer. ``"masked"``: one surrogate trained on the whole pool, absent
+        sites zeroed (cheap). ``"retrain"``: a fresh surrogate per candidate, trained on only
+        its sites (slow; the ground truth); no whole-pool surrogate is trained then.
     train : mapping, optional
         Fields of :class:`surrogates.training.TrainConfig` for the whole-pool surrogate.
     retrain : mapping, optional
-        For ``scorer="retrain"``: TrainConfig fields of each candidate's training (default
-        5 epochs) and ``n_jobs``.
+        Options of the scorer's own constructor (``from_setup``): for ``"retrain"``, each
+        candidate's TrainConfig fields (default 5 epochs) and ``n_jobs``.
     surrogate_params, dataset_params : mapping, optional
         Passed to the surrogate constructor and the dataset loader.
     body : str, optional
@@ -165,60 +233,48 @@ def prepare(
         Trained-model cache (default ``$IMUOPT_CACHE`` or ``~/.cache/imuoptimize``);
         ``""`` disables it.
     progress : bool
+    dataset_spec : str, optional
+        The spec ``dataset`` was loaded from (with ``body`` and ``dataset_params``), recorded
+        in the config when ``dataset`` is passed already loaded.
     """
-    from surrogates.training import TrainConfig, train_cached
+    from placement.scorers.setup import ScorerSetup
 
-    if scorer not in ("masked", "retrain"):
-        raise ValueError(f"unknown scorer {scorer!r}; use 'masked' or 'retrain'")
-    data = load_dataset(dataset, seed=seed, body=body, **dict(dataset_params or {}))
-    tr, va, te = (
-        data.split_by_subjects(data.preferred_split)
-        if data.preferred_split
-        else data.split(seed=seed)
-    )
-    kw = {"normalization": normalization}
-    train_w, val_w = tr.windows(window, stride, **kw), va.windows(window, stride, **kw)
-    test_w = te.windows(window, stride, **kw)
-    from surrogates.model import build_surrogate
-
+    check_seed_value(seed)
+    resolve_cache_dir(cache_dir)
+    scorer_cls = _scorer_class(scorer)
     registry.load("surrogate", surrogate)  # fail early on an unknown name
-    tcfg = TrainConfig(**{"seed": seed, "any_subset": any_subset, **dict(train or {})})
-    if scorer == "masked":
-        model = build_surrogate(
-            surrogate,
-            len(data.pool),
-            seed=seed,
-            size=size,
-            any_subset=any_subset,
-            **dict(surrogate_params or {}),
-        )
-        model, info = train_cached(
-            model, train_w, val_w, tcfg, cache_dir=cache_dir, progress=progress
-        )
-        the_scorer: Scorer = MaskedScorer(model, val_w, objective=objective)
-        if not info.get("cached"):
-            the_scorer.cost.trainings += 1
-    elif scorer == "retrain":
-        from surrogates.retrain import RetrainScorer
-
-        opts = {"epochs": 5, "seed": seed, **dict(retrain or {})}
-        n_jobs = opts.pop("n_jobs", 1)
-        model, info = None, {}
-        the_scorer = RetrainScorer(
-            train_w,
-            val_w,
-            surrogate,
-            size=size,
-            surrogate_params=surrogate_params,
-            train_config=TrainConfig(**opts),
-            objective=objective,
-            cache_dir=cache_dir,
-            n_jobs=n_jobs,
-        )
+    if isinstance(dataset, PoseDataset) and dataset_spec is not None:
+        data = dataset  # loaded by select_sensors from dataset_spec, body and dataset_params
     else:
-        raise AssertionError(scorer)
+        data = _load(dataset, seed, body, progress, dataset_params)
+    train_w, val_w, test_w, subjects = data.split_windows(
+        window, stride, normalization=normalization, split=tuple(split), seed=seed
+    )
+    setup = ScorerSetup(
+        train_w,
+        val_w,
+        arch=surrogate,
+        size=size,
+        any_subset=any_subset,
+        surrogate_params=dict(surrogate_params or {}),
+        train_config=dict(train or {}),
+        objective=objective,
+        seed=seed,
+        cache_dir=cache_dir,
+        progress=progress,
+    )
+    the_scorer = scorer_cls.from_setup(setup, **dict(retrain or {}))
+    model = getattr(the_scorer, "model", None)
+    info = getattr(the_scorer, "training", {}) or {}
+    from surrogates.training import TrainConfig
+
+    tcfg = TrainConfig.from_dict(train, seed=seed, any_subset=any_subset)
+    if isinstance(dataset, str):
+        label = dataset
+    else:
+        label = dataset_spec or dataset.name
     config = {
-        "dataset": dataset if isinstance(dataset, str) else dataset.name,
+        "dataset": label,
         "dataset_params": dict(dataset_params or {}),
         "body": body or "skeleton",
         "surrogate": surrogate,
@@ -228,13 +284,37 @@ def prepare(
         "train": asdict(tcfg),
         "window": window,
         "stride": stride,
+        "split": list(split),
         "normalization": normalization,
         "objective": objective,
         "seed": seed,
-        "split_subjects": {"train": tr.subjects, "val": va.subjects, "test": te.subjects},
+        "split_subjects": subjects,
     }
     config["scorer"] = the_scorer.describe()
     return Workbench(data, train_w, val_w, test_w, model, the_scorer, info, config)
+
+
+def _load(dataset, seed: int, body, progress: bool, params: Mapping | None) -> PoseDataset:
+    """:func:`load_dataset` where ``params`` may set the loader's own ``progress``."""
+    params = dict(params or {})
+    return load_dataset(
+        dataset, seed=seed, body=body, progress=params.pop("progress", progress), **params
+    )
+
+
+def _scorer_class(name: str):
+    try:
+        return registry.load("scorer", name)
+    except KeyError as exc:
+        raise InputError(
+            f"unknown scorer {name!r}; registered: {', '.join(registry.names('scorer'))}"
+        ) from exc
+
+
+def check_seed_value(seed: Any) -> None:
+    from strategies.base import check_seed
+
+    check_seed(seed)
 
 
 def select_sensors(
@@ -253,6 +333,9 @@ def select_sensors(
     **prepare_kwargs: Any,
 ) -> Selection:
     """Choose ``k`` sensor sites with a search strategy.
+
+    Every input (k, pool, constraints, budget, strategy and its parameters, seed, cache and
+    data) is checked before the surrogate trains, so a mistake costs seconds, not minutes.
 
     Parameters
     ----------
@@ -285,25 +368,59 @@ def select_sensors(
     >>> sel = select_sensors(6, "ablation")          # doctest: +SKIP
     >>> sel.sites                                     # doctest: +SKIP
     """
-    from strategies.base import Budget, check_k
+    from strategies.base import Budget, check_k, constraints_for_pool, search_pool
 
     start = time.perf_counter()
-    strategy_cls = registry.load("strategy", strategy)
-    check_k(k, _pool_size(workbench, dataset, pool))  # before any training
-    wb = workbench or prepare(dataset, surrogate, seed=seed, **prepare_kwargs)
-    if isinstance(constraints, Mapping):
+    check_seed_value(seed)
+    strategy_cls = registry.load("strategy", strategy)  # KeyError naming the registered ones
+    strat = strategy_cls.from_params(strategy_params)
+    if isinstance(constraints, Mapping) or constraints is None:
         constraints = Constraints.from_dict(constraints)
+    elif not isinstance(constraints, Constraints):
+        raise InputError(
+            f"constraints must be a Constraints or a dict; got {type(constraints).__name__}"
+        )
     if isinstance(budget, Mapping):
         budget = Budget(**budget)
-    strat = strategy_cls(**dict(strategy_params or {}))
+    if workbench is None:
+        prepare_kwargs.setdefault("progress", True)
+        resolve_cache_dir(prepare_kwargs.get("cache_dir"))
+        _scorer_class(prepare_kwargs.get("scorer", "masked"))
+        registry.load("surrogate", surrogate)
+        data = _load(
+            dataset,
+            seed,
+            prepare_kwargs.get("body"),
+            prepare_kwargs["progress"],
+            prepare_kwargs.get("dataset_params"),
+        )
+        full_pool = data.pool
+    else:
+        data, full_pool = None, workbench.scorer.pool
+    # everything a search will check, checked now: before minutes of training
+    the_pool = search_pool(full_pool, pool)
+    check_k(k, len(the_pool))
+    constraints_for_pool(constraints, full_pool, the_pool).check_feasible(full_pool, k)
+    if workbench is None:
+        scorer_name = prepare_kwargs.get("scorer", "masked")
+        if not issubclass(_scorer_class(scorer_name), strategy_cls.requires):
+            raise IncompatibleError(
+                f"the {strategy} strategy needs a {strategy_cls.requires.__name__}; the "
+                f"{scorer_name!r} scorer is not one: use scorer='masked'"
+            )
+        spec = dataset if isinstance(dataset, str) else dataset.name
+        wb = prepare(data, surrogate, seed=seed, dataset_spec=spec, **prepare_kwargs)
+    else:
+        wb = workbench
+    progress = prepare_kwargs.get("progress", True)
     sel = strat.select(
         wb.scorer,
         k,
-        pool=pool,
+        pool=the_pool,
         constraints=constraints,
         budget=budget,
         seed=seed,
-        progress=prepare_kwargs.get("progress", True),
+        progress=progress,
     )
     pool_ = wb.scorer.pool
     named = {**pool_.named_presets(), f"all{len(pool_)}": pool_.names}
@@ -313,20 +430,10 @@ def select_sensors(
             cand = Candidate.from_sites(pool_, named[name])
             sel.references[name] = {"sites": list(cand.sites), "score": wb.scorer.score_one(cand)}
     sel.config.update({"main": wb.config, "surrogate_training": _training_summary(wb.training)})
+    if workbench is None and wb.training and not wb.training.get("cached", False):
+        sel.cost["trainings"] = sel.cost.get("trainings", 0) + 1  # the surrogate it trained
     sel.cost["total_seconds"] = round(time.perf_counter() - start, 3)
     return sel
-
-
-def _pool_size(workbench: Workbench | None, dataset, pool) -> int:
-    if pool is not None:
-        return len(pool)
-    if workbench is not None:
-        return len(workbench.scorer.pool)
-    if isinstance(dataset, PoseDataset):
-        return len(dataset.pool)
-    from .sites import SMPL_SITES
-
-    return len(SMPL_SITES)
 
 
 def _training_summary(info: Mapping[str, Any]) -> dict[str, Any]:

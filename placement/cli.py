@@ -9,27 +9,72 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
+import traceback
 from pathlib import Path
 
-from . import registry
+from placement.core import registry
+from placement.core.constraints import Constraints
+from placement.core.errors import ImuoptError, InputError
+
+
+def _json_option(value: str | None, option: str):
+    """Parse a JSON-valued option, naming the option when the JSON is bad."""
+    if not value:
+        return None
+    try:
+        return json.loads(value)
+    except json.JSONDecodeError as exc:
+        raise InputError(
+            f"{option} is not valid JSON ({exc.msg} at character {exc.pos}): {value!r}; quote "
+            f"it for the shell, e.g. {option} '{{\"key\": 1}}'"
+        ) from None
+
+
+def _json_object(value: str | None, option: str) -> dict | None:
+    parsed = _json_option(value, option)
+    if parsed is not None and not isinstance(parsed, dict):
+        raise InputError(f"{option} must be a JSON object ({{...}}); got {value!r}")
+    return parsed
+
+
+def _writable_folder(path: str, option: str = "--out") -> Path:
+    """Create ``path`` if needed and prove it takes files, before any work is done."""
+    out = Path(path)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"{option} {path!r} is a file, not a folder; choose a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / f".imuopt-write-test-{os.getpid()}"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as exc:
+        raise InputError(
+            f"{option} {path!r} cannot be written ({exc.strerror}); choose a folder you can "
+            f"write to"
+        ) from None
+    return out
 
 
 def _cmd_select(args: argparse.Namespace) -> int:
-    from .api import select_sensors
-    from .plotting import importance_bars
+    from placement.api import select_sensors
+    from placement.plotting import importance_bars
 
-    dataset_params = json.loads(args.dataset_params) if args.dataset_params else None
-    strategy_params = json.loads(args.strategy_params) if args.strategy_params else None
-    train = json.loads(args.train) if args.train else None
-    surrogate_params = json.loads(args.surrogate_params) if args.surrogate_params else None
-    constraints = json.loads(args.constraints) if args.constraints else {}
-    if args.required:
-        constraints["required"] = args.required
-    if args.forbidden:
-        constraints["forbidden"] = args.forbidden
-    budget = {"evaluations": args.budget} if args.budget else None
-    retrain = json.loads(args.retrain) if args.retrain else None
+    dataset_params = _json_object(args.dataset_params, "--dataset-params")
+    strategy_params = _json_object(args.strategy_params, "--strategy-params")
+    train = _json_object(args.train, "--train")
+    surrogate_params = _json_object(args.surrogate_params, "--surrogate-params")
+    scorer_params = _json_object(args.scorer_params or args.retrain, "--scorer-params")
+    constraints = _json_option(args.constraints, "--constraints")
+    constraints = Constraints.from_dict(constraints)  # refuses lists, numbers, unknown keys
+    if args.required or args.forbidden:
+        d = constraints.to_dict()
+        d["required"] = sorted(set(d["required"]) | set(args.required or ()))
+        d["forbidden"] = sorted(set(d["forbidden"]) | set(args.forbidden or ()))
+        constraints = Constraints.from_dict(d)
+    budget = {"evaluations": args.budget} if args.budget is not None else None
+    out = _writable_folder(args.out)
     sel = select_sensors(
         args.k,
         args.strategy,
@@ -38,33 +83,33 @@ def _cmd_select(args: argparse.Namespace) -> int:
         seed=args.seed,
         size=args.size,
         any_subset=args.any_subset,
+        window=args.window,
+        stride=args.stride,
+        split=tuple(args.split),
         dataset_params=dataset_params,
         strategy_params=strategy_params,
         train=train,
         surrogate_params=surrogate_params,
-        constraints=constraints or None,
+        constraints=constraints,
         budget=budget,
         scorer=args.scorer,
-        retrain=retrain,
+        retrain=scorer_params,
         body=args.body,
         pool=args.pool,
         cache_dir=args.cache_dir,
         progress=not args.quiet,
     )
     training = sel.config["surrogate_training"]
-    print(
-        f"surrogate: {args.surrogate} ({'loaded from cache' if training['cached'] else 'trained'}"
-        f", val loss {training['val_loss']:.5f})"
-    )
+    if training["val_loss"] is not None:
+        how = "loaded from cache" if training["cached"] else "trained"
+        print(f"surrogate: {args.surrogate} ({how}, val loss {training['val_loss']:.5f})")
     print(f"strategy: {sel.strategy}, k={sel.k}, seed={sel.seed}, objective={sel.objective}")
     print(f"\nchosen sites: {', '.join(sel.sites)}\n")
     if sel.importances:
         print(sel.to_frame().to_string(float_format=lambda v: f"{v:.5f}"))
         print()
-    print(sel.summary(("loc_rot_err", "global_rot_err", "sip_err", "ang_err", "pos_err")))
+    print(sel.summary())
     print(f"\ncost: {sel.cost}")
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     stem = f"selection-{sel.strategy}-{args.surrogate}-k{sel.k}-seed{sel.seed}"
     path = sel.save(out / f"{stem}.json")
     print(f"wrote {path}")
@@ -74,18 +119,20 @@ def _cmd_select(args: argparse.Namespace) -> int:
             sel.importances, sel.sites, png, title=f"{sel.strategy} importance ({args.surrogate})"
         )
         print(f"wrote {png}")
+    else:
+        print(f"no importance chart: the {sel.strategy} strategy gives no per-site importances")
     return 0
 
 
 def _cmd_show(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from .activities import ACTIVITIES, generate_motion
-    from .plotting import stick_figure_strip
-    from .skeleton import Skeleton
+    from placement.body.skeleton import Skeleton
+    from placement.data.activities import ACTIVITIES, generate_motion
+    from placement.plotting import stick_figure_strip
 
     if args.clip:
-        from .deepmimic import deepmimic_motions
+        from placement.data.deepmimic import deepmimic_motions
 
         motion, body = deepmimic_motions([args.clip])[0], Skeleton()
     elif args.activity:
@@ -104,7 +151,7 @@ def _cmd_show(args: argparse.Namespace) -> int:
 
 
 def _cmd_convert(args: argparse.Namespace) -> int:
-    from .smpl import convert_smpl
+    from placement.body.smpl import convert_smpl
 
     out = convert_smpl(args.src, args.dst)
     print(f"wrote {out}")
@@ -117,7 +164,7 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
     from benchmarks.report import write_results
 
     config = load_config(args.config)
-    out = args.out or f"results/{config.name}"
+    out = str(_writable_folder(args.out or f"results/{config.name}"))
     run_benchmark(config, out, progress=not args.quiet)
     paths = write_results(out)
     print(f"wrote {paths['md']} and {paths['csv']}")
@@ -143,10 +190,36 @@ def _cmd_strategies(args: argparse.Namespace) -> int:
     return 0
 
 
+def _positive_int(text: str) -> int:
+    value = _int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive integer; got {text}")
+    return value
+
+
+def _non_negative_int(text: str) -> int:
+    value = _int(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be a non-negative integer; got {text}")
+    return value
+
+
+def _int(text: str) -> int:
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer; got {text!r}") from None
+
+
 def build_parser() -> argparse.ArgumentParser:
-    from .activities import ACTIVITIES
+    from placement.data.activities import ACTIVITIES
 
     p = argparse.ArgumentParser(prog="imuopt", description="Data-driven IMU sensor placement.")
+    p.add_argument(
+        "--traceback",
+        action="store_true",
+        help="on an input error, show the full traceback (also: IMUOPT_TRACEBACK=1)",
+    )
     sub = p.add_subparsers(dest="command", required=True)
 
     s = sub.add_parser("select", help="choose k sensor sites")
@@ -173,10 +246,24 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument(
         "--constraints", help="JSON Constraints (required, forbidden, groups, site_cost, max_cost)"
     )
-    s.add_argument("--budget", type=int, help="maximum scorer evaluations")
-    s.add_argument("--scorer", default="masked", choices=["masked", "retrain"])
-    s.add_argument("--retrain", help='JSON retraining options, e.g. \'{"epochs": 3, "n_jobs": 2}\'')
-    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--budget", type=_positive_int, help="maximum scorer evaluations (>= 1)")
+    s.add_argument("--scorer", default="masked", help="a registered scorer: masked or retrain")
+    s.add_argument(
+        "--scorer-params",
+        help='JSON options of the scorer, e.g. for retrain \'{"epochs": 3, "n_jobs": 2}\'',
+    )
+    s.add_argument("--retrain", help="the same as --scorer-params (older name)")
+    s.add_argument("--window", type=_positive_int, default=64, help="window length, frames")
+    s.add_argument("--stride", type=_positive_int, default=32, help="window stride, frames")
+    s.add_argument(
+        "--split",
+        type=float,
+        nargs=2,
+        default=(0.2, 0.2),
+        metavar=("VAL", "TEST"),
+        help="fractions of subjects held out for validation and test (default 0.2 0.2)",
+    )
+    s.add_argument("--seed", type=_non_negative_int, default=0)
     s.add_argument("--out", default="imuopt-out", help="output folder (JSON, PNG)")
     s.add_argument("--cache-dir", default=None, help="trained-model cache ('' disables)")
     s.add_argument("--quiet", action="store_true", help="no progress bars")
@@ -212,11 +299,18 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+#: What counts as the user's mistake: one line and exit 2.  Anything else (a TypeError from
+#: a bug, say) keeps its traceback.
+USER_ERRORS = (ImuoptError, ValueError, KeyError, FileNotFoundError, ImportError)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (ValueError, KeyError, TypeError, FileNotFoundError, ImportError) as exc:
+    except USER_ERRORS as exc:
+        if args.traceback or os.environ.get("IMUOPT_TRACEBACK"):
+            traceback.print_exc()
         msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
         print(f"imuopt: error: {msg}", file=sys.stderr)
         return 2

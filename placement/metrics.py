@@ -1,4 +1,4 @@
-"""Pose-error metrics (DIP / TransPose evaluators and the IMUOptimize paper; REFERENCE §4).
+"""Pose-error metrics (DIP / TransPose evaluators and the IMUOptimize paper; docs/reference.md §4).
 
 All functions take local joint rotations ``(B, T, 24, 3, 3)``.  Each metric is averaged over
 frames and joints within a sequence (window), then over sequences.
@@ -27,23 +27,22 @@ import math
 
 import torch
 
-from .body import BodyModel
-from .rotations import angle_between
-from .skeleton import Skeleton
+from placement.body.base import BodyModel
+from placement.body.rotations import angle_between
+from placement.body.skeleton import Skeleton
+from placement.core.metric_names import METRICS
+
+__all__ = [
+    "IGNORED_JOINTS",
+    "METRICS",
+    "SIP_JOINTS",
+    "per_window_errors",
+    "pose_errors",
+    "truth_kinematics",
+]
 
 IGNORED_JOINTS = (0, 7, 8, 10, 11, 20, 21, 22, 23)
 SIP_JOINTS = (1, 2, 16, 17)
-
-#: metric name -> unit, in the order reports show them.
-METRICS: dict[str, str] = {
-    "mse": "",
-    "loc_rot_err": "deg",
-    "global_rot_err": "deg",
-    "sip_err": "deg",
-    "ang_err": "deg",
-    "pos_err": "cm",
-    "jitter": "10^2 m/s^3",
-}
 
 _DEG = 180.0 / math.pi
 

@@ -8,18 +8,17 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from .motion import Motion
-from .sites import JOINT_NAMES, PARENTS
-from .skeleton import Skeleton
+from placement.body.motion import Motion
+from placement.body.skeleton import Skeleton
+from placement.core.sites import JOINT_NAMES, PARENTS
 
 
-def _pyplot():
-    import matplotlib
+def new_figure(**kwargs):
+    """A figure that belongs to no pyplot window: drawing it never switches the caller's
+    matplotlib backend or leaves figures open (it renders with Agg when saved)."""
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
-    return plt
+    return Figure(**kwargs)
 
 
 def stick_figure_strip(
@@ -48,15 +47,13 @@ def stick_figure_strip(
     highlight : sequence of int
         Joints to mark with a dot (e.g. chosen sensor sites).
     """
-    plt = _pyplot()
     body = body or Skeleton()
     rot = torch.from_numpy(motion.rotations).double()
     glob, joints = body.forward_kinematics(rot, torch.from_numpy(motion.translation).double())
     joints = joints.numpy()
     frames = np.linspace(0, motion.n_frames - 1, n_frames).round().astype(int)
-    fig, axes = plt.subplots(
-        len(views), n_frames, figsize=(1.6 * n_frames, 2.8 * len(views)), squeeze=False
-    )
+    fig = new_figure(figsize=(1.6 * n_frames, 2.8 * len(views)))
+    axes = fig.subplots(len(views), n_frames, squeeze=False)
     for col, f in enumerate(frames):
         fwd = glob[f, 0, :, 2].numpy()
         heading = np.arctan2(fwd[0], fwd[2])
@@ -87,7 +84,6 @@ def stick_figure_strip(
     fig.tight_layout()
     if path is not None:
         fig.savefig(path, dpi=110)
-        plt.close(fig)
     return fig
 
 
@@ -105,12 +101,12 @@ def importance_bars(
     ylabel: str = "importance (loss increase when removed)",
 ):
     """Bar chart of per-site importances, sorted, chosen sites highlighted (paper figs 1-10)."""
-    plt = _pyplot()
     items = sorted(importances.items(), key=lambda kv: kv[1], reverse=True)
     names = [k for k, _ in items]
     values = [v for _, v in items]
     colours = ["tab:orange" if n in selected else "tab:gray" for n in names]
-    fig, ax = plt.subplots(figsize=(max(6, 0.35 * len(names)), 3.6))
+    fig = new_figure(figsize=(max(6, 0.35 * len(names)), 3.6))
+    ax = fig.subplots()
     ax.bar(range(len(names)), values, color=colours)
     ax.set_xticks(range(len(names)))
     ax.set_xticklabels(names, rotation=70, ha="right", fontsize=8)
@@ -119,5 +115,4 @@ def importance_bars(
     fig.tight_layout()
     if path is not None:
         fig.savefig(path, dpi=110)
-        plt.close(fig)
     return fig

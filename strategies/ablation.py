@@ -5,6 +5,7 @@ from __future__ import annotations
 from captum.attr import FeatureAblation
 
 from .attribution import AttributionStrategy, ceil_div
+from .base import check_positive_int
 
 
 class AblationStrategy(AttributionStrategy):
@@ -19,21 +20,21 @@ class AblationStrategy(AttributionStrategy):
         Site groups ablated in one forward pass (memory against speed).
     batch_size : int
         Windows per attribution call.
-    progress : bool
     """
 
     name = "ablation"
     summary = "the paper's one-shot Captum feature ablation: rank sites by loss increase"
     cost_hint = "1 + S/perturbations_per_eval forward passes per batch; 1 scorer evaluation"
 
-    def __init__(
-        self, perturbations_per_eval: int = 4, batch_size: int = 64, progress: bool = False
-    ):
+    method = FeatureAblation
+
+    def __init__(self, perturbations_per_eval: int = 4, batch_size: int = 64):
         self.perturbations_per_eval = perturbations_per_eval
         self.batch_size = batch_size
-        self.progress = progress
 
-    method = FeatureAblation
+    def check_params(self) -> None:
+        check_positive_int(self.perturbations_per_eval, "perturbations_per_eval")
+        check_positive_int(self.batch_size, "batch_size")
 
     def attribute_kwargs(self) -> dict:
         return {"perturbations_per_eval": self.perturbations_per_eval}

@@ -1,7 +1,7 @@
 """Per-site attribution of a trained surrogate with Captum, shared by ablation and Shapley.
 
-Each site of the scorer's pool is one feature group (its 12 features; REFERENCE §7: a feature
-mask of shape (1, 1, S*12) holding ``arange(S*12) // 12``).  The forward is the per-example
+Each site of the scorer's pool is one feature group (its 12 features; docs/reference.md §7: a
+feature mask of shape (1, 1, S*12) holding ``arange(S*12) // 12``).  The forward is the per-example
 loss (a scalar forward is silently wrong with ``perturbations_per_eval > 1``) and the targets
 travel through ``additional_forward_args``.  Sites outside the search pool are zeroed first and
 share one extra group whose attribution is dropped.
@@ -14,19 +14,10 @@ import math
 import torch
 from tqdm.auto import tqdm
 
-from placement.imu import FEATURES_PER_SITE
+from placement.body.imu import FEATURES_PER_SITE
+from placement.core.scoring import ModelScorer
 
 from .base import SearchContext, SearchResult, Strategy, choose_from_ranking
-
-
-def require_model(ctx: SearchContext, strategy: str):
-    model, windows = getattr(ctx.scorer, "model", None), getattr(ctx.scorer, "windows", None)
-    if model is None or windows is None:
-        raise TypeError(
-            f"the {strategy} strategy attributes a trained surrogate, so it needs a masked "
-            f"scorer (got {type(ctx.scorer).__name__}); use scorer='masked'"
-        )
-    return model, windows
 
 
 def site_attributions(
@@ -35,7 +26,6 @@ def site_attributions(
     *,
     strategy: str,
     batch_size: int = 64,
-    progress: bool = False,
     passes_per_batch=None,
     **attribute_kwargs,
 ) -> tuple[dict[str, float], int]:
@@ -44,6 +34,8 @@ def site_attributions(
     Parameters
     ----------
     ctx : SearchContext
+        Its scorer is a :class:`~placement.core.scoring.ModelScorer`; ``ctx.progress`` shows
+        a bar over forward passes.
     method : type
         A Captum perturbation attribution class (``FeatureAblation``,
         ``ShapleyValueSampling``).
@@ -62,7 +54,7 @@ def site_attributions(
         For each search-pool site, the mean loss *reduction* its presence brings.
     forward_passes : int
     """
-    model, windows = require_model(ctx, strategy)
+    model, windows = ctx.scorer.model, ctx.scorer.windows
     full = ctx.scorer.pool
     in_pool = torch.tensor([n in ctx.pool.names for n in full.names])
     n_in = int(in_pool.sum())
@@ -76,7 +68,16 @@ def site_attributions(
     explainer = method(model.loss_per_example)
     total = torch.zeros(n_groups, dtype=torch.float64)
     passes = 0
-    for i in tqdm(range(0, len(x), batch_size), desc=strategy, disable=not progress, leave=False):
+    n_batches = ceil_div(len(x), batch_size)
+    per_batch = passes_per_batch(n_groups) if passes_per_batch else 1
+    bar = tqdm(
+        total=n_batches * per_batch,
+        desc=strategy,
+        unit="pass",
+        disable=not ctx.progress,
+        leave=False,
+    )
+    for i in range(0, len(x), batch_size):
         xb, yb = x[i : i + batch_size], y[i : i + batch_size]
         with torch.no_grad():
             attr = explainer.attribute(
@@ -91,6 +92,8 @@ def site_attributions(
         per_group.index_add_(0, group, attr[:, 0, ::FEATURES_PER_SITE].double().sum(0))
         total -= per_group  # attribution is in loss units: presence lowers the loss
         passes += passes_per_batch(n_groups) if passes_per_batch else 0
+        bar.update(per_batch)
+    bar.close()
     pool_sites = [n for n in full.names if n in ctx.pool.names]
     importance = (total / len(x)).tolist()
     return {n: importance[i] for i, n in enumerate(pool_sites)}, passes
@@ -106,7 +109,7 @@ class AttributionStrategy(Strategy):
 
     method: type
     batch_size: int
-    progress: bool
+    requires = ModelScorer
 
     def attribute_kwargs(self) -> dict:
         return {}
@@ -120,7 +123,6 @@ class AttributionStrategy(Strategy):
             self.method,
             strategy=self.name,
             batch_size=self.batch_size,
-            progress=self.progress,
             passes_per_batch=self.passes_per_batch,
             **self.attribute_kwargs(),
         )

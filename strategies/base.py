@@ -1,9 +1,9 @@
 """The strategy contract.
 
 Every strategy receives a scorer, k, the candidate pool, constraints, a budget and a seed, and
-returns a :class:`~placement.selection.Selection`.  Subclasses implement :meth:`Strategy.search`
-against a :class:`SearchContext`, which evaluates candidates through the scorer, enforces the
-budget, and records the trace, so no strategy can forget to count its cost.
+returns a :class:`~placement.core.selection.Selection`.  Subclasses implement
+:meth:`Strategy.search` against a :class:`SearchContext`, which evaluates candidates through
+the scorer, enforces the budget, and records the trace, so no strategy can forget to count its cost.
 """
 
 from __future__ import annotations
@@ -15,13 +15,15 @@ from dataclasses import asdict, dataclass, field
 from typing import Any, ClassVar
 
 import numpy as np
+from sklearn.base import BaseEstimator
 from tqdm.auto import tqdm
 
-from placement.candidates import Candidate
-from placement.constraints import Constraints
-from placement.scorers import Scorer
-from placement.selection import Selection
-from placement.sites import SitePool
+from placement.core.candidates import Candidate
+from placement.core.constraints import Constraints
+from placement.core.errors import IncompatibleError, InputError
+from placement.core.scoring import Scorer
+from placement.core.selection import Selection
+from placement.core.sites import SitePool
 
 
 @dataclass(frozen=True)
@@ -38,6 +40,15 @@ class Budget:
 
     evaluations: int | None = None
     seconds: float | None = None
+
+    def __post_init__(self) -> None:
+        e, t = self.evaluations, self.seconds
+        if e is not None and (isinstance(e, bool) or not isinstance(e, (int, np.integer)) or e < 1):
+            raise InputError(
+                f"budget evaluations must be a positive integer (or None for no limit); got {e!r}"
+            )
+        if t is not None and (isinstance(t, bool) or not isinstance(t, (int, float)) or t <= 0):
+            raise InputError(f"budget seconds must be a positive number (or None); got {t!r}")
 
 
 class BudgetExhausted(RuntimeError):
@@ -67,6 +78,7 @@ class SearchContext:
         budget: Budget,
         seed: int,
         progress: bool = False,
+        reserve: int = 1,
     ):
         self.scorer = scorer
         self.k = k
@@ -78,9 +90,25 @@ class SearchContext:
         self.trace: list[dict] = []
         self.start_cost = scorer.cost.copy()
         self.start_time = time.perf_counter()
-        self.bar = tqdm(
-            total=budget.evaluations, desc="search", unit="eval", disable=not progress, leave=False
-        )
+        self.progress = progress
+        #: evaluations kept back for scoring the returned placement
+        self.reserve = reserve
+        self._bar: tqdm | None = None
+
+    @property
+    def bar(self) -> tqdm:
+        """The bar over scorer evaluations, opened on first use (so a strategy that counts
+        other work, such as forward passes, shows its own bar instead of a stalled one)."""
+        if self._bar is None:
+            total = self.budget.evaluations
+            self._bar = tqdm(
+                total=total, desc="search", unit="eval", disable=not self.progress, leave=False
+            )
+        return self._bar
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.close()
 
     # -- candidates -------------------------------------------------------------------------
     def candidate(self, sites: Iterable[str]) -> Candidate:
@@ -105,10 +133,11 @@ class SearchContext:
         return self.budget.evaluations - self.evaluations_used
 
     def can_evaluate(self, n: int = 1) -> bool:
-        """Whether ``n`` more uncached evaluations fit, keeping one back for the final score."""
+        """Whether ``n`` more uncached evaluations fit, keeping :attr:`reserve` back for the
+        final score."""
         left = self.remaining_evaluations()
         out_of_time = self.budget.seconds is not None and self.seconds_used >= self.budget.seconds
-        return not out_of_time and (left is None or left - 1 >= n)
+        return not out_of_time and (left is None or left - self.reserve >= n)
 
     # -- evaluation -------------------------------------------------------------------------
     def evaluate(self, candidates: Sequence[Candidate]) -> list[dict[str, float]]:
@@ -144,8 +173,12 @@ class SearchContext:
         return score
 
 
-class Strategy(ABC):
+class Strategy(BaseEstimator, ABC):
     """Base class of every placement search.
+
+    Parameters are scikit-learn style: every ``__init__`` argument is stored unchanged under
+    its own name, so :meth:`get_params`, :meth:`set_params` and :func:`sklearn.base.clone`
+    work; derived values are computed in :meth:`search`, and :meth:`check_params` validates.
 
     Class attributes
     ----------------
@@ -155,15 +188,46 @@ class Strategy(ABC):
         One line for ``imuopt strategies``.
     cost_hint : str
         What a run costs, in scorer evaluations or forward passes.
+    requires : type
+        The scorer class the strategy needs (:class:`~placement.core.scoring.ModelScorer`
+        for strategies that look inside the surrogate).
+    returns_evaluated : bool
+        Whether the returned placement is always one the search scored: then no evaluation
+        is kept back for the final score, and a budget of exactly the search's size suffices.
+    searches : bool
+        ``False`` for a strategy that returns a given placement (``fixed``): it may refuse
+        constraints its placement breaks, where a search must honour them.
     """
 
     name: ClassVar[str] = ""
     summary: ClassVar[str] = ""
     cost_hint: ClassVar[str] = ""
+    requires: ClassVar[type] = Scorer
+    returns_evaluated: ClassVar[bool] = False
+    searches: ClassVar[bool] = True
 
-    def get_params(self) -> dict[str, Any]:
-        """Constructor parameters (sklearn style), recorded in the Selection's config."""
-        return {k: v for k, v in vars(self).items() if not k.startswith("_")}
+    def check_params(self) -> None:
+        """Raise :class:`InputError` for a parameter of the wrong type or range (called
+        before any work; strategies override it for their own parameters)."""
+
+    @classmethod
+    def from_params(cls, params: dict[str, Any] | None = None) -> Strategy:
+        """Construct and validate, with a clear error for unknown parameter names."""
+        params = dict(params or {})
+        known = cls._get_param_names()
+        unknown = sorted(set(params) - set(known))
+        if unknown:
+            raise InputError(
+                f"unknown parameters {unknown} for strategy {cls.name!r}; it takes "
+                f"{', '.join(known) or 'none'}"
+            )
+        strategy = cls(**params)
+        strategy.check_params()
+        return strategy
+
+    def recorded_params(self) -> dict[str, Any]:
+        """:meth:`get_params` made JSON-friendly (callables by name), for results."""
+        return {k: _recordable(v) for k, v in self.get_params(deep=False).items()}
 
     def select(
         self,
@@ -196,30 +260,25 @@ class Strategy(ABC):
         -------
         Selection
         """
-        if pool is None:
-            pool = scorer.pool
-        elif not isinstance(pool, SitePool):
-            pool = scorer.pool.subset(scorer.pool.resolve(pool))
-        for name in pool.names:
-            scorer.pool.index(name)
+        if not isinstance(scorer, self.requires):
+            raise IncompatibleError(
+                f"the {self.name} strategy needs a {self.requires.__name__} (got "
+                f"{type(scorer).__name__}): use scorer='masked'"
+            )
+        self.check_params()
+        check_seed(seed)
+        pool = search_pool(scorer.pool, pool)
         constraints = constraints or Constraints()
         budget = budget or Budget()
         check_k(k, len(pool))
-        constraints.check_feasible(pool, k)
-        # sites outside the search pool are never chosen: they are forbidden for the search
-        outside = set(scorer.pool.names) - set(pool.names)
-        inner = Constraints(
-            constraints.required,
-            constraints.forbidden | outside,
-            constraints.groups,
-            constraints.site_cost,
-            constraints.max_cost,
-        )
-        ctx = SearchContext(scorer, k, pool, inner, budget, seed, progress)
+        inner = constraints_for_pool(constraints, scorer.pool, pool)
+        inner.check_feasible(scorer.pool, k)
+        reserve = 0 if self.returns_evaluated else 1
+        ctx = SearchContext(scorer, k, pool, inner, budget, seed, progress, reserve=reserve)
         try:
             result = self.search(ctx)
         finally:
-            ctx.bar.close()
+            ctx.close()
         cand = result.candidate
         if len(cand) != k or not inner.satisfied(cand):
             raise RuntimeError(
@@ -244,7 +303,8 @@ class Strategy(ABC):
             seed=seed,
             config={
                 "strategy": self.name,
-                "params": self.get_params(),
+                "params": self.recorded_params(),
+                "progress": progress,
                 "k": k,
                 "pool": list(pool.names),
                 "constraints": constraints.to_dict(),
@@ -261,10 +321,66 @@ class Strategy(ABC):
 
 
 def check_k(k: int, n_pool: int) -> None:
+    """Refuse a ``k`` that is not an integer in ``1..n_pool``."""
     if isinstance(k, bool) or not isinstance(k, (int, np.integer)):
-        raise TypeError(f"k must be an integer; got {k!r}")
+        raise IncompatibleError(f"k must be an integer; got {k!r}")
     if not 1 <= k <= n_pool:
-        raise ValueError(f"k={k} is out of range: choose 1 <= k <= {n_pool} (the pool size)")
+        raise InputError(f"k={k} is out of range: choose 1 <= k <= {n_pool} (the pool size)")
+
+
+def check_positive_int(value: Any, name: str) -> None:
+    """Refuse a strategy parameter that is not a positive integer, naming it."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise InputError(f"{name} must be a positive integer; got {value!r}")
+
+
+def check_seed(seed: int) -> None:
+    """Refuse a seed that is not a non-negative integer (numpy's generators need one)."""
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise InputError(f"seed must be a non-negative integer; got {seed!r}")
+
+
+def search_pool(full: SitePool, pool: SitePool | Sequence[str] | None) -> SitePool:
+    """The pool a search chooses from: all of ``full``, or the named subset of it (unknown
+    and duplicate names raise)."""
+    if pool is None:
+        return full
+    if isinstance(pool, SitePool):
+        for name in pool.names:
+            full.index(name)
+        return pool
+    if isinstance(pool, str):
+        pool = [pool]
+    return full.subset(full.resolve(list(pool)))
+
+
+def constraints_for_pool(constraints: Constraints, full: SitePool, pool: SitePool) -> Constraints:
+    """The constraints a search runs under: the user's, with the sites outside the search
+    pool forbidden.  Names are checked against the whole pool first, so a required site left
+    out of the search pool is reported as such rather than as an unknown site."""
+    constraints.check_names(full)
+    missing = sorted(constraints.required - set(pool.names))
+    if missing:
+        raise InputError(
+            f"required sites {missing} are not in the search pool {list(pool.names)}; add them "
+            f"to the pool (--pool) or drop them from the required sites"
+        )
+    outside = set(full.names) - set(pool.names)
+    return Constraints(
+        constraints.required,
+        constraints.forbidden | outside,
+        constraints.groups,
+        constraints.site_cost,
+        constraints.max_cost,
+    )
+
+
+def _recordable(value: Any) -> Any:
+    if callable(value):
+        return getattr(value, "__name__", type(value).__name__)
+    if isinstance(value, (list, tuple)):
+        return [_recordable(v) for v in value]
+    return value
 
 
 def choose_from_ranking(ctx: SearchContext, ranking: Sequence[str]) -> Candidate:
@@ -272,5 +388,5 @@ def choose_from_ranking(ctx: SearchContext, ranking: Sequence[str]) -> Candidate
     start = Candidate(ctx.scorer.pool, frozenset(ctx.constraints.required))
     cand = ctx.constraints.complete(start, ctx.k, list(ranking))
     if cand is None:
-        raise ValueError(f"no feasible placement under {ctx.constraints.describe()}")
+        raise InputError(f"no feasible placement under {ctx.constraints.describe()}")
     return cand

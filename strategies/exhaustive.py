@@ -4,9 +4,10 @@ from __future__ import annotations
 
 from math import comb
 
-from placement.constraints import feasible_subsets
+from placement.core.constraints import feasible_subsets
+from placement.core.errors import InputError
 
-from .base import SearchContext, SearchResult, Strategy
+from .base import SearchContext, SearchResult, Strategy, check_positive_int
 
 
 class ExhaustiveStrategy(Strategy):
@@ -23,24 +24,30 @@ class ExhaustiveStrategy(Strategy):
     name = "exhaustive"
     summary = "every feasible k-subset: the scorer's true optimum, for small pools"
     cost_hint = "C(N, k) scorer evaluations (refused above max_candidates)"
+    returns_evaluated = True  # the winner is always among the scored: no evaluation held back
 
     def __init__(self, max_candidates: int = 5000, batch: int = 64):
         self.max_candidates = max_candidates
         self.batch = batch
 
+    def check_params(self) -> None:
+        check_positive_int(self.max_candidates, "max_candidates")
+        check_positive_int(self.batch, "batch")
+
     def search(self, ctx: SearchContext) -> SearchResult:
         n = len(ctx.constraints.allowed(ctx.scorer.pool))
         total = comb(n, ctx.k)
         if total > self.max_candidates:
-            raise ValueError(
+            raise InputError(
                 f"exhaustive search over C({n}, {ctx.k}) = {total:,} placements exceeds "
                 f"max_candidates={self.max_candidates:,}; shrink the pool, forbid sites, or use "
                 f"a search strategy (backward, optuna)"
             )
         left = ctx.remaining_evaluations()
         if left is not None and total > left:
-            raise ValueError(
-                f"exhaustive search needs up to {total} evaluations but the budget allows {left}"
+            raise InputError(
+                f"exhaustive search needs up to {total} evaluations but the budget allows {left}; "
+                f"raise the budget to {total} or shrink the pool"
             )
         best, best_value = None, float("inf")
         batch = []
@@ -52,7 +59,7 @@ class ExhaustiveStrategy(Strategy):
         if batch:
             best, best_value = self._take(ctx, batch, best, best_value)
         if best is None:
-            raise ValueError(f"no k={ctx.k} placement satisfies {ctx.constraints.describe()}")
+            raise InputError(f"no k={ctx.k} placement satisfies {ctx.constraints.describe()}")
         return SearchResult(best, extra={"n_candidates": total})
 
     @staticmethod

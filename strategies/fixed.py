@@ -5,6 +5,8 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+from placement.core.errors import InputError
+
 from .base import SearchContext, SearchResult, Strategy
 
 
@@ -21,19 +23,29 @@ class FixedStrategy(Strategy):
     name = "fixed"
     summary = "a preset or given placement (e.g. DIP-IMU's six), to score beside searches"
     cost_hint = "1 scorer evaluation"
+    searches = False
 
     def __init__(self, sites: str | Sequence[str] = "dip6"):
-        self.sites = sites if isinstance(sites, str) else list(sites)
+        self.sites = sites
+
+    def check_params(self) -> None:
+        ok = isinstance(self.sites, str) or (
+            isinstance(self.sites, Sequence) and all(isinstance(s, str) for s in self.sites)
+        )
+        if not ok:
+            raise InputError(
+                f"sites must be a preset name or a list of site names; got {self.sites!r}"
+            )
 
     def search(self, ctx: SearchContext) -> SearchResult:
         cand = ctx.candidate(ctx.pool.resolve(self.sites))
         if len(cand) != ctx.k:
-            raise ValueError(
+            raise InputError(
                 f"fixed placement {list(cand.sites)} has {len(cand)} sites but k={ctx.k}; "
                 f"pass k={len(cand)}"
             )
         if bad := ctx.constraints.violations(cand):
-            raise ValueError(
+            raise InputError(
                 f"fixed placement {list(cand.sites)} breaks the constraints: " + "; ".join(bad)
             )
         return SearchResult(cand)

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from placement.candidates import Candidate
+from placement.core.candidates import Candidate
+from placement.core.errors import InputError
 
 from .base import BudgetExhausted, SearchContext, SearchResult, Strategy
 
@@ -44,7 +45,7 @@ class BackwardStrategy(Strategy):
                 )
             ]
             if not options:
-                raise ValueError(
+                raise InputError(
                     f"backward elimination cannot reach a feasible placement under {c.describe()}"
                 )
             try:
@@ -65,7 +66,11 @@ class BackwardStrategy(Strategy):
                 Candidate(current.pool, c.required), ctx.k, order, allowed=current.members
             )
             if done is None:
-                raise BudgetExhausted("budget ran out before backward elimination finished")
+                raise InputError(
+                    f"the budget ran out before backward elimination finished, and no feasible "
+                    f"placement under {c.describe()} could be completed from the last scores; "
+                    f"raise the budget"
+                )
             eliminated += [s for s in order[::-1] if s not in done.members]
             current = done
         survivors = list(current.sites)
@@ -115,7 +120,7 @@ class ForwardStrategy(Strategy):
                 if s not in current.members and c.completable(current.add(s), ctx.k)
             ]
             if not options:
-                raise ValueError(
+                raise InputError(
                     f"forward selection cannot extend {list(current.sites)} under {c.describe()}"
                 )
             try:
@@ -134,7 +139,10 @@ class ForwardStrategy(Strategy):
             pref = sorted(last, key=last.get) if last else list(c.allowed(pool))
             done = c.complete(current, ctx.k, pref)
             if done is None:
-                raise BudgetExhausted("budget ran out before forward selection finished")
+                raise InputError(
+                    f"the budget ran out before forward selection finished, and no feasible "
+                    f"placement under {c.describe()} could be completed; raise the budget"
+                )
             order += [s for s in pref if s in done.members and s not in order]
             current = done
         # the sites never added follow, best of the last round first

@@ -1,6 +1,6 @@
 """Optuna search over k-subsets, single- or multi-objective, with persistent studies.
 
-Encoding (REFERENCE §7): one float in [0, 1] per allowed site; the candidate is the k sites
+Encoding (docs/reference.md §7): one float in [0, 1] per allowed site; the candidate is the k sites
 with the largest floats that, together, satisfy the constraints.  Every trial therefore yields
 a valid placement and the search space never changes between trials (Optuna refuses dynamic
 categorical choices).  Samplers propose many weight vectors with the same top k; a proposal
@@ -20,9 +20,10 @@ from pathlib import Path
 
 import optuna
 
-from placement.candidates import Candidate
+from placement.core.candidates import Candidate
+from placement.core.errors import InputError
 
-from .base import SearchContext, SearchResult, Strategy
+from .base import SearchContext, SearchResult, Strategy, check_positive_int
 
 SAMPLERS = ("tpe", "random", "qmc", "gp", "nsgaii")
 
@@ -54,7 +55,7 @@ def make_sampler(name: str, seed: int):
         return optuna.samplers.GPSampler(seed=seed)
     if name == "nsgaii":
         return optuna.samplers.NSGAIISampler(seed=seed)
-    raise ValueError(f"unknown sampler {name!r}; choose from {', '.join(SAMPLERS)}")
+    raise InputError(f"unknown sampler {name!r}; choose from {', '.join(SAMPLERS)}")
 
 
 def _distinct(study) -> int:
@@ -123,23 +124,34 @@ class OptunaStrategy(Strategy):
         callbacks: Sequence[Callable] = (),
         worker: int = 0,
     ):
-        if multi_objective not in (None, "count", "cost"):
-            raise ValueError("multi_objective must be None, 'count' or 'cost'")
         self.n_trials = n_trials
-        self.max_trials = max_trials or 10 * n_trials
-        self.sampler = sampler or ("nsgaii" if multi_objective else "tpe")
-        self.warm_start = tuple(warm_start)
+        self.max_trials = max_trials
+        self.sampler = sampler
+        self.warm_start = warm_start
         self.storage = storage
         self.study_name = study_name
         self.multi_objective = multi_objective
-        self.callbacks = tuple(callbacks)
+        self.callbacks = callbacks
         self.worker = worker
-        make_sampler(self.sampler, 0)  # validate early
 
-    def get_params(self):
-        params = super().get_params()
-        params["callbacks"] = [getattr(cb, "__name__", type(cb).__name__) for cb in self.callbacks]
-        return params
+    def check_params(self) -> None:
+        check_positive_int(self.n_trials, "n_trials")
+        if self.max_trials is not None:
+            check_positive_int(self.max_trials, "max_trials")
+        if self.multi_objective not in (None, "count", "cost"):
+            raise InputError(
+                f"multi_objective must be None, 'count' or 'cost'; got {self.multi_objective!r}"
+            )
+        if self.sampler is not None and self.sampler not in SAMPLERS:
+            raise InputError(f"unknown sampler {self.sampler!r}; choose from {', '.join(SAMPLERS)}")
+        if isinstance(self.worker, bool) or not isinstance(self.worker, int) or self.worker < 0:
+            raise InputError(f"worker must be a non-negative integer; got {self.worker!r}")
+        if not all(callable(cb) for cb in self.callbacks):
+            raise InputError("callbacks must be callables (cb(study, trial))")
+
+    @property
+    def sampler_name(self) -> str:
+        return self.sampler or ("nsgaii" if self.multi_objective else "tpe")
 
     def _default_study_name(self, ctx: SearchContext) -> str:
         key = json.dumps(
@@ -149,7 +161,7 @@ class OptunaStrategy(Strategy):
                 "constraints": ctx.constraints.to_dict(),
                 "scorer": ctx.scorer.describe(),
                 "multi": self.multi_objective,
-                "sampler": self.sampler,
+                "sampler": self.sampler_name,
                 "seed": ctx.seed,
             },
             sort_keys=True,
@@ -158,8 +170,17 @@ class OptunaStrategy(Strategy):
         return "imuopt-" + hashlib.sha1(key.encode()).hexdigest()[:12]
 
     def search(self, ctx: SearchContext) -> SearchResult:
+        # Optuna logs every trial at INFO; quiet it for this search only
+        verbosity = optuna.logging.get_verbosity()
         optuna.logging.set_verbosity(optuna.logging.WARNING)
+        try:
+            return self._search(ctx)
+        finally:
+            optuna.logging.set_verbosity(verbosity)
+
+    def _search(self, ctx: SearchContext) -> SearchResult:
         c = ctx.constraints
+        max_trials = self.max_trials or 10 * self.n_trials
         pool = ctx.scorer.pool
         allowed = list(c.allowed(pool))
         required = Candidate(pool, frozenset(c.required))
@@ -168,7 +189,7 @@ class OptunaStrategy(Strategy):
         study = optuna.create_study(
             study_name=self.study_name or self._default_study_name(ctx),
             storage=make_storage(self.storage),
-            sampler=make_sampler(self.sampler, ctx.seed + 7919 * self.worker),
+            sampler=make_sampler(self.sampler_name, ctx.seed + 7919 * self.worker),
             directions=["minimize", "minimize"] if multi else ["minimize"],
             load_if_exists=True,
         )
@@ -226,18 +247,18 @@ class OptunaStrategy(Strategy):
         target = min(self.n_trials, comb(len(allowed), ctx.k) if not multi else self.n_trials)
         if not study.trials:
             self._enqueue_warm_start(study, ctx, allowed, multi)
-        if _distinct(study) < target and len(study.trials) < self.max_trials:
+        if _distinct(study) < target and len(study.trials) < max_trials:
             study.optimize(
                 objective,
-                n_trials=self.max_trials - len(study.trials),
+                n_trials=max_trials - len(study.trials),
                 callbacks=[_StopAtDistinct(target), *self.callbacks],
             )
         complete = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
         if not complete:
-            raise ValueError("no Optuna trial completed: raise the budget or n_trials")
+            raise InputError("no Optuna trial completed: raise the budget or n_trials")
         at_k = [t for t in complete if len(t.user_attrs["sites"]) == ctx.k]
         if not at_k:
-            raise ValueError(f"no trial reached k={ctx.k} sites; raise n_trials")
+            raise InputError(f"no trial reached k={ctx.k} sites; raise n_trials")
         best = min(at_k, key=lambda t: t.values[0])
         extra = {
             "study_name": study.study_name,
@@ -260,7 +281,8 @@ class OptunaStrategy(Strategy):
         return SearchResult(ctx.candidate(best.user_attrs["sites"]), extra=extra)
 
     def _enqueue_warm_start(self, study, ctx, allowed, multi) -> None:
-        for spec in self.warm_start:
+        specs = [self.warm_start] if isinstance(self.warm_start, str) else self.warm_start
+        for spec in specs:
             named = ctx.scorer.pool.named_presets()
             sites = named.get(spec, spec) if isinstance(spec, str) else spec
             if not set(sites) <= set(allowed):

@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
-from placement.candidates import Candidate
+from placement.core.candidates import Candidate
+from placement.core.errors import InputError
 
-from .base import BudgetExhausted, SearchContext, SearchResult, Strategy
+from .base import BudgetExhausted, SearchContext, SearchResult, Strategy, check_positive_int
 
 
 class RandomStrategy(Strategy):
@@ -23,18 +24,23 @@ class RandomStrategy(Strategy):
     def __init__(self, n_candidates: int = 50):
         self.n_candidates = n_candidates
 
+    def check_params(self) -> None:
+        check_positive_int(self.n_candidates, "n_candidates")
+
     def search(self, ctx: SearchContext) -> SearchResult:
         c = ctx.constraints
         allowed = list(c.allowed(ctx.scorer.pool))
         start = Candidate(ctx.scorer.pool, frozenset(c.required))
         seen: set[frozenset[str]] = set()
         best, best_value = None, float("inf")
+        first = None
         misses = 0
         while len(seen) < self.n_candidates and misses < 50 * self.n_candidates:
             order = [allowed[i] for i in ctx.rng.permutation(len(allowed))]
             cand = c.complete(start, ctx.k, order)
             if cand is None:
-                raise ValueError(f"no feasible placement under {c.describe()}")
+                raise InputError(f"no feasible placement under {c.describe()}")
+            first = first or cand
             if cand.members in seen:
                 misses += 1
                 continue
@@ -46,5 +52,7 @@ class RandomStrategy(Strategy):
             if value < best_value:
                 best, best_value = cand, value
         if best is None:
-            raise BudgetExhausted("the budget did not allow a single evaluation")
+            # the budget allowed no search evaluation: the first draw is the answer, and the
+            # evaluation held back for the final score scores it
+            best = first
         return SearchResult(best, extra={"n_candidates": len(seen)})

@@ -6,7 +6,7 @@ import torch
 from captum.attr import ShapleyValueSampling
 
 from .attribution import AttributionStrategy, ceil_div
-from .base import SearchContext, SearchResult
+from .base import SearchContext, SearchResult, check_positive_int
 
 
 class ShapleyStrategy(AttributionStrategy):
@@ -24,7 +24,7 @@ class ShapleyStrategy(AttributionStrategy):
     perturbations_per_eval : int
         Perturbed inputs per forward pass.
     batch_size : int
-    progress : bool
+        Windows per attribution call.
     """
 
     name = "shapley"
@@ -36,14 +36,17 @@ class ShapleyStrategy(AttributionStrategy):
         n_samples: int = 25,
         perturbations_per_eval: int = 8,
         batch_size: int = 64,
-        progress: bool = False,
     ):
         self.n_samples = n_samples
         self.perturbations_per_eval = perturbations_per_eval
         self.batch_size = batch_size
-        self.progress = progress
 
     method = ShapleyValueSampling
+
+    def check_params(self) -> None:
+        check_positive_int(self.n_samples, "n_samples")
+        check_positive_int(self.perturbations_per_eval, "perturbations_per_eval")
+        check_positive_int(self.batch_size, "batch_size")
 
     def attribute_kwargs(self) -> dict:
         return {"n_samples": self.n_samples, "perturbations_per_eval": self.perturbations_per_eval}
@@ -52,6 +55,8 @@ class ShapleyStrategy(AttributionStrategy):
         return 1 + self.n_samples * ceil_div(n_groups, self.perturbations_per_eval)
 
     def search(self, ctx: SearchContext) -> SearchResult:
-        # captum draws its permutations from torch's global generator: seed it from the search
-        torch.manual_seed(int(ctx.rng.integers(2**31)))
-        return super().search(ctx)
+        # captum draws its permutations from torch's global generator: seed a fork of it from
+        # the search, so the caller's random state is untouched
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(int(ctx.rng.integers(2**31)))
+            return super().search(ctx)

@@ -9,20 +9,23 @@ with the masked scorer.
 
 from __future__ import annotations
 
+import warnings
+from pathlib import Path
 from typing import Any, ClassVar
 
 import torch
 from torch import nn
 
-from placement.imu import FEATURES_PER_SITE
-from placement.rotations import rotation_6d_to_matrix
+from placement.body.imu import FEATURES_PER_SITE
+from placement.body.rotations import rotation_6d_to_matrix
+from placement.core.errors import CorruptFileError, IncompatibleError, InputError
 
 from .networks import BiRNN, Transformer
 
 
 def build_surrogate(arch: str, n_sites: int, *, seed: int = 0, **kwargs: Any) -> PoseSurrogate:
     """A registered surrogate with weights initialised from ``seed`` (global RNG untouched)."""
-    from placement import registry
+    from placement.core import registry
 
     cls = registry.load("surrogate", arch)
     with torch.random.fork_rng(devices=[]):
@@ -55,10 +58,10 @@ class PoseSurrogate(nn.Module):
     ):
         super().__init__()
         if size not in self.PRESETS:
-            raise ValueError(f"unknown size {size!r} for {self.arch}; sizes: {list(self.PRESETS)}")
+            raise InputError(f"unknown size {size!r} for {self.arch}; sizes: {list(self.PRESETS)}")
         unknown = set(overrides) - set(self.PRESETS[size])
         if unknown:
-            raise TypeError(
+            raise IncompatibleError(
                 f"unknown {self.arch} parameters {sorted(unknown)}; "
                 f"known: {sorted(self.PRESETS[size])}"
             )
@@ -90,7 +93,7 @@ class PoseSurrogate(nn.Module):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """(B, T, S*12) -> (B, T, 24, 3, 3)."""
         if x.ndim != 3 or x.shape[-1] != self.n_sites * FEATURES_PER_SITE:
-            raise ValueError(
+            raise InputError(
                 f"{self.arch} surrogate expects (B, T, {self.n_sites * FEATURES_PER_SITE}) "
                 f"features ({self.n_sites} sites x 12); got {tuple(x.shape)}"
             )
@@ -119,17 +122,43 @@ class PoseSurrogate(nn.Module):
 
     @classmethod
     def load(cls, path) -> tuple[PoseSurrogate, dict[str, Any]]:
-        """Rebuild a surrogate from :meth:`save`'s checkpoint (safe: weights only)."""
-        from placement import registry
+        """Rebuild a surrogate from :meth:`save`'s checkpoint (safe: weights only).
 
-        ckpt = torch.load(path, weights_only=True, map_location="cpu")
-        config = dict(ckpt["config"])
+        The class is looked up in the registry by the checkpoint's ``arch``, so any
+        registered surrogate reloads, whichever class ``load`` is called on.
+
+        Raises
+        ------
+        CorruptFileError
+            When the file is truncated or not a surrogate checkpoint.
+        """
+        from placement.core import registry
+
+        try:
+            ckpt = torch.load(path, weights_only=True, map_location="cpu")
+            config = dict(ckpt["config"])
+            state = ckpt["state"]
+        except Exception as exc:  # torch raises many kinds for a damaged file
+            raise CorruptFileError(
+                f"{path}: not a readable surrogate checkpoint ({type(exc).__name__}: {exc})"
+            ) from None
         arch = config.pop("arch")
         model_cls = registry.load("surrogate", arch)
         model = model_cls(**config)
-        model.load_state_dict(ckpt["state"])
+        model.load_state_dict(state)
         model.eval()
         return model, {k: v for k, v in ckpt.items() if k not in ("config", "state")}
+
+
+def load_checkpoint(path) -> tuple[PoseSurrogate, dict[str, Any]] | None:
+    """:meth:`PoseSurrogate.load` for cache entries: a corrupt file is removed with a warning
+    and ``None`` returned, so the caller rebuilds it instead of failing every later run."""
+    try:
+        return PoseSurrogate.load(path)
+    except CorruptFileError as exc:
+        warnings.warn(f"{exc}; removed it, rebuilding", stacklevel=2)
+        Path(path).unlink(missing_ok=True)
+        return None
 
 
 class BiRNNSurrogate(PoseSurrogate):

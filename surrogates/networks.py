@@ -1,4 +1,7 @@
-"""The IMUOptimize paper's two architectures, built from torch's own layers (REFERENCE §5)."""
+"""The IMUOptimize paper's two architectures, built from torch's own layers.
+
+Sizes and layer layout: docs/reference.md §5.
+"""
 
 from __future__ import annotations
 

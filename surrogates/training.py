@@ -3,12 +3,11 @@ and a disk cache keyed by data and configuration so the same model is never trai
 
 from __future__ import annotations
 
+import contextlib
 import copy
-import hashlib
-import json
-import os
 import time
-from collections.abc import Callable, Sequence
+import warnings
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -16,10 +15,12 @@ from typing import Any
 import torch
 from tqdm.auto import tqdm
 
-from placement.cache import default_cache_dir
-from placement.datasets import Windows
+from placement.core.cache import resolve_cache_dir
+from placement.core.errors import InputError
+from placement.core.io import atomic_write, content_hash
+from placement.data.windows import Windows
 
-from .model import PoseSurrogate
+from .model import PoseSurrogate, build_surrogate, load_checkpoint
 
 #: Bump when training semantics change, so stale cached models are not reused.
 TRAINING_VERSION = 2
@@ -45,7 +46,8 @@ class TrainConfig:
         drawn uniformly from [0.1, 1], and at least one site.
     seed : int
     threads : int or None
-        torch intra-op threads (None leaves torch's default).
+        torch intra-op threads while this training runs (None leaves torch's setting); the
+        caller's setting is restored afterwards.
     """
 
     epochs: int = 12
@@ -55,6 +57,39 @@ class TrainConfig:
     any_subset: bool = False
     seed: int = 0
     threads: int | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("epochs", "batch_size", "patience"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise InputError(f"training {name} must be a positive integer; got {value!r}")
+        if not (isinstance(self.lr, (int, float)) and self.lr > 0):
+            raise InputError(f"training lr must be a positive number; got {self.lr!r}")
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any] | None, **defaults: Any) -> TrainConfig:
+        """From a mapping of field values, naming unknown fields."""
+        d = {**defaults, **dict(d or {})}
+        unknown = sorted(set(d) - set(cls.__dataclass_fields__))
+        if unknown:
+            raise InputError(
+                f"unknown training options {unknown}; known: {', '.join(cls.__dataclass_fields__)}"
+            )
+        return cls(**d)
+
+
+@contextlib.contextmanager
+def torch_threads(n: int | None) -> Iterator[None]:
+    """Use ``n`` intra-op threads inside the block, then restore the caller's setting."""
+    if not n:
+        yield
+        return
+    before = torch.get_num_threads()
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
 
 
 def _random_site_mask(n: int, s: int, gen: torch.Generator) -> torch.Tensor:
@@ -111,9 +146,14 @@ def fit(
         ``history`` (per-epoch train and validation loss), ``best_epoch``, ``seconds``.
     """
     if len(train) == 0 or len(val) == 0:
-        raise ValueError("training and validation windows must not be empty")
-    if config.threads:
-        torch.set_num_threads(config.threads)
+        raise InputError("training and validation windows must not be empty")
+    # training draws dropout and shuffles from torch's global generator: fork it, so the
+    # caller's random state is the same afterwards, and the result depends on the seed alone
+    with torch.random.fork_rng(devices=[]), torch_threads(config.threads):
+        return _fit(model, train, val, config, progress, checkpoint, callbacks)
+
+
+def _fit(model, train, val, config, progress, checkpoint, callbacks) -> dict[str, Any]:
     torch.manual_seed(config.seed)
     gen = torch.Generator().manual_seed(config.seed)
     opt = torch.optim.Adam(model.parameters(), lr=config.lr)
@@ -127,13 +167,18 @@ def fit(
         "seconds": 0.0,
     }
     checkpoint = Path(checkpoint) if checkpoint is not None else None
-    if checkpoint is not None and checkpoint.exists():
-        saved = torch.load(checkpoint, weights_only=True)
+    saved = _read_checkpoint(checkpoint) if checkpoint is not None else None
+    if saved is not None:
         model.load_state_dict(saved.pop("model"))
         opt.load_state_dict(saved.pop("opt"))
         torch.set_rng_state(saved.pop("torch_rng"))
         gen.set_state(saved.pop("gen_rng"))
         state.update(saved)
+        if progress:
+            tqdm.write(
+                f"resuming {model.arch} training after epoch {state['epoch'] + 1} of "
+                f"{config.epochs} from {checkpoint}"
+            )
     start = time.perf_counter() - state["seconds"]
     n, s = train.x.shape[0], train.x.shape[2]
     epochs = range(state["epoch"] + 1, config.epochs)
@@ -186,20 +231,31 @@ def fit(
     }
 
 
+def _read_checkpoint(path: Path) -> dict | None:
+    """A training checkpoint, or ``None`` when there is none or it is unreadable (then it is
+    removed with a warning and training starts over)."""
+    if not path.exists():
+        return None
+    try:
+        return torch.load(path, weights_only=True)
+    except Exception as exc:  # truncated zip, foreign file: any reader error means "rebuild"
+        warnings.warn(
+            f"training checkpoint {path} is corrupt ({type(exc).__name__}); starting over",
+            stacklevel=4,
+        )
+        path.unlink(missing_ok=True)
+        return None
+
+
 def _save_checkpoint(path: Path, model, opt, gen, state: dict) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + f".{os.getpid()}.tmp")
-    torch.save(
-        {
-            "model": model.state_dict(),
-            "opt": opt.state_dict(),
-            "torch_rng": torch.get_rng_state(),
-            "gen_rng": gen.get_state(),
-            **state,
-        },
-        tmp,
-    )
-    tmp.replace(path)  # a kill mid-write leaves the previous checkpoint intact
+    payload = {
+        "model": model.state_dict(),
+        "opt": opt.state_dict(),
+        "torch_rng": torch.get_rng_state(),
+        "gen_rng": gen.get_state(),
+        **state,
+    }
+    atomic_write(path, lambda tmp: torch.save(payload, tmp))
 
 
 def cache_key(model: PoseSurrogate, train: Windows, val: Windows, config: TrainConfig) -> str:
@@ -210,7 +266,7 @@ def cache_key(model: PoseSurrogate, train: Windows, val: Windows, config: TrainC
         "version": TRAINING_VERSION,
         "torch": torch.__version__.split("+")[0],
     }
-    return hashlib.sha1(json.dumps(payload, sort_keys=True).encode()).hexdigest()[:20]
+    return content_hash(payload, 20)
 
 
 def train_cached(
@@ -223,19 +279,22 @@ def train_cached(
     progress: bool = True,
 ) -> tuple[PoseSurrogate, dict[str, Any]]:
     """Load the model from the cache if this exact training was done before, else fit it
-    and store it.  ``cache_dir=False``-like empty string disables caching.
+    and store it.  ``cache_dir=""`` disables caching; ``None`` uses the default cache.
 
-    Returns the trained model and its training info (``cached`` tells which happened).
+    A cached model that cannot be read (truncated, corrupt) is removed with a warning and
+    trained again.  Returns the trained model and its training info (``cached`` tells which
+    happened).
     """
-    if cache_dir == "":
+    root = resolve_cache_dir(cache_dir)
+    if root is None:
         info = fit(model, train, val, config, progress=progress)
         return model, {**info, "cached": False, "key": None}
-    root = Path(cache_dir) if cache_dir is not None else default_cache_dir()
     key = cache_key(model, train, val, config)
     path = root / "surrogates" / f"{model.arch}-{key}.pt"
-    if path.exists():
-        loaded, extra = PoseSurrogate.load(path)
-        return loaded, {**extra.get("info", {}), "cached": True, "key": key, "path": str(path)}
+    loaded = load_checkpoint(path) if path.exists() else None
+    if loaded is not None:
+        model, extra = loaded
+        return model, {**extra.get("info", {}), "cached": True, "key": key, "path": str(path)}
     # an interrupted training resumes from its per-epoch checkpoint
     info = fit(
         model,
@@ -245,11 +304,41 @@ def train_cached(
         progress=progress,
         checkpoint=path.with_name(path.stem + ".partial.pt"),
     )
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(f".{os.getpid()}.tmp")
-    model.save(tmp, info=_plain(info))
-    tmp.replace(path)
+    atomic_write(path, lambda tmp: model.save(tmp, info=_plain(info)))
     return model, {**info, "cached": False, "key": key, "path": str(path)}
+
+
+def train_surrogate(
+    arch: str,
+    train_windows: Windows,
+    val_windows: Windows,
+    *,
+    size: str = "small",
+    any_subset: bool = False,
+    surrogate_params: Mapping[str, Any] | None = None,
+    train: Mapping[str, Any] | None = None,
+    seed: int = 0,
+    cache_dir: str | Path | None = None,
+    progress: bool = True,
+) -> tuple[PoseSurrogate, dict[str, Any]]:
+    """Build a registered surrogate over ``train``'s pool and train it (or load it cached).
+
+    The one recipe the API, the scorers and the benchmark harness share.  ``train`` holds
+    :class:`TrainConfig` fields; ``seed`` seeds initialisation and, unless ``train`` sets
+    its own, training.
+    """
+    model = build_surrogate(
+        arch,
+        len(train_windows.pool),
+        seed=seed,
+        size=size,
+        any_subset=any_subset,
+        **dict(surrogate_params or {}),
+    )
+    config = TrainConfig.from_dict(train, seed=seed, any_subset=any_subset)
+    return train_cached(
+        model, train_windows, val_windows, config, cache_dir=cache_dir, progress=progress
+    )
 
 
 def _plain(obj):

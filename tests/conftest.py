@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from placement.api import prepare
-from placement.synthetic import synthetic_dataset
+from placement.data.synthetic import synthetic_dataset
 
 from .helpers import signal_dataset
 

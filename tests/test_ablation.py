@@ -2,7 +2,7 @@ import pytest
 import torch
 
 from placement.api import select_sensors
-from placement.constraints import Constraints
+from placement.core.constraints import Constraints
 from strategies.ablation import AblationStrategy
 from strategies.fixed import FixedStrategy
 

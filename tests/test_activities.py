@@ -3,9 +3,9 @@ import pytest
 import torch
 from scipy.spatial.transform import Rotation
 
-from placement.activities import ACTIVITIES, generate_motion
-from placement.imu import synthesize
-from placement.skeleton import Skeleton
+from placement.body.imu import synthesize
+from placement.body.skeleton import Skeleton
+from placement.data.activities import ACTIVITIES, generate_motion
 
 # Generous anatomical limits on the local rotation angle of each joint, degrees.
 MAX_ANGLE = {
@@ -40,7 +40,7 @@ def test_deterministic_from_seed():
 
 
 def test_joint_angles_within_human_ranges(motions):
-    from placement.sites import JOINT_NAMES
+    from placement.core.sites import JOINT_NAMES
 
     _, ms = motions
     for act, m in ms.items():

@@ -3,10 +3,10 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from placement.candidates import Candidate
-from placement.constraints import Constraints, Group
+from placement.core.candidates import Candidate
+from placement.core.constraints import Constraints, Group
+from placement.core.sites import SMPL_SITES
 from placement.scorers import MaskedScorer
-from placement.sites import SMPL_SITES
 
 
 def test_candidate_is_immutable_and_hashable():

@@ -9,7 +9,7 @@ from scipy.spatial.transform import Rotation
 pytest.importorskip("pybullet_data", reason="install the mocap extra: pip install -e '.[mocap]'")
 
 from placement.cli import main  # noqa: E402
-from placement.deepmimic import clip_names, deepmimic_dataset, deepmimic_motions  # noqa: E402
+from placement.data.deepmimic import clip_names, deepmimic_dataset, deepmimic_motions  # noqa: E402
 
 
 def test_all_fifteen_clips_load_as_valid_motions():
@@ -36,7 +36,7 @@ def test_retargeted_walk_looks_like_walking():
     # arms hang down (retargeted from DeepMimic's rest), not in SMPL's T-pose
     import torch
 
-    from placement.skeleton import Skeleton
+    from placement.body.skeleton import Skeleton
 
     _, joints = Skeleton().forward_kinematics(
         torch.tensor(walk.rotations).double(), torch.tensor(walk.translation)

@@ -1,10 +1,11 @@
 import numpy as np
 import pytest
 import torch
+from scipy.spatial.transform import Rotation
 
-from placement.datasets import from_arrays
-from placement.imu import imu_features
-from placement.synthetic import synthetic_dataset
+from placement.body.imu import imu_features
+from placement.data.datasets import from_arrays
+from placement.data.synthetic import synthetic_dataset
 
 
 def test_synthetic_dataset_labels_and_determinism(tiny_dataset):
@@ -72,6 +73,8 @@ def _arrays(n=4, t=40, s=3):
     rng = np.random.default_rng(0)
     poses = np.tile(np.eye(3, dtype=np.float32), (n, t, 24, 1, 1))
     imu = rng.normal(size=(n, t, s, 12)).astype(np.float32)
+    ori = Rotation.random(n * t * s, random_state=0).as_matrix().reshape(n, t, s, 9)
+    imu[..., :9] = ori  # orientations must be rotations
     return poses, imu
 
 
@@ -95,8 +98,10 @@ def test_from_arrays_both_layouts():
 
 def test_from_arrays_errors():
     poses, imu = _arrays()
-    with pytest.raises(ValueError, match=r"\(N, T, S, 12\)"):
+    with pytest.raises(ValueError, match="2 site names were given for 3 sensors"):
         from_arrays(poses, ["pelvis", "head"], imu=imu)
+    with pytest.raises(ValueError, match=r"\(N, T, S, 12\)"):
+        from_arrays(poses, ["pelvis", "head", "left_wrist"], imu=imu[..., :11])
     with pytest.raises(ValueError, match="poses must be"):
         from_arrays(poses[..., :2, :], ["pelvis", "head", "left_wrist"], imu=imu)
     bad = imu.copy()

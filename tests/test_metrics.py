@@ -7,8 +7,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
+from placement.body.rotations import angle_between, rotation_6d_to_matrix
 from placement.metrics import METRICS, SIP_JOINTS, per_window_errors, pose_errors
-from placement.rotations import angle_between, rotation_6d_to_matrix
 
 
 def _identity(b=2, t=8):
@@ -62,7 +62,7 @@ def test_ignored_joints_do_not_count():
 
 def test_position_error_in_cm_for_a_known_case():
     """A 90° knee error swings the lower leg: ankle and foot positions move by known amounts."""
-    from placement.skeleton import Skeleton
+    from placement.body.skeleton import Skeleton
 
     body = Skeleton()
     pred = _identity(1, 4)

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from placement.motion import Motion
+from placement.body.motion import Motion
 
 
 def _motion(t=10, fps=60.0):

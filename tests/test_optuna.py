@@ -119,4 +119,4 @@ def test_pareto_front_of_error_against_sensor_count():
 
 def test_unknown_sampler():
     with pytest.raises(ValueError, match="unknown sampler"):
-        OptunaStrategy(sampler="annealing")
+        OptunaStrategy.from_params({"sampler": "annealing"})

@@ -5,10 +5,10 @@ import pytest
 import torch
 from scipy.spatial.transform import Rotation
 
-from placement.imu import finite_difference_acceleration, synthesize
-from placement.motion import Motion
-from placement.sites import SMPL_SITES
-from placement.skeleton import Skeleton
+from placement.body.imu import finite_difference_acceleration, synthesize
+from placement.body.motion import Motion
+from placement.body.skeleton import Skeleton
+from placement.core.sites import SMPL_SITES
 
 
 def _identity(t):

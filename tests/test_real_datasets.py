@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from placement.amass import amass_dataset, read_amass_file
 from placement.api import select_sensors
 from placement.cli import main
-from placement.realimu import (
+from placement.data.amass import amass_dataset, read_amass_file
+from placement.data.realimu import (
     DIP_POOL,
     TOTALCAPTURE_ORDER,
     dip_imu_dataset,
@@ -249,7 +249,7 @@ def test_surrogate_trained_on_synthetic_evaluates_on_real_imus(dip_root):
     """Synthesise the built-in activities at DIP's 17 sensor sites, train, and evaluate on the
     (here generated) real recordings: the same pool, so the same surrogate reads both."""
     from placement.api import evaluate, prepare
-    from placement.synthetic import synthetic_dataset
+    from placement.data.synthetic import synthetic_dataset
 
     synth = synthetic_dataset(n_subjects=3, trials=1, duration=2.0, activities=["walk"],
                               pool=DIP_POOL)  # fmt: skip

@@ -5,8 +5,8 @@ from __future__ import annotations
 import pytest
 
 from placement.api import prepare
-from placement.candidates import Candidate
-from surrogates.retrain import RetrainScorer
+from placement.core.candidates import Candidate
+from placement.scorers.retrain import RetrainScorer
 from surrogates.training import TrainConfig
 
 from .conftest import SIGNAL_NET

@@ -1,6 +1,6 @@
 import pytest
 
-from placement.sites import JOINT_NAMES, PARENTS, PRESETS, SMPL_SITES, joint_index, preset
+from placement.core.sites import JOINT_NAMES, PARENTS, PRESETS, SMPL_SITES, joint_index, preset
 
 
 def test_24_joints_in_smpl_order():

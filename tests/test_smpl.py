@@ -9,10 +9,10 @@ import pytest
 import torch
 from scipy.spatial.transform import Rotation
 
+from placement.body.smpl import VERTEX_SETS, SMPLBody, load_smpl_model, smplx_model
 from placement.cli import main
-from placement.safe_pickle import safe_load, safe_loads
-from placement.sites import SMPL_SITES, Site, SitePool
-from placement.smpl import VERTEX_SETS, SMPLBody, load_smpl_model, smplx_model
+from placement.core.safe_pickle import safe_load, safe_loads
+from placement.core.sites import SMPL_SITES, Site, SitePool
 
 from .helpers import make_smpl_arrays, write_chumpy_pickle
 

@@ -6,8 +6,8 @@ import itertools
 
 import pytest
 
-from placement import registry
-from placement.candidates import Candidate
+from placement.core import registry
+from placement.core.candidates import Candidate
 from placement.scorers import MaskedScorer
 
 SIGNAL = {"left_wrist", "right_knee"}

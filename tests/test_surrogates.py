@@ -1,7 +1,7 @@
 import pytest
 import torch
 
-from placement import registry
+from placement.core import registry
 from surrogates.model import BiRNNSurrogate, PoseSurrogate, TransformerSurrogate
 from surrogates.training import TrainConfig, cache_key, evaluate_loss, fit, train_cached
 
@@ -27,7 +27,7 @@ def test_registered_by_entry_points():
 def test_paper_presets_have_published_sizes():
     birnn = BiRNNSurrogate(24, size="paper")
     trans = TransformerSurrogate(24, size="paper")
-    # REFERENCE §5: 42.7 M and 19.2 M with a 24*9 head; our 6D head is 24*6 wide
+    # docs/reference.md §5: 42.7 M and 19.2 M with a 24*9 head; our 6D head is 24*6 wide
     assert 42.0e6 < birnn.n_parameters < 43.0e6
     assert 18.5e6 < trans.n_parameters < 19.5e6
     assert birnn.hparams["hidden"] == 1024 and trans.hparams["layers"] == 6

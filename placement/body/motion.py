@@ -7,9 +7,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
-from .sites import N_JOINTS
+from placement.body.rotations import check_rotation_matrices
+from placement.core.sites import N_JOINTS
 
-#: All synthesis and learning runs at this rate (the anchors' convention, REFERENCE §2).
+#: All synthesis and learning runs at this rate (the anchors' convention, docs/reference.md §2).
 TARGET_FPS = 60.0
 
 
@@ -70,14 +71,7 @@ class Motion:
                     f"Motion.{name} holds {int(bad.sum())} NaN/inf values (first frames: "
                     f"{frames[:5].tolist()}); fill or trim them before building a Motion"
                 )
-        err = np.abs(np.einsum("tjki,tjkl->tjil", rot, rot) - np.eye(3)).max(axis=(-1, -2))
-        det = np.linalg.det(rot)
-        if err.max() > 1e-3 or np.abs(det - 1).max() > 1e-3:
-            t, j = np.unravel_index(np.argmax(err + np.abs(det - 1)), err.shape)
-            raise ValueError(
-                f"Motion.rotations are not all rotation matrices: frame {t}, joint {j} has "
-                f"|R^T R - I| = {err[t, j]:.3g} and det = {det[t, j]:.3g} (tolerance 1e-3)"
-            )
+        check_rotation_matrices(rot, "Motion.rotations", ("frame", "joint"))
         object.__setattr__(self, "rotations", rot)
         object.__setattr__(self, "translation", trans)
         object.__setattr__(self, "fps", float(self.fps))

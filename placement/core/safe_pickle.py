@@ -15,6 +15,8 @@ from typing import Any
 
 import numpy as np
 
+from placement.core.errors import CorruptFileError, UnsafePickleError
+
 _NUMPY = {
     ("numpy.core.multiarray", "_reconstruct"),
     ("numpy._core.multiarray", "_reconstruct"),
@@ -61,7 +63,7 @@ class _SparseCSR(_Sparse):
 def _reconstructor(cls, base, state):
     """``copyreg._reconstructor`` limited to the placeholders above."""
     if not (isinstance(cls, type) and issubclass(cls, _Placeholder)) or base is not object:
-        raise pickle.UnpicklingError("refusing to reconstruct an object of a foreign class")
+        raise UnsafePickleError("refusing to reconstruct an object of a foreign class")
     return object.__new__(cls)
 
 
@@ -81,7 +83,7 @@ class RestrictedUnpickler(pickle.Unpickler):
             return _Sparse
         if module in _SPARSE_MODULES and name == "csr_matrix":
             return _SparseCSR
-        raise pickle.UnpicklingError(
+        raise UnsafePickleError(
             f"refusing to load global {module}.{name}: only numpy arrays, scipy sparse "
             f"matrices and chumpy arrays are allowed in model and data files"
         )
@@ -114,5 +116,22 @@ def safe_loads(data: bytes) -> Any:
 
 
 def safe_load(path: str | Path) -> Any:
-    """:func:`safe_loads` of a file."""
-    return safe_loads(Path(path).read_bytes())
+    """:func:`safe_loads` of a file.
+
+    Raises
+    ------
+    UnsafePickleError
+        When the file names a global outside the allowed set (nothing of it runs).
+    CorruptFileError
+        When the file is not a readable pickle (truncated, another format).
+    """
+    path = Path(path)
+    try:
+        return safe_loads(path.read_bytes())
+    except UnsafePickleError as exc:
+        raise UnsafePickleError(f"{path}: {exc}") from None
+    except Exception as exc:  # a garbage pickle can fail in any opcode handler
+        raise CorruptFileError(
+            f"{path}: not a readable pickle ({type(exc).__name__}: {exc}); check that the file "
+            f"is complete (re-download it) and is the format this loader reads"
+        ) from None

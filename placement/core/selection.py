@@ -8,6 +8,9 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from placement.core.io import atomic_write_text, json_default
+from placement.core.metric_names import SUMMARY_METRICS
+
 
 @dataclass
 class Selection:
@@ -95,15 +98,11 @@ class Selection:
         return d
 
     def to_json(self, **kwargs) -> str:
-        return json.dumps(self.to_dict(), indent=kwargs.pop("indent", 2), default=_jsonable)
+        return json.dumps(self.to_dict(), indent=kwargs.pop("indent", 2), default=json_default)
 
     def save(self, path: str | Path) -> Path:
         """Write as JSON (atomically: a partial file never replaces a good one)."""
-        path = Path(path)
-        tmp = path.with_suffix(path.suffix + ".tmp")
-        tmp.write_text(self.to_json())
-        tmp.replace(path)
-        return path
+        return atomic_write_text(path, self.to_json())
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> Selection:
@@ -116,7 +115,7 @@ class Selection:
     def load(cls, path: str | Path) -> Selection:
         return cls.from_dict(json.loads(Path(path).read_text()))
 
-    def summary(self, metrics: Sequence[str] = ("loc_rot_err", "ang_err", "pos_err")) -> str:
+    def summary(self, metrics: Sequence[str] = SUMMARY_METRICS) -> str:
         """A short table: chosen sites and their score beside the references."""
         rows = [("chosen", self.sites, self.score)]
         rows += [
@@ -128,11 +127,3 @@ class Selection:
             vals = " ".join(f"{score.get(m, float('nan')):>14.3f}" for m in metrics)
             lines.append(f"{name:<12} {vals}  {', '.join(sites)}")
         return "\n".join(lines)
-
-
-def _jsonable(obj):
-    if hasattr(obj, "tolist"):
-        return obj.tolist()
-    if isinstance(obj, (set, frozenset, tuple)):
-        return sorted(obj) if isinstance(obj, (set, frozenset)) else list(obj)
-    return str(obj)

@@ -6,13 +6,13 @@ from abc import ABC, abstractmethod
 
 import torch
 
-from .sites import SitePool
+from placement.core.sites import SitePool
 
 
 class BodyModel(ABC):
     """Maps local joint rotations and root translation to global rotations and positions.
 
-    Every body model (the built-in :class:`~placement.skeleton.Skeleton`, SMPL through smplx)
+    Every body model (the built-in :class:`~placement.body.skeleton.Skeleton`, SMPL through smplx)
     works on torch tensors batched over any leading dimensions.
     """
 

@@ -2,7 +2,7 @@
 
 Orientation of a sensor is the global rotation of its joint (identity sensor-to-bone offset).
 Acceleration is the second finite difference of its mounting point,
-``a[t] = (p[t-n] + p[t+n] - 2 p[t]) / (n dt)^2`` (REFERENCE §2): ``n=1`` is the IMUOptimize
+``a[t] = (p[t-n] + p[t+n] - 2 p[t]) / (n dt)^2`` (docs/reference.md §2): ``n=1`` is the IMUOptimize
 paper's equation (1), ``n=4`` is TransPose/PIP's smoothing.  It is free acceleration (gravity
 removed) in the global frame, m/s^2.
 """
@@ -14,9 +14,9 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from .body import BodyModel
-from .motion import TARGET_FPS, Motion
-from .sites import SMPL_SITES, SitePool
+from placement.body.base import BodyModel
+from placement.body.motion import TARGET_FPS, Motion
+from placement.core.sites import SMPL_SITES, SitePool
 
 #: Acceleration is divided by this before it enters a model (TransPose, IMUPoser).
 ACC_SCALE = 30.0

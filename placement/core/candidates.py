@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .sites import SitePool
+from placement.core.sites import SitePool
 
 
 @dataclass(frozen=True)
@@ -61,10 +61,16 @@ class Candidate:
         return site in self.members
 
     def add(self, site: str) -> Candidate:
+        """A new candidate with ``site`` added (an unknown name raises ``KeyError``)."""
         return Candidate(self.pool, self.members | {self.pool.names[self.pool.index(site)]})
 
     def remove(self, site: str) -> Candidate:
-        return Candidate(self.pool, self.members - {site})
+        """A new candidate without ``site``; an unknown name, or a pool site that is not a
+        member, raises ``KeyError`` (a silent no-op would hide a typo)."""
+        name = self.pool.names[self.pool.index(site)]
+        if name not in self.members:
+            raise KeyError(f"site {name!r} is not in {list(self.sites)}")
+        return Candidate(self.pool, self.members - {name})
 
     def __repr__(self) -> str:
         return f"Candidate({list(self.sites)})"

@@ -4,10 +4,10 @@ Layout: ``ROOT/<dataset>/<subject>/<sequence>.npz`` (ACCAD, CMU, BioMotionLab_NT
 TotalCapture, ...).  The top folder becomes each recording's ``source``, so placements can be
 compared per dataset as the IMUOptimize paper does; the second folder is the subject.
 
-Per file (REFERENCE §1): ``poses`` (N, 156) axis-angle SMPL-H (the body is the first 66 numbers,
-SMPL joints 22/23 take SMPL-H's first finger joint of each hand, indices 22 and 37), ``trans``
-(N, 3), ``betas`` (first 10 used), ``mocap_framerate`` or ``mocap_frame_rate``.  AMASS is z-up:
-roots and translations are rotated by ``[[1,0,0],[0,0,1],[0,-1,0]]`` to SMPL's y-up.
+Per file (docs/reference.md §1): ``poses`` (N, 156) axis-angle SMPL-H (the body is the first 66
+numbers, SMPL joints 22/23 take SMPL-H's first finger joint of each hand, indices 22 and 37),
+``trans`` (N, 3), ``betas`` (first 10 used), ``mocap_framerate`` or ``mocap_frame_rate``.
+AMASS is z-up: roots and translations are rotated by ``[[1,0,0],[0,0,1],[0,-1,0]]`` to SMPL's y-up.
 Sequences are resampled to 60 Hz (decimation for integer multiples, slerp otherwise); those of
 12 frames or fewer are dropped.  Synthesised IMUs are cached on disk.
 """
@@ -15,8 +15,8 @@ Sequences are resampled to 60 Hz (decimation for integer multiples, slerp otherw
 from __future__ import annotations
 
 import hashlib
-import json
-import os
+import warnings
+import zipfile
 from collections.abc import Iterable
 from pathlib import Path
 
@@ -24,12 +24,14 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 from tqdm.auto import tqdm
 
-from .body import BodyModel
-from .cache import default_cache_dir
-from .datasets import PoseDataset, Recording
-from .imu import IMU, synthesize
-from .motion import Motion
-from .sites import SMPL_SITES, SitePool
+from placement.body.base import BodyModel
+from placement.body.imu import IMU, synthesize
+from placement.body.motion import Motion
+from placement.core.cache import resolve_cache_dir
+from placement.core.errors import CorruptFileError, InputError
+from placement.core.io import atomic_write, content_hash
+from placement.core.sites import SMPL_SITES, SitePool
+from placement.data.datasets import PoseDataset, Recording
 
 Z_UP_TO_Y_UP = np.array([[1.0, 0, 0], [0, 0, 1], [0, -1, 0]])
 MIN_FRAMES = 12
@@ -42,24 +44,33 @@ def read_amass_file(path: str | Path) -> tuple[Motion, np.ndarray] | None:
     """
     path = Path(path)
     try:
-        z = np.load(path, allow_pickle=False)
-    except ValueError as exc:
-        raise ValueError(f"{path}: not a plain-numpy AMASS file ({exc})") from None
-    with z:
-        if "poses" not in z.files:
-            return None
-        poses = np.asarray(z["poses"], dtype=np.float64)
-        trans = np.asarray(z["trans"], dtype=np.float64)
-        fps_key = next((k for k in ("mocap_framerate", "mocap_frame_rate") if k in z.files), None)
-        if fps_key is None:
-            raise ValueError(f"{path}: no mocap_framerate or mocap_frame_rate")
-        fps = float(z[fps_key])
-        betas = np.zeros(10)
-        if "betas" in z.files:
-            b = np.asarray(z["betas"], dtype=np.float64).ravel()[:10]
-            betas[: len(b)] = b
+        with np.load(path, allow_pickle=False) as z:
+            if not isinstance(z, np.lib.npyio.NpzFile):
+                raise ValueError("a single array, not an .npz archive")
+            if "poses" not in z.files:
+                return None
+            if "trans" not in z.files:
+                raise InputError(f"{path}: AMASS file without 'trans' (root translation)")
+            poses = np.asarray(z["poses"], dtype=np.float64)
+            trans = np.asarray(z["trans"], dtype=np.float64)
+            keys = ("mocap_framerate", "mocap_frame_rate")
+            fps_key = next((k for k in keys if k in z.files), None)
+            if fps_key is None:
+                raise InputError(f"{path}: no mocap_framerate or mocap_frame_rate")
+            fps = float(z[fps_key])
+            betas = np.zeros(10)
+            if "betas" in z.files:
+                b = np.asarray(z["betas"], dtype=np.float64).ravel()[:10]
+                betas[: len(b)] = b
+    except InputError:
+        raise
+    except (ValueError, OSError, EOFError, zipfile.BadZipFile, KeyError) as exc:
+        raise CorruptFileError(
+            f"{path}: not a readable AMASS .npz ({type(exc).__name__}: {exc}); re-download or "
+            f"re-extract it, or move it out of the AMASS folder"
+        ) from None
     if poses.ndim != 2 or poses.shape[1] not in (72, 156, 165) or trans.shape != (len(poses), 3):
-        raise ValueError(
+        raise InputError(
             f"{path}: poses must be (N, 156) or (N, 72) and trans (N, 3); "
             f"got {poses.shape} and {trans.shape}"
         )
@@ -69,7 +80,7 @@ def read_amass_file(path: str | Path) -> tuple[Motion, np.ndarray] | None:
         aa = np.concatenate([poses[:, :66], poses[:, 66:69], poses[:, 111:114]], 1)
         aa = aa.reshape(-1, 24, 3)
     if not (np.isfinite(aa).all() and np.isfinite(trans).all()):
-        raise ValueError(f"{path}: poses or trans hold NaN/inf")
+        raise InputError(f"{path}: poses or trans hold NaN/inf")
     rot = Rotation.from_rotvec(aa.reshape(-1, 3)).as_matrix().reshape(-1, 24, 3, 3)
     rot[:, 0] = Z_UP_TO_Y_UP @ rot[:, 0]
     trans = trans @ Z_UP_TO_Y_UP.T
@@ -91,7 +102,26 @@ def _cache_key(path: Path, body_id: str, pool: SitePool, smoothing: int) -> str:
         smoothing,
         1,
     ]
-    return hashlib.sha1(json.dumps(payload).encode()).hexdigest()[:20]
+    return content_hash(payload, 20)
+
+
+def _savez(path: Path, arrays: dict) -> None:
+    with path.open("wb") as f:  # a file object: np.savez would append ".npz" to a name
+        np.savez(f, **arrays)
+
+
+def _read_cached(key: Path, pool: SitePool) -> tuple[IMU, np.ndarray] | None:
+    """A cached synthesis, or ``None`` (after removing the entry) when it is unreadable."""
+    try:
+        with np.load(key, allow_pickle=False) as z:
+            return IMU(z["ori"], z["acc"], pool.names, float(z["fps"])), z["pose"]
+    except (ValueError, OSError, EOFError, zipfile.BadZipFile, KeyError) as exc:
+        warnings.warn(
+            f"cached AMASS synthesis {key} is corrupt ({type(exc).__name__}); rebuilding it",
+            stacklevel=3,
+        )
+        key.unlink(missing_ok=True)
+        return None
 
 
 def amass_dataset(
@@ -112,16 +142,16 @@ def amass_dataset(
     ----------
     root : path
         The AMASS folder (holding one folder per dataset).
-    body : path or None
+    body : path, BodyModel or None
         SMPL model file or folder (each sequence's betas shape it; see
-        :func:`placement.smpl.load_smpl_model`), or ``None`` for the built-in skeleton
-        (betas ignored).
+        :func:`placement.body.smpl.load_smpl_model`), one :class:`BodyModel` for every
+        sequence (betas ignored), or ``None`` for the built-in skeleton (betas ignored).
     datasets : iterable of str, optional
         Top folders to load (all by default).
     pool, smoothing
         Sites to synthesise and the finite-difference half-width.
     vertices : str
-        Mounting vertices (see :class:`placement.smpl.SMPLBody`).
+        Mounting vertices (see :class:`placement.body.smpl.SMPLBody`).
     max_files : int, optional
         Stop after this many sequences (quick looks).
     cache_dir : path, optional
@@ -139,13 +169,17 @@ def amass_dataset(
     if not files:
         raise FileNotFoundError(f"no AMASS .npz files under {root}/<dataset>/...")
     arrays = None
-    if body is not None:
-        from .smpl import load_smpl_model
+    fixed_body = body if isinstance(body, BodyModel) else None
+    if body is not None and fixed_body is None:
+        from placement.body.smpl import load_smpl_model
 
         arrays = load_smpl_model(body)
-    cache = None if cache_dir == "" else Path(cache_dir or default_cache_dir()) / "amass"
+    cache_root = resolve_cache_dir(cache_dir)
+    cache = cache_root / "amass" if cache_root is not None else None
     body_id = (
-        "skeleton"
+        fixed_body.fingerprint
+        if fixed_body is not None
+        else "skeleton"
         if arrays is None
         else hashlib.sha1(
             np.ascontiguousarray(arrays["v_template"], dtype=np.float32).tobytes()
@@ -160,10 +194,9 @@ def amass_dataset(
             if cache
             else None
         )
-        if key is not None and key.exists():
-            with np.load(key, allow_pickle=False) as z:
-                imu = IMU(z["ori"], z["acc"], pool.names, float(z["fps"]))
-                pose = z["pose"]
+        cached = _read_cached(key, pool) if key is not None and key.exists() else None
+        if cached is not None:
+            imu, pose = cached
         else:
             read = read_amass_file(path)
             if read is None:
@@ -173,24 +206,29 @@ def amass_dataset(
             if motion.n_frames <= MIN_FRAMES:
                 continue
             b: BodyModel
-            if arrays is None:
-                from .skeleton import Skeleton
+            if fixed_body is not None:
+                b = fixed_body
+            elif arrays is None:
+                from placement.body.skeleton import Skeleton
 
                 b = Skeleton()
             else:
-                from .smpl import SMPLBody
+                from placement.body.smpl import SMPLBody
 
                 b = SMPLBody(arrays, betas, vertices=vertices)
             imu = synthesize(motion, b, pool, smoothing=smoothing)
             pose = motion.rotations
             if key is not None:
-                key.parent.mkdir(parents=True, exist_ok=True)
-                tmp = key.with_name(key.stem + f".{os.getpid()}.tmp.npz")
-                np.savez(tmp, ori=imu.orientation, acc=imu.acceleration, pose=pose, fps=imu.fps)
-                tmp.replace(key)
+                arrays_out = {
+                    "ori": imu.orientation,
+                    "acc": imu.acceleration,
+                    "pose": pose,
+                    "fps": imu.fps,
+                }
+                atomic_write(key, lambda tmp, a=arrays_out: _savez(tmp, a))
         recs.append(Recording(imu, pose, subject, path.stem, dataset))
     if not recs:
-        raise ValueError(
+        raise InputError(
             f"no usable AMASS sequence under {root} (all shorter than "
             f"{MIN_FRAMES + 1} frames at 60 Hz, or without poses)"
         )

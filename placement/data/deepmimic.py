@@ -35,10 +35,10 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
-from .datasets import PoseDataset, from_motions
-from .motion import TARGET_FPS, Motion
-from .sites import SMPL_SITES, SitePool
-from .skeleton import Skeleton
+from placement.body.motion import TARGET_FPS, Motion
+from placement.body.skeleton import Skeleton
+from placement.core.sites import SMPL_SITES, SitePool
+from placement.data.datasets import PoseDataset, from_motions
 
 C = np.array([[0.0, 0, -1], [0, 1, 0], [1, 0, 0]])
 _Q = {
@@ -135,7 +135,7 @@ def read_clip(path: str | Path, fps: float = TARGET_FPS) -> Motion:
         glob[:, el] = _to_smpl(g[f"{side}_elbow"]) @ arm_down[side]
         glob[:, wr] = glob[:, el]
         glob[:, hand] = glob[:, el]
-    from .sites import PARENTS
+    from placement.core.sites import PARENTS
 
     local_smpl = np.empty_like(glob)
     local_smpl[:, 0] = glob[:, 0]
@@ -160,10 +160,13 @@ def deepmimic_motions(names: Iterable[str] | None = None, fps: float = TARGET_FP
 def deepmimic_dataset(
     names: Iterable[str] | None = None,
     *,
-    body: Skeleton | None = None,
+    skeleton: Skeleton | None = None,
     pool: SitePool = SMPL_SITES,
     smoothing: int = 1,
 ) -> PoseDataset:
-    """The clips with IMUs synthesised on the built-in skeleton, each clip its own subject."""
+    """The clips with IMUs synthesised on the built-in skeleton (``skeleton``, 1.70 m by
+    default), each clip its own subject."""
     motions = deepmimic_motions(names)
-    return from_motions(motions, body or Skeleton(), pool, smoothing=smoothing, name="deepmimic")
+    return from_motions(
+        motions, skeleton or Skeleton(), pool, smoothing=smoothing, name="deepmimic"
+    )

@@ -7,25 +7,24 @@ nothing and a repeated one costs nothing; candidates train in parallel processes
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, replace
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-import torch
-
-from placement import registry
-from placement.cache import default_cache_dir
-from placement.candidates import Candidate
-from placement.datasets import Windows
-from placement.metrics import pose_errors
-from placement.scorers import Scorer
-
-from .model import build_surrogate
-from .training import TRAINING_VERSION, TrainConfig, fit
+from placement.core import registry
+from placement.core.cache import resolve_cache_dir
+from placement.core.candidates import Candidate
+from placement.core.errors import InputError
+from placement.core.io import atomic_write_text, content_hash, read_json
+from placement.core.scoring import Scorer
+from placement.data.windows import Windows
+from placement.scorers.setup import ScorerSetup
+from surrogates.evaluation import evaluate
+from surrogates.model import build_surrogate
+from surrogates.training import TRAINING_VERSION, TrainConfig, fit, torch_threads
 
 
 def _train_and_score(
@@ -35,14 +34,14 @@ def _train_and_score(
     config: TrainConfig,
     train: Windows,
     val: Windows,
-    threads: int,
+    threads: int | None,
 ) -> dict[str, float]:
-    torch.set_num_threads(threads)
-    model = build_surrogate(arch, len(train.pool), seed=config.seed, size=size, **params)
-    fit(model, train, val, config, progress=False)
-    with torch.no_grad():
-        pred = torch.cat([model.predict(val.flat[i : i + 256]) for i in range(0, len(val), 256)])
-    return pose_errors(pred, val.y, fps=val.fps)
+    """Train one candidate's surrogate and score it; ``threads`` is set only in a worker
+    process (``None`` in the caller's own process, whose setting is left alone)."""
+    with torch_threads(threads):
+        model = build_surrogate(arch, len(train.pool), seed=config.seed, size=size, **params)
+        fit(model, train, val, config, progress=False)
+        return evaluate(model, val)
 
 
 class RetrainScorer(Scorer):
@@ -84,19 +83,37 @@ class RetrainScorer(Scorer):
     ):
         super().__init__(val.pool, objective)
         if train.pool != val.pool:
-            raise ValueError("train and validation windows must cover the same pool")
+            raise InputError("train and validation windows must cover the same pool")
+        if isinstance(n_jobs, bool) or not isinstance(n_jobs, int) or n_jobs < 1:
+            raise InputError(f"n_jobs must be a positive integer; got {n_jobs!r}")
         self.train, self.val = train, val
         self.arch, self.size = arch, size
         self.surrogate_params = dict(surrogate_params or {})
         self.train_config = train_config
-        self.n_jobs = max(1, int(n_jobs))
-        self.cache_root = (
-            None if cache_dir == "" else Path(cache_dir or default_cache_dir()) / "retrain"
-        )
+        self.n_jobs = n_jobs
+        root = resolve_cache_dir(cache_dir)
+        self.cache_root = root / "retrain" if root is not None else None
         registry.load("surrogate", arch)  # fail early on an unknown name
-        self._data_key = hashlib.sha1(
-            (train.fingerprint() + val.fingerprint()).encode()
-        ).hexdigest()[:16]
+        self._data_key = content_hash([train.fingerprint(), val.fingerprint()])
+
+    @classmethod
+    def from_setup(
+        cls, setup: ScorerSetup, *, n_jobs: int = 1, **train_options: Any
+    ) -> RetrainScorer:
+        """From the main path's windows; ``train_options`` are each candidate's
+        :class:`TrainConfig` fields (5 epochs unless given)."""
+        config = TrainConfig.from_dict(train_options, epochs=5, seed=setup.seed)
+        return cls(
+            setup.train,
+            setup.val,
+            setup.arch,
+            size=setup.size,
+            surrogate_params=setup.surrogate_params,
+            train_config=config,
+            objective=setup.objective,
+            cache_dir=setup.cache_dir,
+            n_jobs=n_jobs,
+        )
 
     def describe(self) -> dict:
         return {
@@ -117,34 +134,45 @@ class RetrainScorer(Scorer):
             "train": asdict(self.train_config) | {"threads": None},
             "version": TRAINING_VERSION,
         }
-        return hashlib.sha1(json.dumps(payload, sort_keys=True).encode()).hexdigest()[:20]
+        return content_hash(payload, 20)
 
     def _path(self, candidate: Candidate) -> Path | None:
         return None if self.cache_root is None else self.cache_root / f"{self.key(candidate)}.json"
+
+    def _cached_metrics(self, candidate: Candidate) -> dict[str, float] | None:
+        path = self._path(candidate)
+        if path is None or not path.exists():
+            return None
+        record = read_json(path)
+        if not isinstance(record, dict) or not isinstance(record.get("metrics"), dict):
+            path.unlink(missing_ok=True)  # truncated or foreign: retrain rather than fail
+            return None
+        return record["metrics"]
 
     def _evaluate(self, candidates: Sequence[Candidate]) -> list[dict[str, float]]:
         results: dict[int, dict[str, float]] = {}
         todo = []
         for i, c in enumerate(candidates):
-            path = self._path(c)
-            if path is not None and path.exists():
-                results[i] = json.loads(path.read_text())["metrics"]
+            cached = self._cached_metrics(c)
+            if cached is not None:
+                results[i] = cached
             else:
                 todo.append(i)
-        threads = max(1, (os.cpu_count() or 1) // self.n_jobs)
+        parallel = self.n_jobs > 1 and len(todo) > 1
+        threads = max(1, (os.cpu_count() or 1) // self.n_jobs) if parallel else None
         jobs = [
             (
                 self.arch,
                 self.size,
                 self.surrogate_params,
-                replace(self.train_config, threads=None),
+                self.train_config,
                 self.train.with_sites(candidates[i].sites),
                 self.val.with_sites(candidates[i].sites),
                 threads,
             )
             for i in todo
         ]
-        if self.n_jobs > 1 and len(jobs) > 1:
+        if parallel:
             from joblib import Parallel, delayed
 
             outs = Parallel(n_jobs=self.n_jobs, backend="loky")(
@@ -157,8 +185,6 @@ class RetrainScorer(Scorer):
             self.cost.trainings += 1
             path = self._path(candidates[i])
             if path is not None:
-                path.parent.mkdir(parents=True, exist_ok=True)
-                tmp = path.with_suffix(f".{os.getpid()}.tmp")
-                tmp.write_text(json.dumps({"sites": list(candidates[i].sites), "metrics": metrics}))
-                tmp.replace(path)
+                record = {"sites": list(candidates[i].sites), "metrics": metrics}
+                atomic_write_text(path, json.dumps(record))
         return [results[i] for i in range(len(candidates))]

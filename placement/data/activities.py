@@ -26,9 +26,9 @@ import torch
 from scipy.interpolate import CubicSpline
 from scipy.spatial.transform import Rotation
 
-from .motion import TARGET_FPS, Motion
-from .sites import JOINT_NAMES, N_JOINTS
-from .skeleton import Skeleton
+from placement.body.motion import TARGET_FPS, Motion
+from placement.body.skeleton import Skeleton
+from placement.core.sites import JOINT_NAMES, N_JOINTS
 
 _J = {name: i for i, name in enumerate(JOINT_NAMES)}
 _SIDES = ("left", "right")

@@ -1,9 +1,9 @@
 """SMPL bodies through smplx: safe model loading and subset skinning of mounting vertices.
 
 Model files are the user's (SMPL is distributed after registration).  Both the original
-``.pkl`` (whose arrays are chumpy objects: read with :mod:`placement.safe_pickle`, no chumpy or
+``.pkl`` (whose arrays are chumpy objects: read with :mod:`placement.core.safe_pickle`, no chumpy or
 code execution needed) and plain ``.npz`` files load; smplx reads them through its
-``data_struct`` argument (its own ``.npz`` path fails, REFERENCE §7).
+``data_struct`` argument (its own ``.npz`` path fails, docs/reference.md §7).
 
 :class:`SMPLBody` skins only the vertices that carry sensors, with the same maths as the full
 mesh (shape and pose blend shapes, linear blend skinning), so synthesis costs a few vertices per
@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import zipfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,9 +22,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from .body import BodyModel
-from .safe_pickle import safe_load
-from .sites import N_JOINTS, SitePool
+from placement.body.base import BodyModel
+from placement.core.errors import CorruptFileError, InputError
+from placement.core.safe_pickle import safe_load
+from placement.core.sites import N_JOINTS, SitePool
 
 REQUIRED_KEYS = (
     "v_template",
@@ -35,7 +37,7 @@ REQUIRED_KEYS = (
     "f",
 )
 
-#: Hand-picked mounting vertices of the anchors' six sensors, by SMPL joint (REFERENCE §2).
+#: Hand-picked mounting vertices of the anchors' six sensors, by SMPL joint (docs/reference.md §2).
 VERTEX_SETS: dict[str, dict[int, int]] = {
     "transpose": {18: 1961, 19: 5424, 4: 1176, 5: 4662, 15: 411, 0: 3021},
     "dip": {18: 1962, 19: 5431, 4: 1096, 5: 4583, 15: 412, 0: 3021},
@@ -83,6 +85,12 @@ def find_model_file(path: str | Path | None = None, gender: str = "neutral") -> 
     )
 
 
+def smpl_body(path: str | None = None) -> Path:
+    """The ``smpl`` body plug-in: ``--body smpl:PATH`` gives datasets the SMPL model file found
+    at PATH (a file or a folder; the default model folder when empty)."""
+    return find_model_file(path)
+
+
 def load_smpl_model(
     path: str | Path | None = None, gender: str = "neutral"
 ) -> dict[str, np.ndarray]:
@@ -97,15 +105,24 @@ def load_smpl_model(
     """
     file = find_model_file(path, gender)
     if file.suffix == ".npz":
-        with np.load(file, allow_pickle=False) as z:
-            data = {k: z[k] for k in z.files}
+        try:
+            with np.load(file, allow_pickle=False) as z:
+                data = {k: z[k] for k in z.files}
+        except (ValueError, OSError, EOFError, zipfile.BadZipFile, AttributeError) as exc:
+            raise CorruptFileError(
+                f"{file}: not a readable SMPL .npz ({type(exc).__name__}: {exc}); convert the "
+                f"original model with `imuopt convert-smpl SMPL.pkl SMPL.npz`"
+            ) from None
     elif file.suffix == ".pkl":
         data = safe_load(file)
     else:
         raise ValueError(f"{file}: SMPL model files are .pkl or .npz")
     missing = [k for k in REQUIRED_KEYS if k not in data]
     if missing:
-        raise ValueError(f"{file} is not an SMPL model: missing {missing}")
+        raise InputError(
+            f"{file} is not an SMPL model: missing {missing}; use the SMPL model file from "
+            f"https://smpl.is.tue.mpg.de (e.g. SMPL_NEUTRAL.pkl)"
+        )
     out = {k: np.asarray(data[k]) for k in REQUIRED_KEYS}
     out["J_regressor"] = np.asarray(out["J_regressor"], dtype=np.float64)
     out["kintree_table"] = out["kintree_table"].astype(np.int64)

@@ -1,6 +1,6 @@
 """Real IMU recordings: DIP-IMU and TotalCapture in DIP's preprocessing.
 
-Both are pickles, read with the restricted unpickler (:mod:`placement.safe_pickle`).
+Both are pickles, read with the restricted unpickler (:mod:`placement.core.safe_pickle`).
 
 DIP-IMU (``ROOT/s_XX/*.pkl``): ``imu_ori`` (N, 17, 3, 3), ``imu_acc`` (N, 17, 3), ``gt``
 (N, 72) SMPL axis-angle, 60 Hz.  The 17 Xsens sensors form :data:`DIP_POOL`, each mapped to
@@ -22,10 +22,11 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from .datasets import PoseDataset, Recording
-from .imu import IMU
-from .safe_pickle import safe_load
-from .sites import Site, SitePool
+from placement.body.imu import IMU
+from placement.core.errors import InputError
+from placement.core.safe_pickle import safe_load
+from placement.core.sites import Site, SitePool
+from placement.data.datasets import PoseDataset, Recording
 
 #: The 17 DIP-IMU sensors in file order (as corrected by aitviewer), with their SMPL joint.
 DIP_SENSORS: tuple[tuple[str, int], ...] = (
@@ -93,11 +94,14 @@ def _clean(ori: np.ndarray, acc: np.ndarray, gt: np.ndarray):
 def _read(path: Path, keys: tuple[str, str, str], n_sensors: int):
     data = safe_load(path)
     if not isinstance(data, dict) or not all(k in data for k in keys):
-        raise ValueError(f"{path}: expected a dict with keys {list(keys)}")
-    ori, acc, gt = (np.asarray(data[k], dtype=np.float64) for k in keys)
+        raise InputError(f"{path}: expected a dict with keys {list(keys)}")
+    try:
+        ori, acc, gt = (np.asarray(data[k], dtype=np.float64) for k in keys)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{path}: {list(keys)} must be numeric arrays ({exc})") from None
     n = len(gt)
     if ori.shape != (n, n_sensors, 3, 3) or acc.shape != (n, n_sensors, 3) or gt.shape != (n, 72):
-        raise ValueError(
+        raise InputError(
             f"{path}: shapes {ori.shape}, {acc.shape}, {gt.shape}; expected "
             f"(N, {n_sensors}, 3, 3), (N, {n_sensors}, 3), (N, 72)"
         )
@@ -117,7 +121,7 @@ def _load(files, keys, n_sensors, pool: SitePool, source: str, subject_of, prepa
             ori, acc = prepare(ori, acc)
         recs.append(Recording(IMU(ori, acc, pool.names, 60.0), pose, subject_of(f), f.stem, source))
     if not recs:
-        raise ValueError(f"every {source} sequence was unusable: {dropped}")
+        raise InputError(f"every {source} sequence was unusable: {dropped}")
     ds = PoseDataset(recs, pool, source)
     ds.dropped = dropped
     return ds

@@ -6,16 +6,21 @@ Splits are by subject, never by window, so no person is seen in training and val
 
 from __future__ import annotations
 
-import hashlib
+import warnings
+from collections import Counter
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 import torch
+from tqdm.auto import tqdm
 
-from .imu import FEATURES_PER_SITE, IMU, imu_features, synthesize
-from .motion import TARGET_FPS, Motion
-from .sites import N_JOINTS, SMPL_SITES, Site, SitePool
+from placement.body.imu import FEATURES_PER_SITE, IMU, imu_features, synthesize
+from placement.body.motion import TARGET_FPS, Motion
+from placement.body.rotations import check_rotation_matrices
+from placement.core.errors import InputError
+from placement.core.sites import N_JOINTS, SMPL_SITES, Site, SitePool
+from placement.data.windows import Windows
 
 
 @dataclass(frozen=True, eq=False)
@@ -40,74 +45,6 @@ class Recording:
     @property
     def n_frames(self) -> int:
         return self.imu.acceleration.shape[0]
-
-
-@dataclass(frozen=True, eq=False)
-class Windows:
-    """Fixed-length windows ready for a surrogate.
-
-    Attributes
-    ----------
-    x : Tensor, shape (N, W, S, 12)
-        Features per site: 9 orientation entries then 3 scaled accelerations.
-    y : Tensor, shape (N, W, 24, 3, 3)
-        Local joint rotations.
-    subjects, activities, sources : ndarray of str, shape (N,)
-    pool : SitePool
-    fps : float
-    """
-
-    x: torch.Tensor
-    y: torch.Tensor
-    subjects: np.ndarray
-    activities: np.ndarray
-    sources: np.ndarray
-    pool: SitePool
-    fps: float
-
-    def __len__(self) -> int:
-        return self.x.shape[0]
-
-    @property
-    def flat(self) -> torch.Tensor:
-        """Features as (N, W, S*12), site i owning columns 12*i..12*i+11."""
-        return self.x.flatten(-2)
-
-    def select(self, index: np.ndarray | torch.Tensor) -> Windows:
-        idx = np.asarray(index)
-        t = torch.as_tensor(idx)
-        return Windows(
-            self.x[t],
-            self.y[t],
-            self.subjects[idx],
-            self.activities[idx],
-            self.sources[idx],
-            self.pool,
-            self.fps,
-        )
-
-    def with_sites(self, sites: Sequence[str]) -> Windows:
-        """Only ``sites`` (in pool order), e.g. to train a surrogate on one candidate."""
-        pool = self.pool.subset(sites)
-        idx = torch.tensor([self.pool.index(n) for n in pool.names])
-        return Windows(
-            self.x[:, :, idx], self.y, self.subjects, self.activities, self.sources, pool, self.fps
-        )
-
-    def where(self, activity: str | None = None, subject: str | None = None) -> Windows:
-        keep = np.ones(len(self), dtype=bool)
-        if activity is not None:
-            keep &= self.activities == activity
-        if subject is not None:
-            keep &= self.subjects == subject
-        return self.select(np.nonzero(keep)[0])
-
-    def fingerprint(self) -> str:
-        h = hashlib.sha1()
-        h.update(self.x.numpy().tobytes())
-        h.update(self.y.numpy().tobytes())
-        h.update(",".join(self.pool.names).encode())
-        return h.hexdigest()[:16]
 
 
 class PoseDataset:
@@ -179,10 +116,14 @@ class PoseDataset:
         subjects = self.subjects
         n_val = max(1, round(val * len(subjects))) if val > 0 else 0
         n_test = max(1, round(test * len(subjects))) if test > 0 else 0
+        if not (0 <= val < 1 and 0 <= test < 1):
+            raise InputError(f"split fractions must lie in [0, 1); got val={val}, test={test}")
         if len(subjects) - n_val - n_test < 1:
-            raise ValueError(
-                f"{len(subjects)} subjects cannot be split into train/val/test by subject; "
-                f"generate more subjects or set val/test to 0"
+            raise InputError(
+                f"{len(subjects)} subjects cannot be split into train/val/test by subject "
+                f"({n_val} val + {n_test} test leave none to train on); generate more subjects "
+                f"(dataset_params n_subjects) or lower split=(val, test) in prepare / "
+                f"select_sensors (--split VAL TEST on the command line)"
             )
         order = list(np.random.default_rng(seed).permutation(subjects))
         test_s, val_s, train_s = (
@@ -205,22 +146,60 @@ class PoseDataset:
                 )
         return parts
 
+    def split_windows(
+        self,
+        length: int = 64,
+        stride: int | None = None,
+        *,
+        normalization: str = "global",
+        split: tuple[float, float] = (0.2, 0.2),
+        seed: int = 0,
+    ) -> tuple[Windows, Windows, Windows, dict[str, list[str]]]:
+        """Split by subject (the source's own split where it prescribes one, else
+        ``split=(val, test)`` fractions drawn with ``seed``) and cut each part into windows.
+
+        Returns
+        -------
+        train, val, test : Windows
+        subjects : dict
+            ``{"train": [...], "val": [...], "test": [...]}``, for the record.
+        """
+        parts = (
+            self.split_by_subjects(self.preferred_split)
+            if self.preferred_split
+            else self.split(*split, seed=seed)
+        )
+        kw = {"normalization": normalization}
+        train_w, val_w, test_w = (
+            p.windows(length, stride, **kw) if len(p) else None for p in parts
+        )
+        if test_w is None:  # no test subjects: the caller validates on the validation split
+            test_w = val_w
+        subjects = dict(zip(("train", "val", "test"), (p.subjects for p in parts)))
+        return train_w, val_w, test_w, subjects
+
     def windows(
         self, length: int = 64, stride: int | None = None, *, normalization: str = "global"
     ) -> Windows:
         """Cut every recording into windows of ``length`` frames every ``stride`` frames.
 
-        Recordings shorter than ``length`` are skipped.  Features are normalised per
-        :func:`placement.imu.imu_features`.
+        Recordings shorter than ``length`` are dropped with a warning that counts them.
+        Features are normalised per :func:`placement.body.imu.imu_features`.
         """
         stride = stride or length // 2
         if length < 4 or stride < 1:
-            raise ValueError(f"window length must be >= 4 and stride >= 1; got {length}, {stride}")
+            raise InputError(
+                f"window length must be >= 4 and stride >= 1; got window={length}, stride={stride}"
+            )
         root = self.pool.names.index("pelvis") if "pelvis" in self.pool.names else None
         xs, ys, subj, act, src = [], [], [], [], []
+        short: list[Recording] = []
         for r in self.recordings:
             if r.pose is None:
-                raise ValueError(f"recording {r.subject}/{r.activity} has no pose ground truth")
+                raise InputError(f"recording {r.subject}/{r.activity} has no pose ground truth")
+            if r.n_frames < length:
+                short.append(r)
+                continue
             feats = imu_features(
                 r.imu.orientation, r.imu.acceleration, normalization=normalization, root=root
             )
@@ -232,9 +211,21 @@ class PoseDataset:
                 act.append(r.activity)
                 src.append(r.source)
         if not xs:
-            raise ValueError(
-                f"no recording of {self.name!r} is at least {length} frames long; "
-                f"use shorter windows"
+            longest = max(r.n_frames for r in self.recordings) if self.recordings else 0
+            raise InputError(
+                f"no recording of {self.name!r} is at least {length} frames long (the longest "
+                f"has {longest}); use shorter windows (window= in prepare / select_sensors, "
+                f"--window on the command line)"
+            )
+        if short:
+            names = Counter(r.activity for r in short)
+            warnings.warn(
+                f"{len(short)} of {len(self.recordings)} recordings of {self.name!r} are shorter "
+                f"than the {length}-frame window and were dropped "
+                f"({', '.join(f'{a} x{n}' for a, n in sorted(names.items()))}); use a shorter "
+                f"window to keep them",
+                UserWarning,
+                stacklevel=2,
             )
         fps = self.recordings[0].imu.fps
         return Windows(
@@ -255,13 +246,16 @@ def from_motions(
     *,
     smoothing: int = 1,
     name: str = "motions",
+    progress: bool = False,
 ) -> PoseDataset:
     """Synthesise IMUs for ``motions`` and wrap them as a dataset.
 
-    ``bodies`` is one body model for all, or a dict subject -> body model.
+    ``bodies`` is one body model for all, or a dict subject -> body model.  ``progress``
+    shows a bar over the motions.
     """
+    motions = list(motions)
     recs = []
-    for m in motions:
+    for m in tqdm(motions, desc=f"synthesise {name}", disable=not progress, leave=False):
         body = bodies[m.subject] if isinstance(bodies, dict) else bodies
         imu = synthesize(m, body, pool, smoothing=smoothing)
         recs.append(Recording(imu, m.resample(imu.fps).rotations, m.subject, m.activity, m.source))
@@ -294,33 +288,52 @@ def from_arrays(
         Orientation (9, row-major) then acceleration (3, m/s^2) per sensor.  Give either this
         or ``orientation`` and ``acceleration``.
     orientation : ndarray, shape (N, T, S, 3, 3), optional
+        Sensor-to-global rotation matrices.
     acceleration : ndarray, shape (N, T, S, 3), optional, m/s^2
     subjects, activities : sequence of str, length N, optional
         Labels; each sequence is its own subject by default.
     fps : float
+        Frames per second, > 0.
     joints : sequence of int, optional
         SMPL joint index of each sensor when ``sites`` are not SMPL joint names.
+
+    Raises
+    ------
+    InputError
+        Naming the array and what is wrong with it: shape, NaN/inf, matrices that are not
+        rotations, a wrong number of site names, duplicate names, ``fps <= 0``.
     """
+    if not np.isfinite(fps) or fps <= 0:
+        raise InputError(f"fps must be a positive number of frames per second; got {fps}")
     poses = np.asarray(poses, dtype=np.float32)
     if poses.ndim != 5 or poses.shape[2:] != (N_JOINTS, 3, 3):
-        raise ValueError(f"poses must be (N, T, 24, 3, 3) local rotations; got {poses.shape}")
+        raise InputError(f"poses must be (N, T, 24, 3, 3) local rotations; got {poses.shape}")
     n, t = poses.shape[:2]
-    s = len(sites)
+    sites = [sites] if isinstance(sites, str) else list(sites)
+    dupes = sorted(n_ for n_, c in Counter(sites).items() if c > 1)
+    if dupes:
+        raise InputError(f"site names must be unique; repeated: {dupes}")
     if imu is not None:
         imu = np.asarray(imu, dtype=np.float32)
-        if imu.shape != (n, t, s, FEATURES_PER_SITE):
-            raise ValueError(
-                f"imu must be (N, T, S, 12) = {(n, t, s, 12)} (9 orientation entries then 3 "
-                f"acceleration per sensor); got {imu.shape}"
+        if imu.ndim != 4 or imu.shape[-1] != FEATURES_PER_SITE or imu.shape[:2] != (n, t):
+            raise InputError(
+                f"imu must be (N, T, S, 12) with N={n}, T={t} from poses (9 orientation "
+                f"entries then 3 acceleration per sensor); got {imu.shape}"
             )
-        orientation = imu[..., :9].reshape(n, t, s, 3, 3)
+        orientation = imu[..., :9].reshape(*imu.shape[:3], 3, 3)
         acceleration = imu[..., 9:]
     if orientation is None or acceleration is None:
-        raise ValueError("give imu=(N,T,S,12) or both orientation=(N,T,S,3,3) and acceleration")
+        raise InputError("give imu=(N,T,S,12) or both orientation=(N,T,S,3,3) and acceleration")
     orientation = np.asarray(orientation, dtype=np.float32)
     acceleration = np.asarray(acceleration, dtype=np.float32)
+    if orientation.ndim == 5 and orientation.shape[2] != len(sites):
+        raise InputError(
+            f"{len(sites)} site names were given for {orientation.shape[2]} sensors (axis 2 of "
+            f"the IMU arrays); name every sensor once"
+        )
+    s = len(sites)
     if orientation.shape != (n, t, s, 3, 3) or acceleration.shape != (n, t, s, 3):
-        raise ValueError(
+        raise InputError(
             f"orientation must be {(n, t, s, 3, 3)} and acceleration {(n, t, s, 3)}; got "
             f"{orientation.shape} and {acceleration.shape}"
         )
@@ -330,14 +343,18 @@ def from_arrays(
         ("acceleration", acceleration),
     ):
         if not np.isfinite(arr).all():
-            raise ValueError(f"{label} holds NaN or inf values; fill or drop those frames first")
+            raise InputError(f"{label} holds NaN or inf values; fill or drop those frames first")
+    check_rotation_matrices(poses, "poses", ("sequence", "frame", "joint"))
+    check_rotation_matrices(orientation, "orientation", ("sequence", "frame", "sensor"))
     if joints is None:
         joints = [SMPL_SITES.index(name) for name in sites]
+    elif len(joints) != s:
+        raise InputError(f"joints needs one SMPL joint index per site ({s}); got {len(joints)}")
     pool = SitePool(Site(name, int(j)) for name, j in zip(sites, joints))
     subjects = list(subjects) if subjects is not None else [f"seq{i:04d}" for i in range(n)]
     activities = list(activities) if activities is not None else ["unknown"] * n
     if len(subjects) != n or len(activities) != n:
-        raise ValueError(f"subjects and activities need one label per sequence (N={n})")
+        raise InputError(f"subjects and activities need one label per sequence (N={n})")
     recs = [
         Recording(
             IMU(orientation[i], acceleration[i], pool.names, fps),

@@ -12,6 +12,8 @@ import difflib
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 
+from placement.core.errors import InputError
+
 JOINT_NAMES: tuple[str, ...] = (
     "pelvis", "left_hip", "right_hip", "spine1", "left_knee", "right_knee",
     "spine2", "left_ankle", "right_ankle", "spine3", "left_foot", "right_foot",
@@ -67,7 +69,9 @@ class SitePool(Sequence[Site]):
         self.presets = {k: tuple(v) for k, v in (presets or {}).items()}
         self._index = {s.name: i for i, s in enumerate(self._sites)}
         if len(self._index) != len(self._sites):
-            raise ValueError("site names in a pool must be unique")
+            seen: set[str] = set()
+            dupes = sorted({s.name for s in self._sites if s.name in seen or seen.add(s.name)})
+            raise InputError(f"site names in a pool must be unique; repeated: {dupes}")
         if not self._sites:
             raise ValueError("a site pool needs at least one site")
 
@@ -79,6 +83,12 @@ class SitePool(Sequence[Site]):
 
     def __iter__(self) -> Iterator[Site]:
         return iter(self._sites)
+
+    def __contains__(self, site: object) -> bool:
+        """``"pelvis" in pool`` and ``Site(...) in pool`` both work."""
+        if isinstance(site, Site):
+            return site in self._sites
+        return isinstance(site, str) and site in self._index
 
     def __eq__(self, other: object) -> bool:
         return isinstance(other, SitePool) and self._sites == other._sites
@@ -97,8 +107,8 @@ class SitePool(Sequence[Site]):
     def joints(self) -> tuple[int, ...]:
         return tuple(s.joint for s in self._sites)
 
-    def index(self, site: str | int) -> int:  # type: ignore[override]
-        """Position of a site in the pool, by name or by position.
+    def index(self, site: str | int | Site) -> int:  # type: ignore[override]
+        """Position of a site in the pool, by name, by :class:`Site` or by position.
 
         Raises
         ------
@@ -109,6 +119,10 @@ class SitePool(Sequence[Site]):
             if not 0 <= site < len(self):
                 raise KeyError(f"site index {site} is out of range 0..{len(self) - 1}")
             return site
+        if isinstance(site, Site):
+            if site not in self._sites:
+                raise KeyError(f"site {site} is not in this pool")
+            return self._sites.index(site)
         try:
             return self._index[site]
         except KeyError:
@@ -128,7 +142,8 @@ class SitePool(Sequence[Site]):
             sites = named[sites] if sites in named else [sites]
         names = tuple(self.names[self.index(s)] for s in sites)
         if len(set(names)) != len(names):
-            raise ValueError(f"duplicate sites in {list(names)}")
+            dupes = sorted({n for n in names if names.count(n) > 1})
+            raise InputError(f"duplicate sites {dupes} in {list(names)}: name each site once")
         return names
 
     def named_presets(self) -> dict[str, tuple[str, ...]]:
@@ -150,7 +165,7 @@ SMPL_SITES = SitePool(Site(name, j) for j, name in enumerate(JOINT_NAMES))
 #: Named placements.  ``dip6`` is DIP-IMU/TransPose's six (the forearm sensors read the elbow
 #: joint, the lower-leg sensors the knee joint); ``imuposer`` is IMUPoser's devices (watches on
 #: the wrists, phones in the thigh pockets, earbuds); the two ``paper_*6`` sets are the
-#: IMUOptimize paper's ablation choices on TotalCapture (REFERENCE §5).
+#: IMUOptimize paper's ablation choices on TotalCapture (docs/reference.md §5).
 PRESETS: dict[str, tuple[str, ...]] = {
     "dip6": ("pelvis", "head", "left_elbow", "right_elbow", "left_knee", "right_knee"),
     "imuposer": ("left_wrist", "right_wrist", "left_hip", "right_hip", "head"),

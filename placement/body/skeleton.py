@@ -1,8 +1,8 @@
 """The built-in SMPL-topology skeleton: no model files needed.
 
 The rest pose is SMPL's T-pose (y up, x to the subject's left, z forward) built from
-anthropometric proportions of body height (Winter; Drillis and Contini; REFERENCE §1).  In the
-rest pose every joint frame is aligned with the world, so an offset written in world axes at
+anthropometric proportions of body height (Winter; Drillis and Contini; docs/reference.md §1).
+In the rest pose every joint frame is aligned with the world, so an offset written in world axes at
 rest is also the offset in the joint's own frame.
 
 Mounting points
@@ -40,8 +40,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from .body import BodyModel
-from .sites import JOINT_NAMES, N_JOINTS, PARENTS, SitePool
+from placement.body.base import BodyModel
+from placement.core.sites import JOINT_NAMES, N_JOINTS, PARENTS, SitePool
 
 # Joint centres at rest as fractions of height H: (x, height above ground, z).
 _REST = np.array([
@@ -193,3 +193,11 @@ class Skeleton(BodyModel):
         idx = list(sites.joints)
         off = torch.as_tensor(self.mount_offsets()[idx], dtype=glob.dtype)
         return joints[..., idx, :] + torch.einsum("...sik,sk->...si", glob[..., idx, :, :], off)
+
+
+def skeleton_body(path: str | None = None) -> None:
+    """The ``skeleton`` body plug-in: the built-in skeleton, which datasets take as
+    ``body=None`` (each subject's proportions are the dataset's own)."""
+    if path:
+        raise ValueError(f"the built-in skeleton takes no path; got {path!r}")
+    return None

@@ -3,21 +3,74 @@
 from __future__ import annotations
 
 import itertools
+import math
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
+from numbers import Real
 
-from .candidates import Candidate
-from .sites import SitePool
+from placement.core.candidates import Candidate
+from placement.core.errors import InputError
+from placement.core.sites import SitePool
+
+_KEYS = ("required", "forbidden", "groups", "site_cost", "max_cost")
+_GROUP_KEYS = ("name", "sites", "min", "max")
+
+
+def _site_names(value, what: str) -> frozenset[str]:
+    """A set of site names from a name or an iterable of names (a bare string is one site)."""
+    if isinstance(value, str):
+        return frozenset([value])
+    if not isinstance(value, Iterable) or isinstance(value, Mapping):
+        raise InputError(f"{what} must be a site name or a list of site names; got {value!r}")
+    names = list(value)
+    if not all(isinstance(n, str) for n in names):
+        raise InputError(f"{what} must hold site names (strings); got {names!r}")
+    return frozenset(names)
+
+
+def _number(value, what: str, *, minimum: float | None = None) -> float:
+    if isinstance(value, bool) or not isinstance(value, Real) or not math.isfinite(value):
+        raise InputError(f"{what} must be a finite number; got {value!r}")
+    if minimum is not None and value < minimum:
+        raise InputError(f"{what} must be >= {minimum:g}; got {value!r}")
+    return float(value)
+
+
+def _count(value, what: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+        raise InputError(f"{what} must be a non-negative integer; got {value!r}")
+    return value
 
 
 @dataclass(frozen=True)
 class Group:
-    """A named set of sites of which a placement holds between ``min`` and ``max``."""
+    """A named set of sites of which a placement holds between ``min`` and ``max``.
+
+    Raises
+    ------
+    InputError
+        For an empty or non-string name, no sites, or counts that are not
+        ``0 <= min <= max``.
+    """
 
     name: str
     sites: frozenset[str]
     min: int = 0
     max: int | None = None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name.strip():
+            raise InputError(f"every group needs a name (a non-empty string); got {self.name!r}")
+        object.__setattr__(self, "sites", _site_names(self.sites, f"group {self.name!r} sites"))
+        if not self.sites:
+            raise InputError(f"group {self.name!r} has no sites")
+        _count(self.min, f"group {self.name!r} min")
+        if self.max is not None:
+            _count(self.max, f"group {self.name!r} max")
+            if self.min > self.max:
+                raise InputError(
+                    f"group {self.name!r} asks for min={self.min} > max={self.max} sites"
+                )
 
 
 @dataclass(frozen=True)
@@ -45,12 +98,36 @@ class Constraints:
     max_cost: float | None = None
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "required", frozenset(self.required))
-        object.__setattr__(self, "forbidden", frozenset(self.forbidden))
-        object.__setattr__(self, "groups", tuple(self.groups))
+        object.__setattr__(self, "required", _site_names(self.required, "required"))
+        object.__setattr__(self, "forbidden", _site_names(self.forbidden, "forbidden"))
+        groups = tuple(self.groups)
+        if not all(isinstance(g, Group) for g in groups):
+            raise InputError("groups must be Group objects (or dicts in Constraints.from_dict)")
+        object.__setattr__(self, "groups", groups)
+        if not isinstance(self.site_cost, Mapping):
+            raise InputError(f"site_cost must map site names to numbers; got {self.site_cost!r}")
+        costs = {
+            str(k): _number(v, f"site_cost of {k!r}", minimum=0.0)
+            for k, v in self.site_cost.items()
+        }
+        object.__setattr__(self, "site_cost", costs)
+        if self.max_cost is not None:
+            object.__setattr__(self, "max_cost", _number(self.max_cost, "max_cost", minimum=0.0))
         clash = self.required & self.forbidden
         if clash:
-            raise ValueError(f"sites both required and forbidden: {sorted(clash)}")
+            raise InputError(f"sites both required and forbidden: {sorted(clash)}")
+
+    def __hash__(self) -> int:
+        # site_cost is a dict: hash its items so equal constraints hash alike
+        return hash(
+            (
+                self.required,
+                self.forbidden,
+                self.groups,
+                tuple(sorted(self.site_cost.items())),
+                self.max_cost,
+            )
+        )
 
     @property
     def is_empty(self) -> bool:
@@ -187,16 +264,16 @@ class Constraints:
         """Raise ``ValueError`` naming the problem when no k-site placement can satisfy these."""
         self.check_names(pool)
         if len(self.required) > k:
-            raise ValueError(
+            raise InputError(
                 f"{len(self.required)} required sites do not fit in k={k}; raise k or drop "
                 f"some of {sorted(self.required)}"
             )
         if len(self.allowed(pool)) < k:
-            raise ValueError(
+            raise InputError(
                 f"only {len(self.allowed(pool))} sites are not forbidden, fewer than k={k}"
             )
         if not self.completable(Candidate(pool, self.required), k):
-            raise ValueError(
+            raise InputError(
                 f"no placement of k={k} sites satisfies the constraints ({self.describe()}); "
                 f"relax a group count, the cost budget or k"
             )
@@ -226,17 +303,42 @@ class Constraints:
 
     @classmethod
     def from_dict(cls, d: Mapping | None) -> Constraints:
-        if not d:
+        """From ``{"required": [...], "forbidden": [...], "groups": [{"name", "sites", "min",
+        "max"}], "site_cost": {site: cost}, "max_cost": x}`` (every key optional).
+
+        Raises
+        ------
+        InputError
+            For anything but a mapping, unknown keys, and values of the wrong kind.
+        """
+        if d is None:
             return cls()
-        groups = tuple(
-            Group(g["name"], frozenset(g["sites"]), g.get("min", 0), g.get("max"))
-            for g in d.get("groups", ())
-        )
+        if not isinstance(d, Mapping):
+            raise InputError(
+                f"constraints must be a JSON object with keys {', '.join(_KEYS)}; got "
+                f"{type(d).__name__} {d!r}"
+            )
+        unknown = sorted(set(d) - set(_KEYS))
+        if unknown:
+            raise InputError(f"unknown constraint keys {unknown}; known: {', '.join(_KEYS)}")
+        raw_groups = d.get("groups") or ()
+        if isinstance(raw_groups, Mapping) or not isinstance(raw_groups, Sequence):
+            raise InputError("constraints 'groups' must be a list of group objects")
+        groups = []
+        for g in raw_groups:
+            if not isinstance(g, Mapping):
+                raise InputError(f"each group must be an object with {_GROUP_KEYS}; got {g!r}")
+            bad = sorted(set(g) - set(_GROUP_KEYS))
+            if bad:
+                raise InputError(f"unknown group keys {bad}; known: {', '.join(_GROUP_KEYS)}")
+            if "name" not in g:
+                raise InputError(f"group {dict(g)} has no 'name'; name every group")
+            groups.append(Group(g["name"], g.get("sites", ()), g.get("min", 0), g.get("max")))
         return cls(
-            frozenset(d.get("required", ())),
-            frozenset(d.get("forbidden", ())),
-            groups,
-            dict(d.get("site_cost", {})),
+            d.get("required") or (),
+            d.get("forbidden") or (),
+            tuple(groups),
+            d.get("site_cost") or {},
             d.get("max_cost"),
         )
 

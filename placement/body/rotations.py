@@ -2,7 +2,13 @@
 
 from __future__ import annotations
 
+import numpy as np
 import torch
+
+from placement.core.errors import InputError
+
+#: How far ``R^T R`` may stray from identity, and ``det R`` from 1, for a rotation matrix.
+ROTATION_TOLERANCE = 1e-3
 
 
 def rotation_6d_to_matrix(d6: torch.Tensor) -> torch.Tensor:
@@ -41,3 +47,40 @@ def orthonormality_error(r: torch.Tensor) -> torch.Tensor:
     """Largest deviation of ``R^T R`` from identity, per matrix ``(..., 3, 3)`` -> ``(...)``."""
     eye = torch.eye(3, dtype=r.dtype, device=r.device)
     return (r.transpose(-1, -2) @ r - eye).abs().amax(dim=(-1, -2))
+
+
+def check_rotation_matrices(
+    r: np.ndarray,
+    label: str,
+    axes: tuple[str, ...] = (),
+    tol: float = ROTATION_TOLERANCE,
+) -> None:
+    """Raise :class:`InputError` naming the first (frame, joint) that is not a rotation.
+
+    Parameters
+    ----------
+    r : ndarray, shape (..., 3, 3)
+    label : str
+        The array's name in the message (e.g. ``"poses"``).
+    axes : tuple of str
+        Names of the leading axes (e.g. ``("frame", "joint")``) for the message.
+    tol : float
+        Allowed ``|R^T R - I|`` and ``|det R - 1|``.
+    """
+    r = np.asarray(r, dtype=np.float64)
+    if r.size == 0:
+        return
+    err = np.abs(np.einsum("...ki,...kl->...il", r, r) - np.eye(3)).max(axis=(-1, -2))
+    bad = err + np.abs(np.linalg.det(r) - 1)
+    if bad.max() > tol:
+        where = np.unravel_index(np.argmax(bad), bad.shape)
+        if len(axes) == len(where):
+            at = ", ".join(f"{a} {int(i)}" for a, i in zip(axes, where))
+        else:
+            at = f"entry {tuple(int(i) for i in where)}"
+        raise InputError(
+            f"{label} are not all rotation matrices: {at} has "
+            f"|R^T R - I| = {err[where]:.3g} and det = {np.linalg.det(r[where]):.3g} "
+            f"(tolerance {tol:g}); pass proper rotations (e.g. from "
+            f"scipy.spatial.transform.Rotation.as_matrix())"
+        )

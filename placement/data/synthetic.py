@@ -5,11 +5,13 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
+from tqdm.auto import tqdm
 
-from .activities import ACTIVITIES, generate_motion
-from .datasets import PoseDataset, from_motions
-from .sites import SMPL_SITES, SitePool
-from .skeleton import Skeleton
+from placement.body.skeleton import Skeleton
+from placement.core.errors import InputError
+from placement.core.sites import SMPL_SITES, SitePool
+from placement.data.activities import ACTIVITIES, generate_motion
+from placement.data.datasets import PoseDataset, from_motions
 
 
 def synthetic_dataset(
@@ -22,6 +24,7 @@ def synthetic_dataset(
     smoothing: int = 1,
     noise_deg: float = 4.0,
     pool: SitePool = SMPL_SITES,
+    progress: bool = False,
 ) -> PoseDataset:
     """Generate subjects performing activities, and synthesise their IMUs.
 
@@ -34,7 +37,7 @@ def synthetic_dataset(
     duration : float
         Seconds per trial (60 Hz).
     activities : sequence of str, optional
-        Subset of :data:`placement.activities.ACTIVITIES`; all 13 by default.
+        Subset of :data:`placement.data.activities.ACTIVITIES`; all 13 by default.
     seed : int
         Everything is determined by it.
     smoothing : int
@@ -43,6 +46,8 @@ def synthetic_dataset(
         Independent smooth per-joint variation, degrees.
     pool : SitePool
         Sites to synthesise.
+    progress : bool
+        Show bars over motion generation and IMU synthesis.
 
     Returns
     -------
@@ -54,13 +59,17 @@ def synthetic_dataset(
         if a not in ACTIVITIES:
             raise KeyError(f"unknown activity {a!r}; activities: {', '.join(ACTIVITIES)}")
     if n_subjects < 1 or trials < 1 or duration <= 0:
-        raise ValueError("n_subjects and trials must be >= 1 and duration > 0")
+        raise InputError(
+            f"n_subjects and trials must be >= 1 and duration > 0; got n_subjects={n_subjects}, "
+            f"trials={trials}, duration={duration}"
+        )
     rng = np.random.default_rng(seed)
     bodies = {f"s{i:02d}": Skeleton.random(rng) for i in range(n_subjects)}
+    jobs = [(s, body, a) for s, body in bodies.items() for a in activities for _ in range(trials)]
     motions = [
         generate_motion(a, body, rng, duration=duration, subject=s, noise_deg=noise_deg)
-        for s, body in bodies.items()
-        for a in activities
-        for _ in range(trials)
+        for s, body, a in tqdm(jobs, desc="generate motion", disable=not progress, leave=False)
     ]
-    return from_motions(motions, bodies, pool, smoothing=smoothing, name="synthetic")
+    return from_motions(
+        motions, bodies, pool, smoothing=smoothing, name="synthetic", progress=progress
+    )

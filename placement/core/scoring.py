@@ -1,0 +1,138 @@
+"""The scorer contract: candidates in, metrics out, cached by candidate, cost counted.
+
+Implementations live in :mod:`placement.scorers` (``masked``, ``retrain``); this module holds
+only what every scorer and every strategy agree on, so the core stays free of model code.
+"""
+
+from __future__ import annotations
+
+import time
+from abc import ABC, abstractmethod
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
+
+from placement.core.candidates import Candidate
+from placement.core.errors import InputError
+from placement.core.metric_names import METRICS
+from placement.core.sites import SitePool
+
+if TYPE_CHECKING:  # pragma: no cover
+    import torch
+
+
+@runtime_checkable
+class PoseModel(Protocol):
+    """What a model scorer needs from a trained surrogate.
+
+    Absent sites are given as zeros in their 12 features (the masking convention).
+    """
+
+    any_subset: bool
+
+    def predict(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, T, S*12) features -> (B, T, 24, 3, 3) local rotations."""
+
+    def loss_per_example(self, x: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
+        """(B, T, S*12), (B, T, 24, 3, 3) -> (B,) training criterion per example."""
+
+
+@dataclass
+class Cost:
+    """What a scorer has spent."""
+
+    evaluations: int = 0
+    cache_hits: int = 0
+    trainings: int = 0
+    seconds: float = 0.0
+
+    def as_dict(self) -> dict[str, float]:
+        return {
+            "evaluations": self.evaluations,
+            "cache_hits": self.cache_hits,
+            "trainings": self.trainings,
+            "seconds": round(self.seconds, 4),
+        }
+
+    def since(self, before: Cost) -> dict[str, float]:
+        now, then = self.as_dict(), before.as_dict()
+        return {k: round(now[k] - then[k], 4) if k == "seconds" else now[k] - then[k] for k in now}
+
+    def copy(self) -> Cost:
+        return Cost(self.evaluations, self.cache_hits, self.trainings, self.seconds)
+
+
+class Scorer(ABC):
+    """The scorer contract.
+
+    ``score(candidates)`` returns one dict of metrics (:data:`~placement.core.metric_names.METRICS`)
+    per candidate; lower is better for every metric.  Results are cached by candidate, so
+    asking twice costs nothing; :attr:`cost` counts the work actually done.
+
+    Parameters
+    ----------
+    pool : SitePool
+        The sites candidates are drawn from.
+    objective : str
+        The metric searches minimise.
+    """
+
+    #: short name used in configs and reports
+    name: str = "scorer"
+
+    def __init__(self, pool: SitePool, objective: str = "loc_rot_err"):
+        if objective not in METRICS:
+            raise InputError(f"unknown objective {objective!r}; metrics: {', '.join(METRICS)}")
+        self.pool = pool
+        self.objective = objective
+        self.cost = Cost()
+        self._cache: dict[frozenset[str], dict[str, float]] = {}
+
+    def score(self, candidates: Iterable[Candidate]) -> list[dict[str, float]]:
+        """Metrics for each candidate, in order."""
+        candidates = list(candidates)
+        todo: list[Candidate] = []
+        for c in candidates:
+            if c.pool != self.pool:
+                raise InputError("candidate comes from a different site pool than the scorer's")
+            if len(c) == 0:
+                raise InputError("cannot score an empty placement")
+            if c.members in self._cache:
+                self.cost.cache_hits += 1
+            elif all(c.members != t.members for t in todo):
+                todo.append(c)
+        if todo:
+            start = time.perf_counter()
+            for c, result in zip(todo, self._evaluate(todo)):
+                self._cache[c.members] = result
+            self.cost.evaluations += len(todo)
+            self.cost.seconds += time.perf_counter() - start
+        return [dict(self._cache[c.members]) for c in candidates]
+
+    def score_one(self, candidate: Candidate) -> dict[str, float]:
+        return self.score([candidate])[0]
+
+    def objective_of(self, candidate: Candidate) -> float:
+        return self.score_one(candidate)[self.objective]
+
+    def cached(self, candidate: Candidate) -> bool:
+        return candidate.members in self._cache
+
+    @abstractmethod
+    def _evaluate(self, candidates: Sequence[Candidate]) -> list[dict[str, float]]:
+        """Compute metrics for uncached, distinct candidates."""
+
+    def describe(self) -> dict[str, Any]:
+        return {"name": self.name, "objective": self.objective}
+
+
+class ModelScorer(Scorer):
+    """A scorer that evaluates one trained model on fixed windows.
+
+    Strategies that look inside the model (Captum attribution) declare that they need one
+    (``Strategy.requires``).  Subclasses set :attr:`model` (a :class:`PoseModel`) and
+    :attr:`windows` (``placement.data.Windows`` over :attr:`pool`).
+    """
+
+    model: PoseModel
+    windows: Any

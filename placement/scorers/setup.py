@@ -1,0 +1,47 @@
+"""What a scorer plug-in is built from: the main path's windows and surrogate settings."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from placement.data.windows import Windows
+
+
+@dataclass
+class ScorerSetup:
+    """Everything :func:`placement.api.prepare` hands a scorer plug-in's ``from_setup``.
+
+    Parameters
+    ----------
+    train, val : Windows
+        Training and validation windows over the whole pool.
+    arch : str
+        Registered surrogate name.
+    size : str
+        Surrogate preset (``"small"``, ``"paper"``).
+    any_subset : bool
+        Train with random site masks.
+    surrogate_params : dict
+        Network overrides.
+    train_config : dict
+        :class:`surrogates.training.TrainConfig` fields of the whole-pool surrogate.
+    objective : str
+    seed : int
+    cache_dir : path or None
+        ``None``: the default cache; ``""``: none.
+    progress : bool
+    """
+
+    train: Windows
+    val: Windows
+    arch: str = "transformer"
+    size: str = "small"
+    any_subset: bool = False
+    surrogate_params: dict[str, Any] = field(default_factory=dict)
+    train_config: dict[str, Any] = field(default_factory=dict)
+    objective: str = "loc_rot_err"
+    seed: int = 0
+    cache_dir: str | Path | None = None
+    progress: bool = True

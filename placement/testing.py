@@ -1,0 +1,543 @@
+"""Shipped contract checks for plug-ins, as scikit-learn's ``estimator_checks``.
+
+A strategy, surrogate or scorer from any package can be checked against the contract of its
+kind::
+
+    from placement.testing import check_strategy
+    check_strategy(MyStrategy)            # raises AssertionError naming the broken rule
+
+or, in a pytest suite, one test per (plug-in, check)::
+
+    from placement.testing import parametrize_with_checks
+
+    @parametrize_with_checks("strategy", ["mine"])
+    def test_contract(name, check):
+        check(name)
+
+Strategy checks run on a built-in problem whose answer is known: :func:`signal_dataset`
+(only two sites carry the pose) scored through :class:`OracleModel`, an exact pose model
+that reads each joint's rotation from the sensor that carries it.  No training is needed, so
+the checks take seconds; pass ``scorer_factory`` to run them on your own scorer instead.
+"""
+
+from __future__ import annotations
+
+import math
+import tempfile
+from collections.abc import Callable, Iterable, Sequence
+from itertools import combinations
+from math import comb
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from scipy.spatial.transform import Rotation
+
+from placement.core import registry
+from placement.core.candidates import Candidate
+from placement.core.constraints import Constraints, Group
+from placement.core.errors import ImuoptError, InputError
+from placement.core.metric_names import METRICS
+from placement.core.scoring import Scorer
+from placement.core.sites import N_JOINTS, SitePool
+from placement.data.datasets import PoseDataset, from_arrays
+from placement.data.windows import Windows
+from placement.scorers.masked import MaskedScorer
+from strategies.base import Budget, BudgetExhausted, Strategy
+from surrogates.model import PoseSurrogate, build_surrogate
+
+__all__ = [
+    "OracleModel",
+    "SIGNAL_POOL",
+    "check_scorer",
+    "check_strategy",
+    "check_surrogate",
+    "oracle_scorer",
+    "parametrize_with_checks",
+    "scorer_checks",
+    "signal_dataset",
+    "strategy_checks",
+    "surrogate_checks",
+]
+
+#: The sites of the built-in check problem.
+SIGNAL_POOL = (
+    "pelvis",
+    "spine3",
+    "head",
+    "left_wrist",
+    "right_wrist",
+    "left_knee",
+    "right_knee",
+    "left_foot",
+)
+#: The two sites that carry the pose in :func:`signal_dataset` by default.
+SIGNAL = ("left_wrist", "right_knee")
+
+
+def _owners(pool: Sequence[str], signal: Sequence[str], shares: Sequence[int] | None) -> list[int]:
+    idx = [list(pool).index(name) for name in signal]
+    if shares is None:
+        return [idx[j % len(idx)] for j in range(N_JOINTS)]
+    if sum(shares) != N_JOINTS:
+        raise InputError(f"shares must add up to {N_JOINTS}; got {list(shares)}")
+    return [i for i, n_j in zip(idx, shares) for _ in range(n_j)]
+
+
+def signal_dataset(
+    signal: Sequence[str] = SIGNAL,
+    shares: Sequence[int] | None = None,
+    n: int = 60,
+    t: int = 24,
+    seed: int = 0,
+    pool: Sequence[str] = SIGNAL_POOL,
+) -> PoseDataset:
+    """A user-array dataset where only the sites in ``signal`` determine the pose.
+
+    Joint j's local rotation is the orientation of one signal site: round-robin by default,
+    or the first ``shares[0]`` joints from ``signal[0]``, the next ``shares[1]`` from
+    ``signal[1]``, ...  Every other sensor reads independent random rotations and
+    accelerations.  ``n`` sequences of ``t`` frames over 10 subjects.
+    """
+    rng = np.random.default_rng(seed)
+    s = len(pool)
+    ori = Rotation.random(n * t * s, random_state=seed).as_matrix().reshape(n, t, s, 3, 3)
+    acc = rng.normal(0, 5, size=(n, t, s, 3))
+    owner = _owners(pool, signal, shares)
+    poses = np.stack([ori[:, :, owner[j]] for j in range(N_JOINTS)], axis=2)
+    subjects = [f"p{i % 10}" for i in range(n)]
+    return from_arrays(
+        poses, pool, orientation=ori, acceleration=acc, subjects=subjects, name="signal"
+    )
+
+
+class OracleModel(torch.nn.Module):
+    """An exact pose model for :func:`signal_dataset`: joint j's rotation is the orientation
+    its signal site reads, or the identity when that site is absent (zeroed).
+
+    It keeps the :class:`~placement.core.scoring.PoseModel` protocol (``predict``,
+    ``loss_per_example``, ``any_subset``), so masked scoring and Captum attribution run on it
+    exactly as on a trained surrogate.
+    """
+
+    any_subset = True
+
+    def __init__(
+        self,
+        pool: Sequence[str] = SIGNAL_POOL,
+        signal: Sequence[str] = SIGNAL,
+        shares: Sequence[int] | None = None,
+    ):
+        super().__init__()
+        self.n_sites = len(pool)
+        self.register_buffer("owner", torch.tensor(_owners(pool, signal, shares)))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, T, S*12) -> (B, T, 24, 3, 3)."""
+        ori = x.unflatten(-1, (self.n_sites, 12))[..., :9].unflatten(-1, (3, 3))
+        rot = ori[:, :, self.owner]
+        absent = rot.abs().sum(dim=(-1, -2), keepdim=True) == 0
+        return torch.where(absent, torch.eye(3, dtype=x.dtype), rot)
+
+    @torch.no_grad()
+    def predict(self, x: torch.Tensor) -> torch.Tensor:
+        return self(x)
+
+    def loss_per_example(self, x: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
+        return ((self(x) - y) ** 2).mean(dim=(1, 2, 3, 4))
+
+
+def _signal_windows(**kwargs: Any) -> Windows:
+    return signal_dataset(**kwargs).windows(12, 12)
+
+
+def oracle_scorer(**kwargs: Any) -> MaskedScorer:
+    """A fresh masked scorer of :class:`OracleModel` on :func:`signal_dataset` windows: the
+    placements holding both signal sites score (near) zero error, every other one worse."""
+    windows = _signal_windows(**kwargs)
+    model = OracleModel(windows.pool.names, kwargs.get("signal", SIGNAL), kwargs.get("shares"))
+    return MaskedScorer(model, windows)
+
+
+# -- strategies ------------------------------------------------------------------------------
+
+K = 3
+#: Constraints every searching strategy must honour on the check problem.
+CONSTRAINTS = {
+    "required": Constraints(required={"pelvis"}),
+    "forbidden": Constraints(forbidden={"left_wrist", "right_knee"}),
+    "group": Constraints(
+        groups=[Group("legs", frozenset({"left_knee", "right_knee", "left_foot"}), min=2)]
+    ),
+    "group_max": Constraints(
+        groups=[Group("arms", frozenset({"left_wrist", "right_wrist"}), max=0)]
+    ),
+    "cost": Constraints(site_cost={"left_wrist": 5.0, "right_knee": 5.0}, max_cost=7.0),
+}
+
+
+def _strategy_class(strategy: str | type[Strategy]) -> tuple[str, type[Strategy]]:
+    if isinstance(strategy, str):
+        return strategy, registry.load("strategy", strategy)
+    return strategy.name, strategy
+
+
+def _make(strategy: str | type[Strategy], params: dict | None) -> Strategy:
+    return _strategy_class(strategy)[1].from_params(params)
+
+
+def check_strategy_describes_itself(strategy, params=None, scorer_factory=None) -> None:
+    """A Strategy subclass with ``name``, ``summary``, ``cost_hint`` and a scorer type."""
+    name, cls = _strategy_class(strategy)
+    assert issubclass(cls, Strategy), f"{cls} is not a strategies.base.Strategy"
+    assert cls.name == name and cls.summary and cls.cost_hint, f"{name}: describe yourself"
+    assert issubclass(cls.requires, Scorer), f"{name}: requires must be a Scorer subclass"
+
+
+def check_strategy_params(strategy, params=None, scorer_factory=None) -> None:
+    """sklearn parameters: get_params mirrors ``__init__``, set_params and clone work, and
+    construction does not rewrite what it is given."""
+    from sklearn.base import clone
+
+    name, cls = _strategy_class(strategy)
+    s = _make(strategy, params)
+    init = cls._get_param_names()
+    got = s.get_params(deep=False)
+    assert sorted(got) == sorted(init), f"{name}: get_params {sorted(got)} != __init__ {init}"
+    for key, value in (params or {}).items():
+        assert got[key] is value or got[key] == value, f"{name}: {key} was rewritten in __init__"
+    twin = clone(s)
+    assert type(twin) is cls and twin.get_params(deep=False).keys() == got.keys()
+    if got:
+        key = next(iter(got))
+        assert s.set_params(**{key: got[key]}) is s
+
+
+def check_strategy_returns_k_sites(strategy, params=None, scorer_factory=None) -> None:
+    """k distinct pool sites, a score with the objective, cost, trace and config."""
+    name, _ = _strategy_class(strategy)
+    scorer = (scorer_factory or oracle_scorer)()
+    sel = _make(strategy, params).select(scorer, K, seed=0)
+    assert len(sel.sites) == K == len(set(sel.sites)) and set(sel.sites) <= set(sel.pool)
+    assert sel.strategy == name and sel.seed == 0 and sel.k == K
+    assert sel.score and sel.objective in sel.score
+    for key in ("evaluations", "cache_hits", "trainings", "seconds"):
+        assert key in sel.cost, f"{name}: cost lacks {key}"
+    assert sel.cost["evaluations"] >= 1 and sel.cost["seconds"] > 0
+    assert sel.trace and all(set(t["sites"]) <= set(sel.pool) for t in sel.trace)
+    assert list(sel.sites) in [t["sites"] for t in sel.trace], f"{name}: result not traced"
+    assert sel.config["strategy"] == name and sel.config["k"] == K
+    if sel.ranking is not None:  # every pool site, each once, best first
+        assert sorted(sel.ranking) == sorted(sel.pool), f"{name}: ranking must cover the pool"
+    if sel.importances is not None:
+        assert set(sel.importances) <= set(sel.pool)
+
+
+def check_strategy_deterministic(strategy, params=None, scorer_factory=None) -> None:
+    """The same seed gives the same placement, ranking, trace and cost."""
+    factory = scorer_factory or oracle_scorer
+    a = _make(strategy, params).select(factory(), K, seed=7)
+    b = _make(strategy, params).select(factory(), K, seed=7)
+    assert a.sites == b.sites and a.ranking == b.ranking
+    assert [t["sites"] for t in a.trace] == [t["sites"] for t in b.trace]
+    assert a.cost["evaluations"] == b.cost["evaluations"]
+
+
+def check_strategy_constraints(strategy, params=None, scorer_factory=None) -> None:
+    """Every satisfiable constraint is honoured; only a strategy that does not search
+    (``searches = False``) may refuse one, with a message about the constraint."""
+    name, cls = _strategy_class(strategy)
+    factory = scorer_factory or oracle_scorer
+    for kind, c in CONSTRAINTS.items():
+        try:
+            sel = _make(strategy, params).select(factory(), K, constraints=c, seed=0)
+        except InputError as exc:
+            assert not getattr(cls, "searches", True), f"{name} refused {kind}: {exc}"
+            assert "constraint" in str(exc), f"{name}: refusal must name the constraint"
+            continue
+        cand = Candidate.from_sites(factory().pool, sel.sites)
+        assert c.satisfied(cand), (name, kind, sel.sites, c.violations(cand))
+        assert sel.config["constraints"] == c.to_dict()
+
+
+def check_strategy_search_pool(strategy, params=None, scorer_factory=None) -> None:
+    """Only sites of the search pool are chosen."""
+    pool = ["pelvis", "spine3", "head", "left_knee", "left_foot"]
+    sel = _make(strategy, params).select((scorer_factory or oracle_scorer)(), K, pool=pool)
+    assert set(sel.sites) <= set(pool) and sel.pool == tuple(pool)
+
+
+def check_strategy_budget(strategy, params=None, scorer_factory=None) -> None:
+    """A small budget is kept, or refused up front with a message naming the budget;
+    :class:`BudgetExhausted` never leaks."""
+    name, _ = _strategy_class(strategy)
+    budget = Budget(evaluations=6)
+    try:
+        sel = _make(strategy, params).select(
+            (scorer_factory or oracle_scorer)(), K, budget=budget, seed=0
+        )
+    except BudgetExhausted as exc:
+        raise AssertionError(f"{name} leaked BudgetExhausted: {exc}") from exc
+    except InputError as exc:
+        assert "budget" in str(exc).lower(), f"{name}: refusal must name the budget: {exc}"
+        return
+    assert sel.cost["evaluations"] <= 6, f"{name} spent {sel.cost['evaluations']} > 6"
+    assert sel.config["budget"] == {"evaluations": 6, "seconds": None}
+
+
+def check_strategy_exact_budget(strategy, params=None, scorer_factory=None) -> None:
+    """A budget of exactly C(n, k) evaluations lets every strategy finish on an n-site pool
+    (exhaustive search included: it needs no evaluation held back for the final score)."""
+    name, cls = _strategy_class(strategy)
+    if not cls.searches:  # a given placement: nothing to search, no budget to spend
+        return
+    pool = ["pelvis", "head", "left_wrist", "right_knee", "left_foot"]
+    k = 2
+    budget = Budget(evaluations=comb(len(pool), k))
+    scorer = (scorer_factory or oracle_scorer)()
+    try:
+        sel = _make(strategy, params).select(scorer, k, pool=pool, budget=budget, seed=0)
+    except InputError as exc:
+        raise AssertionError(f"{name} failed under a budget of C(n, k): {exc}") from exc
+    except BudgetExhausted as exc:
+        raise AssertionError(f"{name} leaked BudgetExhausted: {exc}") from exc
+    assert sel.cost["evaluations"] <= budget.evaluations
+    if name == "exhaustive":
+        best = min(
+            (Candidate(scorer.pool, frozenset(c)) for c in combinations(pool, k)),
+            key=scorer.objective_of,
+        )
+        assert set(sel.sites) == set(best.sites), f"exhaustive missed {best.sites}"
+
+
+def check_strategy_k_range(strategy, params=None, scorer_factory=None) -> None:
+    """k outside 1..pool size, or not an integer, is refused naming k."""
+    scorer = (scorer_factory or oracle_scorer)()
+    for k in (0, len(scorer.pool) + 1, 2.5):
+        try:
+            _make(strategy, params).select(scorer, k)
+        except (ImuoptError, ValueError, TypeError) as exc:
+            assert "k" in str(exc)
+        else:
+            raise AssertionError(f"k={k} was accepted")
+
+
+def strategy_checks() -> list[Callable]:
+    """Every strategy check, in the order :func:`check_strategy` runs them."""
+    return [
+        check_strategy_describes_itself,
+        check_strategy_params,
+        check_strategy_returns_k_sites,
+        check_strategy_deterministic,
+        check_strategy_constraints,
+        check_strategy_search_pool,
+        check_strategy_budget,
+        check_strategy_exact_budget,
+        check_strategy_k_range,
+    ]
+
+
+def check_strategy(
+    strategy: str | type[Strategy],
+    params: dict | None = None,
+    scorer_factory: Callable[[], Scorer] | None = None,
+) -> None:
+    """Run every strategy check; raises ``AssertionError`` naming the first broken rule.
+
+    Parameters
+    ----------
+    strategy : str or Strategy subclass
+        A registered name or the class itself.
+    params : dict, optional
+        Constructor parameters (keep them small: the checks run the strategy ~20 times).
+    scorer_factory : callable, optional
+        Returns a fresh scorer over a pool holding :data:`SIGNAL_POOL`'s sites (the default
+        is :func:`oracle_scorer`).
+    """
+    for check in strategy_checks():
+        check(strategy, params, scorer_factory)
+
+
+# -- surrogates ------------------------------------------------------------------------------
+
+N_SITES = 5
+
+
+def _surrogate(name: str, params: dict | None, **kw: Any) -> PoseSurrogate:
+    return build_surrogate(name, N_SITES, seed=0, **{**(params or {}), **kw})
+
+
+def _inputs(seed: int = 0) -> torch.Tensor:
+    return torch.randn(3, 8, N_SITES * 12, generator=torch.Generator().manual_seed(seed))
+
+
+def check_surrogate_shapes(name: str, params: dict | None = None) -> None:
+    """(B, T, S*12) -> (B, T, 24, 3, 3) rotation matrices; a wrong width is refused."""
+    model = _surrogate(name, params)
+    assert model.arch == name and model.config["arch"] == name
+    out = model.predict(_inputs())
+    assert tuple(out.shape) == (3, 8, 24, 3, 3), f"{name}: output shape {tuple(out.shape)}"
+    eye = torch.eye(3)
+    assert torch.allclose(out.transpose(-1, -2) @ out, eye.expand_as(out), atol=1e-4)
+    try:
+        model.predict(torch.zeros(3, 8, N_SITES * 12 + 1))
+    except (ValueError, ImuoptError):
+        pass
+    else:
+        raise AssertionError(f"{name} accepted features of the wrong width")
+
+
+def check_surrogate_loss(name: str, params: dict | None = None) -> None:
+    """``loss_per_example`` is (B,), finite, and differentiable."""
+    model = _surrogate(name, params)
+    x, y = _inputs(), torch.eye(3).expand(3, 8, 24, 3, 3)
+    loss = model.loss_per_example(x, y)
+    assert tuple(loss.shape) == (3,) and torch.isfinite(loss).all()
+    loss.mean().backward()
+    grads = [p.grad for p in model.parameters() if p.requires_grad]
+    assert grads and any(g is not None and g.abs().sum() > 0 for g in grads)
+
+
+def check_surrogate_masking(name: str, params: dict | None = None) -> None:
+    """Absent sites are zeros; an any-subset model sees which are missing (the output
+    changes when a site's features are zeroed, and stays finite)."""
+    model = _surrogate(name, params, any_subset=True)
+    x = _inputs()
+    masked = x.clone()
+    masked[..., :12] = 0
+    a, b = model.predict(x), model.predict(masked)
+    assert torch.isfinite(b).all() and not torch.allclose(a, b)
+
+
+def check_surrogate_seeded(name: str, params: dict | None = None) -> None:
+    """The same seed builds the same weights, without touching the global random state."""
+    before = torch.random.get_rng_state()
+    a, b = _surrogate(name, params), _surrogate(name, params)
+    assert torch.equal(torch.random.get_rng_state(), before), f"{name} used the global RNG"
+    for (ka, va), (kb, vb) in zip(a.state_dict().items(), b.state_dict().items()):
+        assert ka == kb and torch.equal(va, vb), f"{name}: {ka} differs between seeded builds"
+
+
+def check_surrogate_roundtrip(name: str, params: dict | None = None) -> None:
+    """save -> load through the registry gives the same class and the same predictions."""
+    model = _surrogate(name, params)
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "model.pt"
+        model.save(path, note="check")
+        loaded, extra = PoseSurrogate.load(path)
+    assert type(loaded) is type(model) and extra.get("note") == "check"
+    x = _inputs(1)
+    assert torch.allclose(model.predict(x), loaded.predict(x), atol=1e-6)
+
+
+def surrogate_checks() -> list[Callable]:
+    return [
+        check_surrogate_shapes,
+        check_surrogate_loss,
+        check_surrogate_masking,
+        check_surrogate_seeded,
+        check_surrogate_roundtrip,
+    ]
+
+
+def check_surrogate(name: str, params: dict | None = None) -> None:
+    """Run every surrogate check on the registered surrogate ``name``; ``params`` are network
+    overrides that keep it small."""
+    for check in surrogate_checks():
+        check(name, params)
+
+
+# -- scorers ---------------------------------------------------------------------------------
+
+
+def _candidates(scorer: Scorer) -> list[Candidate]:
+    names = scorer.pool.names
+    return [
+        Candidate(scorer.pool, frozenset(names[:2])),
+        Candidate(scorer.pool, frozenset(names[-3:])),
+    ]
+
+
+def check_scorer_metrics(factory: Callable[[], Scorer]) -> None:
+    """One dict per candidate with every metric, finite and non-negative, in order."""
+    scorer = factory()
+    assert scorer.objective in METRICS
+    cands = _candidates(scorer)
+    scores = scorer.score(cands)
+    assert len(scores) == len(cands)
+    for s in scores:
+        assert set(METRICS) <= set(s), f"missing metrics {set(METRICS) - set(s)}"
+        for m in METRICS:
+            assert math.isfinite(s[m]) and s[m] >= 0, (m, s[m])
+    assert scorer.score(cands[::-1]) == scores[::-1]
+
+
+def check_scorer_cache(factory: Callable[[], Scorer]) -> None:
+    """Repeats (within a call and across calls) cost no evaluation and count as hits."""
+    scorer = factory()
+    a, b = _candidates(scorer)
+    scorer.score([a, a, b])
+    assert scorer.cost.evaluations == 2, scorer.cost
+    scorer.score([a])
+    assert scorer.cost.evaluations == 2 and scorer.cost.cache_hits >= 1
+    assert scorer.cached(a) and scorer.cached(b)
+
+
+def check_scorer_refusals(factory: Callable[[], Scorer]) -> None:
+    """An empty placement and a candidate of another pool are refused."""
+    scorer = factory()
+    for bad in (
+        Candidate(scorer.pool, frozenset()),
+        Candidate(SitePool(list(scorer.pool)[:2]), frozenset([scorer.pool.names[0]])),
+    ):
+        try:
+            scorer.score([bad])
+        except (ValueError, ImuoptError):
+            continue
+        raise AssertionError(f"scored {bad}")
+
+
+def check_scorer_deterministic(factory: Callable[[], Scorer]) -> None:
+    """Two fresh scorers give the same metrics; ``describe`` names scorer and objective."""
+    a, b = factory(), factory()
+    cands = _candidates(a)
+    assert a.score(cands) == b.score([Candidate(b.pool, c.members) for c in cands])
+    d = a.describe()
+    assert d["name"] == a.name and d["objective"] == a.objective
+    if a.name in registry.names("scorer"):
+        assert isinstance(a, registry.load("scorer", a.name))
+
+
+def scorer_checks() -> list[Callable]:
+    return [
+        check_scorer_metrics,
+        check_scorer_cache,
+        check_scorer_refusals,
+        check_scorer_deterministic,
+    ]
+
+
+def check_scorer(factory: Callable[[], Scorer]) -> None:
+    """Run every scorer check; ``factory`` returns a fresh scorer (pool of >= 3 sites)."""
+    for check in scorer_checks():
+        check(factory)
+
+
+# -- pytest ----------------------------------------------------------------------------------
+
+_CHECKS = {"strategy": strategy_checks, "surrogate": surrogate_checks, "scorer": scorer_checks}
+
+
+def parametrize_with_checks(kind: str, names: Iterable[str] | None = None):
+    """A ``pytest.mark.parametrize("name, check", ...)`` over every (plug-in, check) pair of
+    ``kind`` (``"strategy"``, ``"surrogate"``, ``"scorer"``); all registered plug-ins by
+    default.  Test ids read ``ablation-check_strategy_budget``."""
+    import pytest
+
+    names = list(names) if names is not None else registry.names(kind)
+    checks = _CHECKS[kind]()
+    pairs = [(n, c) for n in names for c in checks]
+    return pytest.mark.parametrize(
+        "name, check", pairs, ids=[f"{n}-{c.__name__}" for n, c in pairs]
+    )
