@@ -112,3 +112,27 @@ def write_chumpy_pickle(arrays: dict[str, np.ndarray], path) -> None:
                 sys.modules.pop(k, None)
             else:
                 sys.modules[k] = mod
+
+
+class LockstepScorer(AdditiveScorer):
+    """An :class:`AdditiveScorer` whose first ``rounds`` evaluations wait at a barrier shared
+    with another process, so two workers interleave deterministically."""
+
+    def __init__(self, barrier, rounds: int = 3, **kwargs):
+        super().__init__(**kwargs)
+        self.barrier, self.rounds = barrier, rounds
+
+    def _evaluate(self, candidates):
+        if self.rounds > 0:
+            self.rounds -= 1
+            self.barrier.wait(timeout=120)  # a deadlock fails loudly instead of hanging
+        return super()._evaluate(candidates)
+
+
+def shared_study_worker(journal: str, worker: int, barrier) -> None:
+    """One of two processes searching one journal-backed Optuna study."""
+    from strategies.optuna_search import OptunaStrategy
+
+    OptunaStrategy(n_trials=20, storage=journal, study_name="shared", worker=worker).select(
+        LockstepScorer(barrier), 3
+    )

@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import signal
 import subprocess
 import sys
-import time
+import textwrap
 from pathlib import Path
 
 import pytest
@@ -126,17 +125,27 @@ def test_benchmark_killed_midway_resumes_losing_nothing(tmp_path):
         str(out),
         "--quiet",
     ]
-    proc = subprocess.Popen(
-        cmd, cwd=ROOT, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    # The first run crashes (SIGKILL: no clean-up) right after its 5th record is written: an
+    # event in the run itself decides when, not a clock.
+    crash = textwrap.dedent(f"""
+        import os, signal, sys
+        from benchmarks.store import ResultStore
+        put = ResultStore.put
+        def put_then_crash(self, rid, record):
+            put(self, rid, record)
+            if len(list(self.dir.glob("*.json"))) >= 5:
+                os.kill(os.getpid(), signal.SIGKILL)
+        ResultStore.put = put_then_crash
+        from placement.cli import main
+        sys.exit(main({cmd[3:]!r}))
+    """)
+    proc = subprocess.run(
+        [sys.executable, "-c", crash], cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
     )
+    assert proc.returncode == -signal.SIGKILL, proc.stderr[-2000:]
     records = out / "records"
-    deadline = time.time() + 240
-    while time.time() < deadline and len(list(records.glob("*.json"))) < 5:
-        time.sleep(0.2)
-    os.killpg(proc.pid, signal.SIGKILL)  # no chance to clean up, like a crash
-    proc.wait()
     first = {p.name: p.read_bytes() for p in records.glob("*.json")}
-    assert 5 <= len(first) < 37, "killed too late to test resuming"
+    assert len(first) == 5
     for content in first.values():
         json.loads(content)  # every finished record is complete
     rc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)

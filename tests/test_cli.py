@@ -146,3 +146,224 @@ def test_constraints_from_the_command_line(tmp_path, capsys):
     saved = json.loads(next(tmp_path.glob("selection-*.json")).read_text())
     assert "head" in saved["sites"] and "pelvis" not in saved["sites"]
     assert saved["cost"]["evaluations"] <= 60
+
+
+def _garbage(path, data=b"this is not the format you are looking for\n" * 4):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_bytes(data)
+    return path
+
+
+#: (name, extra argv, expected fragment of the one-line error, files to create first)
+BAD_INPUT = [
+    ("k out of range", ["--k", "40"], "1 <= k <= 24", {}),
+    ("unknown pool site", ["--pool", "pelvis", "hed", "left_knee"], "unknown site 'hed'", {}),
+    ("duplicate pool sites", ["--pool", "pelvis", "pelvis", "head"], "duplicate sites", {}),
+    (
+        "required outside pool",
+        ["--k", "2", "--required", "head", "--pool", "pelvis", "spine3", "left_knee"],
+        "not in the search pool",
+        {},
+    ),
+    ("unknown required site", ["--required", "nose"], "unknown site 'nose'", {}),
+    (
+        "infeasible constraints",
+        ["--k", "2", "--required", "pelvis", "head", "left_knee"],
+        "3 required sites do not fit in k=2",
+        {},
+    ),
+    ("constraints list", ["--constraints", "[1, 2]"], "must be a JSON object", {}),
+    ("constraints number", ["--constraints", "5"], "must be a JSON object", {}),
+    (
+        "constraints bad json",
+        ["--constraints", "{required: head}"],
+        "--constraints is not valid JSON",
+        {},
+    ),
+    ("constraints unknown key", ["--constraints", '{"bogus": 1}'], "unknown constraint keys", {}),
+    (
+        "non-numeric site cost",
+        ["--constraints", '{"site_cost": {"head": "x"}}'],
+        "must be a finite number",
+        {},
+    ),
+    ("non-numeric max cost", ["--constraints", '{"max_cost": "x"}'], "max_cost must be", {}),
+    (
+        "group without a name",
+        ["--constraints", '{"groups": [{"sites": ["head"], "min": 1}]}'],
+        "has no 'name'",
+        {},
+    ),
+    ("unknown strategy", ["--strategy", "annealing"], "unknown strategy 'annealing'", {}),
+    (
+        "bad strategy parameter",
+        ["--strategy", "optuna", "--strategy-params", '{"n_trials": 0}'],
+        "n_trials must be a positive integer",
+        {},
+    ),
+    (
+        "unknown strategy parameter",
+        ["--strategy", "random", "--strategy-params", '{"n_cands": 3}'],
+        "unknown parameters ['n_cands']",
+        {},
+    ),
+    (
+        "attribution needs a model scorer",
+        ["--strategy", "ablation", "--scorer", "retrain"],
+        "needs a ModelScorer",
+        {},
+    ),
+    ("unknown scorer", ["--scorer", "oracle"], "unknown scorer 'oracle'", {}),
+    ("unknown dataset", ["--dataset", "mocapx"], "unknown dataset 'mocapx'", {}),
+    (
+        "dataset without its path",
+        ["--dataset", "amass", "--dataset-params", "{}"],
+        "needs a path",
+        {},
+    ),
+    (
+        "missing AMASS folder",
+        ["--dataset", "amass:{tmp}/nowhere", "--dataset-params", "{}"],
+        "does not exist",
+        {},
+    ),
+    (
+        "body the dataset does not use",
+        ["--body", "smpl:{tmp}/SMPL_NEUTRAL.npz"],
+        "does not use it",
+        {"SMPL_NEUTRAL.npz": b"x"},
+    ),
+    (
+        "corrupt AMASS npz",
+        ["--dataset", "amass:{tmp}/amass", "--dataset-params", "{}"],
+        "not a readable AMASS .npz",
+        {"amass/CMU/01/01_01_poses.npz": None},
+    ),
+    (
+        "garbage DIP pickle",
+        ["--dataset", "dip:{tmp}/dip", "--dataset-params", "{}"],
+        "not a readable pickle",
+        {"dip/s_01/01.pkl": None},
+    ),
+    (
+        "garbage TotalCapture pickle",
+        ["--dataset", "totalcapture:{tmp}/tc", "--dataset-params", "{}"],
+        "not a readable pickle",
+        {"tc/s1_acting1.pkl": None},
+    ),
+    (
+        "garbage SMPL pickle",
+        [
+            "--dataset",
+            "amass:{tmp}/amass_ok",
+            "--body",
+            "smpl:{tmp}/SMPL_NEUTRAL.pkl",
+            "--dataset-params",
+            "{}",
+        ],
+        "not a readable pickle",
+        {"SMPL_NEUTRAL.pkl": None, "amass_ok/CMU/01/01_01_poses.npz": None},
+    ),
+    ("--out is a file", ["--out", "{tmp}/taken"], "is a file, not a folder", {"taken": b"x"}),
+    ("--cache-dir is a file", ["--cache-dir", "{tmp}/cachefile"], "is a file", {"cachefile": b"x"}),
+]
+
+
+@pytest.mark.parametrize("name, argv, fragment, files", BAD_INPUT, ids=[c[0] for c in BAD_INPUT])
+def test_bad_input_is_one_clear_line_before_any_work(name, argv, fragment, files, tmp_path, capsys):
+    for rel, data in files.items():
+        _garbage(tmp_path / rel, *([] if data is None else [data]))
+    cache = tmp_path / "cache"
+    cache.mkdir()
+    (cache / "keep.txt").write_text("an earlier result")
+    argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
+    base = ["select", "--out", str(tmp_path / "out"), "--cache-dir", str(cache), *TINY]
+    rc = main(base + argv)  # later options win over the defaults in base
+    err = capsys.readouterr().err
+    assert rc == 2, err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith("imuopt: error: "), err
+    assert fragment in lines[0], lines[0]
+    assert "Traceback" not in err
+    # nothing was trained, and nothing already cached was touched
+    assert sorted(p.name for p in cache.rglob("*")) == ["keep.txt"]
+
+
+def test_imuopt_cache_env_pointing_at_a_file(tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("IMUOPT_CACHE", str(_garbage(tmp_path / "cache")))
+    assert main(["select", "--out", str(tmp_path / "out"), *TINY]) == 2
+    err = capsys.readouterr().err
+    assert "IMUOPT_CACHE path" in err and "is a file" in err
+
+
+@pytest.mark.parametrize(
+    "argv, option",
+    [
+        (["--budget", "0"], "--budget"),
+        (["--budget", "-1"], "--budget"),
+        (["--seed", "-1"], "--seed"),
+    ],
+)
+def test_argument_ranges_name_the_option(argv, option, tmp_path, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        main(["select", "--out", str(tmp_path), *argv, *TINY])
+    assert exit_.value.code == 2
+    err = capsys.readouterr().err
+    assert f"argument {option}" in err and "must be" in err
+
+
+def test_a_bug_keeps_its_traceback(monkeypatch):
+    """Only input errors become one line; a TypeError from a programming mistake propagates."""
+    import placement.cli as cli
+
+    def broken(args):
+        raise TypeError("unsupported operand type(s) for +: 'int' and 'str'")
+
+    monkeypatch.setattr(cli, "_cmd_strategies", broken)
+    with pytest.raises(TypeError, match="unsupported operand"):
+        cli.main(["strategies"])
+
+
+def test_select_reports_cost_params_and_summary_honestly(tmp_path, capsys):
+    rc = main(
+        [
+            "select",
+            "--k",
+            "2",
+            "--strategy",
+            "forward",
+            "--out",
+            str(tmp_path),
+            "--cache-dir",
+            str(tmp_path / "cache"),
+            *TINY,
+        ]
+    )
+    assert rc == 0
+    out = capsys.readouterr().out
+    assert "no importance chart" not in out  # forward has importances: the chart is written
+    saved = json.loads(next(tmp_path.glob("selection-*.json")).read_text())
+    assert saved["cost"]["trainings"] == 1  # this run trained the surrogate
+    assert saved["config"]["progress"] is False  # --quiet: no bars were shown
+    for metric in ("loc_rot_err", "global_rot_err", "sip_err", "ang_err", "pos_err"):
+        assert metric in out
+    rc = main(
+        [
+            "select",
+            "--k",
+            "2",
+            "--strategy",
+            "random",
+            "--strategy-params",
+            '{"n_candidates": 3}',
+            "--out",
+            str(tmp_path),
+            "--cache-dir",
+            str(tmp_path / "cache"),
+            *TINY,
+        ]
+    )
+    out = capsys.readouterr().out
+    assert rc == 0 and "no importance chart: the random strategy gives no per-site" in out
+    saved = json.loads((tmp_path / "selection-random-transformer-k2-seed0.json").read_text())
+    assert saved["cost"]["trainings"] == 0  # loaded from the cache

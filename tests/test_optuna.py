@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
-import textwrap
+import multiprocessing
 from pathlib import Path
 
 import optuna
@@ -13,7 +11,7 @@ import pytest
 from placement.scorers import MaskedScorer
 from strategies.optuna_search import OptunaStrategy
 
-from .helpers import SIGNAL_POOL, AdditiveScorer
+from .helpers import SIGNAL_POOL, AdditiveScorer, shared_study_worker
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -67,25 +65,17 @@ def _storage(tmp_path):
 
 
 def test_two_processes_share_one_journal_study(tmp_path):
+    """Two worker processes share one journal study.  A barrier makes them evaluate their
+    first trials in lock-step, so they interleave by construction, not by sleeping."""
     journal = f"journal:{tmp_path / 'study.log'}"
-    script = textwrap.dedent(f"""
-        import time
-        from tests.helpers import AdditiveScorer
-        from strategies.optuna_search import OptunaStrategy
-
-        class Slow(AdditiveScorer):
-            def _evaluate(self, candidates):
-                time.sleep(0.15)  # long enough for the two workers to interleave
-                return super()._evaluate(candidates)
-
-        OptunaStrategy(n_trials=20, storage={journal!r}, study_name="shared",
-                       worker=int(sys.argv[1])).select(Slow(), 3)
-    """)
-    procs = [
-        subprocess.Popen([sys.executable, "-c", "import sys\n" + script, str(w)], cwd=ROOT)
-        for w in range(2)
-    ]
-    assert [p.wait(timeout=240) for p in procs] == [0, 0]
+    ctx = multiprocessing.get_context("spawn")
+    barrier = ctx.Barrier(2)
+    procs = [ctx.Process(target=shared_study_worker, args=(journal, w, barrier)) for w in range(2)]
+    for p in procs:
+        p.start()
+    for p in procs:
+        p.join(timeout=240)
+    assert [p.exitcode for p in procs] == [0, 0]
     study = optuna.load_study(study_name="shared", storage=_storage(tmp_path))
     done = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
     workers = {t.user_attrs["worker"] for t in done}
