@@ -108,13 +108,7 @@ def _dataset_source(spec: str):
     if not isinstance(spec, str):
         raise InputError(f"a dataset is a spec string or a PoseDataset; got {type(spec).__name__}")
     kind, _, path = spec.partition(":")
-    try:
-        loader = registry.load("dataset", kind)
-    except KeyError as exc:
-        raise InputError(
-            f"unknown dataset {spec!r}; registered: {', '.join(registry.names('dataset'))} "
-            f"(as NAME or NAME:PATH), or pass a PoseDataset"
-        ) from exc
+    loader = _plugin("dataset", kind, spec, "as NAME or NAME:PATH, or pass a PoseDataset")
     first = next(iter(inspect.signature(loader).parameters.values()), None)
     needs_path = (
         first is not None
@@ -141,14 +135,19 @@ def parse_body(spec: str | None) -> Any:
     if spec in (None, "", "skeleton"):
         return None
     kind, _, path = str(spec).partition(":")
+    make = _plugin("body", kind, spec, "e.g. 'skeleton' or 'smpl:PATH'")
+    return make(path or None)
+
+
+def _plugin(kind: str, name: str, spec: str | None = None, hint: str = ""):
+    """A registered plug-in, or an :class:`InputError` naming the registered ones."""
     try:
-        make = registry.load("body", kind)
+        return registry.load(kind, name)
     except KeyError as exc:
         raise InputError(
-            f"unknown body {spec!r}; registered: {', '.join(registry.names('body'))} "
-            f"(e.g. 'skeleton' or 'smpl:PATH')"
+            f"unknown {kind} {spec or name!r}; registered: {', '.join(registry.names(kind))}"
+            + (f" ({hint})" if hint else "")
         ) from exc
-    return make(path or None)
 
 
 def evaluate(surrogate: Any, windows: Windows, batch_size: int = 256) -> dict[str, float]:
@@ -303,12 +302,7 @@ def _load(dataset, seed: int, body, progress: bool, params: Mapping | None) -> P
 
 
 def _scorer_class(name: str):
-    try:
-        return registry.load("scorer", name)
-    except KeyError as exc:
-        raise InputError(
-            f"unknown scorer {name!r}; registered: {', '.join(registry.names('scorer'))}"
-        ) from exc
+    return _plugin("scorer", name)
 
 
 def check_seed_value(seed: Any) -> None:

@@ -11,8 +11,6 @@ trial is a new placement.
 
 from __future__ import annotations
 
-import hashlib
-import json
 import os
 from collections.abc import Callable, Sequence
 from math import comb
@@ -22,6 +20,7 @@ import optuna
 
 from placement.core.candidates import Candidate
 from placement.core.errors import InputError
+from placement.core.io import content_hash
 
 from .base import SearchContext, SearchResult, Strategy, check_positive_int
 
@@ -154,20 +153,16 @@ class OptunaStrategy(Strategy):
         return self.sampler or ("nsgaii" if self.multi_objective else "tpe")
 
     def _default_study_name(self, ctx: SearchContext) -> str:
-        key = json.dumps(
-            {
-                "k": ctx.k,
-                "pool": ctx.pool.names,
-                "constraints": ctx.constraints.to_dict(),
-                "scorer": ctx.scorer.describe(),
-                "multi": self.multi_objective,
-                "sampler": self.sampler_name,
-                "seed": ctx.seed,
-            },
-            sort_keys=True,
-            default=str,
-        )
-        return "imuopt-" + hashlib.sha1(key.encode()).hexdigest()[:12]
+        key = {
+            "k": ctx.k,
+            "pool": ctx.pool.names,
+            "constraints": ctx.constraints.to_dict(),
+            "scorer": ctx.scorer.describe(),
+            "multi": self.multi_objective,
+            "sampler": self.sampler_name,
+            "seed": ctx.seed,
+        }
+        return "imuopt-" + content_hash(key, 12)
 
     def search(self, ctx: SearchContext) -> SearchResult:
         # Optuna logs every trial at INFO; quiet it for this search only
