@@ -169,6 +169,8 @@ class Workbench:
     scorer: Scorer
     training: dict[str, Any]
     config: dict[str, Any] = field(default_factory=dict)
+    #: what scorers of other fidelities are built from (verification)
+    setup: Any = None
 
 
 def prepare(
@@ -290,7 +292,7 @@ def prepare(
         "split_subjects": subjects,
     }
     config["scorer"] = the_scorer.describe()
-    return Workbench(data, train_w, val_w, test_w, model, the_scorer, info, config)
+    return Workbench(data, train_w, val_w, test_w, model, the_scorer, info, config, setup)
 
 
 def _load(dataset, seed: int, body, progress: bool, params: Mapping | None) -> PoseDataset:
@@ -324,6 +326,7 @@ def select_sensors(
     strategy_params: Mapping[str, Any] | None = None,
     references: Sequence[str] = ("dip6", "all"),
     workbench: Workbench | None = None,
+    verify: int | Mapping[str, Any] | None = None,
     **prepare_kwargs: Any,
 ) -> Selection:
     """Choose ``k`` sensor sites with a search strategy.
@@ -350,12 +353,22 @@ def select_sensors(
         (reported as ``all24`` for the SMPL joints, ``all17`` for DIP-IMU's sensors).
     workbench : Workbench, optional
         Reuse data, surrogate and scorer from :func:`prepare` instead of building them.
+    verify : int or mapping, optional
+        Verify by retraining (:func:`placement.verify.verify`): the ``verify`` best distinct
+        placements of the search go through successive halving (fine-tune, then retrain) and
+        the winner is retrained with several seeds and compared, on the held-out test
+        subjects, with the runner-up and the references (paired differences with 95 %
+        intervals and p-values).  A mapping gives :class:`placement.verify.VerifyConfig`
+        fields (``n``, ``eta``, ``finetune_epochs``, ``retrain_epochs``, ``seeds``,
+        ``references``, ``n_jobs``).  The returned placement is then the verified winner, and
+        ``Selection.verification`` holds the evidence.
 
     Returns
     -------
     Selection
         ``sites``, ``score``, ``importances``/``ranking`` where the strategy has them,
-        ``references``, ``cost``, ``seed`` and the full ``config``.
+        ``references``, ``cost``, ``seed``, the full ``config`` and, with ``verify``,
+        ``verification``.
 
     Examples
     --------
@@ -376,6 +389,7 @@ def select_sensors(
         )
     if isinstance(budget, Mapping):
         budget = Budget(**budget)
+    verify_config = _verify_config(verify, references)
     if workbench is None:
         prepare_kwargs.setdefault("progress", True)
         resolve_cache_dir(prepare_kwargs.get("cache_dir"))
@@ -389,6 +403,12 @@ def select_sensors(
             prepare_kwargs.get("dataset_params"),
         )
         full_pool = data.pool
+        split = prepare_kwargs.get("split", DEFAULT_SPLIT)
+        if verify_config is not None and not data.preferred_split and split[1] <= 0:
+            raise InputError(
+                "verification compares placements on held-out test subjects: give the test "
+                "split a share (split=(val, test) with test > 0, --split VAL TEST)"
+            )
     else:
         data, full_pool = None, workbench.scorer.pool
     # everything a search will check, checked now: before minutes of training
@@ -426,8 +446,111 @@ def select_sensors(
     sel.config.update({"main": wb.config, "surrogate_training": _training_summary(wb.training)})
     if workbench is None and wb.training and not wb.training.get("cached", False):
         sel.cost["trainings"] = sel.cost.get("trainings", 0) + 1  # the surrogate it trained
+    if verify_config is not None:
+        _verify_into(sel, wb, verify_config, constraints, progress)
     sel.cost["total_seconds"] = round(time.perf_counter() - start, 3)
     return sel
+
+
+def stability(
+    k: int,
+    strategy: str = "ablation",
+    *,
+    dataset: str | PoseDataset = "synthetic",
+    surrogate: str = "transformer",
+    seed: int = 0,
+    resamples: int = 10,
+    threshold: float = 0.8,
+    window: int = 64,
+    stride: int = 32,
+    split: tuple[float, float] = DEFAULT_SPLIT,
+    dataset_params: Mapping[str, Any] | None = None,
+    body: str | None = None,
+    train: Mapping[str, Any] | None = None,
+    surrogate_params: Mapping[str, Any] | None = None,
+    strategy_params: Mapping[str, Any] | None = None,
+    pool: Sequence[str] | None = None,
+    constraints: Constraints | Mapping | None = None,
+    size: str = "small",
+    any_subset: bool = False,
+    cache_dir: str | Path | None = None,
+    progress: bool = True,
+):
+    """How often each site is chosen when the training subjects are resampled
+    (:func:`placement.stability.selection_stability`): ``resamples`` surrogates, one search
+    each, on the same validation subjects.  Returns a
+    :class:`~placement.stability.StabilityResult`."""
+    from placement.stability import selection_stability
+
+    check_seed_value(seed)
+    resolve_cache_dir(cache_dir)
+    data = _load(dataset, seed, body, progress, dataset_params)
+    if not isinstance(constraints, Constraints):
+        constraints = Constraints.from_dict(constraints)
+    train_w, val_w, _, _ = data.split_windows(window, stride, split=tuple(split), seed=seed)
+    return selection_stability(
+        k,
+        strategy,
+        train_w,
+        val_w,
+        surrogate=surrogate,
+        resamples=resamples,
+        threshold=threshold,
+        seed=seed,
+        strategy_params=strategy_params,
+        size=size,
+        any_subset=any_subset,
+        surrogate_params=surrogate_params,
+        train_config=train,
+        pool=pool,
+        constraints=constraints,
+        cache_dir=cache_dir,
+        progress=progress,
+    )
+
+
+def _verify_config(verify: Any, references: Sequence[str]):
+    """A VerifyConfig from ``verify=N`` or a mapping of its fields (None: no verification)."""
+    from placement.verify import VerifyConfig
+
+    if verify is None or verify is False:
+        return None
+    if isinstance(verify, VerifyConfig):
+        return verify
+    if isinstance(verify, Mapping):
+        fields = set(VerifyConfig.__dataclass_fields__)
+        unknown = sorted(set(verify) - fields)
+        if unknown:
+            raise InputError(
+                f"unknown verify options {unknown}; known: {', '.join(sorted(fields))}"
+            )
+        return VerifyConfig(**{"references": tuple(references), **verify})
+    if isinstance(verify, bool) or not isinstance(verify, int):
+        raise InputError(f"verify must be a number of candidates or a mapping; got {verify!r}")
+    return VerifyConfig(n=verify, references=tuple(references))
+
+
+def _verify_into(sel: Selection, wb: Workbench, config, constraints, progress: bool) -> None:
+    from placement.verify import verify
+
+    if wb.setup is None:
+        raise InputError("verification needs a workbench made by prepare() (it holds the setup)")
+    if wb.test is wb.val:
+        raise InputError(
+            "verification compares placements on held-out test subjects, and this split has "
+            "none; give the test split a share (split=(val, test) with test > 0)"
+        )
+    start = time.perf_counter()
+    result = verify(
+        sel, wb.setup, wb.scorer, wb.test, config, constraints=constraints, progress=progress
+    )
+    result["cost"]["seconds"] = round(time.perf_counter() - start, 3)
+    winner = Candidate.from_sites(wb.scorer.pool, result["winner"])
+    if winner.sites != sel.sites:
+        sel.sites = winner.sites
+        sel.score = wb.scorer.score_one(winner)
+    sel.verification = result
+    sel.cost["trainings"] = sel.cost.get("trainings", 0) + result["cost"]["trainings"]
 
 
 def _training_summary(info: Mapping[str, Any]) -> dict[str, Any]:

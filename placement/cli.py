@@ -17,6 +17,7 @@ from pathlib import Path
 from placement.core import registry
 from placement.core.constraints import Constraints
 from placement.core.errors import ImuoptError, InputError
+from placement.core.io import atomic_write_text
 
 
 def _json_option(value: str | None, option: str):
@@ -74,6 +75,9 @@ def _cmd_select(args: argparse.Namespace) -> int:
         d["forbidden"] = sorted(set(d["forbidden"]) | set(args.forbidden or ()))
         constraints = Constraints.from_dict(d)
     budget = {"evaluations": args.budget} if args.budget is not None else None
+    verify = _json_object(args.verify_params, "--verify-params")
+    if args.verify is not None:
+        verify = {**(verify or {}), "n": args.verify}
     out = _writable_folder(args.out)
     sel = select_sensors(
         args.k,
@@ -98,6 +102,7 @@ def _cmd_select(args: argparse.Namespace) -> int:
         pool=args.pool,
         cache_dir=args.cache_dir,
         progress=not args.quiet,
+        verify=verify,
     )
     training = sel.config["surrogate_training"]
     if training["val_loss"] is not None:
@@ -109,6 +114,13 @@ def _cmd_select(args: argparse.Namespace) -> int:
         print(sel.to_frame().to_string(float_format=lambda v: f"{v:.5f}"))
         print()
     print(sel.summary())
+    if sel.verification is not None:
+        from placement.verify import verification_table
+
+        print()
+        print(verification_table(sel.verification))
+        if list(sel.verification["search_choice"]) != list(sel.sites):
+            print(f"  (the search chose {', '.join(sel.verification['search_choice'])})")
     print(f"\ncost: {sel.cost}")
     stem = f"selection-{sel.strategy}-{args.surrogate}-k{sel.k}-seed{sel.seed}"
     path = sel.save(out / f"{stem}.json")
@@ -121,6 +133,42 @@ def _cmd_select(args: argparse.Namespace) -> int:
         print(f"wrote {png}")
     else:
         print(f"no importance chart: the {sel.strategy} strategy gives no per-site importances")
+    return 0
+
+
+def _cmd_stability(args: argparse.Namespace) -> int:
+    from placement.api import stability
+    from placement.plotting import importance_bars
+
+    out = _writable_folder(args.out)
+    result = stability(
+        args.k,
+        args.strategy,
+        dataset=args.dataset,
+        surrogate=args.surrogate,
+        seed=args.seed,
+        resamples=args.resamples,
+        threshold=args.threshold,
+        dataset_params=_json_object(args.dataset_params, "--dataset-params"),
+        train=_json_object(args.train, "--train"),
+        surrogate_params=_json_object(args.surrogate_params, "--surrogate-params"),
+        strategy_params=_json_object(args.strategy_params, "--strategy-params"),
+        cache_dir=args.cache_dir,
+        progress=not args.quiet,
+    )
+    print(result.summary())
+    stem = f"stability-{args.strategy}-{args.surrogate}-k{args.k}-seed{args.seed}"
+    path = atomic_write_text(out / f"{stem}.json", json.dumps(result.to_dict(), indent=1))
+    png = out / f"{stem}.png"
+    importance_bars(
+        result.frequencies,
+        result.core,
+        png,
+        title=f"selection frequency over {args.resamples} resamples ({args.strategy})",
+        ylabel="share of resamples choosing the site",
+        selected_label="core",
+    )
+    print(f"wrote {path} and {png}")
     return 0
 
 
@@ -197,6 +245,15 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _at_least_two(text: str) -> int:
+    value = _int(text)
+    if value < 2:
+        raise argparse.ArgumentTypeError(
+            f"must be at least 2 (a winner and a runner-up); got {text}"
+        )
+    return value
+
+
 def _non_negative_int(text: str) -> int:
     value = _int(text)
     if value < 0:
@@ -263,11 +320,39 @@ def build_parser() -> argparse.ArgumentParser:
         metavar=("VAL", "TEST"),
         help="fractions of subjects held out for validation and test (default 0.2 0.2)",
     )
+    s.add_argument(
+        "--verify",
+        type=_at_least_two,
+        metavar="N",
+        help="verify by retraining: successive halving over the search's N best placements, "
+        "then the winner against dip6 and all sites on held-out subjects, with statistics",
+    )
+    s.add_argument(
+        "--verify-params",
+        help='JSON VerifyConfig fields, e.g. \'{"seeds": [0, 1], "retrain_epochs": 3}\'',
+    )
     s.add_argument("--seed", type=_non_negative_int, default=0)
     s.add_argument("--out", default="imuopt-out", help="output folder (JSON, PNG)")
     s.add_argument("--cache-dir", default=None, help="trained-model cache ('' disables)")
     s.add_argument("--quiet", action="store_true", help="no progress bars")
     s.set_defaults(func=_cmd_select)
+
+    sb = sub.add_parser("stability", help="selection frequency over resampled training subjects")
+    sb.add_argument("--k", type=_positive_int, default=6)
+    sb.add_argument("--strategy", default="ablation")
+    sb.add_argument("--surrogate", default="transformer")
+    sb.add_argument("--resamples", type=_at_least_two, default=10)
+    sb.add_argument("--threshold", type=float, default=0.8, help="frequency of a core site")
+    sb.add_argument("--dataset", default="synthetic")
+    sb.add_argument("--dataset-params")
+    sb.add_argument("--strategy-params")
+    sb.add_argument("--surrogate-params")
+    sb.add_argument("--train")
+    sb.add_argument("--seed", type=_non_negative_int, default=0)
+    sb.add_argument("--out", default="imuopt-out")
+    sb.add_argument("--cache-dir", default=None)
+    sb.add_argument("--quiet", action="store_true")
+    sb.set_defaults(func=_cmd_stability)
 
     sh = sub.add_parser("show", help="draw stick figures of a synthetic activity")
     sh.add_argument("activity", nargs="?", help=f"one of {', '.join(ACTIVITIES)}")

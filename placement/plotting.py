@@ -99,6 +99,7 @@ def importance_bars(
     *,
     title: str = "Per-site importance",
     ylabel: str = "importance (loss increase when removed)",
+    selected_label: str = "selected",
 ):
     """Bar chart of per-site importances, sorted, chosen sites highlighted (paper figs 1-10)."""
     items = sorted(importances.items(), key=lambda kv: kv[1], reverse=True)
@@ -111,7 +112,7 @@ def importance_bars(
     ax.set_xticks(range(len(names)))
     ax.set_xticklabels(names, rotation=70, ha="right", fontsize=8)
     ax.set_ylabel(ylabel, fontsize=8)
-    ax.set_title(title + (" (orange = selected)" if selected else ""), fontsize=10)
+    ax.set_title(title + (f" (orange = {selected_label})" if selected else ""), fontsize=10)
     fig.tight_layout()
     if path is not None:
         fig.savefig(path, dpi=110)

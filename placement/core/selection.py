@@ -43,6 +43,10 @@ class Selection:
         Scores of reference placements (e.g. ``dip6``, ``all24``) under the same scorer.
     extra : dict
         Strategy-specific results (e.g. a Pareto front).
+    verification : dict or None
+        With ``select_sensors(verify=N)``: the successive-halving rungs, each verified
+        placement's retrained test metrics with intervals, and the paired comparisons of the
+        winner with the runner-up and the references (see :mod:`placement.verify`).
     """
 
     sites: tuple[str, ...]
@@ -59,6 +63,7 @@ class Selection:
     config: dict[str, Any] = field(default_factory=dict)
     references: dict[str, dict] = field(default_factory=dict)
     extra: dict[str, Any] = field(default_factory=dict)
+    verification: dict[str, Any] | None = None
 
     @property
     def support_(self) -> tuple[str, ...]:

@@ -64,6 +64,26 @@ class Windows:
             self.x[:, :, idx], self.y, self.subjects, self.activities, self.sources, pool, self.fps
         )
 
+    def masked(self, sites: Sequence[str]) -> Windows:
+        """The same pool with every site but ``sites`` zeroed (the masking convention), e.g. to
+        fine-tune a whole-pool surrogate on one candidate."""
+        keep = torch.tensor([n in set(sites) for n in self.pool.names], dtype=self.x.dtype)
+        return Windows(
+            self.x * keep[:, None],
+            self.y,
+            self.subjects,
+            self.activities,
+            self.sources,
+            self.pool,
+            self.fps,
+        )
+
+    @property
+    def sequences(self) -> np.ndarray:
+        """A label per window naming its subject and activity, shape (N,): the unit paired
+        statistics resample (windows of one sequence are not independent)."""
+        return np.char.add(np.char.add(self.subjects.astype(str), "/"), self.activities.astype(str))
+
     def where(self, activity: str | None = None, subject: str | None = None) -> Windows:
         keep = np.ones(len(self), dtype=bool)
         if activity is not None:

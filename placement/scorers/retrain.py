@@ -10,9 +10,11 @@ from __future__ import annotations
 import json
 import os
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from placement.core import registry
 from placement.core.cache import resolve_cache_dir
@@ -21,10 +23,30 @@ from placement.core.errors import InputError
 from placement.core.io import atomic_write_text, content_hash, read_json
 from placement.core.scoring import Scorer
 from placement.data.windows import Windows
+from placement.metrics import per_window_errors
 from placement.scorers.setup import ScorerSetup
-from surrogates.evaluation import evaluate
+from surrogates.evaluation import evaluate, predict_batched
 from surrogates.model import build_surrogate
 from surrogates.training import TRAINING_VERSION, TrainConfig, fit, torch_threads
+
+
+def _train_and_errors(
+    arch: str,
+    size: str,
+    params: dict,
+    config: TrainConfig,
+    train: Windows,
+    val: Windows,
+    test: Windows,
+    threads: int | None,
+) -> dict[str, list[float]]:
+    """Train one candidate's surrogate and return its per-window errors on ``test``."""
+    with torch_threads(threads):
+        model = build_surrogate(arch, len(train.pool), seed=config.seed, size=size, **params)
+        fit(model, train, val, config, progress=False)
+        pred = predict_batched(model, test.flat)
+        errors = per_window_errors(pred, test.y, fps=test.fps)
+        return {k: v.tolist() for k, v in errors.items()}
 
 
 def _train_and_score(
@@ -188,3 +210,87 @@ class RetrainScorer(Scorer):
                 record = {"sites": list(candidates[i].sites), "metrics": metrics}
                 atomic_write_text(path, json.dumps(record))
         return [results[i] for i in range(len(candidates))]
+
+    def per_window(
+        self,
+        candidates: Sequence[Candidate],
+        windows: Windows,
+        seeds: Sequence[int],
+        *,
+        progress: bool = False,
+    ) -> list[dict[str, np.ndarray]]:
+        """Each candidate retrained once per seed and scored window by window.
+
+        Parameters
+        ----------
+        candidates : sequence of Candidate
+        windows : Windows
+            Held-out windows over the scorer's pool (e.g. the test split).
+        seeds : sequence of int
+            Training seeds (initialisation and data order).
+        progress : bool
+
+        Returns
+        -------
+        list of dict
+            Per candidate, metric -> array of shape (len(seeds), len(windows)).  Every
+            (candidate, seed) is cached on disk, so a resumed verification retrains nothing
+            it finished.
+        """
+        from tqdm.auto import tqdm
+
+        if windows.pool != self.pool:
+            raise InputError("the evaluation windows must cover the scorer's pool")
+        jobs, results = [], {}
+        for ci, c in enumerate(candidates):
+            for si, seed in enumerate(seeds):
+                path = self._path_for(c, seed, windows)
+                record = read_json(path) if path is not None and path.exists() else None
+                if isinstance(record, dict) and isinstance(record.get("errors"), dict):
+                    results[ci, si] = record["errors"]
+                else:
+                    jobs.append((ci, si, seed))
+        parallel = self.n_jobs > 1 and len(jobs) > 1
+        threads = max(1, (os.cpu_count() or 1) // self.n_jobs) if parallel else None
+        args = [
+            (
+                self.arch,
+                self.size,
+                self.surrogate_params,
+                replace(self.train_config, seed=seed),
+                self.train.with_sites(candidates[ci].sites),
+                self.val.with_sites(candidates[ci].sites),
+                windows.with_sites(candidates[ci].sites),
+                threads,
+            )
+            for ci, _, seed in jobs
+        ]
+        if parallel:
+            from joblib import Parallel, delayed
+
+            outs = Parallel(n_jobs=self.n_jobs, backend="loky")(
+                delayed(_train_and_errors)(*a) for a in args
+            )
+        else:
+            bar = tqdm(args, desc="retrain", disable=not progress, leave=False)
+            outs = [_train_and_errors(*a) for a in bar]
+        for (ci, si, seed), errors in zip(jobs, outs):
+            results[ci, si] = errors
+            self.cost.trainings += 1
+            path = self._path_for(candidates[ci], seed, windows)
+            if path is not None:
+                record = {"sites": list(candidates[ci].sites), "seed": seed, "errors": errors}
+                atomic_write_text(path, json.dumps(record))
+        out = []
+        for ci in range(len(candidates)):
+            metrics = results[ci, 0].keys()
+            out.append(
+                {m: np.array([results[ci, si][m] for si in range(len(seeds))]) for m in metrics}
+            )
+        return out
+
+    def _path_for(self, candidate: Candidate, seed: int, windows: Windows) -> Path | None:
+        if self.cache_root is None:
+            return None
+        key = content_hash([self.key(candidate), seed, windows.fingerprint()], 20)
+        return self.cache_root / "per-window" / f"{key}.json"

@@ -1,0 +1,151 @@
+"""The fine-tune scorer: a middle fidelity between masking and retraining.
+
+An any-subset surrogate (trained with random site masks) is a weight-sharing "supernet" over
+every placement.  For a candidate, a copy of it trains a few more epochs on the candidate's
+sites only (the others zeroed, as the masking convention has it) and is scored on the
+validation windows.  That costs a few epochs instead of a whole training, and it reads each
+placement's real information content better than zeroing sites of a model that never trained
+without them.  Metrics are cached on disk like the retrain scorer's.
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import json
+from collections.abc import Sequence
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+from placement.core.cache import resolve_cache_dir
+from placement.core.candidates import Candidate
+from placement.core.errors import InputError
+from placement.core.io import atomic_write_text, content_hash, read_json
+from placement.core.scoring import Scorer
+from placement.data.windows import Windows
+from placement.scorers.setup import ScorerSetup
+from surrogates.evaluation import evaluate
+from surrogates.model import PoseSurrogate
+from surrogates.training import TRAINING_VERSION, TrainConfig, fit
+
+
+def _weights_hash(model: PoseSurrogate) -> str:
+    h = hashlib.sha1()
+    for t in model.state_dict().values():
+        h.update(t.detach().cpu().numpy().tobytes())
+    return h.hexdigest()[:16]
+
+
+class FinetuneScorer(Scorer):
+    """Score a candidate by fine-tuning a copy of an any-subset surrogate on its sites.
+
+    Parameters
+    ----------
+    base : PoseSurrogate
+        Trained with ``any_subset=True`` over the whole pool.
+    train, val : Windows
+        Whole-pool windows; absent sites are zeroed for each candidate.
+    train_config : TrainConfig
+        The fine-tuning budget (a few epochs; ``patience`` keeps the best epoch).
+    objective : str
+    cache_dir : path, optional
+        Metrics cache (``$IMUOPT_CACHE/finetune``); ``""`` disables it.
+    base_key : str, optional
+        Identifies the base model in cache keys (its training cache key); computed from its
+        weights when omitted.
+    """
+
+    name = "finetune"
+
+    def __init__(
+        self,
+        base: PoseSurrogate,
+        train: Windows,
+        val: Windows,
+        *,
+        train_config: TrainConfig = TrainConfig(epochs=2, patience=2),
+        objective: str = "loc_rot_err",
+        cache_dir: str | Path | None = None,
+        base_key: str | None = None,
+    ):
+        super().__init__(val.pool, objective)
+        if not getattr(base, "any_subset", False):
+            raise InputError(
+                "the fine-tune scorer starts from an any-subset surrogate (trained with random "
+                "site masks): train it with any_subset=True"
+            )
+        if train.pool != val.pool:
+            raise InputError("train and validation windows must cover the same pool")
+        self.base, self.train, self.val = base, train, val
+        self.train_config = train_config
+        root = resolve_cache_dir(cache_dir)
+        self.cache_root = root / "finetune" if root is not None else None
+        self._key = content_hash(
+            {
+                "base": base_key or _weights_hash(base),
+                "data": [train.fingerprint(), val.fingerprint()],
+                "train": asdict(train_config) | {"threads": None},
+                "version": TRAINING_VERSION,
+            }
+        )
+        self.training: dict[str, Any] = {}
+
+    @classmethod
+    def from_setup(cls, setup: ScorerSetup, **train_options: Any) -> FinetuneScorer:
+        """Train (or load) the any-subset supernet, then fine-tune per candidate
+        (``train_options``: the fine-tuning TrainConfig, 2 epochs unless given)."""
+        from surrogates.training import train_surrogate
+
+        base, info = train_surrogate(
+            setup.arch,
+            setup.train,
+            setup.val,
+            size=setup.size,
+            any_subset=True,
+            surrogate_params=setup.surrogate_params,
+            train=setup.train_config,
+            seed=setup.seed,
+            cache_dir=setup.cache_dir,
+            progress=setup.progress,
+        )
+        config = TrainConfig.from_dict(train_options, epochs=2, patience=2, seed=setup.seed)
+        scorer = cls(
+            base,
+            setup.train,
+            setup.val,
+            train_config=config,
+            objective=setup.objective,
+            cache_dir=setup.cache_dir,
+            base_key=info.get("key"),
+        )
+        scorer.training = info
+        if not info.get("cached"):
+            scorer.cost.trainings += 1
+        return scorer
+
+    def describe(self) -> dict:
+        return {**super().describe(), "train": asdict(self.train_config), "base": self._key}
+
+    def _path(self, candidate: Candidate) -> Path | None:
+        if self.cache_root is None:
+            return None
+        return self.cache_root / f"{content_hash([self._key, list(candidate.sites)], 20)}.json"
+
+    def _evaluate(self, candidates: Sequence[Candidate]) -> list[dict[str, float]]:
+        out = []
+        for c in candidates:
+            path = self._path(c)
+            record = read_json(path) if path is not None and path.exists() else None
+            if isinstance(record, dict) and isinstance(record.get("metrics"), dict):
+                out.append(record["metrics"])
+                continue
+            model = copy.deepcopy(self.base)
+            val = self.val.masked(c.sites)
+            fit(model, self.train.masked(c.sites), val, self.train_config, progress=False)
+            metrics = evaluate(model, val)
+            self.cost.trainings += 1
+            if path is not None:
+                atomic_write_text(path, json.dumps({"sites": list(c.sites), "metrics": metrics}))
+            out.append(metrics)
+        return out

@@ -1,0 +1,299 @@
+"""Verified placements: successive halving from cheap to expensive scorers, ending in
+retraining with several seeds and paired statistics against reference placements.
+
+A search's cheap scorer ranks placements only loosely like retraining does, so its answer is a
+shortlist, not a verdict.  :func:`verify` takes the N best distinct placements the search
+evaluated and promotes them through rungs of rising fidelity, keeping the best ``1/eta`` at
+each (at least two, so there is always a runner-up):
+
+1. ``finetune``: a copy of the any-subset supernet trained a few epochs on each candidate's
+   sites (:class:`~placement.scorers.finetune.FinetuneScorer`);
+2. ``retrain``: a fresh surrogate per candidate, trained on only its sites
+   (:class:`~placement.scorers.retrain.RetrainScorer`), scored on the validation subjects;
+3. the winner, the runner-up and the references are retrained with every seed and scored
+   window by window on the held-out *test* subjects; each reference is compared with the
+   winner by :func:`placement.stats.paired_difference`.
+
+Rungs compare different scorers, not epochs of one training, so the synchronous halving is
+written out here (a dozen lines) rather than driven through Optuna's per-epoch pruners, which
+assume one trial whose intermediate values rise in fidelity step by step.  Every rung's work
+is cached on disk by its scorer, so an interrupted verification resumes where it stopped.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from tqdm.auto import tqdm
+
+from placement.core.candidates import Candidate
+from placement.core.constraints import Constraints
+from placement.core.errors import InputError
+from placement.core.metric_names import SUMMARY_METRICS, unit_symbol
+from placement.core.scoring import Scorer
+from placement.core.selection import Selection
+from placement.data.windows import Windows
+from placement.scorers.setup import ScorerSetup
+from placement.stats import mean_interval, paired_difference
+
+__all__ = ["Rung", "candidates_from_selection", "successive_halving", "verify"]
+
+
+@dataclass
+class Rung:
+    """One fidelity level: a name and the scorer that ranks candidates there."""
+
+    name: str
+    scorer: Scorer
+
+
+def successive_halving(
+    candidates: Sequence[Candidate],
+    rungs: Sequence[Rung],
+    *,
+    eta: float = 2.0,
+    min_keep: int = 2,
+    progress: bool = False,
+) -> tuple[list[Candidate], list[dict[str, Any]]]:
+    """Score the survivors at each rung and keep the best ``ceil(n / eta)`` (>= ``min_keep``).
+
+    Returns
+    -------
+    survivors : list of Candidate
+        Ranked by the last rung, best first.
+    history : list of dict
+        Per rung: its name, every candidate scored there (ranked) and how many went on.
+    """
+    if eta <= 1:
+        raise InputError(f"eta must be > 1 (the fraction kept is 1/eta); got {eta}")
+    alive = list(dict.fromkeys(candidates))  # distinct, order kept
+    history = []
+    for i, rung in enumerate(tqdm(rungs, desc="verify", disable=not progress, leave=False)):
+        scores = rung.scorer.score(alive)
+        obj = rung.scorer.objective
+        order = sorted(range(len(alive)), key=lambda j: scores[j][obj])
+        ranked = [alive[j] for j in order]
+        last = i == len(rungs) - 1
+        keep = len(ranked) if last else max(min_keep, math.ceil(len(ranked) / eta))
+        history.append(
+            {
+                "rung": rung.name,
+                "scorer": rung.scorer.describe(),
+                "ranked": [{"sites": list(alive[j].sites), "score": scores[j]} for j in order],
+                "kept": min(keep, len(ranked)),
+            }
+        )
+        alive = ranked[:keep]
+    return alive, history
+
+
+def candidates_from_selection(
+    selection: Selection, scorer: Scorer, n: int, constraints: Constraints | None = None
+) -> list[Candidate]:
+    """The ``n`` best distinct k-site placements a search evaluated (by its own score).
+
+    A search that evaluated fewer (ablation scores one placement) is topped up with single
+    swaps of its choice, the weakest member out and the next site of its ranking (or pool
+    order) in, keeping the constraints; those are scored with ``scorer`` (the search's).
+    """
+    pool, k, obj = scorer.pool, selection.k, selection.objective
+    constraints = constraints or Constraints()
+    best: dict[frozenset[str], float] = {}
+    for t in selection.trace:
+        sites = frozenset(t["sites"])
+        if len(sites) == k and obj in t["score"]:
+            best[sites] = t["score"][obj]
+    chosen = Candidate.from_sites(pool, selection.sites)
+    best.setdefault(chosen.members, selection.score[obj])
+    if len(best) < n:
+        order = list(selection.ranking or selection.pool)
+        members = [s for s in order if s in chosen.members][::-1]  # weakest first
+        outsiders = [s for s in order if s not in chosen.members and s in selection.pool]
+        extra = []
+        for out in members:
+            for inn in outsiders:
+                alt = Candidate(pool, (chosen.members - {out}) | {inn})
+                if alt.members not in best and constraints.satisfied(alt):
+                    extra.append(alt)
+        for cand, s in zip(extra[: n - len(best)], scorer.score(extra[: n - len(best)])):
+            best[cand.members] = s[obj]
+    ranked = sorted(best, key=lambda m: (best[m], sorted(m)))
+    return [Candidate(pool, m) for m in ranked[:n]]
+
+
+@dataclass
+class VerifyConfig:
+    """Budgets of a verification (recorded with its results).
+
+    Parameters
+    ----------
+    n : int
+        Candidates taken from the search (the first rung's width).
+    eta : float
+        Each rung keeps the best ``1/eta``.
+    finetune_epochs : int
+        Fine-tuning epochs per candidate (0 skips the rung).
+    retrain_epochs : int
+        Epochs of every retraining (the retrain rung and the final comparison).
+    seeds : sequence of int
+        Retraining seeds of the final comparison.
+    references : sequence of str
+        Presets compared with the winner (``"all"``: the whole pool).
+    n_jobs : int
+        Retrainings in parallel processes.
+    """
+
+    n: int = 8
+    eta: float = 2.0
+    finetune_epochs: int = 2
+    retrain_epochs: int = 5
+    seeds: Sequence[int] = (0, 1, 2)
+    references: Sequence[str] = ("dip6", "all")
+    n_jobs: int = 1
+
+    def __post_init__(self) -> None:
+        if isinstance(self.n, bool) or not isinstance(self.n, int) or self.n < 2:
+            raise InputError(f"verify needs n >= 2 candidates (winner and runner-up); got {self.n}")
+        if not self.seeds:
+            raise InputError("verify needs at least one retraining seed")
+        if self.retrain_epochs < 1 or self.finetune_epochs < 0:
+            raise InputError("retrain_epochs must be >= 1 and finetune_epochs >= 0")
+
+
+def verify(
+    selection: Selection,
+    setup: ScorerSetup,
+    cheap: Scorer,
+    test: Windows,
+    config: VerifyConfig | None = None,
+    *,
+    constraints: Constraints | None = None,
+    progress: bool = False,
+) -> dict[str, Any]:
+    """Promote a search's best placements through rising fidelities and compare the winner
+    with references on held-out test windows.
+
+    Parameters
+    ----------
+    selection : Selection
+        What the search returned (its trace supplies the candidates).
+    setup : ScorerSetup
+        The main path's windows and surrogate settings (for the fine-tune and retrain
+        scorers).
+    cheap : Scorer
+        The search's scorer (to score top-up candidates).
+    test : Windows
+        Held-out test windows over the same pool.
+    config : VerifyConfig, optional
+    constraints : Constraints, optional
+        The search's constraints (top-up candidates keep them).
+    progress : bool
+
+    Returns
+    -------
+    dict
+        ``winner``, ``runner_up``, ``rungs`` (successive-halving history), ``placements``
+        (retrained test metrics with intervals per placement), ``comparisons`` (winner minus
+        each other placement, per metric: mean, interval, p-value), ``config``,
+        ``search_choice``, ``cost``.
+    """
+    from placement.scorers.finetune import FinetuneScorer
+    from placement.scorers.retrain import RetrainScorer
+
+    config = config or VerifyConfig()
+    pool = cheap.pool
+    cands = candidates_from_selection(selection, cheap, config.n, constraints)
+    rungs = []
+    if config.finetune_epochs:
+        ft = FinetuneScorer.from_setup(setup, epochs=config.finetune_epochs)
+        rungs.append(Rung("finetune", ft))
+    retrain = RetrainScorer.from_setup(setup, epochs=config.retrain_epochs, n_jobs=config.n_jobs)
+    rungs.append(Rung("retrain", retrain))
+    survivors, history = successive_halving(
+        cands, rungs, eta=config.eta, min_keep=2, progress=progress
+    )
+    winner, runner_up = survivors[0], survivors[1] if len(survivors) > 1 else None
+    named = {**pool.named_presets(), f"all{len(pool)}": pool.names}
+    final = {"winner": winner}
+    if runner_up is not None:
+        final["runner_up"] = runner_up
+    for ref in config.references:
+        ref = f"all{len(pool)}" if ref == "all" else ref
+        if ref in named:
+            final[ref] = Candidate.from_sites(pool, named[ref])
+    unique = list(dict.fromkeys(final.values()))
+    errors = dict(
+        zip(unique, retrain.per_window(unique, test, list(config.seeds), progress=progress))
+    )
+    seqs = test.sequences
+    placements = {}
+    for label, cand in final.items():
+        placements[label] = {
+            "sites": list(cand.sites),
+            "metrics": {
+                m: dict(zip(("mean", "low", "high"), mean_interval(errors[cand][m], seqs)))
+                for m in SUMMARY_METRICS
+            },
+        }
+    comparisons = {}
+    for label, cand in final.items():
+        if label == "winner":
+            continue
+        comparisons[label] = {
+            m: paired_difference(errors[winner][m], errors[cand][m], seqs).to_dict()
+            for m in SUMMARY_METRICS
+        }
+    return {
+        "winner": list(winner.sites),
+        "runner_up": list(runner_up.sites) if runner_up is not None else None,
+        "search_choice": list(selection.sites),
+        "objective": selection.objective,
+        "rungs": history,
+        "placements": placements,
+        "comparisons": comparisons,
+        "test": {
+            "windows": len(test),
+            "subjects": sorted(set(test.subjects.tolist())),
+            "sequences": len(set(seqs.tolist())),
+        },
+        "config": {
+            "n": config.n,
+            "eta": config.eta,
+            "finetune_epochs": config.finetune_epochs,
+            "retrain_epochs": config.retrain_epochs,
+            "seeds": list(config.seeds),
+            "references": list(config.references),
+        },
+        "cost": {
+            "candidates": len(cands),
+            "trainings": sum(r.scorer.cost.trainings for r in rungs),
+        },
+    }
+
+
+def verification_table(verification: dict[str, Any], metric: str | None = None) -> str:
+    """The verification as text: each placement's retrained test error with its interval,
+    then one line per comparison with the winner."""
+    metric = metric or verification["objective"]
+    unit = unit_symbol(metric)
+    cfg, test = verification["config"], verification["test"]
+    lines = [
+        f"verification: {len(cfg['seeds'])} retraining seeds x {cfg['retrain_epochs']} epochs, "
+        f"tested on {len(test['subjects'])} held-out subject(s) ({test['sequences']} sequences, "
+        f"{test['windows']} windows); {metric} {unit}, mean [95 % CI]",
+    ]
+    for label, p in verification["placements"].items():
+        m = p["metrics"][metric]
+        lines.append(
+            f"  {label:<12} {m['mean']:8.2f} [{m['low']:.2f}, {m['high']:.2f}]  "
+            f"{', '.join(p['sites'])}"
+        )
+    from placement.stats import PairedComparison
+
+    for label, comp in verification["comparisons"].items():
+        c = PairedComparison(**{k: v for k, v in comp[metric].items() if k != "significant"})
+        lines.append("  " + c.verdict("winner", label, unit))
+    return "\n".join(lines)

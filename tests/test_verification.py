@@ -1,0 +1,271 @@
+"""Verified placements: paired statistics, successive halving, the fine-tune scorer, and the
+verification stage of select_sensors / the CLI (resumable)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from placement.api import select_sensors
+from placement.cli import main
+from placement.core.candidates import Candidate
+from placement.core.errors import InputError
+from placement.core.scoring import Scorer
+from placement.core.sites import SMPL_SITES
+from placement.scorers.finetune import FinetuneScorer
+from placement.stats import mean_interval, paired_difference
+from placement.testing import check_scorer, signal_dataset
+from placement.verify import Rung, successive_halving
+from surrogates.training import TrainConfig, train_surrogate
+
+from .conftest import TINY_DATA, TINY_NET
+
+
+def _paired(delta: float, n_seq=12, per_seq=8, n_seeds=3, seed=0):
+    """Errors of two placements on the same windows: shared difficulty per window and seed,
+    plus independent noise, and a true difference ``delta`` (a - b)."""
+    rng = np.random.default_rng(seed)
+    difficulty = rng.normal(10, 3, size=(n_seeds, n_seq * per_seq))
+    b = difficulty + rng.normal(0, 0.5, size=difficulty.shape)
+    a = difficulty + delta + rng.normal(0, 0.5, size=difficulty.shape)
+    seqs = np.repeat([f"s{i}" for i in range(n_seq)], per_seq)
+    return a, b, seqs
+
+
+def test_paired_difference_finds_a_known_difference():
+    a, b, seqs = _paired(-1.0)
+    c = paired_difference(a, b, seqs)
+    assert c.low < -1.0 < c.high and c.high < 0 and c.significant
+    assert c.p_value < 0.01 and c.n_sequences == 12 and c.n_seeds == 3
+    assert c.verdict("winner", "dip6", "°").startswith("winner beats dip6 by 1.0")
+    # unpaired intervals of the two means overlap: pairing is what shows the difference
+    ma, la, ha = mean_interval(a, seqs)
+    mb, lb, hb = mean_interval(b, seqs)
+    assert la < hb
+
+
+def test_paired_difference_shows_no_difference_where_there_is_none():
+    a, b, seqs = _paired(0.0, seed=3)
+    c = paired_difference(a, b, seqs)
+    assert c.low < 0 < c.high and not c.significant and c.p_value > 0.05
+    assert "no difference shown" in c.verdict("winner", "dip6")
+
+
+def test_paired_difference_resamples_sequences_not_windows():
+    """Windows of one sequence share a sequence-level offset: clustering widens the interval
+    (and raises p) against treating every window as independent."""
+    rng = np.random.default_rng(1)
+    seqs = np.repeat([f"s{i}" for i in range(6)], 50)
+    offset = np.repeat(rng.normal(0, 1.0, 6), 50)
+    a = 10 + offset + rng.normal(0, 0.1, 300)
+    b = np.full(300, 10.0)
+    clustered = paired_difference(a, b, seqs)
+    naive = paired_difference(a, b)
+    assert clustered.half_width > 3 * naive.half_width
+    assert clustered.p_value > naive.p_value
+
+
+def test_paired_difference_refuses_unpaired_input():
+    with pytest.raises(InputError, match="paired"):
+        paired_difference(np.ones((2, 5)), np.ones((3, 5)))
+
+
+class NoisyScorer(Scorer):
+    """Known true errors plus seeded noise whose size is the rung's fidelity."""
+
+    name = "noisy"
+
+    def __init__(self, truth, sd, seed):
+        super().__init__(SMPL_SITES)
+        self.truth, self.sd = truth, sd
+        self.rng = np.random.default_rng(seed)
+
+    def _evaluate(self, candidates):
+        out = []
+        for c in candidates:
+            v = self.truth[c.members] + self.rng.normal(0, self.sd)
+            out.append({"loc_rot_err": float(v)})
+        return out
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_successive_halving_keeps_the_true_best(seed):
+    names = SMPL_SITES.names
+    cands = [Candidate(SMPL_SITES, frozenset(names[i : i + 3])) for i in range(0, 24, 3)]
+    truth = {c.members: float(i) for i, c in enumerate(cands)}  # cands[0] is the best
+    order = np.random.default_rng(seed).permutation(len(cands))
+    rungs = [
+        Rung("cheap", NoisyScorer(truth, 0.4, seed)),
+        Rung("better", NoisyScorer(truth, 0.2, seed + 100)),
+        Rung("exact", NoisyScorer(truth, 0.0, seed + 200)),
+    ]
+    survivors, history = successive_halving([cands[i] for i in order], rungs, eta=2)
+    assert survivors[0] == cands[0] and survivors[1] == cands[1]
+    assert [len(h["ranked"]) for h in history] == [8, 4, 2]
+    assert [h["kept"] for h in history] == [4, 2, 2]
+
+
+def test_finetune_scorer_keeps_the_scorer_contract(tmp_path):
+    data = signal_dataset(n=30, t=12)
+    w = data.windows(12, 12)
+    base, info = train_surrogate(
+        "transformer",
+        w,
+        w,
+        any_subset=True,
+        surrogate_params=TINY_NET["transformer"],
+        train={"epochs": 1, "batch_size": 16},
+        cache_dir=tmp_path,
+        progress=False,
+    )
+    cfg = TrainConfig(epochs=1, batch_size=16)
+    check_scorer(lambda: FinetuneScorer(base, w, w, train_config=cfg, cache_dir=""))
+    plain, _ = train_surrogate(
+        "transformer",
+        w,
+        w,
+        surrogate_params=TINY_NET["transformer"],
+        train={"epochs": 1},
+        cache_dir="",
+        progress=False,
+    )
+    with pytest.raises(InputError, match="any-subset"):
+        FinetuneScorer(plain, w, w)
+
+
+VERIFY = {"n": 4, "finetune_epochs": 1, "retrain_epochs": 1, "seeds": [0, 1]}
+SMALL = {
+    "dataset_params": {**TINY_DATA, "n_subjects": 6},
+    "window": 32,
+    "stride": 16,
+    "train": {"epochs": 2, "batch_size": 16},
+    "surrogate_params": TINY_NET["transformer"],
+    "progress": False,
+}
+
+
+def test_verified_selection_records_statistics_and_resumes(tmp_path):
+    first = select_sensors(3, "forward", cache_dir=tmp_path, verify=VERIFY, **SMALL)
+    v = first.verification
+    assert list(first.sites) == v["winner"] and v["runner_up"] and v["winner"] != v["runner_up"]
+    assert [r["rung"] for r in v["rungs"]] == ["finetune", "retrain"]
+    assert [len(r["ranked"]) for r in v["rungs"]] == [4, 2]
+    assert set(v["placements"]) == {"winner", "runner_up", "dip6", "all24"}
+    for label, comp in v["comparisons"].items():
+        c = comp["loc_rot_err"]
+        assert c["low"] <= c["mean"] <= c["high"] and 0 < c["p_value"] <= 1
+        assert c["n_seeds"] == 2, label
+    assert v["cost"]["trainings"] > 0
+    saved = json.loads(first.to_json())
+    assert saved["verification"]["comparisons"]["dip6"]["loc_rot_err"]["n_seeds"] == 2
+    # a second run finds every fine-tune, retrain and per-seed result on disk
+    again = select_sensors(3, "forward", cache_dir=tmp_path, verify=VERIFY, **SMALL)
+    assert again.verification["cost"]["trainings"] == 0
+    assert again.verification["comparisons"] == v["comparisons"]
+
+
+def test_verify_is_checked_before_training(tmp_path):
+    with pytest.raises(InputError, match="n >= 2"):
+        select_sensors(3, "forward", cache_dir=tmp_path, verify=1, **SMALL)
+    with pytest.raises(InputError, match="unknown verify options"):
+        select_sensors(3, "forward", cache_dir=tmp_path, verify={"rounds": 2}, **SMALL)
+    with pytest.raises(InputError, match="held-out test subjects"):
+        select_sensors(3, "forward", cache_dir=tmp_path, verify=4, split=(0.2, 0.0), **SMALL)
+    assert not (tmp_path / "surrogates").exists()
+
+
+def test_verify_from_the_command_line(tmp_path, capsys):
+    from .test_cli import TINY
+
+    rc = main(
+        [
+            "select",
+            "--k",
+            "2",
+            "--strategy",
+            "ablation",
+            "--verify",
+            "3",
+            "--verify-params",
+            json.dumps({"finetune_epochs": 1, "retrain_epochs": 1, "seeds": [0, 1]}),
+            "--out",
+            str(tmp_path),
+            "--cache-dir",
+            str(tmp_path / "cache"),
+            *TINY,
+        ]
+    )
+    out = capsys.readouterr().out
+    assert rc == 0, out
+    assert "verification: 2 retraining seeds" in out and "winner" in out and "dip6" in out
+    assert (
+        ("beats dip6" in out)
+        or ("no difference shown between winner and dip6" in out)
+        or ("worse than dip6" in out)
+    )
+    saved = json.loads(next(tmp_path.glob("selection-*.json")).read_text())
+    assert saved["verification"]["winner"] == saved["sites"]
+
+
+def test_stability_where_two_sites_carry_the_pose():
+    from placement.stability import selection_stability
+
+    from .conftest import SIGNAL_NET, SIGNAL_TRAIN
+
+    train_w, val_w, _, _ = signal_dataset().split_windows(24, 24, seed=0)
+    res = selection_stability(
+        2,
+        "forward",
+        train_w,
+        val_w,
+        resamples=3,
+        surrogate_params=SIGNAL_NET,
+        train_config=SIGNAL_TRAIN,
+        cache_dir="",
+    )
+    assert res.frequencies["left_wrist"] == res.frequencies["right_knee"] == 1.0
+    assert sorted(res.core) == ["left_wrist", "right_knee"] and res.stable
+    assert sum(res.frequencies.values()) == pytest.approx(2.0)
+    assert "the same placement every time" in res.summary()
+
+
+def test_bootstrap_resamples_subjects_not_windows():
+    from placement.stability import bootstrap_subjects
+
+    w = signal_dataset(n=30, t=12).windows(12, 12)
+    b = bootstrap_subjects(w, seed=1)
+    per_subject = {s: int((w.subjects == s).sum()) for s in np.unique(w.subjects)}
+    drawn = {s: int((b.subjects == s).sum()) for s in np.unique(b.subjects)}
+    assert all(n % per_subject[s] == 0 for s, n in drawn.items())  # whole subjects only
+    assert len(b) == sum(drawn.values()) and len(drawn) < len(per_subject)  # some drawn twice
+
+
+def test_stability_from_the_command_line(tmp_path, capsys):
+    from .test_cli import TINY
+
+    args = [a for a in TINY if a != "--quiet"]
+    rc = main(
+        [
+            "stability",
+            "--k",
+            "2",
+            "--strategy",
+            "ablation",
+            "--resamples",
+            "2",
+            "--out",
+            str(tmp_path),
+            "--cache-dir",
+            str(tmp_path / "cache"),
+            "--quiet",
+            *args,
+        ]
+    )
+    out = capsys.readouterr().out
+    assert rc == 0, out
+    assert "selection stability over 2 bootstrap resamples" in out and "core sites" in out
+    saved = json.loads(next(tmp_path.glob("stability-*.json")).read_text())
+    assert len(saved["placements"]) == 2 and set(saved["frequencies"]) == set(SMPL_SITES.names)
+    assert next(tmp_path.glob("stability-*.png")).read_bytes()[:4] == b"\x89PNG"
