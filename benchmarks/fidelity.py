@@ -43,6 +43,24 @@ def correlation_interval(a, b, fn, n_boot=2000, seed=0):
     return point, float(low), float(high)
 
 
+def spearman_difference(a, b, truth, n_boot=4000, seed=0) -> tuple[float, float, float]:
+    """Spearman(a, truth) - Spearman(b, truth), with a bootstrap interval resampling the
+    candidates jointly for both scorers."""
+    a, b, truth = map(np.asarray, (a, b, truth))
+
+    def rho(x, i):
+        return stats.spearmanr(x[i], truth[i]).statistic
+
+    every = np.arange(len(truth))
+    point = float(rho(a, every) - rho(b, every))
+    rng = np.random.default_rng(seed)
+    diffs = [
+        rho(a, i) - rho(b, i) for i in (rng.integers(0, len(a), len(a)) for _ in range(n_boot))
+    ]
+    low, high = np.nanquantile(diffs, [0.025, 0.975])
+    return point, float(low), float(high)
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--candidates", type=int, default=30)
@@ -119,6 +137,15 @@ def main(argv=None) -> int:
             f"| {name} | {rho[0]:.2f} [{rho[1]:.2f}, {rho[2]:.2f}] | {tau[0]:.2f} "
             f"[{tau[1]:.2f}, {tau[2]:.2f}] | {seconds[name]:.2f} | {ratio:.1%} |"
         )
+    print("\npaired differences of Spearman (same bootstrap resamples of candidates):")
+    for a, b in (
+        ("masked any-subset", "masked full-pool"),
+        ("fine-tune", "masked any-subset"),
+        ("fine-tune", "masked full-pool"),
+    ):
+        d, lo, hi = spearman_difference(values[a], values[b], truth)
+        shown = "shown" if lo > 0 or hi < 0 else "not shown (interval holds 0)"
+        print(f"  {a} - {b}: {d:+.2f} [{lo:+.2f}, {hi:+.2f}] {shown}")
     if args.json:
         with open(args.json, "w") as f:
             json.dump(

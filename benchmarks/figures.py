@@ -94,3 +94,16 @@ def cost_vs_quality(
         ax.scatter([p[0] for p in pts], [p[1] for p in pts], label=name, s=40)
     ax.set_xscale("symlog")
     return _finish(fig, ax, path, xlabel, ylabel, title)
+
+
+def learning_curves(
+    curves: Mapping[str, Sequence[float]], path: str | Path, title: str = ""
+) -> Path:
+    """Validation loss per epoch, one line per retrained placement: a curve still falling at
+    its last epoch says the retraining budget was too small for it."""
+    fig = new_figure(figsize=(6.5, 3.8))
+    ax = fig.subplots()
+    for name, losses in sorted(curves.items()):
+        ax.plot(range(1, len(losses) + 1), losses, marker=".", label=name)
+    ax.set_yscale("log")
+    return _finish(fig, ax, path, "epoch", "validation loss (MSE)", title)

@@ -32,15 +32,19 @@ from placement.core.candidates import Candidate
 from placement.core.constraints import Constraints
 from placement.core.io import atomic_write_text, json_default
 from placement.data.windows import Windows
+from placement.metrics import per_window_errors
 from placement.scorers import MaskedScorer
 from placement.scorers.retrain import RetrainScorer
-from surrogates.evaluation import evaluate
+from surrogates.evaluation import predict_batched
 from surrogates.model import build_surrogate
 from surrogates.training import TrainConfig, fit, train_surrogate
 
 from .config import BenchmarkConfig, DatasetSpec
 from .stats import rank_correlations
 from .store import ResultStore, run_id
+
+#: metrics whose per-window test errors validation records keep (for paired statistics)
+PAIRED_METRICS = ("loc_rot_err", "ang_err", "pos_err", "sip_err")
 
 
 def group_windows(w: Windows, spec: DatasetSpec, members: list[str]) -> Windows:
@@ -228,7 +232,14 @@ def _validate(config, ds, store, pool, train_w, val_w, test_w, arch, common, cou
         model = build_surrogate(arch, len(sites), seed=vseed, size=config.size, **params)
         info = fit(model, train_w.with_sites(sites), val_w.with_sites(sites), tcfg, progress=False)
         test = test_w.with_sites(sites)
-        metrics = {g: evaluate(model, group_windows(test, ds, m)) for g, m in ds.groups.items()}
+        groups = {g: group_windows(test, ds, m) for g, m in ds.groups.items()}
+        metrics, errors = {}, {}
+        for g, w in groups.items():
+            per = per_window_errors(predict_batched(model, w.flat), w.y, fps=w.fps)
+            metrics[g] = {m: float(v.mean()) for m, v in per.items()}
+            # per-window errors and their sequences make paired comparisons possible
+            errors[g] = {m: [round(float(x), 5) for x in per[m]] for m in PAIRED_METRICS}
+            errors[g]["sequence"] = w.sequences.tolist()
         store.put(
             rid,
             {
@@ -237,6 +248,8 @@ def _validate(config, ds, store, pool, train_w, val_w, test_w, arch, common, cou
                 "seed": vseed,
                 "labels": sorted(placements[sites]),
                 "metrics": metrics,
+                "errors": errors,
+                "history": info["history"],
                 "n_sensors": len(sites),
                 "site_cost": Constraints(site_cost=config.site_cost).cost(sites),
                 "n_params": model.n_parameters,

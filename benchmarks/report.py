@@ -4,17 +4,20 @@ from __future__ import annotations
 
 import base64
 import html
+import itertools
 import json
 import math
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
 from placement.core.metric_names import unit_symbol
 from placement.core.sites import PRESETS
 from placement.plotting import importance_bars
+from placement.stats import paired_difference
 
-from .figures import body_diagram, cost_vs_quality, error_vs_k
+from .figures import body_diagram, cost_vs_quality, error_vs_k, learning_curves
 from .stats import fmt_ci, mean_ci
 from .store import ResultStore
 
@@ -50,8 +53,41 @@ def validation_frame(store: ResultStore) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def window_errors(store: ResultStore) -> dict[tuple, dict[int, dict]]:
+    """Per-window test errors of validation runs: ``(dataset, arch, sites, group) -> seed ->
+    {metric: array, "sequence": array}`` (records written before they were kept are absent)."""
+    out: dict[tuple, dict[int, dict]] = {}
+    for r in store.records("validate"):
+        for group, errs in (r.get("errors") or {}).items():
+            key = (r["dataset"], r["arch"], tuple(r["sites"]), group)
+            out.setdefault(key, {})[r["seed"]] = {k: np.asarray(v) for k, v in errs.items()}
+    return out
+
+
+def paired(errors: dict, a: tuple, b: tuple, metric: str = "loc_rot_err"):
+    """:func:`placement.stats.paired_difference` of placement ``a`` minus ``b`` over the
+    seeds both were retrained with, or ``None`` without per-window errors for both."""
+    ea, eb = errors.get(a, {}), errors.get(b, {})
+    seeds = sorted(set(ea) & set(eb))
+    if not seeds or metric not in ea[seeds[0]]:
+        return None
+    return paired_difference(
+        np.stack([ea[s][metric] for s in seeds]),
+        np.stack([eb[s][metric] for s in seeds]),
+        ea[seeds[0]]["sequence"],
+    )
+
+
+def fmt_paired(c) -> str:
+    if c is None:
+        return "–"
+    mark = "" if c.significant else " (n.s.)"
+    return f"{c.mean:+.2f} [{c.low:+.2f}, {c.high:+.2f}] p={c.p_value:.2g}{mark}"
+
+
 def placement_table(store: ResultStore) -> pd.DataFrame:
-    """Every searched and reference placement with its retrained test error (mean, 95 % CI)."""
+    """Every searched and reference placement with its retrained test error (mean, 95 % CI),
+    and paired differences against ``dip6`` and against the best placement of its group."""
     val = validation_frame(store)
     if val.empty:
         return pd.DataFrame()
@@ -116,7 +152,58 @@ def placement_table(store: ResultStore) -> pd.DataFrame:
                     **stats_for(ref.dataset, ref.arch, ref.sites, ref.group),
                 }
             )
-    return pd.DataFrame(rows)
+    table = pd.DataFrame(rows)
+    return _with_paired_columns(table, window_errors(store))
+
+
+def _key(row) -> tuple:
+    return (row.dataset, row.arch, tuple(row.sites.split(", ")), row.group)
+
+
+def _with_paired_columns(table: pd.DataFrame, errors: dict) -> pd.DataFrame:
+    """``vs_dip6`` and ``vs_best`` (paired loc_rot_err differences, as comparisons)."""
+    vs_dip, vs_best = [], []
+    for _, row in table.iterrows():
+        same = table[
+            (table.dataset == row.dataset) & (table.arch == row.arch) & (table.group == row.group)
+        ]
+        dip = same[same.placement == "dip6"]
+        best = same.loc[same.loc_rot_err.idxmin()] if same.loc_rot_err.notna().any() else None
+        vs_dip.append(paired(errors, _key(row), _key(dip.iloc[0])) if len(dip) else None)
+        vs_best.append(paired(errors, _key(row), _key(best)) if best is not None else None)
+    return table.assign(vs_dip6=vs_dip, vs_best=vs_best)
+
+
+def budget_checks(table: pd.DataFrame, errors: dict) -> list[str]:
+    """Where retraining says adding sensors hurts: a subset significantly better than all
+    sites, or the best placement at a larger k significantly worse than at a smaller k.  Either
+    means the retraining budget was too small to use the extra sensors."""
+    flags = []
+    for (dataset, arch, group), g in table.groupby(["dataset", "arch", "group"]):
+        where = f"{dataset} / {arch} / {group}"
+        full = g[g.placement.str.match(r"all\d+$")]
+        if len(full):
+            f = full.iloc[0]
+            for _, row in g.drop_duplicates("sites").iterrows():
+                if row.sites == f.sites:
+                    continue
+                c = paired(errors, _key(row), _key(f))
+                if c is not None and c.high < 0:
+                    flags.append(
+                        f"{where}: {row.placement} ({int(row.k)} sites) retrains better than "
+                        f"{f.placement} by {-c.mean:.2f}° (CI {-c.high:.2f} to {-c.low:.2f}): "
+                        f"retraining budget too small"
+                    )
+        best = g.loc[g.groupby("k").loc_rot_err.idxmin().dropna()].sort_values("k")
+        for (_, small), (_, large) in itertools.combinations(best.iterrows(), 2):
+            c = paired(errors, _key(large), _key(small))
+            if c is not None and c.low > 0:
+                flags.append(
+                    f"{where}: the best k={int(large.k)} placement retrains worse than the best "
+                    f"k={int(small.k)} by {c.mean:.2f}° (CI {c.low:.2f} to {c.high:.2f}): "
+                    f"retraining budget too small"
+                )
+    return flags
 
 
 def md_table(df: pd.DataFrame) -> str:
@@ -137,6 +224,8 @@ def _display(table: pd.DataFrame) -> pd.DataFrame:
                 f"{m} ({UNITS[m]})": [fmt_ci(a, b) for a, b in zip(table[m], table[f"{m}_ci"])]
                 for m in METRIC_COLS
             },
+            "vs dip6 (°, paired)": [fmt_paired(c) for c in table.vs_dip6],
+            "vs best (°, paired)": [fmt_paired(c) for c in table.vs_best],
             "evaluations": table.evaluations.astype(int),
             "search s": table.search_seconds.round(1),
             "params": table.n_params.astype("Int64"),
@@ -179,14 +268,24 @@ def write_results(out: str | Path) -> dict[str, Path]:
         raise ValueError(f"no validated results in {out}: run the benchmark first")
     figs = out / "figures"
     figs.mkdir(exist_ok=True)
-    table.to_csv(out / "results.csv", index=False)
+    csv = table.assign(
+        **{
+            f"{col}_{part}": [getattr(c, part, math.nan) for c in table[col]]
+            for col in ("vs_dip6", "vs_best")
+            for part in ("mean", "low", "high", "p_value")
+        }
+    ).drop(columns=["vs_dip6", "vs_best"])
+    csv.to_csv(out / "results.csv", index=False)
     cfg = _config(out)
     parts = [
         f"# Benchmark results: {cfg.get('name', out.name)}",
         "",
         f"Config digest `{cfg.get('digest', '?')}`. Retrained test errors: mean ± 95 % CI "
         f"over {len(cfg.get('validation_seeds', []))} training seeds, on held-out test "
-        "subjects the search never saw.",
+        "subjects the search never saw. `vs dip6` and `vs best`: the paired difference of "
+        "loc_rot_err on the same test windows and seeds, mean [95 % bootstrap CI over test "
+        "sequences and seeds] and sign-flip p-value; `(n.s.)` marks an interval that holds 0, "
+        "which is not a result (see docs/verification.md).",
         "",
     ]
     paths = {"csv": out / "results.csv"}
@@ -197,6 +296,21 @@ def write_results(out: str | Path) -> dict[str, Path]:
             p = paths.get(f"{key}-{dataset}-{arch}")
             if p is not None:
                 parts += [f"![{key}](figures/{p.name})", ""]
+    flags = budget_checks(table, window_errors(store))
+    parts += ["## Budget adequacy", ""]
+    parts += [f"- {f}" for f in flags] or [
+        "No violation within the intervals: no subset retrains significantly better than all "
+        "sites, and no larger k significantly worse than a smaller one.",
+    ]
+    parts.append("")
+    for (dataset, arch), _ in table.groupby(["dataset", "arch"]):
+        curves = _learning_curves(store, dataset, arch)
+        if curves:
+            path = learning_curves(
+                curves, figs / f"learning-{dataset}-{arch}.png", f"{dataset} / {arch}"
+            )
+            paths[f"learning-{dataset}-{arch}"] = path
+            parts += [f"![learning curves](figures/{path.name})", ""]
     fid = fidelity_frame(store)
     if not fid.empty:
         parts += [
@@ -208,6 +322,22 @@ def write_results(out: str | Path) -> dict[str, Path]:
     (out / "results.md").write_text("\n".join(parts))
     paths["md"] = out / "results.md"
     return paths
+
+
+def _learning_curves(store: ResultStore, dataset: str, arch: str) -> dict[str, list[float]]:
+    """Validation loss per epoch of each validated placement's seed-0 retraining."""
+    out = {}
+    for r in store.records("validate"):
+        if (
+            r["dataset"] == dataset
+            and r["arch"] == arch
+            and r["seed"]
+            == min(x["seed"] for x in store.records("validate") if x["sites"] == r["sites"])
+        ):
+            if r.get("history"):
+                label = "/".join(r["labels"]) + f" ({r['n_sensors']})"
+                out[label] = [h["val_loss"] for h in r["history"]]
+    return out
 
 
 def _figures(store, table, dataset, arch, figs: Path, group: str = "all") -> dict[str, Path]:
@@ -321,7 +451,6 @@ def write_report(out: str | Path, by: str = "activity") -> dict[str, Path]:
             for _, r in g[(g.k == k_max) & ~g.placement.isin(["dip6"])].iterrows():
                 if r.placement.startswith(("all", "paper", "random")):
                     continue
-                diff = (r.loc_rot_err - dip.loc_rot_err.iloc[0]) if len(dip) else math.nan
                 rows.append(
                     {
                         "arch": arch,
@@ -332,7 +461,7 @@ def write_report(out: str | Path, by: str = "activity") -> dict[str, Path]:
                         "dip6 (°)": fmt_ci(dip.loc_rot_err.iloc[0], dip.loc_rot_err_ci.iloc[0])
                         if len(dip)
                         else "–",
-                        "vs dip6 (°)": f"{diff:+.2f}",
+                        "vs dip6 (°, paired)": fmt_paired(r.vs_dip6),
                     }
                 )
                 chosen.setdefault((arch, r.placement, int(r.k)), {})[f"{dataset}/{group}"] = set(

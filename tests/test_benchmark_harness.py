@@ -78,6 +78,12 @@ def test_tiny_grid_end_to_end(finished):
     assert {r["seed"] for r in validate} == {0, 1}
     for r in validate:
         assert set(r["metrics"]) == {"all", "legs", "arms"}
+        errs = r["errors"]["all"]
+        assert len(errs["loc_rot_err"]) == len(errs["sequence"]) > 0
+        assert sum(errs["loc_rot_err"]) / len(errs["loc_rot_err"]) == pytest.approx(
+            r["metrics"]["all"]["loc_rot_err"], rel=1e-4
+        )
+        assert len(r["history"]) >= 1 and "val_loss" in r["history"][0]
         assert r["n_params"] > 0 and r["latency_ms_per_frame"] > 0
         assert r["n_sensors"] == len(r["sites"]) == r["site_cost"]
     (fid,) = store.records("fidelity")
@@ -93,9 +99,55 @@ def test_results_tables_and_figures(finished):
     table = placement_table(ResultStore(finished))
     dip = table[(table.placement == "dip6") & (table.group == "all")].iloc[0]
     assert dip.n_seeds == 2 and dip.loc_rot_err_ci > 0
-    for name in ("importance", "body", "error_vs_k", "cost_vs_quality"):
+    for name in ("importance", "body", "error_vs_k", "cost_vs_quality", "learning"):
         png = finished / "figures" / f"{name}-synthetic-transformer.png"
         assert png.read_bytes()[:4] == b"\x89PNG", name
+    assert "vs dip6 (°, paired)" in md and "## Budget adequacy" in md
+    assert dip.vs_dip6.mean == 0 and not dip.vs_dip6.significant  # dip6 against itself
+    searched = table[(table.placement == "ablation") & (table.group == "all")].iloc[0]
+    assert searched.vs_dip6.n_seeds == 2 and searched.vs_dip6.low <= searched.vs_dip6.high
+
+
+def test_budget_checks_flag_a_subset_that_beats_all_sites():
+    """On known per-window errors: a 2-site placement far better than all sites, and a k=3
+    best worse than the k=2 best, are both flagged; equal errors are not."""
+    import numpy as np
+    import pandas as pd
+
+    from benchmarks.report import _with_paired_columns, budget_checks
+
+    rng = np.random.default_rng(0)
+    seqs = np.repeat([f"s{i}" for i in range(8)], 5)
+    base = rng.normal(10, 1, size=(2, 40))
+
+    def errs(shift):
+        return {s: {"loc_rot_err": base[s] + shift, "sequence": seqs} for s in range(2)}
+
+    rows = [
+        ("all24", 24, "a, b, c", 0.0),
+        ("backward", 2, "a, b", -2.0),
+        ("forward", 3, "a, c, d", 1.0),
+    ]
+    table = pd.DataFrame(
+        [
+            {
+                "dataset": "d",
+                "arch": "t",
+                "group": "all",
+                "placement": p,
+                "k": k,
+                "sites": s,
+                "loc_rot_err": float((base + shift).mean()),
+            }
+            for p, k, s, shift in rows
+        ]
+    )
+    errors = {("d", "t", tuple(s.split(", ")), "all"): errs(shift) for _, _, s, shift in rows}
+    flags = budget_checks(_with_paired_columns(table, errors), errors)
+    assert any("backward (2 sites) retrains better than all24" in f for f in flags)
+    assert any("best k=3 placement retrains worse than the best k=2" in f for f in flags)
+    calm = {key: errs(0.0) for key in errors}
+    assert budget_checks(_with_paired_columns(table, calm), calm) == []
 
 
 def test_report_by_activity_is_self_contained(finished):
