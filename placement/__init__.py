@@ -1,5 +1,10 @@
-"""imuoptimize core: sites, motion, body models, IMU synthesis, datasets, metrics, candidates,
-scorers, selections and the public API.
+"""imuoptimize: data-driven IMU placement.
+
+Subpackages: :mod:`placement.core` (sites, candidates, constraints, selection, the scorer
+contract, the registry), :mod:`placement.body` (body models, motion, IMU synthesis),
+:mod:`placement.data` (datasets and sources), :mod:`placement.scorers`; at the top,
+:mod:`placement.metrics`, :mod:`placement.stats`, :mod:`placement.plotting`,
+:mod:`placement.verify`, :mod:`placement.stability`, :mod:`placement.testing` and the API.
 
 Heavy pieces are imported lazily so ``import placement`` stays cheap.
 """
@@ -14,6 +19,11 @@ _LAZY = {
     "select_sensors": "placement.api",
     "prepare": "placement.api",
     "load_dataset": "placement.api",
+    "stability": "placement.api",
+    "Windows": "placement.data.windows",
+    "FinetuneScorer": "placement.scorers.finetune",
+    "RetrainScorer": "placement.scorers.retrain",
+    "paired_difference": "placement.stats",
     "Site": "placement.core.sites",
     "SitePool": "placement.core.sites",
     "SMPL_SITES": "placement.core.sites",
@@ -27,7 +37,7 @@ _LAZY = {
     "Group": "placement.core.constraints",
     "Selection": "placement.core.selection",
     "MaskedScorer": "placement.scorers",
-    "Scorer": "placement.scorers",
+    "Scorer": "placement.core.scoring",
     "PoseDataset": "placement.data.datasets",
     "from_arrays": "placement.data.datasets",
     "synthetic_dataset": "placement.data.synthetic",

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 from tqdm.auto import tqdm
@@ -136,10 +136,14 @@ class VerifyConfig:
         Each rung keeps the best ``1/eta``.
     finetune_epochs : int
         Fine-tuning epochs per candidate (0 skips the rung).
+    supernet_epochs : int or None
+        Epochs of the any-subset supernet the fine-tuning starts from (``None``: those of
+        the main surrogate's training).
     retrain_epochs : int
         Epochs of every retraining (the retrain rung and the final comparison).
-    seeds : sequence of int
-        Retraining seeds of the final comparison.
+    seeds : sequence of int or None
+        Retraining seeds of the final comparison; ``None``: the run's seed and the next.  The
+        retrain rung trains with the run's seed, and its models' test errors are reused.
     references : sequence of str
         Presets compared with the winner (``"all"``: the whole pool).
     n_jobs : int
@@ -148,16 +152,17 @@ class VerifyConfig:
 
     n: int = 8
     eta: float = 2.0
-    finetune_epochs: int = 2
-    retrain_epochs: int = 5
-    seeds: Sequence[int] = (0, 1, 2)
+    finetune_epochs: int = 1
+    supernet_epochs: int | None = None
+    retrain_epochs: int = 3
+    seeds: Sequence[int] | None = None
     references: Sequence[str] = ("dip6", "all")
     n_jobs: int = 1
 
     def __post_init__(self) -> None:
         if isinstance(self.n, bool) or not isinstance(self.n, int) or self.n < 2:
             raise InputError(f"verify needs n >= 2 candidates (winner and runner-up); got {self.n}")
-        if not self.seeds:
+        if self.seeds is not None and not len(self.seeds):
             raise InputError("verify needs at least one retraining seed")
         if self.retrain_epochs < 1 or self.finetune_epochs < 0:
             raise InputError("retrain_epochs must be >= 1 and finetune_epochs >= 0")
@@ -204,13 +209,22 @@ def verify(
     from placement.scorers.retrain import RetrainScorer
 
     config = config or VerifyConfig()
+    seeds = list(config.seeds) if config.seeds is not None else [setup.seed, setup.seed + 1]
     pool = cheap.pool
     cands = candidates_from_selection(selection, cheap, config.n, constraints)
     rungs = []
     if config.finetune_epochs:
-        ft = FinetuneScorer.from_setup(setup, epochs=config.finetune_epochs)
+        supernet = setup
+        if config.supernet_epochs is not None:
+            supernet = replace(
+                setup, train_config={**setup.train_config, "epochs": config.supernet_epochs}
+            )
+        ft = FinetuneScorer.from_setup(supernet, epochs=config.finetune_epochs)
         rungs.append(Rung("finetune", ft))
-    retrain = RetrainScorer.from_setup(setup, epochs=config.retrain_epochs, n_jobs=config.n_jobs)
+    # the retrain rung ranks on validation; its models' test errors wait for the final round
+    retrain = RetrainScorer.from_setup(
+        setup, epochs=config.retrain_epochs, n_jobs=config.n_jobs, holdout=test
+    )
     rungs.append(Rung("retrain", retrain))
     survivors, history = successive_halving(
         cands, rungs, eta=config.eta, min_keep=2, progress=progress
@@ -225,9 +239,7 @@ def verify(
         if ref in named:
             final[ref] = Candidate.from_sites(pool, named[ref])
     unique = list(dict.fromkeys(final.values()))
-    errors = dict(
-        zip(unique, retrain.per_window(unique, test, list(config.seeds), progress=progress))
-    )
+    errors = dict(zip(unique, retrain.per_window(unique, test, seeds, progress=progress)))
     seqs = test.sequences
     placements = {}
     for label, cand in final.items():
@@ -263,8 +275,9 @@ def verify(
             "n": config.n,
             "eta": config.eta,
             "finetune_epochs": config.finetune_epochs,
+            "supernet_epochs": config.supernet_epochs,
             "retrain_epochs": config.retrain_epochs,
-            "seeds": list(config.seeds),
+            "seeds": seeds,
             "references": list(config.references),
         },
         "cost": {

@@ -96,3 +96,10 @@ def test_candidate_remove_validates_like_add():
 def test_budget_refuses_zero_and_negative(kwargs, fragment):
     with pytest.raises(InputError, match=fragment):
         Budget(**kwargs)
+
+
+def test_every_lazy_top_level_name_resolves():
+    import placement
+
+    for name in placement.__all__:
+        assert getattr(placement, name) is not None, name

@@ -157,7 +157,9 @@ def test_verified_selection_records_statistics_and_resumes(tmp_path):
         c = comp["loc_rot_err"]
         assert c["low"] <= c["mean"] <= c["high"] and 0 < c["p_value"] <= 1
         assert c["n_seeds"] == 2, label
-    assert v["cost"]["trainings"] > 0
+    # supernet 1 + fine-tune 4 + retrain rung 2 + final: the rung's seed-0 models are reused,
+    # so winner and runner-up train once more (seed 1) and each reference twice
+    assert v["cost"]["trainings"] == 1 + 4 + 2 + (2 + 2 * 2)
     saved = json.loads(first.to_json())
     assert saved["verification"]["comparisons"]["dip6"]["loc_rot_err"]["n_seeds"] == 2
     # a second run finds every fine-tune, retrain and per-seed result on disk

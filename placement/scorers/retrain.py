@@ -30,25 +30,6 @@ from surrogates.model import build_surrogate
 from surrogates.training import TRAINING_VERSION, TrainConfig, fit, torch_threads
 
 
-def _train_and_errors(
-    arch: str,
-    size: str,
-    params: dict,
-    config: TrainConfig,
-    train: Windows,
-    val: Windows,
-    test: Windows,
-    threads: int | None,
-) -> dict[str, list[float]]:
-    """Train one candidate's surrogate and return its per-window errors on ``test``."""
-    with torch_threads(threads):
-        model = build_surrogate(arch, len(train.pool), seed=config.seed, size=size, **params)
-        fit(model, train, val, config, progress=False)
-        pred = predict_batched(model, test.flat)
-        errors = per_window_errors(pred, test.y, fps=test.fps)
-        return {k: v.tolist() for k, v in errors.items()}
-
-
 def _train_and_score(
     arch: str,
     size: str,
@@ -57,13 +38,20 @@ def _train_and_score(
     train: Windows,
     val: Windows,
     threads: int | None,
-) -> dict[str, float]:
-    """Train one candidate's surrogate and score it; ``threads`` is set only in a worker
-    process (``None`` in the caller's own process, whose setting is left alone)."""
+    holdout: Windows | None = None,
+) -> tuple[dict[str, float], dict[str, list[float]] | None]:
+    """Train one candidate's surrogate and score it on ``val`` (and, window by window, on
+    ``holdout``); ``threads`` is set only in a worker process (``None`` in the caller's own
+    process, whose setting is left alone)."""
     with torch_threads(threads):
         model = build_surrogate(arch, len(train.pool), seed=config.seed, size=size, **params)
         fit(model, train, val, config, progress=False)
-        return evaluate(model, val)
+        errors = None
+        if holdout is not None:
+            pred = predict_batched(model, holdout.flat)
+            per = per_window_errors(pred, holdout.y, fps=holdout.fps)
+            errors = {k: v.tolist() for k, v in per.items()}
+        return evaluate(model, val), errors
 
 
 class RetrainScorer(Scorer):
@@ -86,6 +74,10 @@ class RetrainScorer(Scorer):
         Where metrics are cached (``$IMUOPT_CACHE/retrain`` by default); ``""`` disables it.
     n_jobs : int
         Candidates trained in parallel processes.
+    holdout : Windows, optional
+        Held-out windows each trained model is also scored on, window by window, and cached
+        as :meth:`per_window` would for the training seed (never used to rank: the
+        verification's final comparison reads them instead of training the model again).
     """
 
     name = "retrain"
@@ -102,6 +94,7 @@ class RetrainScorer(Scorer):
         objective: str = "loc_rot_err",
         cache_dir: str | Path | None = None,
         n_jobs: int = 1,
+        holdout: Windows | None = None,
     ):
         super().__init__(val.pool, objective)
         if train.pool != val.pool:
@@ -113,6 +106,7 @@ class RetrainScorer(Scorer):
         self.surrogate_params = dict(surrogate_params or {})
         self.train_config = train_config
         self.n_jobs = n_jobs
+        self.holdout = holdout
         root = resolve_cache_dir(cache_dir)
         self.cache_root = root / "retrain" if root is not None else None
         registry.load("surrogate", arch)  # fail early on an unknown name
@@ -120,7 +114,12 @@ class RetrainScorer(Scorer):
 
     @classmethod
     def from_setup(
-        cls, setup: ScorerSetup, *, n_jobs: int = 1, **train_options: Any
+        cls,
+        setup: ScorerSetup,
+        *,
+        n_jobs: int = 1,
+        holdout: Windows | None = None,
+        **train_options: Any,
     ) -> RetrainScorer:
         """From the main path's windows; ``train_options`` are each candidate's
         :class:`TrainConfig` fields (5 epochs unless given)."""
@@ -135,6 +134,7 @@ class RetrainScorer(Scorer):
             objective=setup.objective,
             cache_dir=setup.cache_dir,
             n_jobs=n_jobs,
+            holdout=holdout,
         )
 
     def describe(self) -> dict:
@@ -191,6 +191,7 @@ class RetrainScorer(Scorer):
                 self.train.with_sites(candidates[i].sites),
                 self.val.with_sites(candidates[i].sites),
                 threads,
+                self.holdout.with_sites(candidates[i].sites) if self.holdout else None,
             )
             for i in todo
         ]
@@ -202,13 +203,15 @@ class RetrainScorer(Scorer):
             )
         else:
             outs = [_train_and_score(*job) for job in jobs]
-        for i, metrics in zip(todo, outs):
+        for i, (metrics, errors) in zip(todo, outs):
             results[i] = metrics
             self.cost.trainings += 1
             path = self._path(candidates[i])
             if path is not None:
                 record = {"sites": list(candidates[i].sites), "metrics": metrics}
                 atomic_write_text(path, json.dumps(record))
+            if errors is not None:
+                self._save_errors(candidates[i], self.train_config.seed, self.holdout, errors)
         return [results[i] for i in range(len(candidates))]
 
     def per_window(
@@ -260,8 +263,8 @@ class RetrainScorer(Scorer):
                 replace(self.train_config, seed=seed),
                 self.train.with_sites(candidates[ci].sites),
                 self.val.with_sites(candidates[ci].sites),
-                windows.with_sites(candidates[ci].sites),
                 threads,
+                windows.with_sites(candidates[ci].sites),
             )
             for ci, _, seed in jobs
         ]
@@ -269,18 +272,16 @@ class RetrainScorer(Scorer):
             from joblib import Parallel, delayed
 
             outs = Parallel(n_jobs=self.n_jobs, backend="loky")(
-                delayed(_train_and_errors)(*a) for a in args
+                delayed(_train_and_score)(*a) for a in args
             )
         else:
             bar = tqdm(args, desc="retrain", disable=not progress, leave=False)
-            outs = [_train_and_errors(*a) for a in bar]
+            outs = [_train_and_score(*a) for a in bar]
+        outs = [errors for _, errors in outs]
         for (ci, si, seed), errors in zip(jobs, outs):
             results[ci, si] = errors
             self.cost.trainings += 1
-            path = self._path_for(candidates[ci], seed, windows)
-            if path is not None:
-                record = {"sites": list(candidates[ci].sites), "seed": seed, "errors": errors}
-                atomic_write_text(path, json.dumps(record))
+            self._save_errors(candidates[ci], seed, windows, errors)
         out = []
         for ci in range(len(candidates)):
             metrics = results[ci, 0].keys()
@@ -288,6 +289,12 @@ class RetrainScorer(Scorer):
                 {m: np.array([results[ci, si][m] for si in range(len(seeds))]) for m in metrics}
             )
         return out
+
+    def _save_errors(self, candidate: Candidate, seed: int, windows: Windows, errors) -> None:
+        path = self._path_for(candidate, seed, windows)
+        if path is not None:
+            record = {"sites": list(candidate.sites), "seed": seed, "errors": errors}
+            atomic_write_text(path, json.dumps(record))
 
     def _path_for(self, candidate: Candidate, seed: int, windows: Windows) -> Path | None:
         if self.cache_root is None:
