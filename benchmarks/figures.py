@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from matplotlib.ticker import MaxNLocator
 from scipy.spatial.transform import Rotation
 
 from placement.body.skeleton import Skeleton
@@ -106,4 +107,5 @@ def learning_curves(
     for name, losses in sorted(curves.items()):
         ax.plot(range(1, len(losses) + 1), losses, marker=".", label=name)
     ax.set_yscale("log")
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     return _finish(fig, ax, path, "epoch", "validation loss (MSE)", title)

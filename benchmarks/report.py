@@ -81,6 +81,8 @@ def paired(errors: dict, a: tuple, b: tuple, metric: str = "loc_rot_err"):
 def fmt_paired(c) -> str:
     if c is None:
         return "–"
+    if c.low == c.high == 0:
+        return "0 (itself)"
     mark = "" if c.significant else " (n.s.)"
     return f"{c.mean:+.2f} [{c.low:+.2f}, {c.high:+.2f}] p={c.p_value:.2g}{mark}"
 

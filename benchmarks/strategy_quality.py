@@ -5,8 +5,8 @@
 On the quick benchmark's built-in data (8 subjects):
 
 1. **Optuna against random at equal evaluations** (full pool, k sites, masked scorer): the best
-   objective each finds with ``--budget`` evaluations, per seed, and the paired difference
-   across seeds (bootstrap interval, sign-flip p-value).
+   objective each finds with ``--optuna-budget`` evaluations (Optuna's default, 60), per
+   seed, and the paired difference across seeds (bootstrap interval, sign-flip p-value).
 2. **Every strategy at equal budget** (full pool, k sites, masked scorer), each result then
    scored by the fine-tune scorer (the high-fidelity middle rung; docs/verification.md): its
    error relative to the best placement any strategy found, mean over seeds.
@@ -66,7 +66,10 @@ def across_seeds(a, b):
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seeds", type=int, default=5)
-    p.add_argument("--budget", type=int, default=40)
+    p.add_argument("--budget", type=int, default=40, help="evaluations in parts 2 and 3")
+    p.add_argument(
+        "--optuna-budget", type=int, default=60, help="part 1: Optuna's default n_trials"
+    )
     p.add_argument("--k", type=int, default=6)
     p.add_argument(
         "--cache-dir",
@@ -103,13 +106,13 @@ def main(argv=None) -> int:
     for seed in seeds:
         for name in best:
             cls = registry.load("strategy", name)
-            sel = cls(**_params(name, args.budget)).select(
+            sel = cls(**_params(name, args.optuna_budget)).select(
                 MaskedScorer(wb.surrogate, wb.val), args.k, seed=seed
             )
             best[name].append(sel.score[obj])
     c = across_seeds(best["optuna"], best["random"])
     out["optuna_vs_random"] = {**best, "comparison": c.to_dict()}
-    print(f"1. best masked {obj} found with {args.budget} evaluations, k={args.k}, per seed")
+    print(f"1. best masked {obj} found with {args.optuna_budget} evaluations, k={args.k}, per seed")
     for name, vals in best.items():
         print(
             f"   {name:<8} " + " ".join(f"{v:6.2f}" for v in vals) + f"   mean {np.mean(vals):.2f}"

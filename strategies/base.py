@@ -251,10 +251,12 @@ class Strategy(BaseEstimator, ABC):
             Sites to choose from; the scorer's whole pool by default.
         constraints : Constraints, optional
         budget : Budget, optional
-            One evaluation is kept back for scoring the returned placement.
+            One evaluation is kept back for scoring the returned placement (none when the
+            strategy ``returns_evaluated``).
         seed : int
+            A non-negative integer.
         progress : bool
-            Show a tqdm bar of scorer evaluations.
+            Show a tqdm bar of scorer evaluations (or of the strategy's own work).
 
         Returns
         -------
