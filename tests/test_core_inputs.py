@@ -103,3 +103,13 @@ def test_every_lazy_top_level_name_resolves():
 
     for name in placement.__all__:
         assert getattr(placement, name) is not None, name
+
+
+def test_the_core_and_the_package_import_without_torch():
+    """The core holds no model code, and `import placement` stays cheap."""
+    import subprocess
+    import sys
+
+    code = "import sys, placement, placement.core; assert 'torch' not in sys.modules, 'torch'"
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
