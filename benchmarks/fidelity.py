@@ -18,16 +18,15 @@ import time
 import numpy as np
 from scipy import stats
 
-from placement.api import prepare
 from placement.core.candidates import Candidate
 from placement.scorers import MaskedScorer
-from placement.scorers.finetune import FinetuneScorer
 from placement.scorers.retrain import RetrainScorer
 from strategies.greedy import ForwardStrategy
 from surrogates.training import TrainConfig
 
+from .setups import NET, finetune_scorer, workbenches
+
 DATA = {"n_subjects": 6, "trials": 1, "duration": 6.0}
-NET = {"d_model": 64, "layers": 2, "heads": 4, "ff": 128}
 
 
 def correlation_interval(a, b, fn, n_boot=2000, seed=0):
@@ -70,19 +69,9 @@ def main(argv=None) -> int:
     p.add_argument("--cache-dir", default="")
     p.add_argument("--json", help="also write the results here")
     args = p.parse_args(argv)
-    common = dict(
-        dataset_params=DATA,
-        surrogate_params=NET,
-        train={"epochs": 8},
-        cache_dir=args.cache_dir,
-        progress=False,
-    )
     t0 = time.perf_counter()
-    full = prepare(**common)
-    t_full = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    anys = prepare(any_subset=True, **common)
-    t_any = time.perf_counter() - t0
+    full, anys = workbenches(DATA, args.cache_dir)
+    t_both = time.perf_counter() - t0
     pool = full.scorer.pool
     rng = np.random.default_rng(0)
     trace = ForwardStrategy().select(MaskedScorer(full.surrogate, full.val), 12, seed=0).trace
@@ -99,13 +88,7 @@ def main(argv=None) -> int:
     scorers = {
         "masked full-pool": MaskedScorer(full.surrogate, full.val),
         "masked any-subset": MaskedScorer(anys.surrogate, anys.val),
-        "fine-tune": FinetuneScorer(
-            anys.surrogate,
-            anys.train,
-            anys.val,
-            train_config=TrainConfig(epochs=args.finetune_epochs, patience=args.finetune_epochs),
-            cache_dir=args.cache_dir,
-        ),
+        "fine-tune": finetune_scorer(anys, args.finetune_epochs, args.cache_dir),
         "retrain": RetrainScorer(
             full.train,
             full.val,
@@ -123,7 +106,7 @@ def main(argv=None) -> int:
     truth = values["retrain"]
     print(
         f"\n{len(seen)} candidates (2..12 sites), metric {args.metric}, reference: retrain "
-        f"{args.retrain_epochs} epochs; supernet training {t_any:.0f} s, full-pool {t_full:.0f} s"
+        f"{args.retrain_epochs} epochs; both surrogates trained in {t_both:.0f} s"
     )
     print("| scorer | Spearman [95 % CI] | Kendall [95 % CI] | s per candidate | cost vs retrain |")
     print("|---|---|---|---|---|")

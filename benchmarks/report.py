@@ -327,18 +327,16 @@ def write_results(out: str | Path) -> dict[str, Path]:
 
 
 def _learning_curves(store: ResultStore, dataset: str, arch: str) -> dict[str, list[float]]:
-    """Validation loss per epoch of each validated placement's seed-0 retraining."""
-    out = {}
-    for r in store.records("validate"):
-        if (
-            r["dataset"] == dataset
-            and r["arch"] == arch
-            and r["seed"]
-            == min(x["seed"] for x in store.records("validate") if x["sites"] == r["sites"])
-        ):
-            if r.get("history"):
-                label = "/".join(r["labels"]) + f" ({r['n_sensors']})"
-                out[label] = [h["val_loss"] for h in r["history"]]
+    """Validation loss per epoch of each validated placement's first-seed retraining."""
+    runs = [
+        r
+        for r in store.records("validate")
+        if r["dataset"] == dataset and r["arch"] == arch and r.get("history")
+    ]
+    out: dict[str, list[float]] = {}
+    for r in sorted(runs, key=lambda r: r["seed"]):
+        label = "/".join(r["labels"]) + f" ({r['n_sensors']})"
+        out.setdefault(label, [h["val_loss"] for h in r["history"]])
     return out
 
 

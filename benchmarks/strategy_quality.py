@@ -27,17 +27,15 @@ import tempfile
 
 import numpy as np
 
-from placement.api import prepare
 from placement.core import registry
 from placement.core.candidates import Candidate
 from placement.scorers import MaskedScorer
-from placement.scorers.finetune import FinetuneScorer
 from placement.stats import paired_difference
 from strategies.base import Budget
-from surrogates.training import TrainConfig
+
+from .setups import finetune_scorer, workbenches
 
 DATA = {"n_subjects": 8, "trials": 1, "duration": 6.0}
-NET = {"d_model": 64, "layers": 2, "heads": 4, "ff": 128}
 REDUCED = (
     "pelvis",
     "spine3",
@@ -81,23 +79,9 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     if args.cache_dir is None:
         args.cache_dir = tempfile.mkdtemp(prefix="imuopt-quality-")
-    common = dict(
-        dataset_params=DATA,
-        surrogate_params=NET,
-        train={"epochs": 8},
-        cache_dir=args.cache_dir,
-        progress=False,
-    )
-    wb = prepare(**common)
-    anys = prepare(any_subset=True, **common)
+    wb, anys = workbenches(DATA, args.cache_dir)
     obj = wb.scorer.objective
-    ft = FinetuneScorer(
-        anys.surrogate,
-        anys.train,
-        anys.val,
-        train_config=TrainConfig(epochs=1, patience=1),
-        cache_dir=args.cache_dir,
-    )
+    ft = finetune_scorer(anys, 1, args.cache_dir)
     seeds = range(args.seeds)
     out: dict = {"budget": args.budget, "k": args.k, "seeds": list(seeds)}
 
@@ -163,13 +147,7 @@ def main(argv=None) -> int:
     for name in SEARCHES:
         cls = registry.load("strategy", name)
         for seed in seeds:
-            fresh = FinetuneScorer(
-                anys.surrogate,
-                anys.train,
-                anys.val,
-                train_config=TrainConfig(epochs=1, patience=1),
-                cache_dir=args.cache_dir,
-            )
+            fresh = finetune_scorer(anys, 1, args.cache_dir)
             sel = cls(**_params(name, budget3)).select(
                 fresh, k3, pool=REDUCED, seed=seed, budget=Budget(evaluations=budget3)
             )

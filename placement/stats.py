@@ -18,7 +18,6 @@ A difference whose interval holds 0 is not a result: :meth:`PairedComparison.ver
 from __future__ import annotations
 
 import itertools
-import math
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 
@@ -66,6 +65,11 @@ class PairedComparison:
 
     def to_dict(self) -> dict:
         return {**asdict(self), "significant": self.significant}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> PairedComparison:
+        """The inverse of :meth:`to_dict` (derived keys are ignored)."""
+        return cls(**{k: d[k] for k in cls.__dataclass_fields__})
 
     def verdict(self, name_a: str, name_b: str, unit: str = "") -> str:
         """One line, e.g. ``"winner beats dip6 by 1.80° (95% CI 1.20° to 2.40°, p = 0.003)"``,
@@ -128,30 +132,43 @@ def paired_difference(
         raise InputError(
             f"a and b must be paired (same seeds and windows); got {a.shape}, {b.shape}"
         )
-    n_seeds, n_windows = a.shape
+    rng = np.random.default_rng(seed)
+    diff = a - b
+    sums, counts = _sequence_sums(diff, sequences)
+    low, high = _bootstrap(sums, counts, level, n_boot, rng)
+    per_seq = sums.sum(0) / (counts * diff.shape[0])  # each sequence's mean difference
+    p = _sign_flip_p(per_seq, counts, n_flips, rng)
+    return PairedComparison(
+        float(diff.mean()), low, high, p, level, len(counts), diff.shape[0], diff.shape[1]
+    )
+
+
+def _sequence_sums(x: np.ndarray, sequences) -> tuple[np.ndarray, np.ndarray]:
+    """Per (seed, sequence) sums of ``x`` (seeds, windows) and windows per sequence, so any
+    resample's mean is a ratio of sums."""
+    n_seeds, n_windows = x.shape
     labels = np.arange(n_windows).astype(str) if sequences is None else np.asarray(sequences)
     if labels.shape != (n_windows,):
         raise InputError(f"sequences needs one label per window ({n_windows}); got {labels.shape}")
-    names, inverse = np.unique(labels, return_inverse=True)
-    n_seq = len(names)
-    diff = a - b
-    # per (seed, sequence) sums and counts, so any resample's mean is a ratio of sums
-    sums = np.zeros((n_seeds, n_seq))
+    _, inverse = np.unique(labels, return_inverse=True)
+    counts = np.bincount(inverse).astype(float)
+    sums = np.zeros((n_seeds, len(counts)))
     for s in range(n_seeds):
-        np.add.at(sums[s], inverse, diff[s])
-    counts = np.bincount(inverse, minlength=n_seq).astype(float)
-    mean = float(diff.mean())
-    rng = np.random.default_rng(seed)
+        np.add.at(sums[s], inverse, x[s])
+    return sums, counts
+
+
+def _bootstrap(sums, counts, level: float, n_boot: int, rng) -> tuple[float, float]:
+    """Percentile interval of the mean, resampling sequences and seeds with replacement."""
+    n_seeds, n_seq = sums.shape
     boots = np.empty(n_boot)
     for i in range(n_boot):
         seq = rng.integers(0, n_seq, n_seq)
         sd = rng.integers(0, n_seeds, n_seeds)
         boots[i] = sums[np.ix_(sd, seq)].sum() / (counts[seq].sum() * n_seeds)
     alpha = (1 - level) / 2
-    low, high = (float(v) for v in np.quantile(boots, [alpha, 1 - alpha]))
-    per_seq = sums.sum(0) / (counts * n_seeds)  # each sequence's mean difference
-    p = _sign_flip_p(per_seq, counts, n_flips, rng)
-    return PairedComparison(mean, low, high, p, level, n_seq, n_seeds, n_windows)
+    low, high = np.quantile(boots, [alpha, 1 - alpha])
+    return float(low), float(high)
 
 
 def _sign_flip_p(d: np.ndarray, weights: np.ndarray, n_flips: int, rng) -> float:
@@ -171,17 +188,16 @@ def _sign_flip_p(d: np.ndarray, weights: np.ndarray, n_flips: int, rng) -> float
 
 
 def mean_interval(
-    values: np.ndarray, sequences: Sequence[str] | None = None, *, level: float = 0.95, **kw
+    values: np.ndarray,
+    sequences: Sequence[str] | None = None,
+    *,
+    level: float = 0.95,
+    n_boot: int = 4000,
+    seed: int = 0,
 ) -> tuple[float, float, float]:
-    """Mean of (seeds, windows) errors and its bootstrap interval (same resampling as
+    """Mean of (seeds, windows) errors and its bootstrap interval (the resampling of
     :func:`paired_difference`): ``(mean, low, high)``."""
     v = _as_2d(values, "values")
-    c = paired_difference(v, np.zeros_like(v), sequences, level=level, **kw)
-    return c.mean, c.low, c.high
-
-
-def format_interval(mean: float, low: float, high: float, digits: int = 2) -> str:
-    """``"9.93 [9.61, 10.25]"``."""
-    if math.isnan(mean):
-        return "–"
-    return f"{mean:.{digits}f} [{low:.{digits}f}, {high:.{digits}f}]"
+    sums, counts = _sequence_sums(v, sequences)
+    low, high = _bootstrap(sums, counts, level, n_boot, np.random.default_rng(seed))
+    return float(v.mean()), low, high

@@ -37,7 +37,7 @@ from placement.core.scoring import Scorer
 from placement.core.selection import Selection
 from placement.data.windows import Windows
 from placement.scorers.setup import ScorerSetup
-from placement.stats import mean_interval, paired_difference
+from placement.stats import PairedComparison, mean_interval, paired_difference
 
 __all__ = ["Rung", "candidates_from_selection", "successive_halving", "verify"]
 
@@ -304,9 +304,7 @@ def verification_table(verification: dict[str, Any], metric: str | None = None) 
             f"  {label:<12} {m['mean']:8.2f} [{m['low']:.2f}, {m['high']:.2f}]  "
             f"{', '.join(p['sites'])}"
         )
-    from placement.stats import PairedComparison
-
     for label, comp in verification["comparisons"].items():
-        c = PairedComparison(**{k: v for k, v in comp[metric].items() if k != "significant"})
+        c = PairedComparison.from_dict(comp[metric])
         lines.append("  " + c.verdict("winner", label, unit))
     return "\n".join(lines)

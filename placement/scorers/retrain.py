@@ -180,29 +180,7 @@ class RetrainScorer(Scorer):
                 results[i] = cached
             else:
                 todo.append(i)
-        parallel = self.n_jobs > 1 and len(todo) > 1
-        threads = max(1, (os.cpu_count() or 1) // self.n_jobs) if parallel else None
-        jobs = [
-            (
-                self.arch,
-                self.size,
-                self.surrogate_params,
-                self.train_config,
-                self.train.with_sites(candidates[i].sites),
-                self.val.with_sites(candidates[i].sites),
-                threads,
-                self.holdout.with_sites(candidates[i].sites) if self.holdout else None,
-            )
-            for i in todo
-        ]
-        if parallel:
-            from joblib import Parallel, delayed
-
-            outs = Parallel(n_jobs=self.n_jobs, backend="loky")(
-                delayed(_train_and_score)(*job) for job in jobs
-            )
-        else:
-            outs = [_train_and_score(*job) for job in jobs]
+        outs = self._train_many([(candidates[i], self.train_config, self.holdout) for i in todo])
         for i, (metrics, errors) in zip(todo, outs):
             results[i] = metrics
             self.cost.trainings += 1
@@ -240,8 +218,6 @@ class RetrainScorer(Scorer):
             (candidate, seed) is cached on disk, so a resumed verification retrains nothing
             it finished.
         """
-        from tqdm.auto import tqdm
-
         if windows.pool != self.pool:
             raise InputError("the evaluation windows must cover the scorer's pool")
         jobs, results = [], {}
@@ -253,32 +229,14 @@ class RetrainScorer(Scorer):
                     results[ci, si] = record["errors"]
                 else:
                     jobs.append((ci, si, seed))
-        parallel = self.n_jobs > 1 and len(jobs) > 1
-        threads = max(1, (os.cpu_count() or 1) // self.n_jobs) if parallel else None
-        args = [
-            (
-                self.arch,
-                self.size,
-                self.surrogate_params,
-                replace(self.train_config, seed=seed),
-                self.train.with_sites(candidates[ci].sites),
-                self.val.with_sites(candidates[ci].sites),
-                threads,
-                windows.with_sites(candidates[ci].sites),
-            )
-            for ci, _, seed in jobs
-        ]
-        if parallel:
-            from joblib import Parallel, delayed
-
-            outs = Parallel(n_jobs=self.n_jobs, backend="loky")(
-                delayed(_train_and_score)(*a) for a in args
-            )
-        else:
-            bar = tqdm(args, desc="retrain", disable=not progress, leave=False)
-            outs = [_train_and_score(*a) for a in bar]
-        outs = [errors for _, errors in outs]
-        for (ci, si, seed), errors in zip(jobs, outs):
+        outs = self._train_many(
+            [
+                (candidates[ci], replace(self.train_config, seed=seed), windows)
+                for ci, _, seed in jobs
+            ],
+            progress=progress,
+        )
+        for (ci, si, seed), (_, errors) in zip(jobs, outs):
             results[ci, si] = errors
             self.cost.trainings += 1
             self._save_errors(candidates[ci], seed, windows, errors)
@@ -289,6 +247,40 @@ class RetrainScorer(Scorer):
                 {m: np.array([results[ci, si][m] for si in range(len(seeds))]) for m in metrics}
             )
         return out
+
+    def _train_many(
+        self,
+        specs: Sequence[tuple[Candidate, TrainConfig, Windows | None]],
+        *,
+        progress: bool = False,
+    ) -> list[tuple[dict[str, float], dict[str, list[float]] | None]]:
+        """Train one surrogate per (candidate, config, holdout): in ``n_jobs`` worker
+        processes (threads split between them) or, for one job or ``n_jobs=1``, here."""
+        from tqdm.auto import tqdm
+
+        parallel = self.n_jobs > 1 and len(specs) > 1
+        threads = max(1, (os.cpu_count() or 1) // self.n_jobs) if parallel else None
+        args = [
+            (
+                self.arch,
+                self.size,
+                self.surrogate_params,
+                config,
+                self.train.with_sites(c.sites),
+                self.val.with_sites(c.sites),
+                threads,
+                holdout.with_sites(c.sites) if holdout is not None else None,
+            )
+            for c, config, holdout in specs
+        ]
+        if parallel:
+            from joblib import Parallel, delayed
+
+            return Parallel(n_jobs=self.n_jobs, backend="loky")(
+                delayed(_train_and_score)(*a) for a in args
+            )
+        bar = tqdm(args, desc="retrain", disable=not progress, leave=False)
+        return [_train_and_score(*a) for a in bar]
 
     def _save_errors(self, candidate: Candidate, seed: int, windows: Windows, errors) -> None:
         path = self._path_for(candidate, seed, windows)

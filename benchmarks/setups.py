@@ -1,0 +1,34 @@
+"""The small setups the scorer and strategy benchmarks share: the quick benchmark's data and
+network, trained once as a full-pool and once as an any-subset surrogate."""
+
+from __future__ import annotations
+
+from placement.api import Workbench, prepare
+from placement.scorers.finetune import FinetuneScorer
+from surrogates.training import TrainConfig
+
+#: the quick benchmark's network (benchmarks/configs/quick.toml)
+NET = {"d_model": 64, "layers": 2, "heads": 4, "ff": 128}
+
+
+def workbenches(dataset_params: dict, cache_dir) -> tuple[Workbench, Workbench]:
+    """(full-pool, any-subset) workbenches on the built-in data, 8 training epochs each."""
+    common = dict(
+        dataset_params=dataset_params,
+        surrogate_params=NET,
+        train={"epochs": 8},
+        cache_dir=cache_dir,
+        progress=False,
+    )
+    return prepare(**common), prepare(any_subset=True, **common)
+
+
+def finetune_scorer(anys: Workbench, epochs: int, cache_dir) -> FinetuneScorer:
+    """A fresh fine-tune scorer from an any-subset workbench's surrogate."""
+    return FinetuneScorer(
+        anys.surrogate,
+        anys.train,
+        anys.val,
+        train_config=TrainConfig(epochs=epochs, patience=epochs),
+        cache_dir=cache_dir,
+    )
