@@ -209,7 +209,7 @@ def _cmd_show(args: argparse.Namespace) -> int:
     import numpy as np
 
     from placement.body.skeleton import Skeleton
-    from placement.data.activities import ACTIVITIES, generate_motion
+    from placement.data.generator import ALL_ACTIVITIES, generate_motion
     from placement.plotting import stick_figure_strip
 
     if args.clip:
@@ -217,9 +217,9 @@ def _cmd_show(args: argparse.Namespace) -> int:
 
         motion, body = deepmimic_motions([args.clip])[0], Skeleton()
     elif args.activity:
-        if args.activity not in ACTIVITIES:
+        if args.activity not in ALL_ACTIVITIES:
             raise KeyError(
-                f"unknown activity {args.activity!r}; activities: {', '.join(ACTIVITIES)}"
+                f"unknown activity {args.activity!r}; activities: {', '.join(ALL_ACTIVITIES)}"
             )
         rng = np.random.default_rng(args.seed)
         body = Skeleton.random(rng)
@@ -329,7 +329,7 @@ def _add_compute_options(p: argparse.ArgumentParser, precision: bool = False) ->
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from placement.data.activities import ACTIVITIES
+    from placement.data.generator import ALL_ACTIVITIES
 
     p = argparse.ArgumentParser(prog="imuopt", description="Data-driven IMU sensor placement.")
     p.add_argument(
@@ -464,7 +464,7 @@ def build_parser() -> argparse.ArgumentParser:
     sb.set_defaults(func=_cmd_stability)
 
     sh = sub.add_parser("show", help="draw stick figures of a synthetic activity")
-    sh.add_argument("activity", nargs="?", help=f"one of {', '.join(ACTIVITIES)}")
+    sh.add_argument("activity", nargs="?", help=f"one of {', '.join(ALL_ACTIVITIES)}")
     sh.add_argument("--clip", help="a DeepMimic clip instead (walk, run, cartwheel, ...)")
     sh.add_argument("--out", default="activity.png")
     sh.add_argument("--frames", type=int, default=8)

@@ -5,7 +5,8 @@ from scipy.spatial.transform import Rotation
 
 from placement.body.imu import synthesize
 from placement.body.skeleton import Skeleton
-from placement.data.activities import ACTIVITIES, generate_motion
+from placement.data.activities import ACTIVITIES
+from placement.data.generator import ALL_ACTIVITIES, generate_motion
 
 # Generous anatomical limits on the local rotation angle of each joint, degrees.
 MAX_ANGLE = {
@@ -80,7 +81,7 @@ def test_smooth_and_physical_accelerations(motions):
         assert np.abs(acc).max() < 150, (act, np.abs(acc).max())
 
 
-@pytest.mark.parametrize("activity", sorted(ACTIVITIES))
+@pytest.mark.parametrize("activity", sorted(ALL_ACTIVITIES))
 def test_motion_is_twice_differentiable(activity):
     """Sampled twice as fast, a C2 motion gives the same accelerations and bounded jerk;
     a kink in velocity or a jump in acceleration would make jerk grow with the rate."""

@@ -22,12 +22,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-import torch
-from scipy.interpolate import CubicSpline
-from scipy.spatial.transform import Rotation
 
-from placement.body.motion import TARGET_FPS, Motion
-from placement.body.skeleton import Skeleton
 from placement.core.sites import JOINT_NAMES, N_JOINTS
 
 _J = {name: i for i, name in enumerate(JOINT_NAMES)}
@@ -54,6 +49,7 @@ class Trial:
     asym: float  # right side amplitude relative to left
     phase: float  # radians
     variant: int  # activity-specific choice (e.g. which arm waves)
+    rng: np.random.Generator | None = None  # for activities that draw more (extended ones)
 
     def cycle(self, base_hz: float) -> np.ndarray:
         return 2 * np.pi * base_hz * self.tempo * self.t + self.phase
@@ -71,6 +67,9 @@ class Pose:
         self.speed = np.zeros(n)  # forward speed, m/s
         self.hop = np.zeros(n)  # extra height above the grounded pose, m
         self.sway = np.zeros(n)  # lateral root offset, m
+        self.pitch = np.zeros(n)  # root pitch, degrees: +90 face down, -90 face up
+        self.roll = np.zeros(n)  # root rotation about the body's long axis, degrees
+        self.ground = "feet"  # what touches the floor: "feet", or "body" for floor work
 
     def add(self, joint: str, x=0.0, y=0.0, z=0.0) -> None:
         self.angles[:, _J[joint], 0] += x
@@ -273,115 +272,3 @@ ACTIVITIES: dict[str, Callable[[Pose, Trial], None]] = {
     "bend_and_reach": _bend_and_reach,
     "turning": _turning,
 }
-
-
-def _smooth_noise(rng: np.random.Generator, t: np.ndarray, shape: tuple, amplitude: float):
-    """Sum of three random low-frequency sinusoids per channel: smooth, independent variation."""
-    freq = rng.uniform(0.15, 1.2, size=(3, *shape))
-    phase = rng.uniform(0, 2 * np.pi, size=(3, *shape))
-    amp = amplitude * rng.uniform(0.3, 1.0, size=(3, *shape)) / np.sqrt(3)
-    arg = 2 * np.pi * freq[None] * t.reshape(-1, 1, *([1] * len(shape))) + phase[None]
-    return (amp[None] * np.sin(arg)).sum(axis=1)
-
-
-def _decorrelate(angles: np.ndarray, t: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """Give every joint its own smooth timing and amplitude drift.
-
-    Each joint's curves are re-evaluated (cubic spline, so still C2) at ``t + w_j(t)``, a slow
-    time warp of up to 60 ms, and scaled by ``1 + m_j(t)``, a slow drift of up to 10 %: left
-    and right limbs are then no longer scaled copies of each other.
-    """
-    n_joints = angles.shape[1]
-    warp = 0.06 * np.sin(
-        2 * np.pi * rng.uniform(0.1, 0.4, n_joints) * t[:, None]
-        + rng.uniform(0, 2 * np.pi, n_joints)
-    )
-    drift = 0.10 * np.sin(
-        2 * np.pi * rng.uniform(0.05, 0.3, n_joints) * t[:, None]
-        + rng.uniform(0, 2 * np.pi, n_joints)
-    )
-    spline = CubicSpline(t, angles, axis=0)
-    out = np.empty_like(angles)
-    for j in range(n_joints):
-        out[:, j] = spline(t + warp[:, j])[:, j] * (1.0 + drift[:, j, None])
-    return out
-
-
-def _soft_min(x: torch.Tensor, dim: int, temperature: float) -> torch.Tensor:
-    return -temperature * torch.logsumexp(-x / temperature, dim=dim)
-
-
-def generate_motion(
-    activity: str,
-    skeleton: Skeleton,
-    rng: np.random.Generator,
-    *,
-    duration: float = 6.0,
-    fps: float = TARGET_FPS,
-    subject: str = "s00",
-    noise_deg: float = 4.0,
-) -> Motion:
-    """Generate one randomised trial of an activity.
-
-    Parameters
-    ----------
-    activity : str
-        A key of :data:`ACTIVITIES`.
-    skeleton : Skeleton
-        The subject's body, used to keep the feet on the ground.
-    rng : numpy Generator
-        Source of all randomness (tempo, amplitude, asymmetry, phase, variant, noise).
-    duration : float
-        Seconds.
-    fps : float
-    subject : str
-        Label stored on the Motion.
-    noise_deg : float
-        Amplitude of the independent smooth variation added to every joint, degrees.
-
-    Returns
-    -------
-    Motion
-    """
-    if activity not in ACTIVITIES:
-        raise KeyError(f"unknown activity {activity!r}; activities: {', '.join(ACTIVITIES)}")
-    n = int(round(duration * fps))
-    t = np.arange(n) / fps
-    trial = Trial(
-        t=t,
-        tempo=float(rng.uniform(0.8, 1.25)),
-        amp=float(rng.uniform(0.8, 1.15)),
-        asym=float(rng.uniform(0.85, 1.15)),
-        phase=float(rng.uniform(0, 2 * np.pi)),
-        variant=int(rng.integers(0, 6)),
-    )
-    pose = Pose(n)
-    ACTIVITIES[activity](pose, trial)
-    pose.angles = _decorrelate(pose.angles, t, rng)
-    pose.angles += _smooth_noise(rng, t, (N_JOINTS, 3), noise_deg)
-    pose.yaw += float(rng.uniform(-180, 180)) + _smooth_noise(rng, t, (), 5.0)
-
-    root = Rotation.from_euler("y", pose.yaw[:, None], degrees=True) * Rotation.from_euler(
-        "XYZ", pose.angles[:, 0], degrees=True
-    )
-    local = Rotation.from_euler("XYZ", pose.angles.reshape(-1, 3), degrees=True).as_matrix()
-    local = local.reshape(n, N_JOINTS, 3, 3)
-    local[:, 0] = root.as_matrix()
-
-    heading = np.deg2rad(pose.yaw)
-    forward = np.stack([np.sin(heading), np.zeros(n), np.cos(heading)], -1)
-    left = np.stack([np.cos(heading), np.zeros(n), -np.sin(heading)], -1)
-    horizontal = np.cumsum(pose.speed[:, None] * forward, axis=0) / fps + pose.sway[:, None] * left
-    translation = horizontal + rng.uniform(-1, 1, size=3) * np.array([1.0, 0.0, 1.0])
-
-    # Ground the body: pelvis height so that the lowest foot point touches the floor.
-    rot_t = torch.from_numpy(local)
-    _, joints = skeleton.forward_kinematics(rot_t, torch.zeros(n, 3, dtype=rot_t.dtype))
-    rest_h = skeleton.height * np.array([0.039, 0.039, 0.012, 0.012])
-    foot_y = joints[:, [7, 8, 10, 11], 1] - torch.from_numpy(rest_h)
-    lowest = _soft_min(foot_y, dim=1, temperature=0.03).numpy()
-    translation[:, 1] = -lowest + pose.hop
-    meta = {"tempo": trial.tempo, "amp": trial.amp, "asym": trial.asym, "variant": trial.variant}
-    return Motion(
-        local, translation, fps, subject=subject, activity=activity, source="synthetic", meta=meta
-    )

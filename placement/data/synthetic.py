@@ -11,8 +11,9 @@ from placement.body.skeleton import Skeleton
 from placement.body.surface import pool_from_spec
 from placement.core.errors import InputError
 from placement.core.sites import SMPL_SITES, SitePool
-from placement.data.activities import ACTIVITIES, generate_motion
+from placement.data.activities import ACTIVITIES
 from placement.data.datasets import PoseDataset, from_motions
+from placement.data.generator import generate_motion
 
 
 def synthetic_dataset(
