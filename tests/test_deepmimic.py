@@ -69,3 +69,50 @@ def test_clips_as_a_dataset_and_from_the_cli(tmp_path):
         ]
     )
     assert rc == 0
+
+
+def test_held_out_clips_never_enter_training():
+    from placement.data.deepmimic import (
+        CLIPS,
+        HELD_OUT_CLIPS,
+        TRAINING_CLIPS,
+        VALIDATION_CLIPS,
+    )
+
+    assert tuple(clip_names()) == CLIPS
+    assert set(HELD_OUT_CLIPS) | set(VALIDATION_CLIPS) | set(TRAINING_CLIPS) == set(CLIPS)
+    assert not set(HELD_OUT_CLIPS) & (set(VALIDATION_CLIPS) | set(TRAINING_CLIPS))
+    ds = deepmimic_dataset(speeds=(0.8, 1.25), mirror=True, blends=8, seed=3)
+    train, val, test, subjects = ds.split_windows(32, 16)
+    held = {f"deepmimic:{c}" for c in HELD_OUT_CLIPS}
+    assert set(subjects["test"]) == held
+    assert not held & set(subjects["train"]) and not held & set(subjects["val"])
+    for part in (train, val):
+        # no window, retimed, mirrored or blended, carries a held-out clip's motion
+        for label in set(part.activities):
+            assert not set(label.split("+")) & set(HELD_OUT_CLIPS), label
+    # the held-out clips are tested as recorded: one recording each, no augmented copies
+    test_recs = [r for r in ds.recordings if r.subject in held]
+    assert sorted(r.activity for r in test_recs) == sorted(HELD_OUT_CLIPS)
+    # the augmentation really adds data: retimed and mirrored copies of each training clip
+    n_train = sum(r.subject == "deepmimic:roll" for r in ds.recordings)
+    assert n_train >= 6  # original + 2 retimed, all mirrored
+    assert len(test.x) > 0 and len(train.x) > len(val.x)
+
+
+def test_retimed_clip_is_faster_and_blend_joins_two_clips():
+    from placement.data.augment import blend_motions
+
+    walk, run = deepmimic_motions(["walk", "run"])
+    fast = walk.retimed(1.25)
+    assert fast.n_frames == pytest.approx(walk.n_frames / 1.25, abs=2)
+    np.testing.assert_allclose(fast.translation[-1], walk.translation[-1], atol=0.02)
+    both = blend_motions(walk, run, overlap=0.3)
+    assert both.n_frames == walk.n_frames + run.n_frames - 18
+    assert both.activity == "walk+run"
+    # no jump in position or pose at the seam
+    step = np.linalg.norm(np.diff(both.translation, axis=0), axis=1)
+    assert step.max() < 0.1
+    rot = Rotation.from_matrix(both.rotations[:, 0].astype(np.float64))
+    turn = np.degrees((rot[1:] * rot[:-1].inv()).magnitude())
+    assert turn.max() < 20

@@ -105,6 +105,38 @@ class Motion:
         trans = np.stack([np.interp(t_new, t_src, self.translation[:, i]) for i in range(3)], -1)
         return self._replace(rot, trans, fps)
 
+    def retimed(self, speed: float) -> Motion:
+        """The same movement performed ``speed`` times as fast (``speed > 1`` is quicker),
+        at the same frame rate: poses are re-sampled by slerp along the original timeline."""
+        if not np.isfinite(speed) or speed <= 0:
+            raise ValueError(f"speed must be a positive factor; got {speed}")
+        if abs(speed - 1.0) < 1e-9:
+            return self
+        t_src = np.arange(self.n_frames) / self.fps
+        t_new = np.arange(0.0, t_src[-1] + 1e-9, speed / self.fps)
+        if len(t_new) < 2:
+            raise ValueError(f"a {self.duration:.2f} s motion sped up {speed}x has < 2 frames")
+        rot = np.empty((len(t_new), N_JOINTS, 3, 3), dtype=np.float32)
+        for j in range(N_JOINTS):
+            rot[:, j] = Slerp(t_src, Rotation.from_matrix(self.rotations[:, j]))(t_new).as_matrix()
+        trans = np.stack([np.interp(t_new, t_src, self.translation[:, i]) for i in range(3)], -1)
+        out = self._replace(rot, trans, self.fps)
+        out.meta["speed"] = self.meta.get("speed", 1.0) * speed
+        return out
+
+    def mirrored(self) -> Motion:
+        """The motion reflected in the sagittal plane: left and right swap
+        (:mod:`placement.body.mirror`); labels are kept and ``meta["mirrored"]`` toggles."""
+        from placement.body.mirror import JOINT_MIRROR, mirror_rotations, mirror_vectors
+
+        out = self._replace(
+            mirror_rotations(self.rotations, JOINT_MIRROR, axis=1),
+            mirror_vectors(self.translation),
+            self.fps,
+        )
+        out.meta["mirrored"] = not self.meta.get("mirrored", False)
+        return out
+
     def _replace(self, rot: np.ndarray, trans: np.ndarray, fps: float) -> Motion:
         # decimated or slerped rotations of a checked Motion are rotations: skip re-checking
         # them (the check measured a third of reading an AMASS file)

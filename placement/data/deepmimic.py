@@ -24,6 +24,16 @@ SMPL is y-up, faces +z, its left towards +x, arms horizontal at rest.  So
    namesakes.  Collars, head, wrists, hands and feet have no counterpart: identity locally.
 
 ``imuopt show --clip walk`` draws a clip, which is how this mapping was checked.
+
+Leave-clips-out protocol
+------------------------
+:data:`HELD_OUT_CLIPS` (getup_faceup, jump, punch, spinkick, walk: floor work, flight,
+upper body, a spin, gait) are the fixed evaluation set: they are never trained on, never
+used for early stopping, and the generator is not tuned by looking at them.
+:data:`VALIDATION_CLIPS` (dance_b, kick) stop training early; the other eight
+(:data:`TRAINING_CLIPS`) may be trained on, retimed, mirrored and blended
+(:func:`deepmimic_dataset`).  Every clip is its own subject and its augmented copies keep
+that subject, so a subject split is a clip split.
 """
 
 from __future__ import annotations
@@ -38,7 +48,36 @@ from scipy.spatial.transform import Rotation, Slerp
 from placement.body.motion import TARGET_FPS, Motion
 from placement.body.skeleton import Skeleton
 from placement.core.sites import SMPL_SITES, SitePool
+from placement.data.augment import blend_motions
 from placement.data.datasets import PoseDataset, from_motions
+
+#: The 15 clips pybullet ships (``pybullet_data/data/motions/humanoid3d_*.txt``).
+CLIPS = (
+    "backflip", "cartwheel", "crawl", "dance_a", "dance_b", "getup_facedown", "getup_faceup",
+    "jump", "kick", "punch", "roll", "run", "spin", "spinkick", "walk",
+)  # fmt: skip
+#: The fixed evaluation clips: never trained on, validated on or looked at to tune anything.
+HELD_OUT_CLIPS = ("getup_faceup", "jump", "punch", "spinkick", "walk")
+#: Clips for early stopping.
+VALIDATION_CLIPS = ("dance_b", "kick")
+#: Clips that may be trained on (and augmented).
+TRAINING_CLIPS = tuple(c for c in CLIPS if c not in HELD_OUT_CLIPS + VALIDATION_CLIPS)
+_PARTS = {"train": TRAINING_CLIPS, "val": VALIDATION_CLIPS, "test": HELD_OUT_CLIPS}
+
+
+def clip_subject(name: str) -> str:
+    """The subject label of a clip (and of its augmented copies)."""
+    return f"deepmimic:{name}"
+
+
+def clips_of(part: str) -> tuple[str, ...]:
+    """The clips of a leave-clips-out part: ``"train"``, ``"val"``, ``"test"`` or ``"all"``."""
+    if part == "all":
+        return CLIPS
+    if part not in _PARTS:
+        raise KeyError(f"unknown part {part!r}; parts: train, val, test, all")
+    return _PARTS[part]
+
 
 C = np.array([[0.0, 0, -1], [0, 1, 0], [1, 0, 0]])
 _Q = {
@@ -143,7 +182,7 @@ def read_clip(path: str | Path, fps: float = TARGET_FPS) -> Motion:
         local_smpl[:, j] = np.einsum("tji,tjk->tik", glob[:, PARENTS[j]], glob[:, j])
     name = path.stem.removeprefix("humanoid3d_")
     return Motion(
-        local_smpl, pos @ C.T, fps, subject=f"deepmimic:{name}", activity=name, source="deepmimic"
+        local_smpl, pos @ C.T, fps, subject=clip_subject(name), activity=name, source="deepmimic"
     )
 
 
@@ -157,16 +196,78 @@ def deepmimic_motions(names: Iterable[str] | None = None, fps: float = TARGET_FP
     return [read_clip(clip_dir() / f"humanoid3d_{n}.txt", fps) for n in names]
 
 
+def augment_clips(
+    motions: list[Motion],
+    *,
+    speeds: Iterable[float] = (),
+    mirror: bool = False,
+    blends: int = 0,
+    seed: int = 0,
+) -> list[Motion]:
+    """The clips plus retimed copies (one per factor in ``speeds``), then ``blends`` cross-fades
+    of two clips (drawn with ``seed``; the first clip's subject), then every one mirrored.
+
+    Clips of :data:`HELD_OUT_CLIPS` are returned as they are: augmenting the evaluation set
+    would only change what is measured.
+    """
+    held = [m for m in motions if m.activity in HELD_OUT_CLIPS]
+    out = [m for m in motions if m.activity not in HELD_OUT_CLIPS]
+    originals = list(out)
+    out += [m.retimed(s) for m in originals for s in speeds]
+    rng = np.random.default_rng(seed)
+    by_subject: dict[str, list[Motion]] = {}
+    for m in originals:
+        by_subject.setdefault(_part_of(m.activity), []).append(m)
+    groups = [g for g in by_subject.values() if len(g) >= 2]
+    for _ in range(blends if groups else 0):
+        group = groups[int(rng.integers(len(groups)))]
+        i, j = rng.choice(len(group), 2, replace=False)
+        a, b = group[i], group[j]
+        overlap = min(0.5, 0.5 * min(a.duration, b.duration))
+        out.append(blend_motions(a, b, overlap))
+    if mirror:
+        out += [m.mirrored() for m in out]
+    return out + held
+
+
+def _part_of(clip: str) -> str:
+    return next((part for part, names in _PARTS.items() if clip in names), "other")
+
+
 def deepmimic_dataset(
     names: Iterable[str] | None = None,
     *,
+    part: str = "all",
     skeleton: Skeleton | None = None,
     pool: SitePool = SMPL_SITES,
     smoothing: int = 1,
+    speeds: Iterable[float] = (),
+    mirror: bool = False,
+    blends: int = 0,
+    seed: int = 0,
 ) -> PoseDataset:
     """The clips with IMUs synthesised on the built-in skeleton (``skeleton``, 1.70 m by
-    default), each clip its own subject."""
-    motions = deepmimic_motions(names)
-    return from_motions(
-        motions, skeleton or Skeleton(), pool, smoothing=smoothing, name="deepmimic"
+    default), each clip its own subject.
+
+    Parameters
+    ----------
+    names : iterable of str, optional
+        Clips to load; default those of ``part``.
+    part : {"all", "train", "val", "test"}
+        A part of the leave-clips-out protocol (module docstring).  The dataset's
+        ``preferred_split`` is that protocol, so ``prepare("deepmimic")`` trains on the
+        training clips, stops early on the validation clips and tests on the held-out ones.
+    speeds, mirror, blends, seed
+        Augmentation of the non-held-out clips (:func:`augment_clips`).
+    """
+    names = list(names) if names is not None else list(clips_of(part))
+    motions = augment_clips(
+        deepmimic_motions(names), speeds=speeds, mirror=mirror, blends=blends, seed=seed
     )
+    ds = from_motions(motions, skeleton or Skeleton(), pool, smoothing=smoothing, name="deepmimic")
+    present = set(ds.subjects)
+    split = {
+        k: [clip_subject(c) for c in v if clip_subject(c) in present] for k, v in _PARTS.items()
+    }
+    ds.preferred_split = split if split["train"] and split["val"] else None
+    return ds

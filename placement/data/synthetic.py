@@ -13,19 +13,28 @@ from placement.core.errors import InputError
 from placement.core.sites import SMPL_SITES, SitePool
 from placement.data.activities import ACTIVITIES
 from placement.data.datasets import PoseDataset, from_motions
-from placement.data.generator import generate_motion
+from placement.data.extended_activities import EXTENDED_ACTIVITIES
+from placement.data.generator import ALL_ACTIVITIES, generate_motion
+
+#: Named activity sets for ``synthetic_dataset(activities=...)``.
+ACTIVITY_SETS: dict[str, tuple[str, ...]] = {
+    "activities": tuple(ACTIVITIES),
+    "extended": tuple(EXTENDED_ACTIVITIES),
+    "all": tuple(ALL_ACTIVITIES),
+}
 
 
 def synthetic_dataset(
     n_subjects: int = 10,
     trials: int = 2,
     duration: float = 6.0,
-    activities: Sequence[str] | None = None,
+    activities: Sequence[str] | str | None = None,
     *,
     seed: int = 0,
     smoothing: int = 1,
     noise_deg: float = 4.0,
     pool: SitePool | str = SMPL_SITES,
+    mirror: bool = False,
     progress: bool = False,
 ) -> PoseDataset:
     """Generate subjects performing activities, and synthesise their IMUs.
@@ -38,8 +47,10 @@ def synthetic_dataset(
         Randomised trials of each activity per subject.
     duration : float
         Seconds per trial (60 Hz).
-    activities : sequence of str, optional
-        Subset of :data:`placement.data.activities.ACTIVITIES`; all 13 by default.
+    activities : sequence of str or str, optional
+        Names from :data:`placement.data.generator.ALL_ACTIVITIES`, or a set of
+        :data:`ACTIVITY_SETS`: ``"activities"`` (the 13 parametric ones, the default),
+        ``"extended"`` (jumps, spins, floor work, free motion, transitions) or ``"all"``.
     seed : int
         Everything is determined by it.
     smoothing : int
@@ -49,19 +60,30 @@ def synthetic_dataset(
     pool : SitePool or str
         Sites to synthesise, or a pool name: ``"joints"``, ``"surface"``, ``"surface:N"``
         (:func:`placement.body.surface.pool_from_spec`).
+    mirror : bool
+        Also add every motion mirrored left/right (:meth:`placement.body.motion.Motion.mirrored`),
+        as the same subject, so a split never separates a motion from its mirror image.
     progress : bool
         Show bars over motion generation and IMU synthesis.
 
     Returns
     -------
     PoseDataset
-        ``n_subjects * len(activities) * trials`` recordings labelled by subject and activity.
+        ``n_subjects * len(activities) * trials`` recordings (twice that mirrored) labelled by
+        subject and activity.
     """
     pool = pool_from_spec(pool)
+    if isinstance(activities, str):
+        if activities not in ACTIVITY_SETS:
+            raise KeyError(
+                f"unknown activity set {activities!r}; sets: {', '.join(ACTIVITY_SETS)} (or "
+                f"give a list of activity names)"
+            )
+        activities = ACTIVITY_SETS[activities]
     activities = list(activities or ACTIVITIES)
     for a in activities:
-        if a not in ACTIVITIES:
-            raise KeyError(f"unknown activity {a!r}; activities: {', '.join(ACTIVITIES)}")
+        if a not in ALL_ACTIVITIES:
+            raise KeyError(f"unknown activity {a!r}; activities: {', '.join(ALL_ACTIVITIES)}")
     if n_subjects < 1 or trials < 1 or duration <= 0:
         raise InputError(
             f"n_subjects and trials must be >= 1 and duration > 0; got n_subjects={n_subjects}, "
@@ -74,6 +96,8 @@ def synthetic_dataset(
         generate_motion(a, body, rng, duration=duration, subject=s, noise_deg=noise_deg)
         for s, body, a in tqdm(jobs, desc="generate motion", disable=not progress, leave=False)
     ]
+    if mirror:
+        motions += [m.mirrored() for m in motions]
     return from_motions(
         motions, bodies, pool, smoothing=smoothing, name="synthetic", progress=progress
     )
