@@ -42,6 +42,11 @@ class DatasetSpec:
     sensors: Any = None
     train_sensors: Any = None
     draws: int = 1
+    train_extra: str | None = None
+    train_extra_params: dict[str, Any] = field(default_factory=dict)
+    real_test: str | None = None
+    real_params: dict[str, Any] = field(default_factory=dict)
+    real_stride: int = 8
 
 
 @dataclass

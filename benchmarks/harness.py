@@ -76,12 +76,16 @@ def reference_placements(pool, k_values, references, seed: int = 0) -> dict[str,
     named = {**pool.named_presets(), f"all{len(pool)}": pool.names}
     out = {}
     for ref in references:
-        if ref == "random":
+        if ref == "random" or ref.startswith("random:"):
+            # "random:N": N seeded random placements per k (e.g. for rank agreement)
+            count = int(ref.partition(":")[2] or 1)
             rng = np.random.default_rng(seed)
             for k in k_values:
-                out[f"random{k}"] = tuple(
-                    sorted(rng.choice(pool.names, k, replace=False), key=pool.names.index)
-                )
+                for i in range(count):
+                    sites = tuple(
+                        sorted(rng.choice(pool.names, k, replace=False), key=pool.names.index)
+                    )
+                    out[f"random{k}" + (f"_{i}" if i else "")] = sites
         elif ref == "all":
             out[f"all{len(pool)}"] = pool.names
         elif ref in named:
@@ -112,6 +116,7 @@ def run_benchmark(
     for ds in config.datasets:
         data = load_dataset(ds.spec, seed=0, body=ds.body, **ds.params)
         train_w, val_w, test_w, _ = data.split_windows(config.window, config.stride, seed=0)
+        train_w, val_w, real_w = _extra_and_real(config, ds, train_w, val_w, log)
         if ds.sensors is not None:  # real sensors' readings to search and test on
             val_w = val_w.with_errors(ds.sensors, ds.draws, seed=0)
             test_w = test_w.with_errors(ds.sensors, ds.draws, seed=1)
@@ -138,7 +143,18 @@ def run_benchmark(
             common = {"dataset": ds.name, "arch": arch, "config": config.digest()}
             _search(config, ds, store, model, val_w, arch, common, counts, progress)
             _validate(
-                config, ds, store, pool, train_w, val_w, test_w, arch, common, counts, progress
+                config,
+                ds,
+                store,
+                pool,
+                train_w,
+                val_w,
+                test_w,
+                arch,
+                common,
+                counts,
+                progress,
+                real_w=real_w,
             )
             if config.fidelity_candidates:
                 _fidelity(
@@ -215,7 +231,34 @@ def _search(config, ds, store, model, val_w, arch, common, counts, progress):
         counts["done"] += 1
 
 
-def _validate(config, ds, store, pool, train_w, val_w, test_w, arch, common, counts, progress):
+def _extra_and_real(config, ds, train_w, val_w, log):
+    """Training windows with ``ds.train_extra``'s added, and ``ds.real_test``'s windows."""
+    seen = set(train_w.subjects) | set(val_w.subjects)
+    if ds.train_extra:
+        extra = load_dataset(ds.train_extra, seed=0, **ds.train_extra_params)
+        e_train, e_val, _, parts = extra.split_windows(config.window, config.stride, seed=0)
+        train_w = Windows.concat([train_w, e_train])
+        if e_val is not None:
+            val_w = Windows.concat([val_w, e_val])
+        seen |= set(parts["train"]) | set(parts["val"])
+        log(f"[{ds.name}] + {ds.train_extra}: {len(e_train)} training windows")
+    real_w = None
+    if ds.real_test:
+        real = load_dataset(ds.real_test, seed=0, **ds.real_params)
+        real_w = real.windows(config.window, ds.real_stride)
+        leaked = sorted(seen & set(real_w.subjects))
+        if leaked:
+            raise ValueError(
+                f"dataset {ds.name}: the real test set shares subjects {leaked} with the "
+                f"training or validation data; test on held-out ones (e.g. part = 'test')"
+            )
+        log(f"[{ds.name}] real test {ds.real_test}: {len(real_w)} windows")
+    return train_w, val_w, real_w
+
+
+def _validate(
+    config, ds, store, pool, train_w, val_w, test_w, arch, common, counts, progress, real_w=None
+):
     placements: dict[tuple[str, ...], set[str]] = {}
     for rec in store.records("search"):
         if rec["dataset"] == ds.name and rec["arch"] == arch and rec["config"] == common["config"]:
@@ -248,6 +291,8 @@ def _validate(config, ds, store, pool, train_w, val_w, test_w, arch, common, cou
         info = fit(model, train_w.with_sites(sites), val_w.with_sites(sites), tcfg, progress=False)
         test = test_w.with_sites(sites)
         groups = {g: group_windows(test, ds, m) for g, m in ds.groups.items()}
+        if real_w is not None:
+            groups["real"] = real_w.with_sites(sites)
         metrics, errors = {}, {}
         for g, w in groups.items():
             per = per_window_errors(predict_batched(model, w.flat), w.y, fps=w.fps)

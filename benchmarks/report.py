@@ -18,6 +18,7 @@ from placement.core.sites import PRESETS
 from placement.plotting import body_heat_map, importance_bars
 from placement.stats import paired_difference
 
+from . import sim_to_real
 from .figures import body_diagram, cost_vs_quality, error_vs_k, learning_curves
 from .stats import fmt_ci, mean_ci
 from .store import ResultStore
@@ -392,6 +393,12 @@ def write_results(out: str | Path) -> dict[str, Path]:
             *regimes,
             "",
         ]
+    labels, all_sites = {}, {}
+    for r in store.records("validate"):
+        labels[(r["dataset"], r["arch"], tuple(r["sites"]))] = " / ".join(r["labels"])
+        if f"all{len(r['sites'])}" in r["labels"]:
+            all_sites[r["dataset"]] = tuple(r["sites"])
+    parts += sim_to_real.section(window_errors(store), labels, all_sites, paired=paired)
     fid = fidelity_frame(store)
     if not fid.empty:
         parts += [

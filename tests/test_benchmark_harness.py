@@ -233,3 +233,58 @@ def test_trained_ideal_against_trained_real_on_the_same_readings(tmp_path):
     assert "## Placements side by side" in md
     png = (tmp_path / "figures" / "placements-across-datasets.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_sim_to_real_entries_test_on_held_out_clips(tmp_path):
+    pytest.importorskip("pybullet_data", reason="needs the mocap extra")
+    from placement.data.deepmimic import HELD_OUT_CLIPS
+
+    config = load_config(ROOT / "tests" / "configs" / "tiny-sim-to-real.toml")
+    logs = []
+    run_benchmark(config, tmp_path, progress=False, log=logs.append)
+    assert any("+ deepmimic" in line for line in logs)
+    records = list(ResultStore(tmp_path).records("validate"))
+    held = {f"deepmimic:{c}" for c in HELD_OUT_CLIPS}
+    for r in records:
+        real = r["errors"]["real"]
+        assert {s.split("/")[0] for s in real["sequence"]} == held  # only held-out clips
+        assert set(r["metrics"]) == {"all", "real"}
+    # the same real windows for both entries: they pair
+    by = {(r["dataset"], tuple(r["sites"])): r for r in records}
+    shared = [s for d, s in by if d == "synthetic" and ("with-clips", s) in by]
+    assert shared
+    a, b = by["synthetic", shared[0]], by["with-clips", shared[0]]
+    assert a["errors"]["real"]["sequence"] == b["errors"]["real"]["sequence"]
+    write_results(tmp_path)
+    md = (tmp_path / "results.md").read_text()
+    section = md.split("## Sim-to-real")[1]
+    assert "gap ratio" in section and "rank agreement over" in section
+    assert "all 24 sites gap ratio" in section
+    assert "against entry `synthetic`" in section and "p=" in section
+
+
+def test_sim_to_real_refuses_a_real_test_set_seen_in_training(tmp_path):
+    pytest.importorskip("pybullet_data", reason="needs the mocap extra")
+    text = (ROOT / "tests" / "configs" / "tiny-sim-to-real.toml").read_text()
+    leaky = text.replace('real_params = { part = "test" }', 'real_params = { part = "train" }')
+    path = tmp_path / "leaky.toml"
+    path.write_text(leaky)
+    with pytest.raises(ValueError, match="shares subjects"):
+        run_benchmark(load_config(path), tmp_path / "out", progress=False, log=lambda s: None)
+
+
+def test_gap_ratio_and_rank_agreement_statistics():
+    import numpy as np
+
+    from benchmarks.sim_to_real import gap_ratio, rank_agreement
+
+    rng = np.random.default_rng(0)
+    seqs = np.repeat([f"s{i}" for i in range(10)], 5)
+    synth = [(rng.normal(m, 0.3, 50), seqs) for m in (5, 6, 7, 8, 9)]
+    real = [(rng.normal(2 * m, 0.3, 50), seqs) for m in (5, 6, 7, 8, 9)]
+    g, lo, hi = gap_ratio(real[0], synth[0])
+    assert lo < 2.0 < hi and lo < g < hi
+    ra = rank_agreement(real, synth)
+    assert ra["spearman"] == pytest.approx(1.0) and ra["n"] == 5
+    flipped = rank_agreement(real[::-1], synth)
+    assert flipped["spearman"] == pytest.approx(-1.0) and flipped["high"] < 0

@@ -255,6 +255,45 @@ class Windows:
             return self._replace(keep=keep if old is None else old * keep)
         return self._like(self._x * torch.from_numpy(keep)[:, None], self._y)
 
+    @classmethod
+    def concat(cls, parts: Sequence[Windows]) -> Windows:
+        """Stacked windows holding every window of ``parts`` in order (e.g. synthetic and
+        recorded training windows together).
+
+        Raises
+        ------
+        InputError
+            When the parts differ in sites, window length, frame rate or normalisation, or
+            hold error-model draws.
+        """
+        parts = list(parts)
+        if not parts:
+            raise InputError("concat needs at least one set of windows")
+        first = parts[0]
+        for w in parts[1:]:
+            same = (
+                w.pool.names == first.pool.names,
+                w.length == first.length,
+                abs(w.fps - first.fps) < 1e-9,
+                w.normalization == first.normalization,
+            )
+            if not all(same):
+                raise InputError(
+                    "windows to concatenate must share sites, window length, fps and "
+                    f"normalisation; got {len(first.pool)} sites/{first.length} frames/"
+                    f"{first.fps} Hz/{first.normalization} and {len(w.pool)}/{w.length}/"
+                    f"{w.fps}/{w.normalization}"
+                )
+        if any(w.draws != 1 for w in parts):
+            raise InputError("concatenate windows before drawing sensor errors (with_errors)")
+        labels = tuple(
+            np.concatenate([getattr(w, k) for w in parts])
+            for k in ("subjects", "activities", "sources")
+        )
+        x = torch.cat([w.x for w in parts])
+        y = torch.cat([w.y for w in parts])
+        return first._like(x, y, labels)
+
     def materialize(self) -> Windows:
         """Stacked windows in memory with the same contents (frame-backed ones are read)."""
         if self._frames is None:

@@ -1,0 +1,200 @@
+"""The harness report's sim-to-real section: how well synthetic test results carry over to a
+real test set (dataset entries with ``real_test``, :class:`benchmarks.config.DatasetSpec`).
+
+For every validated placement (retrained per seed) the section gives its synthetic and real
+test errors and their **gap ratio** (real over synthetic), and over all placements of an
+entry the **rank agreement** (Spearman) of their synthetic and real errors: whether a
+placement that is better on synthetic test data is also better on real data.  Intervals are
+cluster bootstraps over test sequences (each test set resampled on its own; seeds averaged
+per window first) and, for the rank agreement, over placements too.  Entries that share the
+real test set are compared on it, paired over the same windows and seeds.
+
+Targets (issue 11): gap ratio <= 1.5 for all sites, placement rank agreement >= 0.7.
+
+With few real test sequences the sign-flip p-values of paired comparisons have a floor (five
+held-out clips: 2 / 2^5 = 0.0625): an interval that excludes 0 there is indicative, not shown.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import stats
+
+#: The targets the section checks.
+GAP_TARGET = 1.5
+RANK_TARGET = 0.7
+
+
+def _mean_per_window(by_seed: dict, metric: str) -> tuple[np.ndarray, np.ndarray]:
+    seeds = sorted(by_seed)
+    errs = np.mean([by_seed[s][metric] for s in seeds], axis=0)
+    return errs, np.asarray(by_seed[seeds[0]]["sequence"])
+
+
+def _cluster_means(errs: np.ndarray, seqs: np.ndarray, rng, n_boot: int) -> np.ndarray:
+    """Bootstrap means of ``errs`` resampling whole sequences: shape (n_boot,)."""
+    names, inverse = np.unique(seqs, return_inverse=True)
+    sums = np.bincount(inverse, errs, minlength=len(names))
+    counts = np.bincount(inverse, minlength=len(names))
+    pick = rng.integers(0, len(names), (n_boot, len(names)))
+    return sums[pick].sum(1) / counts[pick].sum(1)
+
+
+def gap_ratio(
+    real: tuple[np.ndarray, np.ndarray],
+    synthetic: tuple[np.ndarray, np.ndarray],
+    n_boot: int = 4000,
+    seed: int = 0,
+) -> tuple[float, float, float]:
+    """Real mean error over synthetic mean error, with a 95 % cluster-bootstrap interval.
+
+    ``real`` and ``synthetic`` are ``(per-window errors, sequence labels)``.
+    """
+    rng = np.random.default_rng(seed)
+    point = float(real[0].mean() / synthetic[0].mean())
+    boots = _cluster_means(*real, rng, n_boot) / _cluster_means(*synthetic, rng, n_boot)
+    low, high = np.quantile(boots, [0.025, 0.975])
+    return point, float(low), float(high)
+
+
+def rank_agreement(
+    real: list[tuple[np.ndarray, np.ndarray]],
+    synthetic: list[tuple[np.ndarray, np.ndarray]],
+    n_boot: int = 2000,
+    seed: int = 0,
+) -> dict:
+    """Spearman correlation of placements' real and synthetic mean errors, its p-value, and a
+    95 % bootstrap interval resampling placements and, within each test set, sequences."""
+    r_mean = np.array([e.mean() for e, _ in real])
+    s_mean = np.array([e.mean() for e, _ in synthetic])
+    res = stats.spearmanr(r_mean, s_mean)
+    rng = np.random.default_rng(seed)
+    n = len(real)
+    r_boot = np.stack([_cluster_means(e, q, rng, n_boot) for e, q in real], 1)
+    s_boot = np.stack([_cluster_means(e, q, rng, n_boot) for e, q in synthetic], 1)
+    rhos = []
+    for b in range(n_boot):
+        pick = rng.integers(0, n, n)
+        if len(set(pick)) > 2:
+            rhos.append(stats.spearmanr(r_boot[b, pick], s_boot[b, pick]).statistic)
+    low, high = np.nanquantile(rhos, [0.025, 0.975]) if rhos else (np.nan, np.nan)
+    return {
+        "spearman": float(res.statistic),
+        "p_value": float(res.pvalue),
+        "low": float(low),
+        "high": float(high),
+        "n": n,
+    }
+
+
+def section(
+    errors: dict, labels: dict, all_sites: dict, metric: str = "loc_rot_err", paired=None
+) -> list[str]:
+    """Markdown lines of the sim-to-real section, or ``[]`` without real test results.
+
+    Parameters
+    ----------
+    errors : dict
+        :func:`benchmarks.report.window_errors`.
+    labels : dict
+        ``(dataset, arch, sites) -> label`` of each validated placement.
+    all_sites : dict
+        ``dataset -> the pool's sites`` (the "all sites" placement).
+    paired : callable
+        :func:`benchmarks.report.paired`, for comparisons between entries.
+    """
+    from benchmarks.report import fmt_paired
+
+    entries = sorted({(d, a) for (d, a, _, g) in errors if g == "real"})
+    if not entries:
+        return []
+    out = [
+        "## Sim-to-real",
+        "",
+        f"Each placement retrained as above, tested on the synthetic test subjects and on the "
+        f"real test set ({metric}, degrees; mean over seeds). Gap ratio: real over synthetic "
+        f"error [95 % bootstrap CI over test sequences]; target <= {GAP_TARGET} for all sites. "
+        f"Rank agreement: Spearman correlation of the placements' synthetic and real errors "
+        f"[95 % CI over placements and sequences]; target >= {RANK_TARGET}.",
+        "",
+    ]
+    summary = []
+    for dataset, arch in entries:
+        keys = sorted(
+            (
+                sites
+                for (d, a, sites, g) in errors
+                if d == dataset and a == arch and g == "real" and (d, a, sites, "all") in errors
+            ),
+            key=lambda s: (len(s), labels.get((dataset, arch, s), ""), s),
+        )
+        if not keys:
+            continue
+        real = [_mean_per_window(errors[(dataset, arch, s, "real")], metric) for s in keys]
+        synth = [_mean_per_window(errors[(dataset, arch, s, "all")], metric) for s in keys]
+        out += [
+            f"### {dataset} × {arch}",
+            "",
+            "| placement | k | synthetic test | real test | gap ratio [95 % CI] |",
+            "|---|---|---|---|---|",
+        ]
+        for sites, r, s in zip(keys, real, synth):
+            g, lo, hi = gap_ratio(r, s)
+            name = labels.get((dataset, arch, sites), ", ".join(sites))
+            out.append(
+                f"| {name} | {len(sites)} | {s[0].mean():.2f} | {r[0].mean():.2f} | "
+                f"{g:.2f} [{lo:.2f}, {hi:.2f}] |"
+            )
+        out.append("")
+        full = tuple(all_sites.get(dataset, ()))
+        if full in keys:
+            i = keys.index(full)
+            g, lo, hi = gap_ratio(real[i], synth[i])
+            verdict = "meets" if hi <= GAP_TARGET else "misses" if lo > GAP_TARGET else "may meet"
+            summary.append(
+                f"- {dataset} × {arch}: all {len(full)} sites gap ratio {g:.2f} [{lo:.2f}, "
+                f"{hi:.2f}]: {verdict} the <= {GAP_TARGET} target"
+            )
+        # placements of different sizes agree trivially (more sensors, lower error on both
+        # test sets): the target is judged among placements of one size, the most common
+        sizes = [len(s) for s in keys]
+        k = max(set(sizes), key=sizes.count)
+        for scope, idx in (
+            ("all placements", range(len(keys))),
+            (f"placements of {k} sites", [i for i, n in enumerate(sizes) if n == k]),
+        ):
+            idx = list(idx)
+            if len(idx) < 4 or (scope == "all placements" and len(set(sizes)) == 1):
+                continue
+            ra = rank_agreement([real[i] for i in idx], [synth[i] for i in idx])
+            judged = scope != "all placements"
+            verdict = (
+                ("meets" if ra["low"] >= RANK_TARGET else "does not show")
+                + f" the >= {RANK_TARGET} target"
+                if judged
+                else "not judged: sizes differ"
+            )
+            summary.append(
+                f"- {dataset} × {arch}: rank agreement over {ra['n']} {scope}: rho = "
+                f"{ra['spearman']:.2f} [{ra['low']:.2f}, {ra['high']:.2f}], p = "
+                f"{ra['p_value']:.2g}: {verdict}"
+            )
+    out += ["Summary:", "", *summary, ""]
+    if paired is not None and len(entries) > 1:
+        base = entries[0]
+        out += [
+            f"Real test error of the same placement against entry `{base[0]}` (same real "
+            f"windows and seeds; negative: better than `{base[0]}`):",
+            "",
+        ]
+        for dataset, arch in entries[1:]:
+            for d, a, sites, g in sorted(errors):
+                if d != dataset or a != arch or g != "real":
+                    continue
+                if (base[0], arch, sites, "real") not in errors:
+                    continue
+                c = paired(errors, (d, a, sites, "real"), (base[0], arch, sites, "real"), metric)
+                name = labels.get((d, a, sites), ", ".join(sites))
+                out.append(f"- {dataset} × {arch}, {name}: {fmt_paired(c)}")
+        out.append("")
+    return out
