@@ -13,6 +13,7 @@ import numpy as np
 import pandas as pd
 
 from placement.body.surface import known_sites
+from placement.conventions import CONVENTIONS
 from placement.core.metric_names import unit_symbol
 from placement.core.sites import PRESETS
 from placement.plotting import body_heat_map, importance_bars
@@ -340,7 +341,9 @@ def write_results(out: str | Path) -> dict[str, Path]:
         "subjects the search never saw. `vs dip6` and `vs best`: the paired difference of "
         "loc_rot_err on the same test windows and seeds, mean [95 % bootstrap CI over test "
         "sequences and seeds] and sign-flip p-value; `(n.s.)` marks an interval that holds 0, "
-        "which is not a result (see docs/verification.md).",
+        "which is not a result (see docs/verification.md). "
+        + CONVENTIONS["per_window"].describe().capitalize()
+        + " (windows are the unit of the paired statistics).",
         "",
     ]
     paths = {"csv": out / "results.csv"}

@@ -151,11 +151,14 @@ def _plugin(kind: str, name: str, spec: str | None = None, hint: str = ""):
         ) from exc
 
 
-def evaluate(surrogate: Any, windows: Windows, batch_size: int = 256) -> dict[str, float]:
-    """Metrics of a trained surrogate on windows over the same pool (e.g. real IMUs)."""
+def evaluate(
+    surrogate: Any, windows: Windows, batch_size: int = 256, *, convention: Any = "transpose"
+) -> dict[str, float]:
+    """Metrics of a trained surrogate on windows over the same pool (e.g. real IMUs), under a
+    metric ``convention`` (:mod:`placement.conventions`; TransPose/PIP's by default)."""
     from surrogates.evaluation import evaluate as _evaluate
 
-    return _evaluate(surrogate, windows, batch_size)
+    return _evaluate(surrogate, windows, batch_size, convention=convention)
 
 
 @dataclass

@@ -62,10 +62,11 @@ def _component_major(local: torch.Tensor, dtype: torch.dtype) -> torch.Tensor:
     return out
 
 
-def _set_ignored_identity(cm: torch.Tensor) -> torch.Tensor:
-    """Set the ignored joints of component-major rotations ``(24, 3, 3, ...)`` to identity."""
-    eye = torch.eye(3, dtype=cm.dtype, device=cm.device).reshape(3, 3, *([1] * (cm.ndim - 3)))
-    cm[list(IGNORED_JOINTS)] = eye
+def _set_ignored_identity(cm: torch.Tensor, joints=IGNORED_JOINTS) -> torch.Tensor:
+    """Set ``joints`` of component-major rotations ``(24, 3, 3, ...)`` to identity."""
+    if joints:
+        eye = torch.eye(3, dtype=cm.dtype, device=cm.device)
+        cm[list(joints)] = eye.reshape(3, 3, *([1] * (cm.ndim - 3)))
     return cm
 
 
@@ -75,12 +76,15 @@ def _angle_deg(r1: torch.Tensor, r2: torch.Tensor) -> torch.Tensor:
     return torch.acos(((trace - 1.0) / 2.0).clamp(-1.0, 1.0)) * _DEG
 
 
-def truth_kinematics(true: torch.Tensor, body: BodyModel | None = None) -> dict:
+def truth_kinematics(
+    true: torch.Tensor, body: BodyModel | None = None, *, ignored=IGNORED_JOINTS
+) -> dict:
     """The ground-truth side of :func:`per_window_errors`, to compute once and reuse.
 
     Holds, component-major (``(24, 3, 3, B*T)``, float64; float32 on MPS, on ``true``'s
     device), the local rotations, the global rotations with and without the ignored-joint
-    convention, and the convention's joint positions ``(24, 3, B*T)``.
+    convention (``ignored``: the joints set to identity), and the convention's joint
+    positions ``(24, 3, B*T)``.
     """
     body = body or Skeleton()
     _check_shape(true, "true")
@@ -89,8 +93,11 @@ def truth_kinematics(true: torch.Tensor, body: BodyModel | None = None) -> dict:
     local = _component_major(true, metric_dtype(true.device))
     zero = torch.zeros(3, local.shape[-1], dtype=local.dtype, device=local.device)
     glob, _ = body.forward_kinematics_cm(local, zero)
-    glob_i, joints_i = body.forward_kinematics_cm(_set_ignored_identity(local.clone()), zero)
+    glob_i, joints_i = body.forward_kinematics_cm(
+        _set_ignored_identity(local.clone(), ignored), zero
+    )
     return {
+        "ignored": tuple(ignored),
         "local": local,
         "sq": (local * local).sum(dim=(1, 2)),
         "glob": glob,
@@ -103,8 +110,12 @@ def truth_kinematics(true: torch.Tensor, body: BodyModel | None = None) -> dict:
 def _truth_block(truth: dict, start: int, count: int) -> dict:
     """Windows ``start .. start+count`` of a :func:`truth_kinematics` result."""
     t = truth["shape"][1]
-    out = {k: v.narrow(-1, start * t, count * t) for k, v in truth.items() if k != "shape"}
-    out["shape"] = (count, t)
+    out = {
+        k: v.narrow(-1, start * t, count * t)
+        for k, v in truth.items()
+        if k not in ("shape", "ignored")
+    }
+    out["shape"], out["ignored"] = (count, t), truth["ignored"]
     return out
 
 
@@ -115,6 +126,8 @@ def per_window_errors(
     body: BodyModel | None = None,
     fps: float = 60.0,
     truth: dict | None = None,
+    ignored=IGNORED_JOINTS,
+    sip=SIP_JOINTS,
 ) -> dict[str, torch.Tensor]:
     """Every metric of :data:`METRICS` per window.
 
@@ -131,6 +144,9 @@ def per_window_errors(
         Frame rate, for jitter.
     truth : dict, optional
         :func:`truth_kinematics` of ``true`` with the same body, reused across predictions.
+    ignored, sip : tuple of int
+        The ignored-joint convention's joints (set to identity in both) and the SIP joints;
+        TransPose/PIP's by default (:mod:`placement.conventions` names other conventions).
 
     Returns
     -------
@@ -141,7 +157,12 @@ def per_window_errors(
     if truth is None:
         if true is None:
             raise ValueError("give true rotations or their truth_kinematics")
-        truth = truth_kinematics(true.to(pred.device), body)
+        truth = truth_kinematics(true.to(pred.device), body, ignored=ignored)
+    elif truth["ignored"] != tuple(ignored):
+        raise ValueError(
+            f"truth_kinematics were computed with ignored joints {truth['ignored']}, not "
+            f"{tuple(ignored)}"
+        )
     shape = truth["shape"]
     if tuple(pred.shape[-5:-3]) != shape:
         raise ValueError(
@@ -159,6 +180,7 @@ def per_window_errors(
             body,
             fps,
             _truth_block(truth, i, min(step, n - i)),
+            tuple(sip),
         )
         for i in range(0, n, step)
     ]
@@ -166,7 +188,7 @@ def per_window_errors(
 
 
 def _errors(
-    pred: torch.Tensor, body: BodyModel, fps: float, truth: dict
+    pred: torch.Tensor, body: BodyModel, fps: float, truth: dict, sip: tuple = SIP_JOINTS
 ) -> dict[str, torch.Tensor]:
     """Every metric on one block of windows, component-major inside: each 3x3 reduction runs
     over the leading axes, vectorised along the frames."""
@@ -179,7 +201,7 @@ def _errors(
     both = torch.empty((24, 3, 3, 2, frames), dtype=truth["local"].dtype, device=pred.device)
     both[..., 0, :].copy_(pred.reshape(-1, 24, 3, 3).movedim(0, -1))
     both[..., 1, :] = both[..., 0, :]
-    _set_ignored_identity(both[..., 1, :])
+    _set_ignored_identity(both[..., 1, :], truth["ignored"])
     p = both[..., 0, :].view(24, 3, 3, c, b * t)
     zero = torch.zeros(3, 2 * frames, dtype=both.dtype, device=both.device)
     glob, joints = body.forward_kinematics_cm(both.view(24, 3, 3, 2 * frames), zero)
@@ -198,7 +220,7 @@ def _errors(
         "global_rot_err": per_window(_angle_deg(glob[..., 0, :, :], truth["glob"][..., None, :])),
     }
     ang = _angle_deg(glob[..., 1, :, :], truth["glob_i"][..., None, :])
-    out["sip_err"] = per_window(ang[list(SIP_JOINTS)])
+    out["sip_err"] = per_window(ang[list(sip)])
     out["ang_err"] = per_window(ang)
     # vector norms over axis 1 by hand: torch's norm over a non-innermost axis measured 30x slower
     d = joints[:, :, 1] - truth["joints_i"][:, :, None, :]

@@ -29,6 +29,7 @@ from typing import Any
 
 from tqdm.auto import tqdm
 
+from placement.conventions import CONVENTIONS
 from placement.core.candidates import Candidate
 from placement.core.constraints import Constraints
 from placement.core.errors import InputError
@@ -307,4 +308,6 @@ def verification_table(verification: dict[str, Any], metric: str | None = None) 
     for label, comp in verification["comparisons"].items():
         c = PairedComparison.from_dict(comp[metric])
         lines.append("  " + c.verdict("winner", label, unit))
+    # paired statistics need a unit per window: the means weigh every window the same
+    lines.append("  " + CONVENTIONS["per_window"].describe())
     return "\n".join(lines)

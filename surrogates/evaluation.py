@@ -5,9 +5,9 @@ from __future__ import annotations
 import torch
 
 from placement.compute import autocast
+from placement.conventions import DEFAULT_CONVENTION, MetricConvention, convention_errors
 from placement.core.scoring import PoseModel
 from placement.data.windows import Windows
-from placement.metrics import pose_errors
 
 __all__ = ["evaluate", "model_device", "predict_batched"]
 
@@ -36,10 +36,22 @@ def predict_batched(
 
 
 def evaluate(
-    model: PoseModel, windows: Windows, batch_size: int = 256, *, precision: str = "fp32"
+    model: PoseModel,
+    windows: Windows,
+    batch_size: int = 256,
+    *,
+    precision: str = "fp32",
+    convention: str | MetricConvention = DEFAULT_CONVENTION,
 ) -> dict[str, float]:
     """Metrics (:data:`placement.metrics.METRICS`) of a trained surrogate on ``windows``, every
     site present (e.g. held-out test windows, or real IMUs over the same pool), computed on
-    the model's device."""
+    the model's device under a metric ``convention`` (:mod:`placement.conventions`;
+    TransPose/PIP's by default: averaged per sequence, then over sequences)."""
     pred = predict_batched(model, windows.flat, batch_size, precision=precision)
-    return pose_errors(pred, windows.y.to(pred.device), fps=windows.fps)
+    return convention_errors(
+        pred,
+        windows.y.to(pred.device),
+        convention,
+        sequences=windows.sequences,
+        fps=windows.fps,
+    )

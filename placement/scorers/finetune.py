@@ -136,7 +136,8 @@ class FinetuneScorer(Scorer):
             model = copy.deepcopy(self.base)
             val = self.val.masked(c.sites)
             fit(model, self.train.masked(c.sites), val, self.train_config, progress=False)
-            metrics = evaluate(model, val)  # on the device fit trained it on
+            # on the device fit trained it on; every window weighs the same, as in masking
+            metrics = evaluate(model, val, convention="per_window")
             if self.objective not in metrics:  # a robust objective
                 sensors = [self.pool.index(s) for s in c.sites]
                 metrics[self.objective] = robust_objective(model, val, self.objective, sensors)

@@ -54,7 +54,8 @@ def _train_and_score(
             pred = predict_batched(model, holdout.flat)
             per = per_window_errors(pred, holdout.y.to(pred.device), fps=holdout.fps)
             errors = {k: v.tolist() for k, v in per.items()}
-        metrics = evaluate(model, val)
+        # a search objective weighs every window the same, as the masked scorer does
+        metrics = evaluate(model, val, convention="per_window")
         if objective is not None and objective not in metrics:  # a robust objective
             metrics[objective] = robust_objective(model, val, objective, range(len(val.pool)))
         return metrics, errors
