@@ -42,6 +42,10 @@ _LAZY = {
     "from_arrays": "placement.data.datasets",
     "synthetic_dataset": "placement.data.synthetic",
     "pose_errors": "placement.metrics",
+    "MetricConvention": "placement.conventions",
+    "convention_errors": "placement.conventions",
+    "generate_motion": "placement.data.generator",
+    "deepmimic_dataset": "placement.data.deepmimic",
 }
 
 __all__ = sorted(_LAZY) + ["__version__"]

@@ -140,3 +140,11 @@ def test_transitions_blend_different_activities():
         first, last = x[: m.n_frames // 5], x[-m.n_frames // 5 :]
         # the opening and closing activities differ in mean posture
         assert np.abs(first.mean(0) - last.mean(0)).max() > 10
+
+
+def test_show_draws_an_extended_activity(tmp_path):
+    from placement.cli import main
+
+    out = tmp_path / "crawl.png"
+    assert main(["show", "crawl", "--out", str(out), "--frames", "3", "--duration", "2"]) == 0
+    assert out.read_bytes()[:4] == b"\x89PNG"
