@@ -91,10 +91,11 @@ def test_jump_flight_is_ballistic():
     omega = 2 * np.pi * 1.6
     dt = 1e-4
     phase = np.pi + omega * dt * np.arange(-1, 2)
-    h = ballistic_height(phase, omega)
+    h = ballistic_height(phase, omega, k=3.0)  # the jump's push
     accel = (h[0] - 2 * h[1] + h[2]) / dt**2
-    assert accel == pytest.approx(-GRAVITY, rel=0.01)  # mid-flight: free fall
-    assert ballistic_height(np.array([0.0]), omega)[0] == pytest.approx(0.0, abs=1e-12)
+    # mid-flight: free fall, but for the push's tail exp(-2k) / I0(k)-ish (1 % at k = 3)
+    assert accel == pytest.approx(-GRAVITY, rel=0.015)
+    assert ballistic_height(np.array([0.0]), omega, k=3.0)[0] == pytest.approx(0.0, abs=1e-12)
     m = generate_motion("jump", Skeleton(), np.random.default_rng(3), duration=4.0)
     assert np.ptp(m.translation[:, 1]) > 0.15  # it leaves the ground
 

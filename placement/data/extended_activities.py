@@ -10,8 +10,8 @@ inside its range of motion (:func:`placement.body.rom.soft_limit`, applied by th
 
 - ``jump``: repeated vertical (or broad, or half-turn) jumps.  The root's vertical acceleration
   is ``g (B(phase) / mean(B) - 1)`` with ``B`` a von Mises bump at each stance: it is ``-g`` to
-  0.2 % in flight (ballistic), pushes up in stance, and integrates exactly (its Fourier series)
-  to a periodic height.
+  1 % in mid-flight (ballistic), pushes up in stance, and integrates exactly (its Fourier
+  series) to a periodic height.
 - ``spin``: fast turns of 180 to 360 degrees (logistic steps of heading) while stepping.
 - ``lie``, ``crawl``, ``get_up``, ``roll``: non-upright roots (pitched face up or down, rolled
   about the body's long axis); the lowest point of the whole body, not the feet, touches the
@@ -97,9 +97,7 @@ def _spin(p: Pose, tr: Trial) -> None:
     widths = rng.uniform(0.08, 0.14, n_turns)
     turn = sum(s * _step(tr.t, c, w) for s, c, w in zip(sizes, centres, widths))
     p.yaw += turn
-    turning = sum(
-        _bump(np.clip((tr.t - c) / (4 * w), -np.pi, np.pi), 2.0) for c, w in zip(centres, widths)
-    )
+    turning = sum(np.exp(-(((tr.t - c) / (3 * w)) ** 2)) for c, w in zip(centres, widths))
     ph = tr.cycle(1.4)
     for side, off in zip(_SIDES, (0.0, np.pi)):
         step = _bump(ph + off, 3.0) * tr.side_amp(side)
