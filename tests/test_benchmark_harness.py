@@ -55,6 +55,11 @@ def test_shipped_configs_load():
     assert {"dip6", "paper_birnn6", "paper_transformer6", "all", "random"} <= set(quick.references)
     with pytest.raises(FileNotFoundError, match="quick"):
         load_config("nonexistent")
+    s2r = load_config("sim_to_real")
+    assert all(
+        d.real_test == "deepmimic" and d.real_params == {"part": "test"} for d in s2r.datasets
+    )
+    assert any(d.train_extra == "deepmimic" for d in s2r.datasets)
 
 
 def test_bad_config_keys(tmp_path):
