@@ -401,7 +401,13 @@ def write_results(out: str | Path) -> dict[str, Path]:
         labels[(r["dataset"], r["arch"], tuple(r["sites"]))] = " / ".join(r["labels"])
         if f"all{len(r['sites'])}" in r["labels"]:
             all_sites[r["dataset"]] = tuple(r["sites"])
-    parts += sim_to_real.section(window_errors(store), labels, all_sites, paired=paired)
+    parts += sim_to_real.section(
+        window_errors(store),
+        labels,
+        all_sites,
+        paired=paired,
+        order=[d["name"] for d in cfg.get("datasets", [])],
+    )
     fid = fidelity_frame(store)
     if not fid.empty:
         parts += [

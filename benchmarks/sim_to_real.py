@@ -88,7 +88,12 @@ def rank_agreement(
 
 
 def section(
-    errors: dict, labels: dict, all_sites: dict, metric: str = "loc_rot_err", paired=None
+    errors: dict,
+    labels: dict,
+    all_sites: dict,
+    metrics: tuple[str, ...] = ("loc_rot_err", "sip_err"),
+    paired=None,
+    order: list[str] | None = None,
 ) -> list[str]:
     """Markdown lines of the sim-to-real section, or ``[]`` without real test results.
 
@@ -100,24 +105,42 @@ def section(
         ``(dataset, arch, sites) -> label`` of each validated placement.
     all_sites : dict
         ``dataset -> the pool's sites`` (the "all sites" placement).
+    metrics : tuple of str
+        One part per metric.  ``sip_err`` (hips and shoulders) is there because recorded
+        clips may animate fewer joints than SMPL has (the DeepMimic humanoid has no collars,
+        wrists, hands or toes: they stay at rest), which a 24-joint local error counts.
     paired : callable
         :func:`benchmarks.report.paired`, for comparisons between entries.
+    order : list of str, optional
+        Dataset entries in the config's order: the first is the baseline the others are
+        compared with.
     """
-    from benchmarks.report import fmt_paired
-
-    entries = sorted({(d, a) for (d, a, _, g) in errors if g == "real"})
+    rank = {name: i for i, name in enumerate(order or [])}
+    entries = sorted(
+        {(d, a) for (d, a, _, g) in errors if g == "real"},
+        key=lambda e: (rank.get(e[0], len(rank)), e),
+    )
     if not entries:
         return []
     out = [
         "## Sim-to-real",
         "",
-        f"Each placement retrained as above, tested on the synthetic test subjects and on the "
-        f"real test set ({metric}, degrees; mean over seeds). Gap ratio: real over synthetic "
-        f"error [95 % bootstrap CI over test sequences]; target <= {GAP_TARGET} for all sites. "
-        f"Rank agreement: Spearman correlation of the placements' synthetic and real errors "
-        f"[95 % CI over placements and sequences]; target >= {RANK_TARGET}.",
+        "Each placement retrained as above, tested on the synthetic test subjects and on the "
+        "real test set (degrees; mean over seeds). Gap ratio: real over synthetic error [95 % "
+        f"bootstrap CI over test sequences]; target <= {GAP_TARGET} for all sites. Rank "
+        "agreement: Spearman correlation of the placements' synthetic and real errors [95 % CI "
+        f"over placements and sequences]; target >= {RANK_TARGET}.",
         "",
     ]
+    for metric in metrics:
+        out += _metric_part(errors, labels, all_sites, metric, paired, entries)
+    return out
+
+
+def _metric_part(errors, labels, all_sites, metric, paired, entries) -> list[str]:
+    from benchmarks.report import fmt_paired
+
+    out = [f"### {metric}", ""]
     summary = []
     for dataset, arch in entries:
         keys = sorted(
@@ -133,7 +156,7 @@ def section(
         real = [_mean_per_window(errors[(dataset, arch, s, "real")], metric) for s in keys]
         synth = [_mean_per_window(errors[(dataset, arch, s, "all")], metric) for s in keys]
         out += [
-            f"### {dataset} × {arch}",
+            f"{dataset} × {arch}:",
             "",
             "| placement | k | synthetic test | real test | gap ratio [95 % CI] |",
             "|---|---|---|---|---|",
@@ -179,12 +202,12 @@ def section(
                 f"{ra['spearman']:.2f} [{ra['low']:.2f}, {ra['high']:.2f}], p = "
                 f"{ra['p_value']:.2g}: {verdict}"
             )
-    out += ["Summary:", "", *summary, ""]
+    out += [f"Summary ({metric}):", "", *summary, ""]
     if paired is not None and len(entries) > 1:
         base = entries[0]
         out += [
             f"Real test error of the same placement against entry `{base[0]}` (same real "
-            f"windows and seeds; negative: better than `{base[0]}`):",
+            f"windows and seeds; negative: better than `{base[0]}`; named placements):",
             "",
         ]
         for dataset, arch in entries[1:]:
@@ -193,8 +216,10 @@ def section(
                     continue
                 if (base[0], arch, sites, "real") not in errors:
                     continue
-                c = paired(errors, (d, a, sites, "real"), (base[0], arch, sites, "real"), metric)
                 name = labels.get((d, a, sites), ", ".join(sites))
+                if name.startswith("random"):
+                    continue
+                c = paired(errors, (d, a, sites, "real"), (base[0], arch, sites, "real"), metric)
                 out.append(f"- {dataset} × {arch}, {name}: {fmt_paired(c)}")
         out.append("")
     return out
