@@ -90,3 +90,16 @@ def test_bad_frame_arrays_are_refused(both):
         Windows.from_frames(f.x[:, :3], f.y, f.starts, 40, *labels)
     with pytest.raises(InputError, match="window starts"):
         Windows.from_frames(f.x, f.y, f.starts + len(f.x), 40, *labels)
+
+
+def test_windows_concat_joins_sets_and_refuses_mismatches(tiny_dataset):
+    a = tiny_dataset.subset(tiny_dataset.subjects[:2]).windows(32, 16)
+    b = tiny_dataset.subset(tiny_dataset.subjects[2:]).windows(32, 16)
+    both = Windows.concat([a, b])
+    assert len(both) == len(a) + len(b)
+    assert list(both.subjects) == list(a.subjects) + list(b.subjects)
+    torch.testing.assert_close(both.x[len(a) :], b.x)
+    with pytest.raises(InputError, match="share sites"):
+        Windows.concat([a, b.with_sites(["pelvis", "head"])])
+    with pytest.raises(InputError, match="before drawing"):
+        Windows.concat([a, b.with_errors("watch", draws=2)])

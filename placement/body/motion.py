@@ -97,13 +97,18 @@ class Motion:
         if abs(ratio - round(ratio)) < 1e-6 and round(ratio) >= 1:
             step = int(round(ratio))
             return self._replace(self.rotations[::step], self.translation[::step], fps)
+        return self._replace(*self._sample(1.0 / fps), fps)
+
+    def _sample(self, step: float) -> tuple[np.ndarray, np.ndarray]:
+        """Rotations (slerp) and translation (linear) every ``step`` seconds of the original
+        timeline."""
         t_src = np.arange(self.n_frames) / self.fps
-        t_new = np.arange(0.0, t_src[-1] + 1e-9, 1.0 / fps)
+        t_new = np.arange(0.0, t_src[-1] + 1e-9, step)
         rot = np.empty((len(t_new), N_JOINTS, 3, 3), dtype=np.float32)
         for j in range(N_JOINTS):
             rot[:, j] = Slerp(t_src, Rotation.from_matrix(self.rotations[:, j]))(t_new).as_matrix()
         trans = np.stack([np.interp(t_new, t_src, self.translation[:, i]) for i in range(3)], -1)
-        return self._replace(rot, trans, fps)
+        return rot, trans
 
     def retimed(self, speed: float) -> Motion:
         """The same movement performed ``speed`` times as fast (``speed > 1`` is quicker),
@@ -112,15 +117,9 @@ class Motion:
             raise ValueError(f"speed must be a positive factor; got {speed}")
         if abs(speed - 1.0) < 1e-9:
             return self
-        t_src = np.arange(self.n_frames) / self.fps
-        t_new = np.arange(0.0, t_src[-1] + 1e-9, speed / self.fps)
-        if len(t_new) < 2:
+        if (self.n_frames - 1) / speed < 1:
             raise ValueError(f"a {self.duration:.2f} s motion sped up {speed}x has < 2 frames")
-        rot = np.empty((len(t_new), N_JOINTS, 3, 3), dtype=np.float32)
-        for j in range(N_JOINTS):
-            rot[:, j] = Slerp(t_src, Rotation.from_matrix(self.rotations[:, j]))(t_new).as_matrix()
-        trans = np.stack([np.interp(t_new, t_src, self.translation[:, i]) for i in range(3)], -1)
-        out = self._replace(rot, trans, self.fps)
+        out = self._replace(*self._sample(speed / self.fps), self.fps)
         out.meta["speed"] = self.meta.get("speed", 1.0) * speed
         return out
 

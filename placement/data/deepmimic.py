@@ -215,10 +215,10 @@ def augment_clips(
     originals = list(out)
     out += [m.retimed(s) for m in originals for s in speeds]
     rng = np.random.default_rng(seed)
-    by_subject: dict[str, list[Motion]] = {}
+    by_part: dict[str, list[Motion]] = {}
     for m in originals:
-        by_subject.setdefault(_part_of(m.activity), []).append(m)
-    groups = [g for g in by_subject.values() if len(g) >= 2]
+        by_part.setdefault(_part_of(m.activity), []).append(m)  # blend within a part
+    groups = [g for g in by_part.values() if len(g) >= 2]
     for _ in range(blends if groups else 0):
         group = groups[int(rng.integers(len(groups)))]
         i, j = rng.choice(len(group), 2, replace=False)
