@@ -342,7 +342,7 @@ def write_results(out: str | Path) -> dict[str, Path]:
         "loc_rot_err on the same test windows and seeds, mean [95 % bootstrap CI over test "
         "sequences and seeds] and sign-flip p-value; `(n.s.)` marks an interval that holds 0, "
         "which is not a result (see docs/verification.md). "
-        + CONVENTIONS["per_window"].describe().capitalize()
+        + CONVENTIONS["per_window"].describe().replace("metric", "Metric", 1)
         + " (windows are the unit of the paired statistics).",
         "",
     ]
