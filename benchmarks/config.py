@@ -5,7 +5,7 @@ from __future__ import annotations
 import hashlib
 import json
 import sys
-from dataclasses import asdict, dataclass, field
+from dataclasses import MISSING, asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -47,6 +47,23 @@ class DatasetSpec:
     real_test: str | None = None
     real_params: dict[str, Any] = field(default_factory=dict)
     real_stride: int = 8
+    #: input features: "global" (the paper's) or "root_relative" (TransPose's)
+    normalization: str = "global"
+
+
+#: DatasetSpec fields that join the digest only when not at their default.
+_LATER_FIELDS = (
+    "train_extra",
+    "train_extra_params",
+    "real_test",
+    "real_params",
+    "real_stride",
+    "normalization",
+)
+_DATASET_DEFAULTS = {
+    name: (f.default_factory() if f.default_factory is not MISSING else f.default)
+    for name, f in DatasetSpec.__dataclass_fields__.items()
+}
 
 
 @dataclass
@@ -74,8 +91,15 @@ class BenchmarkConfig:
     device: str = "auto"
 
     def digest(self) -> str:
-        """Hash of everything that changes results (not the name, not the device)."""
+        """Hash of everything that changes results (not the name, not the device).
+
+        Dataset fields added after the first release count only when set, so a config that
+        does not use them keeps its digest (and a finished run still resumes)."""
         d = asdict(self)
+        for ds in d["datasets"]:
+            for name in _LATER_FIELDS:
+                if ds[name] == _DATASET_DEFAULTS[name]:
+                    del ds[name]
         d.pop("name")
         d.pop("device")
         return hashlib.sha1(json.dumps(d, sort_keys=True, default=str).encode()).hexdigest()[:12]
@@ -100,5 +124,7 @@ def load_config(path_or_name: str | Path) -> BenchmarkConfig:
     for d in datasets:
         if d.group_by not in ("activity", "dataset", "subject"):
             raise ValueError(f"dataset {d.name}: group_by must be activity, dataset or subject")
+        if d.normalization not in ("global", "root_relative"):
+            raise ValueError(f"dataset {d.name}: normalization must be global or root_relative")
     raw.setdefault("name", path.stem)
     return BenchmarkConfig(datasets=datasets, **raw)

@@ -115,7 +115,9 @@ def run_benchmark(
     counts = {"done": 0, "skipped": 0}
     for ds in config.datasets:
         data = load_dataset(ds.spec, seed=0, body=ds.body, **ds.params)
-        train_w, val_w, test_w, _ = data.split_windows(config.window, config.stride, seed=0)
+        train_w, val_w, test_w, _ = data.split_windows(
+            config.window, config.stride, seed=0, normalization=ds.normalization
+        )
         train_w, val_w, real_w = _extra_and_real(config, ds, train_w, val_w, log)
         if ds.sensors is not None:  # real sensors' readings to search and test on
             val_w = val_w.with_errors(ds.sensors, ds.draws, seed=0)
@@ -236,7 +238,9 @@ def _extra_and_real(config, ds, train_w, val_w, log):
     seen = set(train_w.subjects) | set(val_w.subjects)
     if ds.train_extra:
         extra = load_dataset(ds.train_extra, seed=0, **ds.train_extra_params)
-        e_train, e_val, _, parts = extra.split_windows(config.window, config.stride, seed=0)
+        e_train, e_val, _, parts = extra.split_windows(
+            config.window, config.stride, seed=0, normalization=ds.normalization
+        )
         train_w = Windows.concat([train_w, e_train])
         if e_val is not None:
             val_w = Windows.concat([val_w, e_val])
@@ -245,7 +249,7 @@ def _extra_and_real(config, ds, train_w, val_w, log):
     real_w = None
     if ds.real_test:
         real = load_dataset(ds.real_test, seed=0, **ds.real_params)
-        real_w = real.windows(config.window, ds.real_stride)
+        real_w = real.windows(config.window, ds.real_stride, normalization=ds.normalization)
         leaked = sorted(seen & set(real_w.subjects))
         if leaked:
             raise ValueError(

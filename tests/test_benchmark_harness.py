@@ -293,3 +293,13 @@ def test_gap_ratio_and_rank_agreement_statistics():
     assert ra["spearman"] == pytest.approx(1.0) and ra["n"] == 5
     flipped = rank_agreement(real[::-1], synth)
     assert flipped["spearman"] == pytest.approx(-1.0) and flipped["high"] < 0
+
+
+def test_config_digest_ignores_later_fields_at_their_defaults():
+    from dataclasses import replace
+
+    quick = load_config("quick")
+    # the digest a config had before the sim-to-real fields existed (a finished run resumes)
+    assert quick.digest() == "ecb6be1e2858"
+    real = replace(quick, datasets=[replace(quick.datasets[0], real_test="deepmimic")])
+    assert real.digest() != quick.digest()
