@@ -31,6 +31,16 @@ class DatasetSpec:
     surrogate and every retrained validation on them too (augmentation).  Two entries that
     differ only in ``train_sensors`` are compared in the report ("trained ideal / tested
     real" against "trained real / tested real", paired on the same test readings).
+
+    ``train_extra`` (a dataset spec with ``train_extra_params``, e.g. ``"deepmimic"`` with
+    augmentation) adds that source's training and validation windows (its own split; its
+    test part is never used) to the surrogates' and retrained validations' training data.
+    ``real_test`` (with ``real_params``, e.g. ``"deepmimic"`` with ``part = "test"``: the
+    held-out clips) is a second test set every validated placement is also tested on
+    (windows every ``real_stride`` frames): the report's sim-to-real section gives each
+    placement's gap ratio (real error over synthetic test error) and the rank agreement of
+    placements between the two test sets.  ``normalization`` chooses the input features of
+    every window of the entry (:func:`placement.body.imu.imu_features`).
     """
 
     name: str
