@@ -17,11 +17,10 @@ from placement.conventions import CONVENTIONS
 from placement.core.metric_names import unit_symbol
 from placement.core.sites import PRESETS
 from placement.plotting import body_heat_map, importance_bars
-from placement.stats import paired_difference
 
 from . import sim_to_real
 from .figures import body_diagram, cost_vs_quality, error_vs_k, learning_curves
-from .stats import fmt_ci, mean_ci
+from .stats import fmt_ci, fmt_paired, mean_ci, paired
 from .store import ResultStore
 
 METRIC_COLS = ("loc_rot_err", "global_rot_err", "pos_err", "sip_err", "jitter")
@@ -65,20 +64,6 @@ def window_errors(store: ResultStore) -> dict[tuple, dict[int, dict]]:
             key = (r["dataset"], r["arch"], tuple(r["sites"]), group)
             out.setdefault(key, {})[r["seed"]] = {k: np.asarray(v) for k, v in errs.items()}
     return out
-
-
-def paired(errors: dict, a: tuple, b: tuple, metric: str = "loc_rot_err"):
-    """:func:`placement.stats.paired_difference` of placement ``a`` minus ``b`` over the
-    seeds both were retrained with, or ``None`` without per-window errors for both."""
-    ea, eb = errors.get(a, {}), errors.get(b, {})
-    seeds = sorted(set(ea) & set(eb))
-    if not seeds or metric not in ea[seeds[0]]:
-        return None
-    return paired_difference(
-        np.stack([ea[s][metric] for s in seeds]),
-        np.stack([eb[s][metric] for s in seeds]),
-        ea[seeds[0]]["sequence"],
-    )
 
 
 def training_regimes(cfg: dict, errors: dict) -> list[str]:
@@ -132,16 +117,7 @@ def _placements_across_datasets(store: ResultStore, cfg: dict, figs: Path) -> Pa
     return body_diagram(panels, figs / "placements-across-datasets.png")
 
 
-def fmt_paired(c) -> str:
-    if c is None:
-        return "–"
-    if c.low == c.high == 0:
-        return "0 (itself)"
-    mark = "" if c.significant else " (n.s.)"
-    return f"{c.mean:+.2f} [{c.low:+.2f}, {c.high:+.2f}] p={c.p_value:.2g}{mark}"
-
-
-def placement_table(store: ResultStore) -> pd.DataFrame:
+def placement_table(store: ResultStore, errors: dict | None = None) -> pd.DataFrame:
     """Every searched and reference placement with its retrained test error (mean, 95 % CI),
     and paired differences against ``dip6`` and against the best placement of its group."""
     val = validation_frame(store)
@@ -209,7 +185,7 @@ def placement_table(store: ResultStore) -> pd.DataFrame:
                 }
             )
     table = pd.DataFrame(rows)
-    return _with_paired_columns(table, window_errors(store))
+    return _with_paired_columns(table, window_errors(store) if errors is None else errors)
 
 
 def _key(row) -> tuple:
@@ -319,7 +295,8 @@ def write_results(out: str | Path) -> dict[str, Path]:
     """``results.csv``, ``results.md`` and the figures under ``figures/``."""
     out = Path(out)
     store = ResultStore(out)
-    table = placement_table(store)
+    errors = window_errors(store)  # read the validation records once
+    table = placement_table(store, errors)
     if table.empty:
         raise ValueError(f"no validated results in {out}: run the benchmark first")
     figs = out / "figures"
@@ -354,7 +331,7 @@ def write_results(out: str | Path) -> dict[str, Path]:
             p = paths.get(f"{key}-{dataset}-{arch}")
             if p is not None:
                 parts += [f"![{key}](figures/{p.name})", ""]
-    flags = budget_checks(table, window_errors(store))
+    flags = budget_checks(table, errors)
     parts += ["## Budget adequacy", ""]
     parts += [f"- {f}" for f in flags] or [
         "No violation within the intervals: no subset retrains significantly better than all "
@@ -383,7 +360,7 @@ def write_results(out: str | Path) -> dict[str, Path]:
             f"![placements](figures/{across.name})",
             "",
         ]
-    regimes = training_regimes(cfg, window_errors(store))
+    regimes = training_regimes(cfg, errors)
     if regimes:
         parts += [
             "## Training on real sensors",
@@ -402,11 +379,7 @@ def write_results(out: str | Path) -> dict[str, Path]:
         if f"all{len(r['sites'])}" in r["labels"]:
             all_sites[r["dataset"]] = tuple(r["sites"])
     parts += sim_to_real.section(
-        window_errors(store),
-        labels,
-        all_sites,
-        paired=paired,
-        order=[d["name"] for d in cfg.get("datasets", [])],
+        errors, labels, all_sites, order=[d["name"] for d in cfg.get("datasets", [])]
     )
     fid = fidelity_frame(store)
     if not fid.empty:

@@ -36,8 +36,8 @@ from placement.scorers import MaskedScorer
 from placement.stats import mean_interval, paired_difference
 
 from .figures import body_diagram, error_vs_k
-from .report import fmt_paired
 from .setups import DATA, NET
+from .stats import fmt_paired
 
 PROFILE_ORDER = ("ideal", "xsens", "watch", "phone_pocket", "earbud")
 QUICK = {"dataset_params": DATA, "surrogate_params": NET, "train": {"epochs": 3}}

@@ -20,6 +20,8 @@ from __future__ import annotations
 import numpy as np
 from scipy import stats
 
+from .stats import fmt_paired, paired
+
 #: The targets the section checks.
 GAP_TARGET = 1.5
 RANK_TARGET = 0.7
@@ -92,7 +94,6 @@ def section(
     labels: dict,
     all_sites: dict,
     metrics: tuple[str, ...] = ("loc_rot_err", "sip_err"),
-    paired=None,
     order: list[str] | None = None,
 ) -> list[str]:
     """Markdown lines of the sim-to-real section, or ``[]`` without real test results.
@@ -109,8 +110,6 @@ def section(
         One part per metric.  ``sip_err`` (hips and shoulders) is there because recorded
         clips may animate fewer joints than SMPL has (the DeepMimic humanoid has no collars,
         wrists, hands or toes: they stay at rest), which a 24-joint local error counts.
-    paired : callable
-        :func:`benchmarks.report.paired`, for comparisons between entries.
     order : list of str, optional
         Dataset entries in the config's order: the first is the baseline the others are
         compared with.
@@ -133,13 +132,11 @@ def section(
         "",
     ]
     for metric in metrics:
-        out += _metric_part(errors, labels, all_sites, metric, paired, entries)
+        out += _metric_part(errors, labels, all_sites, metric, entries)
     return out
 
 
-def _metric_part(errors, labels, all_sites, metric, paired, entries) -> list[str]:
-    from benchmarks.report import fmt_paired
-
+def _metric_part(errors, labels, all_sites, metric, entries) -> list[str]:
     out = [f"### {metric}", ""]
     summary = []
     for dataset, arch in entries:
@@ -161,8 +158,8 @@ def _metric_part(errors, labels, all_sites, metric, paired, entries) -> list[str
             "| placement | k | synthetic test | real test | gap ratio [95 % CI] |",
             "|---|---|---|---|---|",
         ]
-        for sites, r, s in zip(keys, real, synth):
-            g, lo, hi = gap_ratio(r, s)
+        gaps = [gap_ratio(r, s) for r, s in zip(real, synth)]
+        for sites, r, s, (g, lo, hi) in zip(keys, real, synth, gaps):
             name = labels.get((dataset, arch, sites), ", ".join(sites))
             out.append(
                 f"| {name} | {len(sites)} | {s[0].mean():.2f} | {r[0].mean():.2f} | "
@@ -171,8 +168,7 @@ def _metric_part(errors, labels, all_sites, metric, paired, entries) -> list[str
         out.append("")
         full = tuple(all_sites.get(dataset, ()))
         if full in keys:
-            i = keys.index(full)
-            g, lo, hi = gap_ratio(real[i], synth[i])
+            g, lo, hi = gaps[keys.index(full)]
             verdict = "meets" if hi <= GAP_TARGET else "misses" if lo > GAP_TARGET else "may meet"
             summary.append(
                 f"- {dataset} × {arch}: all {len(full)} sites gap ratio {g:.2f} [{lo:.2f}, "
@@ -203,7 +199,7 @@ def _metric_part(errors, labels, all_sites, metric, paired, entries) -> list[str
                 f"{ra['p_value']:.2g}: {verdict}"
             )
     out += [f"Summary ({metric}):", "", *summary, ""]
-    if paired is not None and len(entries) > 1:
+    if len(entries) > 1:
         base = entries[0]
         out += [
             f"Real test error of the same placement against entry `{base[0]}` (same real "

@@ -8,6 +8,8 @@ from collections.abc import Sequence
 import numpy as np
 from scipy import stats
 
+from placement.stats import paired_difference
+
 
 def mean_ci(values: Sequence[float], level: float = 0.95) -> tuple[float, float, int]:
     """Mean and half-width of the Student-t confidence interval of the mean.
@@ -37,3 +39,26 @@ def fmt_ci(mean: float, half: float, digits: int = 2) -> str:
     if math.isnan(half):
         return f"{mean:.{digits}f}"
     return f"{mean:.{digits}f} ± {half:.{digits}f}"
+
+
+def paired(errors: dict, a: tuple, b: tuple, metric: str = "loc_rot_err"):
+    """:func:`placement.stats.paired_difference` of placement ``a`` minus ``b`` over the
+    seeds both were retrained with, or ``None`` without per-window errors for both."""
+    ea, eb = errors.get(a, {}), errors.get(b, {})
+    seeds = sorted(set(ea) & set(eb))
+    if not seeds or metric not in ea[seeds[0]]:
+        return None
+    return paired_difference(
+        np.stack([ea[s][metric] for s in seeds]),
+        np.stack([eb[s][metric] for s in seeds]),
+        ea[seeds[0]]["sequence"],
+    )
+
+
+def fmt_paired(c) -> str:
+    if c is None:
+        return "–"
+    if c.low == c.high == 0:
+        return "0 (itself)"
+    mark = "" if c.significant else " (n.s.)"
+    return f"{c.mean:+.2f} [{c.low:+.2f}, {c.high:+.2f}] p={c.p_value:.2g}{mark}"

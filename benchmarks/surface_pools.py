@@ -35,8 +35,8 @@ from placement.scorers.retrain import RetrainScorer
 from placement.stats import mean_interval, paired_difference
 from surrogates.training import TrainConfig
 
-from .report import fmt_paired
 from .setups import DATA, NET
+from .stats import fmt_paired
 
 STRATEGIES = {
     "ablation": {},

@@ -51,6 +51,21 @@ class Trial:
     variant: int  # activity-specific choice (e.g. which arm waves)
     rng: np.random.Generator | None = None  # for activities that draw more (extended ones)
 
+    @classmethod
+    def draw(cls, t: np.ndarray, rng: np.random.Generator) -> Trial:
+        """A random trial over times ``t``: tempo x0.8-1.25, amplitude x0.8-1.15, asymmetry
+        x0.85-1.15, phase, variant 0-5 (drawn in that order); ``rng`` stays with the trial for
+        activities that draw more."""
+        return cls(
+            t=t,
+            tempo=float(rng.uniform(0.8, 1.25)),
+            amp=float(rng.uniform(0.8, 1.15)),
+            asym=float(rng.uniform(0.85, 1.15)),
+            phase=float(rng.uniform(0, 2 * np.pi)),
+            variant=int(rng.integers(0, 6)),
+            rng=rng,
+        )
+
     def cycle(self, base_hz: float) -> np.ndarray:
         return 2 * np.pi * base_hz * self.tempo * self.t + self.phase
 

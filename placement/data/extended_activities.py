@@ -226,14 +226,7 @@ def activity_coordination() -> CoordinationModel:
     frames = []
     for fn in ACTIVITIES.values():
         for _ in range(4):
-            trial = Trial(
-                t,
-                tempo=float(rng.uniform(0.8, 1.25)),
-                amp=float(rng.uniform(0.8, 1.15)),
-                asym=float(rng.uniform(0.85, 1.15)),
-                phase=float(rng.uniform(0, 2 * np.pi)),
-                variant=int(rng.integers(0, 6)),
-            )
+            trial = Trial.draw(t, rng)
             pose = Pose(len(t))
             fn(pose, trial)
             frames.append(pose.angles[:, 1:])
@@ -250,15 +243,15 @@ def _free(p: Pose, tr: Trial) -> None:
     p.yaw += 60 * wander[:, 1]
 
 
-#: Activities to blend in ``transitions``: the upright ones.
-_BLENDABLE = (*ACTIVITIES, "jump", "spin")
+#: Activities ``transitions`` blends: the upright ones.
+ALL_UPRIGHT = {**ACTIVITIES, "jump": _jump, "spin": _spin}
 
 
 def _transitions(p: Pose, tr: Trial) -> None:
     rng = tr.rng
     duration = _duration(tr.t)
     count = int(rng.integers(2, 4))
-    names = rng.choice(_BLENDABLE, count, replace=False)
+    names = rng.choice(list(ALL_UPRIGHT), count, replace=False)
     bounds = np.sort(rng.uniform(0.25, 0.75, count - 1)) * duration
     width = float(rng.uniform(0.12, 0.25))  # logistic time scale: a 0.5 to 1 s blend
     steps = [_step(tr.t, b, width) for b in bounds]
@@ -280,8 +273,6 @@ def _transitions(p: Pose, tr: Trial) -> None:
         for key in ("yaw", "speed", "hop", "sway"):
             setattr(p, key, getattr(p, key) + w * getattr(part, key))
 
-
-ALL_UPRIGHT = {**ACTIVITIES, "jump": _jump, "spin": _spin}
 
 #: Extended activity name -> generator (see the module docstring).
 EXTENDED_ACTIVITIES = {

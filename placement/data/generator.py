@@ -107,15 +107,7 @@ def generate_motion(
         raise KeyError(f"unknown activity {activity!r}; activities: {', '.join(ALL_ACTIVITIES)}")
     n = int(round(duration * fps))
     t = np.arange(n) / fps
-    trial = Trial(
-        t=t,
-        tempo=float(rng.uniform(0.8, 1.25)),
-        amp=float(rng.uniform(0.8, 1.15)),
-        asym=float(rng.uniform(0.85, 1.15)),
-        phase=float(rng.uniform(0, 2 * np.pi)),
-        variant=int(rng.integers(0, 6)),
-        rng=rng,
-    )
+    trial = Trial.draw(t, rng)
     pose = Pose(n)
     ALL_ACTIVITIES[activity](pose, trial)
     pose.angles = _decorrelate(pose.angles, t, rng)
@@ -149,8 +141,8 @@ def generate_motion(
         skin_y = joints[..., 1] - torch.from_numpy(skeleton.height * _JOINT_RADIUS)
         lowest = _soft_min(skin_y, dim=1, temperature=0.02).numpy()
     else:
-        rest_h = skeleton.height * np.array([0.039, 0.039, 0.012, 0.012])
-        foot_y = joints[:, [7, 8, 10, 11], 1] - torch.from_numpy(rest_h)
+        feet = [7, 8, 10, 11]
+        foot_y = joints[:, feet, 1] - torch.from_numpy(skeleton.height * _JOINT_RADIUS[feet])
         lowest = _soft_min(foot_y, dim=1, temperature=0.03).numpy()
     translation[:, 1] = -lowest + pose.hop
     meta = {"tempo": trial.tempo, "amp": trial.amp, "asym": trial.asym, "variant": trial.variant}
