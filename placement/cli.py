@@ -124,6 +124,10 @@ def _cmd_select(args: argparse.Namespace) -> int:
         print(sel.to_frame().to_string(float_format=lambda v: f"{v:.5f}"))
         print()
     print(sel.summary())
+    from placement.conventions import CONVENTIONS
+
+    # the scores above are scorer means: every validation window weighs the same
+    print(CONVENTIONS["per_window"].describe())
     if sel.verification is not None:
         from placement.verify import verification_table
 

@@ -39,6 +39,7 @@ def test_select_end_to_end(tmp_path, capsys):
     assert rc == 0
     out = capsys.readouterr().out
     assert "chosen sites:" in out and "dip6" in out and "all24" in out
+    assert "metric convention 'per_window'" in out  # the output says how it averaged
     files = sorted(p.name for p in tmp_path.iterdir())
     stem = "selection-ablation-transformer-k4-seed3"
     assert f"{stem}.json" in files and f"{stem}-importance.png" in files
