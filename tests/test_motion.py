@@ -70,3 +70,23 @@ def test_resample_interpolates_other_rates():
     got = Rotation.from_matrix(r.rotations[:, 4]).as_rotvec()[:, 0]
     np.testing.assert_allclose(got, expected, atol=1e-5)
     np.testing.assert_allclose(r.translation[:, 0], expected, atol=1e-5)
+
+
+def test_resampling_keeps_a_constant_acceleration_constant():
+    # a 30 Hz recording of a body falling freely, upsampled to 60 Hz: linear interpolation
+    # would read 0 between the source frames and 2 g at them; the spline reads g throughout
+    import torch
+
+    from placement.body.imu import finite_difference_acceleration
+
+    t = np.arange(31) / 30.0
+    trans = np.stack([0 * t, -0.5 * 9.81 * t**2, 0 * t], -1)
+    angle = 0.5 * 3.0 * t**2  # constant angular acceleration of 3 rad/s^2 about x
+    rot = np.tile(np.eye(3), (len(t), 24, 1, 1))
+    rot[:, 4] = Rotation.from_rotvec(angle[:, None] * [1, 0, 0]).as_matrix()
+    r = Motion(rot, trans, 30.0).resample(60)
+    acc = finite_difference_acceleration(torch.from_numpy(r.translation), 60.0).numpy()
+    np.testing.assert_allclose(acc[:, 1], -9.81, rtol=1e-6)
+    got = np.unwrap(Rotation.from_matrix(r.rotations[:, 4].astype(np.float64)).as_rotvec()[:, 0])
+    # RotationSpline's ends are natural (no angular acceleration), so check the interior
+    np.testing.assert_allclose((np.diff(got, 2) * 60**2)[10:-10], 3.0, atol=0.05)

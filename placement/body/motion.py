@@ -5,7 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.spatial.transform import Rotation, Slerp
+from scipy.interpolate import CubicSpline
+from scipy.spatial.transform import Rotation, RotationSpline
 
 from placement.body.rotations import check_rotation_matrices
 from placement.core.sites import N_JOINTS
@@ -89,7 +90,8 @@ class Motion:
         """Resample to ``fps``.
 
         Integer-multiple rates are decimated (every n-th frame, as the anchors do at 120 Hz);
-        other rates are interpolated: rotations by slerp, translation linearly.
+        other rates are interpolated twice differentiably (:func:`interpolate_rotations`,
+        :func:`interpolate_positions`).
         """
         if abs(self.fps - fps) < 1e-6:
             return self
@@ -100,19 +102,19 @@ class Motion:
         return self._replace(*self._sample(1.0 / fps), fps)
 
     def _sample(self, step: float) -> tuple[np.ndarray, np.ndarray]:
-        """Rotations (slerp) and translation (linear) every ``step`` seconds of the original
-        timeline."""
+        """Rotations and translation every ``step`` seconds of the original timeline."""
         t_src = np.arange(self.n_frames) / self.fps
         t_new = np.arange(0.0, t_src[-1] + 1e-9, step)
         rot = np.empty((len(t_new), N_JOINTS, 3, 3), dtype=np.float32)
         for j in range(N_JOINTS):
-            rot[:, j] = Slerp(t_src, Rotation.from_matrix(self.rotations[:, j]))(t_new).as_matrix()
-        trans = np.stack([np.interp(t_new, t_src, self.translation[:, i]) for i in range(3)], -1)
-        return rot, trans
+            r = Rotation.from_matrix(self.rotations[:, j])
+            rot[:, j] = interpolate_rotations(t_src, r, t_new).as_matrix()
+        return rot, interpolate_positions(t_src, self.translation, t_new)
 
     def retimed(self, speed: float) -> Motion:
         """The same movement performed ``speed`` times as fast (``speed > 1`` is quicker),
-        at the same frame rate: poses are re-sampled by slerp along the original timeline."""
+        at the same frame rate: poses are re-sampled (twice differentiably) along the original
+        timeline."""
         if not np.isfinite(speed) or speed <= 0:
             raise ValueError(f"speed must be a positive factor; got {speed}")
         if abs(speed - 1.0) < 1e-9:
@@ -152,3 +154,33 @@ class Motion:
         for name, value in fields.items():
             object.__setattr__(out, name, value)
         return out
+
+
+# Why splines and not slerp / linear interpolation: a piecewise-linear path has no second
+# derivative, so the synthesised acceleration of a 30 Hz clip upsampled to 60 Hz alternates
+# between 0 (between source frames) and twice the true value (at them) -- measured on the
+# 30 Hz DeepMimic training clip ``run``: 60 % of its acceleration power above 12 Hz, against
+# 35 % with splines (docs/sim-to-real.md).
+def interpolate_rotations(
+    times: np.ndarray, rotations: Rotation, new_times: np.ndarray
+) -> Rotation:
+    """Rotations at ``new_times`` on a C2 spline through ``rotations`` (scipy's RotationSpline:
+    continuous angular velocity and acceleration).
+
+    Parameters
+    ----------
+    times : ndarray, shape (T,)
+        Strictly increasing sample times, seconds.
+    rotations : Rotation, length T
+    new_times : ndarray, shape (N,)
+        Within ``[times[0], times[-1]]`` (rounding past the end is clipped).
+    """
+    return RotationSpline(times, rotations)(np.clip(new_times, times[0], times[-1]))
+
+
+def interpolate_positions(
+    times: np.ndarray, values: np.ndarray, new_times: np.ndarray
+) -> np.ndarray:
+    """``values`` (shape (T, ...)) at ``new_times`` on a cubic spline along time (not-a-knot:
+    exact for polynomials up to degree 3, so a constant acceleration stays constant)."""
+    return CubicSpline(times, values, axis=0)(np.clip(new_times, times[0], times[-1]))

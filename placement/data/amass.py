@@ -110,8 +110,9 @@ def _cache_key(path: Path, body_id: str, pool: SitePool, smoothing: int) -> str:
     return content_hash(payload, 20)
 
 
-#: Cache entry layout version (a folder of ``.npy`` files, memory-mappable).
-CACHE_VERSION = 2
+#: Cache entry version: 2 made entries folders of ``.npy`` files (memory-mappable); 3 resamples
+#: other frame rates on splines instead of slerp and linear interpolation.
+CACHE_VERSION = 3
 _ENTRY_ARRAYS = ("ori", "acc", "pose", "fps")
 
 

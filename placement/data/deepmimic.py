@@ -23,6 +23,10 @@ SMPL is y-up, faces +z, its left towards +x, arms horizontal at rest.  So
    (revolute about the lateral axis), ankles, shoulders, elbows (revolute) → their SMPL
    namesakes.  Collars, head, wrists, hands and feet have no counterpart: identity locally.
 
+Clips are resampled to 60 Hz on C2 splines (:func:`~placement.body.motion.interpolate_rotations`):
+five of them are recorded at 16-30 Hz, and linear interpolation would give their synthesised
+accelerations a 0 / 2x zigzag at every source frame.
+
 ``imuopt show --clip walk`` draws a clip, which is how this mapping was checked.
 
 Leave-clips-out protocol
@@ -43,9 +47,9 @@ from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial.transform import Rotation, Slerp
+from scipy.spatial.transform import Rotation
 
-from placement.body.motion import TARGET_FPS, Motion
+from placement.body.motion import TARGET_FPS, Motion, interpolate_positions, interpolate_rotations
 from placement.body.skeleton import Skeleton
 from placement.core.sites import SMPL_SITES, SitePool
 from placement.data.augment import blend_motions
@@ -127,14 +131,14 @@ def read_clip(path: str | Path, fps: float = TARGET_FPS) -> Motion:
     t_new = np.arange(0.0, t[-1] + 1e-9, 1.0 / fps)
 
     def resample_rot(r: Rotation) -> Rotation:
-        return Slerp(t, r)(t_new)
+        return interpolate_rotations(t, r, t_new)
 
     root = resample_rot(_quat(frames, _Q["root"]))
     local = {k: resample_rot(_quat(frames, i)) for k, i in _Q.items() if k != "root"}
     for k, i in _ANGLE.items():
-        angle = np.interp(t_new, t, frames[:, i])
+        angle = interpolate_positions(t, frames[:, i], t_new)
         local[k] = Rotation.from_rotvec(angle[:, None] * [0, 0, 1.0])
-    pos = np.stack([np.interp(t_new, t, frames[:, 1 + a]) for a in range(3)], -1)
+    pos = interpolate_positions(t, frames[:, 1:4], t_new)
 
     g = {"root": root}
     g["chest"] = root * local["chest"]
