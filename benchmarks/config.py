@@ -136,5 +136,18 @@ def load_config(path_or_name: str | Path) -> BenchmarkConfig:
             raise ValueError(f"dataset {d.name}: group_by must be activity, dataset or subject")
         if d.normalization not in ("global", "root_relative"):
             raise ValueError(f"dataset {d.name}: normalization must be global or root_relative")
+        # a surrogate trained on one finite difference and tested on another measures the
+        # mismatch, not the motion
+        n = d.params.get("smoothing", 1)
+        for field_name, source in (
+            ("train_extra_params", d.train_extra),
+            ("real_params", d.real_test),
+        ):
+            other = getattr(d, field_name).get("smoothing", 1)
+            if source is not None and other != n:
+                raise ValueError(
+                    f"dataset {d.name}: params synthesise with smoothing = {n} but "
+                    f"{field_name} with smoothing = {other}; set the same smoothing in both"
+                )
     raw.setdefault("name", path.stem)
     return BenchmarkConfig(datasets=datasets, **raw)

@@ -60,6 +60,21 @@ def test_shipped_configs_load():
         d.real_test == "deepmimic" and d.real_params == {"part": "test"} for d in s2r.datasets
     )
     assert any(d.train_extra == "deepmimic" for d in s2r.datasets)
+    # an entry's features are computed one way for its training and its test data alike
+    for d in load_config("sim_to_real_smooth").datasets:
+        n = d.params.get("smoothing", 1)
+        assert d.real_params.get("smoothing", 1) == n
+        assert d.train_extra is None or d.train_extra_params.get("smoothing", 1) == n
+
+
+def test_config_refuses_a_real_test_set_synthesised_differently(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text(
+        '[[datasets]]\nname = "s"\nparams = { smoothing = 4 }\nreal_test = "deepmimic"\n'
+        'real_params = { part = "test" }\n'
+    )
+    with pytest.raises(ValueError, match="smoothing = 4 but real_params with smoothing = 1"):
+        load_config(bad)
 
 
 def test_bad_config_keys(tmp_path):

@@ -116,3 +116,22 @@ def test_retimed_clip_is_faster_and_blend_joins_two_clips():
     rot = Rotation.from_matrix(both.rotations[:, 0].astype(np.float64))
     turn = np.degrees((rot[1:] * rot[:-1].inv()).magnitude())
     assert turn.max() < 20
+
+
+def test_a_30hz_clip_upsampled_on_splines_loses_the_interpolation_zigzag():
+    from benchmarks.clip_spectra import high_frequency_share
+    from placement.body.imu import synthesize
+    from placement.body.skeleton import Skeleton
+    from placement.data.deepmimic import clip_dir, read_clip
+
+    path = clip_dir() / "humanoid3d_run.txt"  # a training clip recorded at 30 Hz
+    body = Skeleton()
+    shares = {
+        how: high_frequency_share(
+            synthesize(read_clip(path, interpolation=how), body).acceleration, 60.0, 12.0
+        )
+        for how in ("linear", "spline")
+    }
+    assert shares["spline"] < 0.7 * shares["linear"]
+    with pytest.raises(ValueError, match="interpolation"):
+        read_clip(path, interpolation="cubic")

@@ -47,7 +47,8 @@ from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial.transform import Rotation
+from scipy.interpolate import interp1d
+from scipy.spatial.transform import Rotation, Slerp
 
 from placement.body.motion import TARGET_FPS, Motion, interpolate_positions, interpolate_rotations
 from placement.body.skeleton import Skeleton
@@ -121,8 +122,14 @@ def _to_smpl(r: Rotation) -> np.ndarray:
     return C @ r.as_matrix() @ C.T
 
 
-def read_clip(path: str | Path, fps: float = TARGET_FPS) -> Motion:
-    """One DeepMimic clip retargeted to an SMPL-topology Motion at ``fps``."""
+def read_clip(path: str | Path, fps: float = TARGET_FPS, interpolation: str = "spline") -> Motion:
+    """One DeepMimic clip retargeted to an SMPL-topology Motion at ``fps``.
+
+    ``interpolation="linear"`` (slerp and linear positions) is the library's earlier
+    resampling, kept to measure what the splines change (``benchmarks.clip_spectra``).
+    """
+    if interpolation not in ("spline", "linear"):
+        raise ValueError(f"interpolation must be 'spline' or 'linear'; got {interpolation!r}")
     path = Path(path)
     frames = np.asarray(json.loads(path.read_text())["Frames"], dtype=np.float64)
     if frames.ndim != 2 or frames.shape[1] != 44:
@@ -131,14 +138,21 @@ def read_clip(path: str | Path, fps: float = TARGET_FPS) -> Motion:
     t_new = np.arange(0.0, t[-1] + 1e-9, 1.0 / fps)
 
     def resample_rot(r: Rotation) -> Rotation:
+        if interpolation == "linear":
+            return Slerp(t, r)(np.clip(t_new, t[0], t[-1]))
         return interpolate_rotations(t, r, t_new)
+
+    def resample(values: np.ndarray) -> np.ndarray:
+        if interpolation == "linear":
+            return interp1d(t, values, axis=0)(np.clip(t_new, t[0], t[-1]))
+        return interpolate_positions(t, values, t_new)
 
     root = resample_rot(_quat(frames, _Q["root"]))
     local = {k: resample_rot(_quat(frames, i)) for k, i in _Q.items() if k != "root"}
     for k, i in _ANGLE.items():
-        angle = interpolate_positions(t, frames[:, i], t_new)
+        angle = resample(frames[:, i])
         local[k] = Rotation.from_rotvec(angle[:, None] * [0, 0, 1.0])
-    pos = interpolate_positions(t, frames[:, 1:4], t_new)
+    pos = resample(frames[:, 1:4])
 
     g = {"root": root}
     g["chest"] = root * local["chest"]
