@@ -8,6 +8,7 @@ from scipy.spatial.transform import Rotation
 from placement.body.rom import JOINT_LIMITS, soft_limit, within_limits
 from placement.body.skeleton import Skeleton
 from placement.data.extended_activities import (
+    EXPLORATION_ACTIVITIES,
     EXTENDED_ACTIVITIES,
     GRAVITY,
     CoordinationModel,
@@ -35,7 +36,7 @@ def _limited_angles(m) -> np.ndarray:
     return np.where(use_other[..., None], other, angles)
 
 
-@pytest.mark.parametrize("activity", sorted(EXTENDED_ACTIVITIES))
+@pytest.mark.parametrize("activity", sorted({**EXTENDED_ACTIVITIES, **EXPLORATION_ACTIVITIES}))
 def test_joint_angles_stay_within_the_ranges_of_motion(activity):
     for seed in range(3):
         m = generate_motion(
@@ -149,3 +150,24 @@ def test_show_draws_an_extended_activity(tmp_path):
     out = tmp_path / "crawl.png"
     assert main(["show", "crawl", "--out", str(out), "--frames", "3", "--duration", "2"]) == 0
     assert out.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_exploration_covers_most_of_each_range_of_motion():
+    # what sets it apart from the scripted activities: shoulders and hips visit most of their
+    # ranges in every degree of freedom within half a minute
+    m = generate_motion("explore", Skeleton(), np.random.default_rng(3), duration=30.0)
+    angles = _limited_angles(m)
+    span = angles.max(0) - angles.min(0)  # (24, 3)
+    ranges = JOINT_LIMITS[..., 1] - JOINT_LIMITS[..., 0]
+    for joint in (1, 2, 16, 17):  # hips, shoulders
+        assert (span[joint] > 0.5 * ranges[joint]).all(), (joint, span[joint], ranges[joint])
+
+
+def test_activity_sets_join_with_plus():
+    from placement.data.synthetic import ACTIVITY_SETS, synthetic_dataset
+
+    assert len(ACTIVITY_SETS["all"]) == 21 and "explore" not in ACTIVITY_SETS["all"]
+    ds = synthetic_dataset(n_subjects=1, trials=1, duration=1.0, activities="extended+explore")
+    assert sorted(set(ds.activities)) == sorted((*EXTENDED_ACTIVITIES, "explore"))
+    with pytest.raises(KeyError, match="joined by"):
+        synthetic_dataset(n_subjects=1, activities="all+dance")

@@ -21,6 +21,12 @@ inside its range of motion (:func:`placement.body.rom.soft_limit`, applied by th
   activities but without their periodic scripts, on a wandering path.
 - ``transitions``: two or three activities in a row, blended over 0.5 to 1 s by a smooth
   partition of unity.
+
+Apart from these, ``explore`` (:data:`EXPLORATION_ACTIVITIES`, not in the ``"all"`` set) is a
+range-of-motion exploration: every joint angle wanders independently over most of its range
+(cubic-spline paths through a tanh of Gaussian knots), with the root tilted and turned, so a
+network sees joint configurations no scripted activity makes.  It trades coordination for
+coverage: the motion is not a human's, the local-from-global mapping a surrogate must learn is.
 """
 
 from __future__ import annotations
@@ -32,6 +38,7 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 from scipy.special import ive
 
+from placement.body.rom import JOINT_LIMITS
 from placement.data.activities import _SIDES, ACTIVITIES, Pose, Trial, _bump, _s
 
 GRAVITY = 9.81  # m/s^2
@@ -285,3 +292,21 @@ EXTENDED_ACTIVITIES = {
     "free": _free,
     "transitions": _transitions,
 }
+
+
+def _explore(p: Pose, tr: Trial) -> None:
+    rng = tr.rng
+    lo, hi = JOINT_LIMITS[1:, :, 0], JOINT_LIMITS[1:, :, 1]
+    spacing = float(rng.uniform(0.5, 1.0)) / tr.tempo
+    z = smooth_random(tr.t, rng, spacing, 23 * 3).reshape(-1, 23, 3)
+    # tanh keeps the paths mostly inside the ranges (the generator's soft limit does the rest)
+    p.angles[:, 1:] = 0.5 * (lo + hi) + 0.5 * (hi - lo) * np.tanh(0.9 * z)
+    root = smooth_random(tr.t, rng, spacing=1.5, size=3)
+    p.yaw += 90 * root[:, 0]
+    p.pitch += 45 * np.tanh(root[:, 1])
+    p.roll += 35 * np.tanh(root[:, 2])
+    p.ground = "body"
+
+
+#: Activities outside the ``"all"`` set (module docstring): ``explore``.
+EXPLORATION_ACTIVITIES = {"explore": _explore}

@@ -22,10 +22,11 @@ from placement.body.rom import soft_limit
 from placement.body.skeleton import Skeleton
 from placement.core.sites import N_JOINTS
 from placement.data.activities import ACTIVITIES, Pose, Trial
-from placement.data.extended_activities import EXTENDED_ACTIVITIES
+from placement.data.extended_activities import EXPLORATION_ACTIVITIES, EXTENDED_ACTIVITIES
 
-#: Every activity :func:`generate_motion` knows: the 13 parametric ones, then the extended.
-ALL_ACTIVITIES = {**ACTIVITIES, **EXTENDED_ACTIVITIES}
+#: Every activity :func:`generate_motion` knows: the 13 parametric ones, the extended, then
+#: the range-of-motion exploration.
+ALL_ACTIVITIES = {**ACTIVITIES, **EXTENDED_ACTIVITIES, **EXPLORATION_ACTIVITIES}
 
 # Distance from each joint centre to the skin on its lowest side, fraction of body height
 # (torso depth, limb radii; ankles and feet as the feet-only grounding uses).
@@ -113,7 +114,7 @@ def generate_motion(
     pose.angles = _decorrelate(pose.angles, t, rng)
     pose.angles += _smooth_noise(rng, t, (N_JOINTS, 3), noise_deg)
     pose.yaw += float(rng.uniform(-180, 180)) + _smooth_noise(rng, t, (), 5.0)
-    extended = activity in EXTENDED_ACTIVITIES
+    extended = activity not in ACTIVITIES
     if extended:
         pose.angles = soft_limit(pose.angles)
 

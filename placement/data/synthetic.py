@@ -13,14 +13,15 @@ from placement.core.errors import InputError
 from placement.core.sites import SMPL_SITES, SitePool
 from placement.data.activities import ACTIVITIES
 from placement.data.datasets import PoseDataset, from_motions
-from placement.data.extended_activities import EXTENDED_ACTIVITIES
+from placement.data.extended_activities import EXPLORATION_ACTIVITIES, EXTENDED_ACTIVITIES
 from placement.data.generator import ALL_ACTIVITIES, generate_motion
 
 #: Named activity sets for ``synthetic_dataset(activities=...)``.
 ACTIVITY_SETS: dict[str, tuple[str, ...]] = {
     "activities": tuple(ACTIVITIES),
     "extended": tuple(EXTENDED_ACTIVITIES),
-    "all": tuple(ALL_ACTIVITIES),
+    "all": tuple(ACTIVITIES) + tuple(EXTENDED_ACTIVITIES),
+    "explore": tuple(EXPLORATION_ACTIVITIES),
 }
 
 
@@ -50,7 +51,9 @@ def synthetic_dataset(
     activities : sequence of str or str, optional
         Names from :data:`placement.data.generator.ALL_ACTIVITIES`, or a set of
         :data:`ACTIVITY_SETS`: ``"activities"`` (the 13 parametric ones, the default),
-        ``"extended"`` (jumps, spins, floor work, free motion, transitions) or ``"all"``.
+        ``"extended"`` (jumps, spins, floor work, free motion, transitions), ``"all"`` (both)
+        or ``"explore"`` (range-of-motion exploration), or sets joined by ``+``
+        (``"all+explore"``).
     seed : int
         Everything is determined by it.
     smoothing : int
@@ -73,13 +76,14 @@ def synthetic_dataset(
         subject and activity.
     """
     pool = pool_from_spec(pool)
-    if isinstance(activities, str):
-        if activities not in ACTIVITY_SETS:
-            raise KeyError(
-                f"unknown activity set {activities!r}; sets: {', '.join(ACTIVITY_SETS)} (or "
-                f"give a list of activity names)"
-            )
-        activities = ACTIVITY_SETS[activities]
+    if isinstance(activities, str):  # a set, or sets joined by "+" ("all+explore")
+        for name in activities.split("+"):
+            if name not in ACTIVITY_SETS:
+                raise KeyError(
+                    f"unknown activity set {name!r}; sets: {', '.join(ACTIVITY_SETS)}, joined "
+                    f"by '+' (or give a list of activity names)"
+                )
+        activities = [a for name in activities.split("+") for a in ACTIVITY_SETS[name]]
     activities = list(activities or ACTIVITIES)
     for a in activities:
         if a not in ALL_ACTIVITIES:
