@@ -6,8 +6,8 @@ For each DeepMimic clip (the training and validation clips by default: the held-
 are for evaluation only, docs/data.md), IMUs are synthesised at all 24 joints at 60 Hz and
 the share of the acceleration's power above ``--cutoff`` Hz is printed for three pipelines
 measured in this process: the earlier resampling (slerp and linear positions, the paper's
-second difference n = 1), C2 splines with n = 1, and splines with TransPose's n = 4; the
-built-in activities give the synthetic column.  Human movement's acceleration lies mostly
+second difference n = 1), C2 splines with n = 1, and splines with TransPose's n = 4; a line
+for the built-in activities follows the table.  Human movement's acceleration lies mostly
 below 10 Hz; what a double difference of mocap adds above it is marker jitter (and, for
 clips recorded below 60 Hz, the kinks of linear interpolation).
 """
