@@ -128,7 +128,10 @@ def section(
         "real test set (degrees; mean over seeds). Gap ratio: real over synthetic error [95 % "
         f"bootstrap CI over test sequences]; target <= {GAP_TARGET} for all sites. Rank "
         "agreement: Spearman correlation of the placements' synthetic and real errors [95 % CI "
-        f"over placements and sequences]; target >= {RANK_TARGET}.",
+        f"over placements and sequences]; target >= {RANK_TARGET}. A gap ratio depends on "
+        "what the synthetic test set holds (harder synthetic trials lower it without any "
+        "change on real data): compare it only between entries with alike synthetic test "
+        "sets, and compare real errors paired (below).",
         "",
     ]
     for metric in metrics:
