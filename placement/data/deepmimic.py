@@ -44,6 +44,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Iterable
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -122,6 +123,14 @@ def _to_smpl(r: Rotation) -> np.ndarray:
     return C @ r.as_matrix() @ C.T
 
 
+def _linear_rotations(times, rotations: Rotation, new_times) -> Rotation:
+    return Slerp(times, rotations)(new_times)
+
+
+def _linear_values(times, values: np.ndarray, new_times) -> np.ndarray:
+    return interp1d(times, values, axis=0)(new_times)
+
+
 def read_clip(path: str | Path, fps: float = TARGET_FPS, interpolation: str = "spline") -> Motion:
     """One DeepMimic clip retargeted to an SMPL-topology Motion at ``fps``.
 
@@ -135,17 +144,13 @@ def read_clip(path: str | Path, fps: float = TARGET_FPS, interpolation: str = "s
     if frames.ndim != 2 or frames.shape[1] != 44:
         raise ValueError(f"{path}: expected frames of 44 numbers, got {frames.shape}")
     t = np.concatenate([[0.0], np.cumsum(frames[:-1, 0])])
-    t_new = np.arange(0.0, t[-1] + 1e-9, 1.0 / fps)
-
-    def resample_rot(r: Rotation) -> Rotation:
-        if interpolation == "linear":
-            return Slerp(t, r)(np.clip(t_new, t[0], t[-1]))
-        return interpolate_rotations(t, r, t_new)
-
-    def resample(values: np.ndarray) -> np.ndarray:
-        if interpolation == "linear":
-            return interp1d(t, values, axis=0)(np.clip(t_new, t[0], t[-1]))
-        return interpolate_positions(t, values, t_new)
+    t_new = np.clip(np.arange(0.0, t[-1] + 1e-9, 1.0 / fps), t[0], t[-1])
+    if interpolation == "linear":
+        resample_rot = partial(_linear_rotations, t, new_times=t_new)
+        resample = partial(_linear_values, t, new_times=t_new)
+    else:
+        resample_rot = partial(interpolate_rotations, t, new_times=t_new)
+        resample = partial(interpolate_positions, t, new_times=t_new)
 
     root = resample_rot(_quat(frames, _Q["root"]))
     local = {k: resample_rot(_quat(frames, i)) for k, i in _Q.items() if k != "root"}
