@@ -42,7 +42,7 @@ __all__ = [
 ]
 
 #: Bump when training semantics change, so stale cached models are not reused.
-TRAINING_VERSION = 2
+TRAINING_VERSION = 3  # 3: the Transformer's CPU dropout masks come from PCG64
 
 
 @dataclass(frozen=True)

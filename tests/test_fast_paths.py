@@ -140,3 +140,74 @@ def test_screening_needs_a_subset_scorer_and_a_window_count():
     for bad in (1, 2.5, True):
         with pytest.raises(InputError, match="screen"):
             BackwardStrategy(screen=bad).select(oracle_scorer(), 3, seed=0, progress=False)
+
+
+# -- training-time layers (surrogates.layers) ---------------------------------------------------
+
+
+def test_fast_dropout_drops_p_scales_and_follows_torchs_seed():
+    from surrogates.layers import FastDropout
+
+    drop = FastDropout(0.1).train()
+    x = torch.ones(1 << 20)
+    torch.manual_seed(3)
+    a = drop(x)
+    kept = a != 0
+    # binomial standard deviation of the dropped share over 2^20 elements: 3e-4
+    assert abs((~kept).float().mean().item() - 0.1) < 5 * 3e-4
+    assert torch.allclose(a[kept], torch.tensor(1 / 0.9))
+    torch.manual_seed(3)
+    assert torch.equal(drop(x), a)  # the mask depends on torch's generator alone
+    assert not torch.equal(drop(x), a)  # ... which it advances
+    assert drop.eval()(x) is x
+    y = torch.ones(1000, requires_grad=True)
+    out = FastDropout(0.5).train()(y)
+    out.sum().backward()
+    assert torch.equal(y.grad, out.detach())  # d(x * mask)/dx = mask
+
+
+def test_fast_self_attention_equals_torchs_attention():
+    from surrogates.layers import FastSelfAttention
+
+    torch.manual_seed(0)
+    mha = torch.nn.MultiheadAttention(32, 4, dropout=0.0, batch_first=True).train()
+    fast = FastSelfAttention.replacing(mha)
+    assert fast.in_proj_weight.data_ptr() == mha.in_proj_weight.data_ptr()  # no copy
+    x = torch.randn(5, 11, 32, requires_grad=True)
+    ref = mha(x, x, x, need_weights=False)[0]
+    (g_ref,) = torch.autograd.grad(ref.square().sum(), x)
+    out = fast(x, x, x, need_weights=False)[0]
+    (g_out,) = torch.autograd.grad(out.square().sum(), x)
+    assert torch.allclose(out, ref, atol=1e-5)
+    assert torch.allclose(g_out, g_ref, atol=1e-4)
+    # a masked call is torch's own
+    mask = torch.zeros(11, 11, dtype=torch.bool)
+    mask[:, -1] = True
+    assert torch.allclose(
+        fast(x, x, x, attn_mask=mask, need_weights=False)[0],
+        mha(x, x, x, attn_mask=mask, need_weights=False)[0],
+    )
+
+
+def test_transformer_with_fast_layers_is_torchs_network():
+    from surrogates.networks import Transformer
+
+    torch.manual_seed(0)
+    net = Transformer(20, d_model=32, layers=2, heads=4, ff=64, dropout=0.0)
+    layer = torch.nn.TransformerEncoderLayer(32, 4, 64, 0.0, batch_first=True, norm_first=True)
+    ref = Transformer(20, d_model=32, layers=2, heads=4, ff=64, dropout=0.0)
+    ref.encoder = torch.nn.TransformerEncoder(layer, 2, enable_nested_tensor=False)
+    # same state-dict keys, so checkpoints load either way
+    assert net.state_dict().keys() == ref.state_dict().keys()
+    ref.load_state_dict(net.state_dict())
+    x = torch.randn(3, 16, 20)
+    for mode in (True, False):  # training (the fast layers) and eval (torch's fused path)
+        net.train(mode)
+        ref.train(mode)
+        assert torch.allclose(net(x), ref(x), atol=1e-5)
+    net.train()
+    ref.train()
+    net(x).square().sum().backward()
+    ref(x).square().sum().backward()
+    for (name, p), q in zip(net.named_parameters(), ref.parameters()):
+        assert torch.allclose(p.grad, q.grad, atol=1e-4), name
