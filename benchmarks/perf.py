@@ -7,9 +7,12 @@ Sections (each row: the figure, its baseline, the ratio):
 
 1. **Scoring**: the surrogate's raw inference over the validation windows against the masked
    scorer (candidates per second, which adds masking and the float64 metrics), candidates
-   stacked per pass against one by one, and bf16 autocast against fp32.
-2. **Strategies**: wall time of each strategy on the same scorer; backward elimination exact
-   against screened (:mod:`strategies.screening`), with the screen's effect on the answer.
+   stacked per pass against one by one, the objective alone (what searches ask for) against
+   every metric, and the bf16 network copy against fp32.
+2. **Strategies**: wall time of each strategy on the same scorer; exact backward elimination
+   computing every metric per candidate (the path before objective-only scoring) against
+   the objective alone, in fp32 and with the bf16 network, and against screened
+   (:mod:`strategies.screening`), with each variant's effect on the answer.
 3. **Synthesis**: frames/s of the skeleton's one-pass kinematics (rotations, joints, mounting
    points) against the two separate passes a body model without :meth:`kinematics` makes, and
    SMPL subset skinning against smplx's full-mesh forward (a generated SMPL-size model), at
@@ -132,6 +135,13 @@ class Table:
 # -- 1. scoring ---------------------------------------------------------------------------------
 
 
+class EveryMetricScorer(MaskedScorer):
+    """The masked scorer computing every metric for each candidate, as searches did before
+    they asked for their objective alone: the baseline of the objective-only rows."""
+
+    partial_metrics = False
+
+
 def scoring(table: Table, wb, device, quick: bool) -> None:
     sc: MaskedScorer = wb.scorer
     pool = sc.pool
@@ -142,32 +152,58 @@ def scoring(table: Table, wb, device, quick: bool) -> None:
     raw = rate(lambda: predict_batched(sc.model, x, sc.batch_size), 1, secs)
     table.add("scoring", "raw inference, full pool (passes/s)", raw, "/s")
 
-    def scorer(**kw):
-        s = MaskedScorer(sc.model, sc.windows, device=device, **kw)
+    def scorer(cls=MaskedScorer, **kw):
+        s = cls(sc.model, sc.windows, device=device, **kw)
         s.truth()
         return s
 
-    def per_candidate(s) -> float:
-        s._cache.clear()
-        _, t = timed(lambda: s.score(cands))
+    def per_candidate(s, metrics=None) -> float:
+        s.clear_cache()
+        _, t = timed(lambda: s.score(cands, metrics=metrics))
         return len(cands) / t
 
+    reps = 2 if quick else 3
+    objective = (sc.objective,)
     stacked = scorer()
     one = scorer(windows_per_pass=1)
-    r_stacked = np.median([per_candidate(stacked) for _ in range(2 if quick else 3)])
-    r_one = np.median([per_candidate(one) for _ in range(2 if quick else 3)])
-    table.add("scoring", "masked scoring (candidates/s)", r_stacked, "/s", "raw inference", raw)
+    r_stacked = np.median([per_candidate(stacked) for _ in range(reps)])
+    r_one = np.median([per_candidate(one) for _ in range(reps)])
+    r_lean = np.median([per_candidate(stacked, objective) for _ in range(reps)])
+    table.add(
+        "scoring",
+        "masked scoring, every metric (candidates/s)",
+        r_stacked,
+        "/s",
+        "raw inference",
+        raw,
+    )
     table.add("scoring", "candidates stacked per pass", r_stacked, "/s", "one by one", r_one)
+    table.add(
+        "scoring",
+        f"masked scoring, objective only ({sc.objective}; candidates/s)",
+        r_lean,
+        "/s",
+        "raw inference",
+        raw,
+    )
+    table.add("scoring", "objective only", r_lean, "/s", "every metric", r_stacked)
     if device.type == "cuda" or _has_bf16_cpu():
         b16 = scorer(precision="bf16")
-        r_b16 = np.median([per_candidate(b16) for _ in range(2)])
+        r_b16 = np.median([per_candidate(b16, objective) for _ in range(reps)])
         diff = max(
-            abs(a["loc_rot_err"] - b["loc_rot_err"])
+            abs(a[sc.objective] - b[sc.objective])
             for a, b in zip(b16.score(cands), stacked.score(cands))
         )
         table.add(
-            "scoring", f"bf16 autocast (max |diff| {diff:.4f} deg)", r_b16, "/s", "fp32", r_stacked
+            "scoring",
+            f"bf16 network, objective only (max |diff| {diff:.4f} deg)",
+            r_b16,
+            "/s",
+            "fp32",
+            r_lean,
         )
+        raw16 = rate(lambda: predict_batched(b16.inference_model, x, sc.batch_size), 1, secs)
+        table.add("scoring", "raw inference, bf16 network (passes/s)", raw16, "/s", "fp32", raw)
 
 
 def _has_bf16_cpu() -> bool:
@@ -188,28 +224,63 @@ def strategies(table: Table, wb, device, quick: bool) -> dict[str, Any]:
     from strategies.base import search_pool
 
     sub = search_pool(pool, names)
-    out: dict[str, Any] = {}
+    out: dict[str, Any] = {"backward": {}}
+    objective = wb.scorer.objective
 
-    def run(name: str, params: dict | None = None):
-        s = MaskedScorer(wb.scorer.model, wb.scorer.windows, device=device)
+    def run(name: str, params: dict | None = None, cls=MaskedScorer, **kw):
+        s = cls(wb.scorer.model, wb.scorer.windows, device=device, **kw)
         strat = registry.load("strategy", name).from_params(params or {})
         sel, t = timed(lambda: strat.select(s, k, pool=sub, seed=0, progress=False))
         return sel, t, s.cost.evaluations
 
-    exact, t_exact, n_exact = run("backward")
+    def record(key, sel, t, n, **extra):
+        out["backward"][key] = {"sites": list(sel.sites), "seconds": t, "evaluations": n, **extra}
+
+    every, t_every, n_every = run("backward", cls=EveryMetricScorer)
     table.add(
-        "strategies", f"backward k={k}, {len(sub)} sites, exact ({n_exact} evals)", t_exact, "s"
+        "strategies",
+        f"backward k={k}, {len(sub)} sites, exact, every metric per candidate ({n_every} evals)",
+        t_every,
+        "s",
     )
-    out["backward"] = {
-        "exact": {"sites": list(exact.sites), "seconds": t_exact, "evaluations": n_exact}
-    }
+    record("exact_every_metric", every, t_every, n_every)
+    exact, t_exact, n_exact = run("backward")
+    same = sorted(exact.sites) == sorted(every.sites)
+    table.add(
+        "strategies",
+        f"backward exact, objective only ({n_exact} evals; same answer: {same})",
+        t_exact,
+        "s",
+        "every metric",
+        t_every,
+        higher=False,
+    )
+    record("exact", exact, t_exact, n_exact)
+    if device.type == "cuda" or _has_bf16_cpu():
+        b16, t_b16, n_b16 = run("backward", precision="bf16")
+        same = sorted(b16.sites) == sorted(every.sites)
+        gap = (
+            wb.scorer.score_one(Candidate.from_sites(pool, b16.sites))[objective]
+            - (wb.scorer.score_one(Candidate.from_sites(pool, every.sites))[objective])
+        )
+        table.add(
+            "strategies",
+            f"backward exact, objective only, bf16 network ({n_b16} evals; same answer: {same}; "
+            f"fp32 objective gap {gap:+.3f} deg)",
+            t_b16,
+            "s",
+            "every metric",
+            t_every,
+            higher=False,
+        )
+        record("exact_bf16", b16, t_b16, n_b16, objective_gap=gap)
     n_val = len(wb.scorer.windows)
     for share, keep in ((4, 3), (8, 2)):
         screen_n = max(2, n_val // share)
         screened, t_screen, n_screen = run("backward", {"screen": screen_n, "screen_keep": keep})
         same = sorted(exact.sites) == sorted(screened.sites)
         rep = screened.extra.get("screening", {})
-        gap = screened.score[wb.scorer.objective] - exact.score[wb.scorer.objective]
+        gap = screened.score[objective] - exact.score[objective]
         table.add(
             "strategies",
             f"backward screened on {screen_n} of {n_val} windows, keep {keep} ({n_screen} full "
@@ -217,17 +288,18 @@ def strategies(table: Table, wb, device, quick: bool) -> dict[str, Any]:
             f"objective gap {gap:+.3f} deg)",
             t_screen,
             "s",
-            "exact",
-            t_exact,
+            "every metric",
+            t_every,
             higher=False,
         )
-        out["backward"][f"screened_{screen_n}_keep{keep}"] = {
-            "sites": list(screened.sites),
-            "seconds": t_screen,
-            "evaluations": n_screen,
-            "screening": rep,
-            "objective_gap": gap,
-        }
+        record(
+            f"screened_{screen_n}_keep{keep}",
+            screened,
+            t_screen,
+            n_screen,
+            screening=rep,
+            objective_gap=gap,
+        )
     for name, params in (
         ("ablation", None),
         ("forward", None),

@@ -91,7 +91,7 @@ def cost(sizes, k: int, limit_s: float) -> list[dict]:
                 row = {"seconds": guess, "evaluations": round(_evaluations(label, n, k)),
                        "projected": True}  # fmt: skip
             else:
-                wb.scorer._cache.clear()  # every strategy pays for its own evaluations
+                wb.scorer.clear_cache()  # every strategy pays for its own evaluations
                 before = wb.scorer.cost.evaluations
                 start = time.perf_counter()
                 registry.load("strategy", name)(**params).select(wb.scorer, k, seed=0)

@@ -24,6 +24,7 @@ are computed, so the errors are root-relative and ignore the hard-to-see extremi
 from __future__ import annotations
 
 import math
+from collections.abc import Collection
 
 import torch
 
@@ -47,6 +48,11 @@ SIP_JOINTS = (1, 2, 16, 17)
 _DEG = 180.0 / math.pi
 #: Frames per metrics block (windows x frames x leading dimensions).
 _BLOCK_FRAMES = 8192
+#: which metrics need the prediction's kinematics as is, and which under the convention
+_KINEMATIC_METRICS = {
+    "plain": frozenset({"global_rot_err", "jitter"}),
+    "ignored": frozenset({"sip_err", "ang_err", "pos_err"}),
+}
 
 
 def _check_shape(x: torch.Tensor, name: str) -> None:
@@ -128,8 +134,9 @@ def per_window_errors(
     truth: dict | None = None,
     ignored=IGNORED_JOINTS,
     sip=SIP_JOINTS,
+    metrics: Collection[str] | None = None,
 ) -> dict[str, torch.Tensor]:
-    """Every metric of :data:`METRICS` per window.
+    """Every metric of :data:`METRICS` (or those named in ``metrics``) per window.
 
     Parameters
     ----------
@@ -147,11 +154,19 @@ def per_window_errors(
     ignored, sip : tuple of int
         The ignored-joint convention's joints (set to identity in both) and the SIP joints;
         TransPose/PIP's by default (:mod:`placement.conventions` names other conventions).
+    metrics : collection of str, optional
+        Only these metrics (default: all).  The local-rotation metrics (``mse``,
+        ``loc_rot_err``) need no forward kinematics, so a search scoring them alone skips
+        most of the work; the values are those of the full computation.
 
     Returns
     -------
     dict of str to Tensor of shape (..., B), float32, on ``pred``'s device
     """
+    want = tuple(METRICS) if metrics is None else tuple(metrics)
+    unknown = sorted(set(want) - set(METRICS))
+    if unknown:
+        raise ValueError(f"unknown metrics {unknown}; metrics: {', '.join(METRICS)}")
     body = body or Skeleton()
     _check_shape(pred, "pred")
     if truth is None:
@@ -181,58 +196,82 @@ def per_window_errors(
             fps,
             _truth_block(truth, i, min(step, n - i)),
             tuple(sip),
+            frozenset(want),
         )
         for i in range(0, n, step)
     ]
-    return {k: torch.cat([b[k] for b in blocks], dim=-1).float() for k in blocks[0]}
+    return {k: torch.cat([b[k] for b in blocks], dim=-1).float() for k in want}
 
 
 def _errors(
-    pred: torch.Tensor, body: BodyModel, fps: float, truth: dict, sip: tuple = SIP_JOINTS
+    pred: torch.Tensor,
+    body: BodyModel,
+    fps: float,
+    truth: dict,
+    sip: tuple = SIP_JOINTS,
+    want: frozenset[str] = frozenset(METRICS),
 ) -> dict[str, torch.Tensor]:
-    """Every metric on one block of windows, component-major inside: each 3x3 reduction runs
-    over the leading axes, vectorised along the frames."""
+    """The metrics in ``want`` on one block of windows, component-major inside: each 3x3
+    reduction runs over the leading axes, vectorised along the frames."""
     lead = pred.shape[:-5]
     b, t = pred.shape[-5:-3]
     c = math.prod(lead)
     frames = c * b * t
     true = truth["local"][..., None, :]  # (24, 3, 3, 1, b*t): broadcast over candidates
-    # the prediction with and without the ignored-joint convention, in one kinematic pass
-    both = torch.empty((24, 3, 3, 2, frames), dtype=truth["local"].dtype, device=pred.device)
+    # slot 0: the prediction as is (local metrics; global angles and jitter); slot 1: under the
+    # ignored-joint convention (SIP, angle and position errors); one kinematic pass over the
+    # slots whose metrics are wanted
+    need = [v for v, names in _KINEMATIC_METRICS.items() if names & want]
+    both = torch.empty(
+        (24, 3, 3, 1 + ("ignored" in need), frames), dtype=truth["local"].dtype, device=pred.device
+    )
     both[..., 0, :].copy_(pred.reshape(-1, 24, 3, 3).movedim(0, -1))
-    both[..., 1, :] = both[..., 0, :]
-    _set_ignored_identity(both[..., 1, :], truth["ignored"])
     p = both[..., 0, :].view(24, 3, 3, c, b * t)
-    zero = torch.zeros(3, 2 * frames, dtype=both.dtype, device=both.device)
-    glob, joints = body.forward_kinematics_cm(both.view(24, 3, 3, 2 * frames), zero)
-    glob = glob.view(24, 3, 3, 2, c, b * t)
-    joints = joints.view(24, 3, 2, c, b * t)
+    slot = {v: i for i, v in enumerate(need)}  # position in the kinematic pass
+    if "ignored" in need:
+        both[..., 1, :] = both[..., 0, :]
+        _set_ignored_identity(both[..., 1, :], truth["ignored"])
+    if need:
+        rows = both if len(need) == both.shape[3] else both[..., 1:, :].contiguous()
+        zero = torch.zeros(3, len(need) * frames, dtype=both.dtype, device=both.device)
+        glob, joints = body.forward_kinematics_cm(rows.view(24, 3, 3, -1), zero)
+        glob = glob.view(24, 3, 3, len(need), c, b * t)
+        joints = joints.view(24, 3, len(need), c, b * t)
 
     def per_window(v: torch.Tensor) -> torch.Tensor:  # (joints, c, b*t) -> lead + (b,)
         return v.view(v.shape[0], c, b, -1).mean(dim=(0, 3)).reshape(*lead, b)
 
-    trace = (p * true).sum(dim=(1, 2))  # (24, c, b*t)
-    # |P - T|^2 = |P|^2 + |T|^2 - 2 tr(P^T T): the squared error from the same product
-    sq = (p * p).sum(dim=(1, 2)) + truth["sq"][:, None, :] - 2.0 * trace
-    out = {
-        "mse": per_window(sq / 9.0),
-        "loc_rot_err": per_window(torch.acos(((trace - 1.0) / 2.0).clamp(-1.0, 1.0)) * _DEG),
-        "global_rot_err": per_window(_angle_deg(glob[..., 0, :, :], truth["glob"][..., None, :])),
-    }
-    ang = _angle_deg(glob[..., 1, :, :], truth["glob_i"][..., None, :])
-    out["sip_err"] = per_window(ang[list(sip)])
-    out["ang_err"] = per_window(ang)
-    # vector norms over axis 1 by hand: torch's norm over a non-innermost axis measured 30x slower
-    d = joints[:, :, 1] - truth["joints_i"][:, :, None, :]
-    dist = (d * d).sum(dim=1).sqrt() * 100.0
-    out["pos_err"] = per_window(dist)
-    if t >= 4:
-        jp = joints[:, :, 0].reshape(24, 3, c, b, t)
+    out = {}
+    if want & {"mse", "loc_rot_err"}:
+        trace = (p * true).sum(dim=(1, 2))  # (24, c, b*t)
+        if "mse" in want:
+            # |P - T|^2 = |P|^2 + |T|^2 - 2 tr(P^T T): the squared error from the same product
+            sq = (p * p).sum(dim=(1, 2)) + truth["sq"][:, None, :] - 2.0 * trace
+            out["mse"] = per_window(sq / 9.0)
+        if "loc_rot_err" in want:
+            angle = torch.acos(((trace - 1.0) / 2.0).clamp(-1.0, 1.0)) * _DEG
+            out["loc_rot_err"] = per_window(angle)
+    if "global_rot_err" in want:
+        g = glob[..., slot["plain"], :, :]
+        out["global_rot_err"] = per_window(_angle_deg(g, truth["glob"][..., None, :]))
+    if want & {"sip_err", "ang_err"}:
+        ang = _angle_deg(glob[..., slot["ignored"], :, :], truth["glob_i"][..., None, :])
+        if "sip_err" in want:
+            out["sip_err"] = per_window(ang[list(sip)])
+        if "ang_err" in want:
+            out["ang_err"] = per_window(ang)
+    if "pos_err" in want:
+        # vector norms over axis 1 by hand: torch's norm over a non-innermost axis measured 30x
+        # slower
+        d = joints[:, :, slot["ignored"]] - truth["joints_i"][:, :, None, :]
+        out["pos_err"] = per_window((d * d).sum(dim=1).sqrt() * 100.0)
+    if "jitter" in want and t >= 4:
+        jp = joints[:, :, slot["plain"]].reshape(24, 3, c, b, t)
         f = [jp.narrow(-1, i, t - 3) for i in range(4)]
         third = (f[3] - 3 * f[2] + 3 * f[1] - f[0]) * fps**3
         speed = (third * third).sum(dim=1).sqrt()
         out["jitter"] = speed.mean(dim=(0, 3)).reshape(*lead, b) / 100.0
-    else:
+    elif "jitter" in want:
         out["jitter"] = torch.full((*lead, b), float("nan"), dtype=both.dtype, device=both.device)
     return out
 

@@ -496,6 +496,27 @@ def check_scorer_cache(factory: Callable[[], Scorer]) -> None:
     assert scorer.cached(a) and scorer.cached(b)
 
 
+def check_scorer_metric_subsets(factory: Callable[[], Scorer]) -> None:
+    """A request for the objective alone gives at least the objective, with the value a full
+    request gives; the full request afterwards holds every metric and is not a new
+    evaluation."""
+    scorer, full = factory(), factory()
+    a, b = _candidates(scorer)
+    part = scorer.score([a, b], metrics=(scorer.objective,))
+    assert all(scorer.objective in s for s in part), part
+    assert scorer.cost.evaluations == 2, scorer.cost
+    assert scorer.score([a, b], metrics=(scorer.objective,)) == part
+    assert scorer.cost.evaluations == 2 and scorer.cost.cache_hits >= 2
+    whole = scorer.score([a, b])
+    assert scorer.cost.evaluations == 2, "completing a cached placement is not a new evaluation"
+    reference = full.score([Candidate(full.pool, c.members) for c in (a, b)])
+    for p, w, r in zip(part, whole, reference):
+        assert set(METRICS) <= set(w)
+        for m in p:
+            assert math.isclose(p[m], r[m], rel_tol=1e-5, abs_tol=1e-6), (m, p[m], r[m])
+            assert math.isclose(w[m], r[m], rel_tol=1e-5, abs_tol=1e-6), (m, w[m], r[m])
+
+
 def check_scorer_refusals(factory: Callable[[], Scorer]) -> None:
     """An empty placement and a candidate of another pool are refused."""
     scorer = factory()
@@ -525,6 +546,7 @@ def scorer_checks() -> list[Callable]:
     return [
         check_scorer_metrics,
         check_scorer_cache,
+        check_scorer_metric_subsets,
         check_scorer_refusals,
         check_scorer_deterministic,
     ]

@@ -141,7 +141,7 @@ class SearchContext:
 
     # -- evaluation -------------------------------------------------------------------------
     def evaluate(self, candidates: Sequence[Candidate]) -> list[dict[str, float]]:
-        """Score candidates (cached ones are free), record them in the trace.
+        """Score candidates on the objective (cached ones are free), record them in the trace.
 
         Raises
         ------
@@ -155,7 +155,9 @@ class SearchContext:
                 f"budget {self.budget} spent ({self.evaluations_used} evaluations, "
                 f"{self.seconds_used:.1f} s)"
             )
-        scores = self.scorer.score(candidates)
+        # a search compares objectives: scorers that can skip the other metrics do
+        # (evaluate_final scores the returned placement with every metric)
+        scores = self.scorer.score(candidates, metrics=(self.scorer.objective,))
         self.bar.update(len(new))
         for c, s in zip(candidates, scores):
             self.trace.append({"sites": list(c.sites), "score": s})
@@ -168,7 +170,11 @@ class SearchContext:
     def evaluate_final(self, candidate: Candidate) -> dict[str, float]:
         """Score the returned placement (the evaluation the budget keeps back for it)."""
         score = self.scorer.score_one(candidate)
-        if not any(t["sites"] == list(candidate.sites) for t in self.trace):
+        for t in self.trace:
+            if t["sites"] == list(candidate.sites):
+                t["score"] = score  # every metric, where the search's pass had the objective
+                break
+        else:
             self.trace.append({"sites": list(candidate.sites), "score": score})
         return score
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import copy
+
 import torch
 
 from placement.compute import autocast
@@ -9,7 +11,7 @@ from placement.conventions import DEFAULT_CONVENTION, MetricConvention, conventi
 from placement.core.scoring import PoseModel
 from placement.data.windows import Windows
 
-__all__ = ["evaluate", "model_device", "predict_batched"]
+__all__ = ["evaluate", "inference_copy", "model_device", "model_dtype", "predict_batched"]
 
 
 def model_device(model: PoseModel) -> torch.device:
@@ -21,17 +23,49 @@ def model_device(model: PoseModel) -> torch.device:
     return torch.device(getattr(model, "device", "cpu"))
 
 
+def model_dtype(model: PoseModel) -> torch.dtype:
+    """The dtype of a model's floating-point parameters (float32 for a model without any)."""
+    params = getattr(model, "parameters", None)
+    if params is not None:
+        for p in params():
+            if p.is_floating_point():
+                return p.dtype
+    return torch.float32
+
+
+def inference_copy(model: PoseModel, precision: str = "fp32") -> PoseModel:
+    """The model to run inference with at ``precision``.
+
+    ``"fp32"`` gives the model itself.  ``"bf16"`` and ``"fp16"`` give an eval-mode copy of a
+    :class:`torch.nn.Module` with its weights in that dtype, so the whole network (its fused
+    inference kernels included) runs in it: on a CPU with AMX the small Transformer's
+    forward pass takes a third of its fp32 time, where autocast (which turns torch's fused
+    encoder path off) saves far less (docs/performance.md).  The surrogate's output and the
+    rotation maths after it stay float32.  A model that is not a module is returned as is
+    (:func:`predict_batched` autocasts it).
+    """
+    if precision == "fp32" or not isinstance(model, torch.nn.Module):
+        return model
+    dtype = torch.bfloat16 if precision == "bf16" else torch.float16
+    return copy.deepcopy(model).to(dtype).eval()
+
+
 @torch.no_grad()
 def predict_batched(
     model: PoseModel, x: torch.Tensor, batch_size: int = 256, *, precision: str = "fp32"
 ) -> torch.Tensor:
     """``model.predict`` over ``x`` of shape (N, T, S*12) in batches -> (N, T, 24, 3, 3).
 
-    Each batch is moved to the model's device; the result stays there, float32.
+    Each batch is moved to the model's device (and cast to its dtype: a model from
+    :func:`inference_copy` runs in its own precision; otherwise ``precision`` autocasts);
+    the result stays there, float32.
     """
-    dev = model_device(model)
-    with autocast(dev, precision):
-        out = [model.predict(x[i : i + batch_size].to(dev)) for i in range(0, len(x), batch_size)]
+    dev, dtype = model_device(model), model_dtype(model)
+    with autocast(dev, precision if dtype == torch.float32 else "fp32"):
+        out = [
+            model.predict(x[i : i + batch_size].to(dev, dtype))
+            for i in range(0, len(x), batch_size)
+        ]
     return torch.cat(out).float()
 
 

@@ -211,3 +211,37 @@ def test_transformer_with_fast_layers_is_torchs_network():
     ref(x).square().sum().backward()
     for (name, p), q in zip(net.named_parameters(), ref.parameters()):
         assert torch.allclose(p.grad, q.grad, atol=1e-4), name
+
+
+def test_component_major_6d_conversion_equals_gram_schmidt():
+    from placement.body.rotations import rotation_6d_to_matrix
+
+    d6 = torch.randn(4, 5, 24, 6, dtype=torch.float64, generator=torch.Generator().manual_seed(0))
+    a1, a2 = d6[..., :3], d6[..., 3:]
+    b1 = torch.nn.functional.normalize(a1, dim=-1)
+    b2 = torch.nn.functional.normalize(a2 - (b1 * a2).sum(-1, keepdim=True) * b1, dim=-1)
+    plain = torch.stack((b1, b2, torch.cross(b1, b2, dim=-1)), dim=-1)
+    assert torch.allclose(rotation_6d_to_matrix(d6), plain, atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "subset",
+    [
+        ("loc_rot_err",),
+        ("mse", "loc_rot_err"),
+        ("sip_err",),
+        ("global_rot_err", "jitter"),
+        ("pos_err", "jitter"),
+        ("ang_err", "mse"),
+    ],
+)
+def test_a_subset_of_metrics_equals_the_full_computation(subset):
+    true = _rotations(6 * 8, 1).reshape(6, 8, 24, 3, 3)
+    pred = _rotations(2 * 6 * 8, 2).reshape(2, 6, 8, 24, 3, 3)
+    full = metrics.per_window_errors(pred, true)
+    part = metrics.per_window_errors(pred, true, metrics=subset)
+    assert set(part) == set(subset)
+    for name in subset:
+        assert torch.allclose(part[name], full[name], rtol=1e-6, atol=1e-6), name
+    with pytest.raises(ValueError, match="unknown metrics"):
+        metrics.per_window_errors(pred, true, metrics=["loc_rot_error"])

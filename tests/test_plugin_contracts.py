@@ -66,6 +66,10 @@ SCORERS = {
     "masked-oracle-cvar": lambda: MaskedScorer(
         oracle_scorer().model, _signal_windows(), objective="cvar:loc_rot_err"
     ),
+    # a kinematic objective under a robust form: the subset path runs forward kinematics
+    "masked-oracle-drop-sip": lambda: MaskedScorer(
+        oracle_scorer().model, _signal_windows(), objective="drop_mean:sip_err"
+    ),
 }
 
 

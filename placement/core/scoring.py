@@ -8,13 +8,13 @@ from __future__ import annotations
 
 import time
 from abc import ABC, abstractmethod
-from collections.abc import Iterable, Sequence
+from collections.abc import Collection, Iterable, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 from placement.core.candidates import Candidate
 from placement.core.errors import InputError
-from placement.core.metric_names import check_objective
+from placement.core.metric_names import METRICS, check_objective
 from placement.core.sites import SitePool
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -81,6 +81,8 @@ class Scorer(ABC):
     name: str = "scorer"
     #: robust objective kinds (:data:`~placement.core.metric_names.ROBUST_KINDS`) it computes
     robust: frozenset[str] = frozenset()
+    #: whether :meth:`_evaluate_some` computes a subset of the metrics for less than all
+    partial_metrics: bool = False
 
     def __init__(self, pool: SitePool, objective: str = "loc_rot_err"):
         check_objective(objective, self.robust)
@@ -88,25 +90,46 @@ class Scorer(ABC):
         self.objective = objective
         self.cost = Cost()
         self._cache: dict[frozenset[str], dict[str, float]] = {}
+        self._complete: set[frozenset[str]] = set()  # cached with every metric
 
-    def score(self, candidates: Iterable[Candidate]) -> list[dict[str, float]]:
-        """Metrics for each candidate, in order."""
+    def score(
+        self, candidates: Iterable[Candidate], *, metrics: Collection[str] | None = None
+    ) -> list[dict[str, float]]:
+        """Metrics for each candidate, in order.
+
+        Parameters
+        ----------
+        candidates : iterable of Candidate
+        metrics : collection of str, optional
+            The metrics needed (default: every one).  Searches ask for their objective alone;
+            a scorer that can compute a subset cheaply (:attr:`partial_metrics`) then computes
+            only that, and a later request completes the cached dict without counting a new
+            evaluation.  Each returned dict holds at least the metrics asked for.
+        """
         candidates = list(candidates)
+        wanted = set(METRICS) if metrics is None else set(metrics)
         todo: list[Candidate] = []
         for c in candidates:
             if c.pool != self.pool:
                 raise InputError("candidate comes from a different site pool than the scorer's")
             if len(c) == 0:
                 raise InputError("cannot score an empty placement")
-            if c.members in self._cache:
+            have = self._cache.get(c.members)
+            if have is not None and (
+                c.members in self._complete or (metrics is not None and wanted <= have.keys())
+            ):
                 self.cost.cache_hits += 1
             elif all(c.members != t.members for t in todo):
                 todo.append(c)
         if todo:
             start = time.perf_counter()
-            for c, result in zip(todo, self._evaluate(todo)):
-                self._cache[c.members] = result
-            self.cost.evaluations += len(todo)
+            subset = None if metrics is None or not self.partial_metrics else tuple(wanted)
+            results = self._evaluate(todo) if subset is None else self._evaluate_some(todo, subset)
+            for c, result in zip(todo, results):
+                self.cost.evaluations += c.members not in self._cache
+                self._cache[c.members] = {**self._cache.get(c.members, {}), **result}
+                if subset is None:
+                    self._complete.add(c.members)
             self.cost.seconds += time.perf_counter() - start
         return [dict(self._cache[c.members]) for c in candidates]
 
@@ -119,9 +142,21 @@ class Scorer(ABC):
     def cached(self, candidate: Candidate) -> bool:
         return candidate.members in self._cache
 
+    def clear_cache(self) -> None:
+        """Forget every score (benchmarks use it so each run pays for its evaluations)."""
+        self._cache.clear()
+        self._complete.clear()
+
     @abstractmethod
     def _evaluate(self, candidates: Sequence[Candidate]) -> list[dict[str, float]]:
-        """Compute metrics for uncached, distinct candidates."""
+        """Compute every metric for uncached, distinct candidates."""
+
+    def _evaluate_some(
+        self, candidates: Sequence[Candidate], metrics: tuple[str, ...]
+    ) -> list[dict[str, float]]:
+        """Compute at least ``metrics`` (metric names or the objective) for distinct
+        candidates; called instead of :meth:`_evaluate` when :attr:`partial_metrics`."""
+        return self._evaluate(candidates)
 
     def describe(self) -> dict[str, Any]:
         return {"name": self.name, "objective": self.objective}

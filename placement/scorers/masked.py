@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 from typing import Any
 
 import numpy as np
@@ -11,13 +11,13 @@ import torch
 from placement.compute import check_precision, resolve_device
 from placement.core.candidates import Candidate
 from placement.core.errors import InputError
-from placement.core.metric_names import split_objective
+from placement.core.metric_names import METRICS, split_objective
 from placement.core.scoring import ModelScorer, PoseModel
 from placement.data.windows import Windows
 from placement.metrics import per_window_errors, truth_kinematics
 from placement.scorers.robust import CVAR_TAIL, tail_weights
 from placement.scorers.setup import ScorerSetup
-from surrogates.evaluation import predict_batched
+from surrogates.evaluation import inference_copy, predict_batched
 
 #: Windows scored per metrics pass on the CPU (candidates x validation windows); bounds the
 #: float64 kinematics' memory (about 1 MB per window) while amortising the per-call overhead.
@@ -47,7 +47,10 @@ class MaskedScorer(ModelScorer):
         ``"auto"`` (CUDA, then MPS, else CPU) or a torch device; the model and the windows are
         moved there once.
     precision : {"fp32", "bf16", "fp16"}
-        Autocast precision of the forward passes (metrics are always computed in float64).
+        Precision of the forward passes: bf16 / fp16 run a copy of the network in that dtype
+        (weights and activations; :func:`~surrogates.evaluation.inference_copy`), about 3x
+        fp32's speed on a CPU with AMX, objectives within about 0.01 deg of fp32's on the main
+        job's data (docs/performance.md).  Metrics are always computed in float64.
     windows_per_pass : int, optional
         Candidates x windows per metrics pass (default: 1,024 on the CPU, 8,192 on a GPU).
     sensors : sensor spec, optional
@@ -70,6 +73,7 @@ class MaskedScorer(ModelScorer):
 
     name = "masked"
     robust = frozenset({"cvar", "drop_mean", "drop_worst"})
+    partial_metrics = True  # the local-rotation metrics need no forward kinematics
     #: share of windows CVaR averages over (the worst ones)
     cvar_tail = CVAR_TAIL
 
@@ -105,6 +109,7 @@ class MaskedScorer(ModelScorer):
         self.windows_per_pass = int(windows_per_pass)
         self._x: torch.Tensor | None = None  # the windows' features on the device
         self._truth = None  # ground-truth kinematics on the device, computed on first use
+        self._infer: PoseModel | None = None  # the model at the scorer's precision
         #: how the surrogate was obtained (set by :meth:`from_setup`)
         self.training: dict[str, Any] = {}
 
@@ -156,22 +161,36 @@ class MaskedScorer(ModelScorer):
         keep = torch.as_tensor(candidate.mask, dtype=x.dtype, device=x.device)
         return (x * keep[:, None]).flatten(-2)
 
+    @property
+    def inference_model(self) -> PoseModel:
+        """The surrogate as the scorer runs it: itself in fp32, a copy in bf16 / fp16
+        (:func:`~surrogates.evaluation.inference_copy`), made once."""
+        if self._infer is None:
+            self._infer = inference_copy(self.model, self.precision)
+        return self._infer
+
+    def _predict(self, x: torch.Tensor) -> torch.Tensor:
+        return predict_batched(self.inference_model, x, self.batch_size, precision=self.precision)
+
     def predict(self, candidate: Candidate) -> torch.Tensor:
         """(N, W, 24, 3, 3) predicted local rotations with only the candidate's sites."""
-        return predict_batched(
-            self.model, self.masked_inputs(candidate), self.batch_size, precision=self.precision
-        )
+        return self._predict(self.masked_inputs(candidate))
 
-    def per_window(self, candidates: Sequence[Candidate]) -> list[dict[str, np.ndarray]]:
-        """Every metric (and a robust objective) per validation window, per candidate:
-        ``metric -> (N,)`` arrays.
+    def per_window(
+        self, candidates: Sequence[Candidate], metrics: Collection[str] | None = None
+    ) -> list[dict[str, np.ndarray]]:
+        """Every metric (or those in ``metrics``; a robust objective when the scorer has one)
+        per validation window, per candidate: ``metric -> (N,)`` arrays.
 
         Candidates are stacked ``windows_per_pass // N`` at a time (at least one).
         """
         kind, metric = split_objective(self.objective)
         candidates = list(candidates)
+        if metrics is not None:  # the base metric of a robust objective, and plain metrics
+            names = {split_objective(m)[1] for m in metrics} | ({metric} if kind else set())
+            metrics = [m for m in METRICS if m in names]
         if kind not in ("drop_mean", "drop_worst"):
-            rows = self._per_window_masks(np.stack([c.mask for c in candidates]))
+            rows = self._per_window_masks(np.stack([c.mask for c in candidates]), metrics)
             if kind == "cvar":
                 for row in rows:
                     row[self.objective] = tail_weights(row[metric], self.cvar_tail)
@@ -184,7 +203,7 @@ class MaskedScorer(ModelScorer):
                 drop[j] = False
                 masks.append(drop)
                 owners.append(i)
-        rows = self._per_window_masks(np.stack(masks))
+        rows = self._per_window_masks(np.stack(masks), metrics)
         out, dropped = rows[: len(candidates)], rows[len(candidates) :]
         owners = np.array(owners)
         for i, row in enumerate(out):
@@ -195,7 +214,9 @@ class MaskedScorer(ModelScorer):
                 row[self.objective] = subs[int(np.argmax(subs.mean(axis=1)))]
         return out
 
-    def _per_window_masks(self, site_masks: np.ndarray) -> list[dict[str, np.ndarray]]:
+    def _per_window_masks(
+        self, site_masks: np.ndarray, metrics: Sequence[str] | None = None
+    ) -> list[dict[str, np.ndarray]]:
         x = self._features()
         n, base = x.shape[0], self._n_truth
         truth = self.truth()
@@ -205,20 +226,24 @@ class MaskedScorer(ModelScorer):
             chunk = site_masks[start : start + per_pass]
             masks = torch.as_tensor(chunk, dtype=x.dtype, device=x.device)
             stacked = (x[None] * masks[:, None, None, :, None]).flatten(-2).flatten(0, 1)
-            pred = predict_batched(self.model, stacked, self.batch_size, precision=self.precision)
+            pred = self._predict(stacked)
             # draws of one window share its truth: they are extra leading candidate rows
             errors = per_window_errors(
                 pred.unflatten(0, (len(chunk) * (n // base), base)),
                 None,
                 truth=truth,
                 fps=self.windows.fps,
+                metrics=metrics,
             )
             host = {k: v.reshape(len(chunk), n).cpu().numpy() for k, v in errors.items()}
             out.extend({k: v[i] for k, v in host.items()} for i in range(len(chunk)))
         return out
 
     def _evaluate(self, candidates):
-        rows = self.per_window(list(candidates))
+        return self._evaluate_some(candidates, None)
+
+    def _evaluate_some(self, candidates, metrics):
+        rows = self.per_window(list(candidates), metrics)
         return [{k: float(v.mean(dtype=np.float64)) for k, v in errors.items()} for errors in rows]
 
     def subset(self, n_windows: int, seed: int = 0) -> MaskedScorer:
@@ -245,7 +270,7 @@ class MaskedScorer(ModelScorer):
             precision=self.precision,
             windows_per_pass=self.windows_per_pass,
         )
-        sub.training, sub.sensors = self.training, self.sensors
+        sub.training, sub.sensors, sub._infer = self.training, self.sensors, self._infer
         return sub
 
     def describe(self) -> dict:
