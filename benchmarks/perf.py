@@ -19,7 +19,8 @@ Sections (each row: the figure, its baseline, the ratio):
    batch 1024; the built-in dataset's synthesis end to end, and the time projected for AMASS
    (8.6 M frames at 60 Hz).
 4. **Training**: frames/s of both architectures at the small and paper presets (fp32 and bf16),
-   and the paper's "Transformer about 5x faster than the BiRNN" at paper sizes.
+   the Transformer's fast CPU layers (:mod:`surrogates.layers`) against torch's own, and the
+   paper's "Transformer about 5x faster than the BiRNN" at paper sizes.
 5. **Under load**: training steps/s while other processes keep every core busy, torch's
    default threads (one per core) against ``threads="auto"`` (the free cores), with the idle
    rate as reference.
@@ -437,10 +438,35 @@ def amass_folder(table: Table, arrays, quick: bool) -> None:
 # -- 4. training --------------------------------------------------------------------------------
 
 
-def train_rate(arch: str, size: str, device, precision: str, steps: int, batch: int = 32) -> float:
+def with_torch_layers(model: torch.nn.Module) -> torch.nn.Module:
+    """The Transformer surrogate with torch's own dropout and attention in place of
+    :mod:`surrogates.layers` (the same parameters): the baseline of the fast layers."""
+    for enc in model.net.encoder.layers:
+        for name in ("dropout", "dropout1", "dropout2"):
+            setattr(enc, name, torch.nn.Dropout(getattr(enc, name).p))
+        fast = enc.self_attn
+        plain = torch.nn.MultiheadAttention(
+            fast.embed_dim, fast.num_heads, dropout=fast.dropout, batch_first=True, device="meta"
+        )
+        plain.load_state_dict(fast.state_dict(), assign=True)
+        enc.self_attn = plain
+    return model
+
+
+def train_rate(
+    arch: str,
+    size: str,
+    device,
+    precision: str,
+    steps: int,
+    batch: int = 32,
+    torch_layers: bool = False,
+) -> float:
     from surrogates.model import build_surrogate
 
     model = build_surrogate(arch, 24, size=size).to(device).train()
+    if torch_layers:
+        model = with_torch_layers(model)
     x = torch.randn(batch * (steps + 1), 64, 288, device=device)
     y = torch.eye(3, device=device).expand(batch * (steps + 1), 64, 24, 3, 3).contiguous()
     opt = torch.optim.Adam(model.parameters(), 1e-3, foreach=True)
@@ -486,6 +512,16 @@ def training(table: Table, device, quick: bool) -> None:
                     "fp32" if base else "",
                     base,
                 )
+                if arch == "transformer" and p == "fp32":
+                    plain = train_rate(arch, size, device, p, steps, torch_layers=True)
+                    table.add(
+                        "training",
+                        f"{arch} {size} fp32: fast CPU dropout and attention (surrogates.layers)",
+                        rates[arch, size, p],
+                        "/s",
+                        "torch's layers",
+                        plain,
+                    )
     table.add(
         "training",
         "paper sizes: Transformer against BiRNN (the paper: about 5x)",

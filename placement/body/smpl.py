@@ -268,6 +268,22 @@ class SMPLBody(BodyModel):
     def mount_vertex(self, site) -> int:
         return site.vertex if site.vertex is not None else self._default_vertex[site.joint]
 
+    def _mount_arrays(self, idx: tuple[int, ...], device: torch.device):
+        """For mounting vertices ``idx``: pose blend shapes as an ``(n*3, 207)`` matrix, rest
+        positions ``(n*3, 1)`` and skinning weights ``(n, 24)``, gathered once per set and
+        device (a gather from the 6,890-vertex arrays on every call measured a tenth of it)."""
+        key = (idx, str(device))
+        cache = self.__dict__.setdefault("_mount_cache", {})
+        if key not in cache:
+            m, sel = self._model, torch.tensor(idx)
+            posedirs = m.posedirs.view(-1, m.v_template.shape[0], 3)[:, sel]  # (207, n, 3)
+            cache[key] = (
+                posedirs.reshape(posedirs.shape[0], -1).T.contiguous().to(device),
+                self._v_shaped[sel].reshape(-1, 1).to(device),
+                m.lbs_weights[sel].contiguous().to(device),
+            )
+        return cache[key]
+
     def forward_kinematics(self, rotations, translation):
         glob, joints, _ = self.kinematics(rotations, translation, None)
         return glob, joints
@@ -283,26 +299,26 @@ class SMPLBody(BodyModel):
         rotations = torch.as_tensor(rotations)
         lead = rotations.shape[:-3]
         rot = rotations.reshape(-1, N_JOINTS, 3, 3).to(self._v_shaped.dtype)
-        dt, dev, m = rot.dtype, rot.device, self._model
+        dt, dev = rot.dtype, rot.device
         rest = self._joints_rest.to(dev)
         trans = torch.as_tensor(translation, dtype=dt, device=dev).reshape(-1, 3).T  # (3, N)
         local = to_component_major(rot)
         glob, posed = self.forward_kinematics_cm(local, torch.zeros_like(trans))
         mounts = None
         if sites is not None:
-            idx = torch.tensor([self.mount_vertex(s) for s in sites])
+            idx = tuple(self.mount_vertex(s) for s in sites)
+            posedirs, v_rest, w = self._mount_arrays(idx, dev)
+            n, frames = len(idx), local.shape[-1]
             eye = torch.eye(3, dtype=dt, device=dev)[..., None]
-            pose_feature = (local[1:] - eye).reshape(-1, local.shape[-1])  # (207, N)
-            posedirs = m.posedirs.view(-1, m.v_template.shape[0], 3)[:, idx].to(dev)  # (207,n,3)
-            v_posed = self._v_shaped[idx].to(dev)[..., None] + torch.einsum(
-                "pnc,pb->ncb", posedirs, pose_feature
-            )  # (n, 3, N)
+            pose_feature = (local[1:] - eye).reshape(-1, frames)  # (207, N)
+            v_posed = (v_rest + (posedirs @ pose_feature)).view(n, 3, frames)  # (n, 3, N)
             # linear blend skinning of the mounting vertices only: each joint's rigid transform
-            # is x -> G x + (p - G J_rest), blended by the vertex's skinning weights
+            # is x -> G x + (p - G J_rest), blended by the vertex's skinning weights; the
+            # blends are plain matrix products over the joints, frames innermost
             shift = posed - apply_cm(glob, rest[..., None])  # (24, 3, N)
-            w = m.lbs_weights[idx].to(dev)  # (n, 24)
-            g_blend = torch.einsum("nj,jrcb->nrcb", w, glob)
-            v = apply_cm(g_blend, v_posed) + torch.einsum("nj,jcb->ncb", w, shift) + trans
-            mounts = from_component_major(v).reshape(*lead, len(idx), 3)
+            g_blend = (w @ glob.reshape(N_JOINTS, -1)).view(n, 3, 3, frames)
+            blend_shift = (w @ shift.reshape(N_JOINTS, -1)).view(n, 3, frames)
+            v = apply_cm(g_blend, v_posed) + blend_shift + trans
+            mounts = from_component_major(v).reshape(*lead, n, 3)
         joints = from_component_major(posed + trans).reshape(*lead, N_JOINTS, 3)
         return from_component_major(glob).reshape(*lead, N_JOINTS, 3, 3), joints, mounts
