@@ -64,15 +64,21 @@ AMASS_FRAMES = 8.6e6
 
 
 def rate(fn: Callable[[], Any], units: float, min_seconds: float) -> float:
-    """Units per second of ``fn`` (after one warm-up call), timed for at least ``min_seconds``."""
+    """Units per second of ``fn``'s fastest call (after one warm-up), calling it for at least
+    ``min_seconds`` and three times.
+
+    The fastest call is the least disturbed one (timeit's convention): this machine's host
+    slows it by up to 2x for seconds at a time, which an average over the calls would mix into
+    whichever figure ran then.
+    """
     fn()
-    n, start = 0, time.perf_counter()
-    while True:
+    best, n, start = float("inf"), 0, time.perf_counter()
+    while n < 3 or time.perf_counter() - start < min_seconds:
+        t = time.perf_counter()
         fn()
+        best = min(best, time.perf_counter() - t)
         n += 1
-        elapsed = time.perf_counter() - start
-        if elapsed >= min_seconds:
-            return n * units / elapsed
+    return units / best
 
 
 def timed(fn: Callable[[], Any]) -> tuple[Any, float]:
@@ -163,13 +169,14 @@ def scoring(table: Table, wb, device, quick: bool) -> None:
         _, t = timed(lambda: s.score(cands, metrics=metrics))
         return len(cands) / t
 
+    def best(s, metrics=None) -> float:  # the fastest of a few repetitions, as rate()
+        return max(per_candidate(s, metrics) for _ in range(reps))
+
     reps = 2 if quick else 3
     objective = (sc.objective,)
     stacked = scorer()
     one = scorer(windows_per_pass=1)
-    r_stacked = np.median([per_candidate(stacked) for _ in range(reps)])
-    r_one = np.median([per_candidate(one) for _ in range(reps)])
-    r_lean = np.median([per_candidate(stacked, objective) for _ in range(reps)])
+    r_stacked, r_one, r_lean = best(stacked), best(one), best(stacked, objective)
     table.add(
         "scoring",
         "masked scoring, every metric (candidates/s)",
@@ -190,7 +197,7 @@ def scoring(table: Table, wb, device, quick: bool) -> None:
     table.add("scoring", "objective only", r_lean, "/s", "every metric", r_stacked)
     if device.type == "cuda" or _has_bf16_cpu():
         b16 = scorer(precision="bf16")
-        r_b16 = np.median([per_candidate(b16, objective) for _ in range(reps)])
+        r_b16 = best(b16, objective)
         diff = max(
             abs(a[sc.objective] - b[sc.objective])
             for a, b in zip(b16.score(cands), stacked.score(cands))
@@ -276,17 +283,26 @@ def strategies(table: Table, wb, device, quick: bool) -> dict[str, Any]:
         )
         record("exact_bf16", b16, t_b16, n_b16, objective_gap=gap)
     n_val = len(wb.scorer.windows)
-    for share, keep in ((4, 3), (8, 2)):
+    screens = [(4, 3, "fp32"), (8, 2, "fp32")]
+    if device.type == "cuda" or _has_bf16_cpu():
+        screens.append((4, 3, "bf16"))
+    for share, keep, precision in screens:
         screen_n = max(2, n_val // share)
-        screened, t_screen, n_screen = run("backward", {"screen": screen_n, "screen_keep": keep})
+        screened, t_screen, n_screen = run(
+            "backward", {"screen": screen_n, "screen_keep": keep}, precision=precision
+        )
         same = sorted(exact.sites) == sorted(screened.sites)
         rep = screened.extra.get("screening", {})
-        gap = screened.score[objective] - exact.score[objective]
+        gap = (
+            wb.scorer.score_one(Candidate.from_sites(pool, screened.sites))[objective]
+            - exact.score[objective]
+        )
+        net = ", bf16 network" if precision != "fp32" else ""
         table.add(
             "strategies",
-            f"backward screened on {screen_n} of {n_val} windows, keep {keep} ({n_screen} full "
-            f"evals; subset SE {rep.get('median_se', float('nan')):.3f} deg; same answer: {same}; "
-            f"objective gap {gap:+.3f} deg)",
+            f"backward screened on {screen_n} of {n_val} windows, keep {keep}{net} ({n_screen} "
+            f"full evals; subset SE {rep.get('median_se', float('nan')):.3f} deg; same answer: "
+            f"{same}; fp32 objective gap {gap:+.3f} deg)",
             t_screen,
             "s",
             "every metric",
@@ -294,7 +310,7 @@ def strategies(table: Table, wb, device, quick: bool) -> dict[str, Any]:
             higher=False,
         )
         record(
-            f"screened_{screen_n}_keep{keep}",
+            f"screened_{screen_n}_keep{keep}" + ("_bf16" if net else ""),
             screened,
             t_screen,
             n_screen,
@@ -453,40 +469,53 @@ def with_torch_layers(model: torch.nn.Module) -> torch.nn.Module:
     return model
 
 
-def train_rate(
+def trainer(
     arch: str,
     size: str,
     device,
     precision: str,
-    steps: int,
     batch: int = 32,
     torch_layers: bool = False,
-) -> float:
+) -> Callable[[], float]:
+    """A training step of a fresh surrogate on random windows: each call runs one step (after
+    a warm-up step at creation) and returns its seconds."""
     from surrogates.model import build_surrogate
 
     model = build_surrogate(arch, 24, size=size).to(device).train()
     if torch_layers:
         model = with_torch_layers(model)
-    x = torch.randn(batch * (steps + 1), 64, 288, device=device)
-    y = torch.eye(3, device=device).expand(batch * (steps + 1), 64, 24, 3, 3).contiguous()
+    x = torch.randn(batch, 64, 288, device=device)
+    y = torch.eye(3, device=device).expand(batch, 64, 24, 3, 3).contiguous()
     opt = torch.optim.Adam(model.parameters(), 1e-3, foreach=True)
 
-    def step(i: int) -> None:
+    def step() -> float:
+        _sync(device)
+        start = time.perf_counter()
         with compute.autocast(device, precision):
-            loss = model.loss_per_example(
-                x[i * batch : (i + 1) * batch], y[i * batch : (i + 1) * batch]
-            ).mean()
+            loss = model.loss_per_example(x, y).mean()
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
+        _sync(device)
+        return time.perf_counter() - start
 
-    step(0)
-    _sync(device)
-    start = time.perf_counter()
-    for i in range(1, steps + 1):
-        step(i)
-    _sync(device)
-    return steps * batch * 64 / (time.perf_counter() - start)
+    step()
+    return step
+
+
+def train_rates(steppers: list[Callable[[], float]], steps: int, batch: int = 32) -> list[float]:
+    """Frames/s of each stepper from its median step, the steppers taking turns step by step,
+    so a slow spell of the machine falls on all of them alike."""
+    times: list[list[float]] = [[] for _ in steppers]
+    for _ in range(steps):
+        for t, step in zip(times, steppers):
+            t.append(step())
+    return [batch * 64 / float(np.median(t)) for t in times]
+
+
+def train_rate(arch: str, size: str, device, precision: str, steps: int, **kw) -> float:
+    """Frames/s of one configuration (:func:`train_rates` of one stepper)."""
+    return train_rates([trainer(arch, size, device, precision, **kw)], steps)[0]
 
 
 def _sync(device) -> None:
@@ -500,35 +529,39 @@ def training(table: Table, device, quick: bool) -> None:
     precisions = ["fp32"] + (["bf16"] if device.type == "cuda" or _has_bf16_cpu() else [])
     rates = {}
     for size, steps in (("small", small_steps), ("paper", paper_steps)):
+        # every configuration of a size takes turns, step by step (train_rates)
+        configs = [(a, p, False) for a in ("transformer", "birnn") for p in precisions]
+        configs.append(("transformer", "fp32", True))  # with torch's own layers
+        measured = train_rates(
+            [trainer(a, size, device, p, torch_layers=t) for a, p, t in configs], steps
+        )
+        rates.update({(a, size, p, t): r for (a, p, t), r in zip(configs, measured)})
         for arch in ("transformer", "birnn"):
             for p in precisions:
-                rates[arch, size, p] = train_rate(arch, size, device, p, steps)
-                base = rates[arch, size, "fp32"] if p != "fp32" else None
+                base = rates[arch, size, "fp32", False] if p != "fp32" else None
                 table.add(
                     "training",
                     f"{arch} {size} {p} (frames/s)",
-                    rates[arch, size, p],
+                    rates[arch, size, p, False],
                     "/s",
                     "fp32" if base else "",
                     base,
                 )
-                if arch == "transformer" and p == "fp32":
-                    plain = train_rate(arch, size, device, p, steps, torch_layers=True)
-                    table.add(
-                        "training",
-                        f"{arch} {size} fp32: fast CPU dropout and attention (surrogates.layers)",
-                        rates[arch, size, p],
-                        "/s",
-                        "torch's layers",
-                        plain,
-                    )
+        table.add(
+            "training",
+            f"transformer {size} fp32: fast CPU dropout and attention (surrogates.layers)",
+            rates["transformer", size, "fp32", False],
+            "/s",
+            "torch's layers",
+            rates["transformer", size, "fp32", True],
+        )
     table.add(
         "training",
         "paper sizes: Transformer against BiRNN (the paper: about 5x)",
-        rates["transformer", "paper", "fp32"],
+        rates["transformer", "paper", "fp32", False],
         "/s",
         "BiRNN",
-        rates["birnn", "paper", "fp32"],
+        rates["birnn", "paper", "fp32", False],
     )
 
 

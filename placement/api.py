@@ -251,10 +251,11 @@ def prepare(
         torch device name (``"cpu"``, ``"cuda:1"``).  A device this machine lacks is refused
         before any work.  The resolved device is recorded in the config.
     precision : {"fp32", "bf16", "fp16"}
-        Autocast precision of the whole-pool surrogate's training (``train`` may set its own)
-        and of scoring forward passes.  ``bf16`` measured 1.1-1.8x faster training on a CPU
-        with AMX (docs/performance.md), little for scoring, a few thousandths of a degree on
-        the objective; ``fp16`` needs a GPU.
+        Precision of the whole-pool surrogate's training (autocast; ``train`` may set its
+        own) and of scoring forward passes (a copy of the network in that dtype).  ``bf16``
+        measured 1.1-2x faster training and about 2x faster scoring on a CPU with AMX
+        (docs/performance.md), the objective within about 0.01 deg of fp32's; ``fp16`` needs
+        a GPU.
     window_store : path, optional
         A scratch folder for the windows' frames (``train/``, ``val/``, ``test/``, rewritten on
         each call): training then streams memory-mapped batches, so a collection whose windows

@@ -323,7 +323,8 @@ def _add_compute_options(p: argparse.ArgumentParser, precision: bool = False) ->
             "--precision",
             default="fp32",
             choices=["fp32", "bf16", "fp16"],
-            help="autocast precision of training and scoring (fp16 needs a GPU)",
+            help="precision of training (autocast) and scoring (the network in that dtype); "
+            "fp16 needs a GPU",
         )
     p.add_argument(
         "--threads",

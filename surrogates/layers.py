@@ -2,7 +2,8 @@
 
 Profiling the small Transformer's training step on 2 CPU cores showed ``aten::bernoulli_``
 (the dropout masks) taking 38 % of the step: torch's CPU generator produces about 60-100 M
-numbers per second, while numpy's PCG64 writes raw random bytes several times faster; the
+numbers per second, while numpy's PCG64 gives raw 64-bit outputs (four 16-bit draws each) about
+15x faster (0.7 ms per million draws against 14 ms for ``bernoulli_``, measured); the
 attention's math kernel adds a "safe softmax" (a scan for fully masked rows) that an unmasked
 self-attention does not need.  docs/performance.md has the measured figures.
 
@@ -39,9 +40,10 @@ def dropout_mask(shape: tuple[int, ...], p: float, dtype: torch.dtype) -> torch.
     """
     seed = int(torch.randint(0, 2**63 - 1, (), dtype=torch.int64))
     n = int(np.prod(shape, dtype=np.int64))
-    bits = np.frombuffer(np.random.Generator(np.random.PCG64(seed)).bytes(2 * n), np.uint16)
-    keep = torch.from_numpy(bits >= round(p * LEVELS))
-    return keep.reshape(shape).to(dtype).mul_(1.0 / (1.0 - p))
+    # the generator's raw 64-bit outputs, four 16-bit draws each: 5x faster than its bytes()
+    bits = np.random.PCG64(seed).random_raw(-(-n // 4)).view(np.uint16)[:n]
+    keep = np.multiply(bits >= round(p * LEVELS), np.float32(1.0 / (1.0 - p)), dtype=np.float32)
+    return torch.from_numpy(keep).reshape(shape).to(dtype)
 
 
 class FastDropout(nn.Dropout):

@@ -146,6 +146,26 @@ def test_bf16_training_runs_on_the_cpu_and_stays_close():
     assert losses["bf16"] == pytest.approx(losses["fp32"], rel=0.2)
 
 
+def test_bf16_scoring_runs_a_bf16_copy_and_stays_close(transformer_workbench):
+    from placement.core.candidates import Candidate
+
+    wb = transformer_workbench
+    fp32 = MaskedScorer(wb.surrogate, wb.val, device="cpu")
+    bf16 = MaskedScorer(wb.surrogate, wb.val, device="cpu", precision="bf16")
+    assert next(bf16.inference_model.parameters()).dtype == torch.bfloat16
+    assert next(wb.surrogate.parameters()).dtype == torch.float32  # the model is untouched
+    assert not bf16.inference_model.training
+    assert fp32.inference_model is wb.surrogate
+    pool = wb.val.pool
+    cands = [_all(wb.val), Candidate.from_sites(pool, pool.names[:6])]
+    for a, b in zip(fp32.score(cands), bf16.score(cands)):
+        for metric in ("loc_rot_err", "sip_err", "pos_err"):
+            # bf16 keeps 8 bits of mantissa: well under a tenth of a degree on the means
+            assert b[metric] == pytest.approx(a[metric], rel=0.02, abs=0.1), metric
+    # a subset scorer shares the copy
+    assert bf16.subset(4).inference_model is bf16.inference_model
+
+
 @needs_cuda
 def test_trained_on_the_gpu_loads_on_the_cpu(tmp_path):
     w = signal_dataset(n=12, t=12).windows(12, 12)

@@ -34,6 +34,9 @@ class Selection:
         All pool sites, most useful first, where the strategy has an order.
     trace : list of dict
         Every candidate the strategy evaluated, in order: ``{"sites": [...], "score": {...}}``.
+        A search scores on its objective, so a scorer that computes metrics separately
+        (:attr:`~placement.core.scoring.Scorer.partial_metrics`) leaves the objective alone in
+        the scores of placements other than the returned one, which has every metric.
     cost : dict
         ``evaluations`` (scorer calls that computed), ``cache_hits``, ``trainings``, ``seconds``.
     seed : int

@@ -35,7 +35,7 @@ class ScorerSetup:
     device : str
         ``"auto"`` or a torch device, for training and scoring.
     precision : {"fp32", "bf16", "fp16"}
-        Autocast precision of the scorer's forward passes.
+        Precision of the scorer's forward passes (:class:`~placement.scorers.MaskedScorer`).
     sensors : sensor spec, optional
         The sensors candidates are scored on (profile names, per site allowed;
         :mod:`placement.body.sensor_profiles`): the validation windows get ``draws`` draws of
