@@ -27,6 +27,27 @@ def _ancestors(parents: tuple[int, ...]) -> torch.Tensor:
     return a
 
 
+@lru_cache(maxsize=8)
+def _runs(parents: tuple[int, ...]) -> tuple[tuple[int, int, slice | list[int]], ...]:
+    """Joints 1.. in runs ``(start, stop, parents)`` whose parents all precede ``start``;
+    the parents as a slice where they are one joint or consecutive joints, else a list."""
+    runs, start = [], 1
+    while start < len(parents):
+        stop = start + 1
+        while stop < len(parents) and parents[stop] < start:
+            stop += 1
+        par = list(parents[start:stop])
+        if len(set(par)) == 1:
+            idx: slice | list[int] = slice(par[0], par[0] + 1)  # broadcast over the run
+        elif par == list(range(par[0], par[0] + len(par))):
+            idx = slice(par[0], par[0] + len(par))
+        else:
+            idx = par
+        runs.append((start, stop, idx))
+        start = stop
+    return tuple(runs)
+
+
 def forward_kinematics(
     rotations: torch.Tensor,
     offsets: torch.Tensor,
@@ -90,8 +111,11 @@ def chain(
     parents = tuple(int(p) for p in parents)
     glob = torch.empty_like(local)
     glob[0] = local[0]
-    for j in range(1, len(parents)):
-        matmul_cm(glob[parents[j]], local[j], out=glob[j])
+    # a run of consecutive joints whose parents precede it is one batched product: SMPL's
+    # order gives 8 runs for 23 joints, and each op's overhead, not its arithmetic, dominates
+    # at a thousand frames (the same products as joint by joint, so bit-identical)
+    for start, stop, par in _runs(parents):
+        matmul_cm(glob[par], local[start:stop], out=glob[start:stop])
     parent_of = torch.tensor((0,) + parents[1:], device=local.device)
     # each bone's offset rotated into the world by its parent, then summed down the chains
     step = apply_cm(glob[parent_of], offsets.to(local)[..., None])  # (J, 3, N)
