@@ -34,14 +34,22 @@ def _candidates(pool, n: int, size: int, seed: int = 0) -> list[Candidate]:
     ]
 
 
-def test_forward_kinematics_equals_the_plain_recursion():
+def _tree(seed: int) -> tuple[int, ...]:
+    """A random 24-joint tree in topological order (runs of joints of every kind: one parent
+    shared, consecutive parents, scattered parents, chains)."""
+    rng = np.random.default_rng(seed)
+    return (-1,) + tuple(int(rng.integers(0, j)) for j in range(1, 24))
+
+
+@pytest.mark.parametrize("parents", [PARENTS, _tree(0), _tree(1), (-1,) + tuple(range(23))])
+def test_forward_kinematics_equals_the_plain_recursion(parents):
     rot, root = _rotations(7, 0), torch.randn(7, 3, dtype=torch.float64)
     offsets = torch.tensor(Skeleton().bone_offsets())
-    glob, joints = forward_kinematics(rot, offsets, PARENTS, root)
+    glob, joints = forward_kinematics(rot, offsets, parents, root)
     g, p = [rot[:, 0]], [root]
     for j in range(1, 24):
-        g.append(g[PARENTS[j]] @ rot[:, j])
-        p.append(p[PARENTS[j]] + g[PARENTS[j]] @ offsets[j])
+        g.append(g[parents[j]] @ rot[:, j])
+        p.append(p[parents[j]] + g[parents[j]] @ offsets[j])
     torch.testing.assert_close(glob, torch.stack(g, 1))
     torch.testing.assert_close(joints, torch.stack(p, 1))
 
