@@ -40,7 +40,7 @@ def inference_copy(model: PoseModel, precision: str = "fp32") -> PoseModel:
     :class:`torch.nn.Module` with its weights in that dtype, so the whole network (its fused
     inference kernels included) runs in it: on a CPU with AMX the small Transformer's
     forward pass takes a third of its fp32 time, where autocast (which turns torch's fused
-    encoder path off) saves far less (docs/performance.md).  The surrogate's output and the
+    encoder path off) gave 1.7-2.1x (docs/performance.md).  The surrogate's output and the
     rotation maths after it stay float32.  A model that is not a module is returned as is
     (:func:`predict_batched` autocasts it).
     """

@@ -271,7 +271,7 @@ class SMPLBody(BodyModel):
     def _mount_arrays(self, idx: tuple[int, ...], device: torch.device):
         """For mounting vertices ``idx``: pose blend shapes as an ``(n*3, 207)`` matrix, rest
         positions ``(n*3, 1)`` and skinning weights ``(n, 24)``, gathered once per set and
-        device (a gather from the 6,890-vertex arrays on every call measured a tenth of it)."""
+        device (gathering them from the 6,890-vertex arrays measured 8 % of every call)."""
         key = (idx, str(device))
         cache = self.__dict__.setdefault("_mount_cache", {})
         if key not in cache:

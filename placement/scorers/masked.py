@@ -48,9 +48,9 @@ class MaskedScorer(ModelScorer):
         moved there once.
     precision : {"fp32", "bf16", "fp16"}
         Precision of the forward passes: bf16 / fp16 run a copy of the network in that dtype
-        (weights and activations; :func:`~surrogates.evaluation.inference_copy`), about 3x
-        fp32's speed on a CPU with AMX, objectives within about 0.01 deg of fp32's on the main
-        job's data (docs/performance.md).  Metrics are always computed in float64.
+        (weights and activations; :func:`~surrogates.evaluation.inference_copy`): about 2x
+        fp32's forward passes on a CPU with AMX, objectives within 0.01 deg of fp32's on the
+        main job's data (docs/performance.md).  Metrics are always computed in float64.
     windows_per_pass : int, optional
         Candidates x windows per metrics pass (default: 1,024 on the CPU, 8,192 on a GPU).
     sensors : sensor spec, optional
