@@ -57,6 +57,7 @@ from placement.core.io import atomic_write_text, json_default
 from placement.core.sites import SMPL_SITES
 from placement.scorers import MaskedScorer
 from surrogates.evaluation import predict_batched
+from surrogates.layers import attention_as
 
 from .setups import DATA, NET
 
@@ -460,12 +461,7 @@ def with_torch_layers(model: torch.nn.Module) -> torch.nn.Module:
     for enc in model.net.encoder.layers:
         for name in ("dropout", "dropout1", "dropout2"):
             setattr(enc, name, torch.nn.Dropout(getattr(enc, name).p))
-        fast = enc.self_attn
-        plain = torch.nn.MultiheadAttention(
-            fast.embed_dim, fast.num_heads, dropout=fast.dropout, batch_first=True, device="meta"
-        )
-        plain.load_state_dict(fast.state_dict(), assign=True)
-        enc.self_attn = plain
+        enc.self_attn = attention_as(enc.self_attn, torch.nn.MultiheadAttention)
     return model
 
 

@@ -26,7 +26,7 @@ import numpy as np
 import torch
 from torch import nn
 
-__all__ = ["FastDropout", "FastSelfAttention", "dropout_mask"]
+__all__ = ["FastDropout", "FastSelfAttention", "attention_as", "dropout_mask"]
 
 #: The drop probability is quantised to this many levels (each mask element is 16 bits).
 LEVELS = 1 << 16
@@ -62,6 +62,22 @@ class FastDropout(nn.Dropout):
         return x.mul_(mask) if self.inplace else x * mask
 
 
+def attention_as(mha: nn.MultiheadAttention, cls: type[nn.MultiheadAttention]):
+    """``mha`` rebuilt as ``cls`` (:class:`torch.nn.MultiheadAttention` or a subclass) on the
+    same parameter storage (no copy); built on the meta device, so no random numbers go to a
+    throw-away init."""
+    new = cls(
+        mha.embed_dim,
+        mha.num_heads,
+        dropout=mha.dropout,
+        bias=mha.in_proj_bias is not None,
+        batch_first=mha.batch_first,
+        device="meta",
+    )
+    new.load_state_dict(mha.state_dict(), assign=True)
+    return new
+
+
 class FastSelfAttention(nn.MultiheadAttention):
     """:class:`torch.nn.MultiheadAttention` whose batch-first, unmasked self-attention in
     training on the CPU runs as plain tensor operations with a :class:`FastDropout` on the
@@ -74,18 +90,8 @@ class FastSelfAttention(nn.MultiheadAttention):
 
     @classmethod
     def replacing(cls, mha: nn.MultiheadAttention) -> FastSelfAttention:
-        """The same attention as a :class:`FastSelfAttention`, on the same parameter storage
-        (no copy); built on the meta device, so no random numbers go to a throw-away init."""
-        new = cls(
-            mha.embed_dim,
-            mha.num_heads,
-            dropout=mha.dropout,
-            bias=mha.in_proj_bias is not None,
-            batch_first=mha.batch_first,
-            device="meta",
-        )
-        new.load_state_dict(mha.state_dict(), assign=True)
-        return new
+        """The same attention as a :class:`FastSelfAttention` (:func:`attention_as`)."""
+        return attention_as(mha, cls)
 
     def forward(self, query, key, value, key_padding_mask=None, need_weights=True, **kwargs):
         plain = (

@@ -207,6 +207,7 @@ class SMPLBody(BodyModel):
 
     def __post_init__(self) -> None:
         self._model = _shared_smplx_model(self.arrays)
+        self._mount_cache: dict = {}  # (vertex ids, device) -> _mount_arrays
         betas = np.zeros(10)
         given = np.asarray(self.betas, dtype=np.float64).ravel()[:10]
         betas[: len(given)] = given
@@ -272,8 +273,7 @@ class SMPLBody(BodyModel):
         """For mounting vertices ``idx``: pose blend shapes as an ``(n*3, 207)`` matrix, rest
         positions ``(n*3, 1)`` and skinning weights ``(n, 24)``, gathered once per set and
         device (gathering them from the 6,890-vertex arrays measured 8 % of every call)."""
-        key = (idx, str(device))
-        cache = self.__dict__.setdefault("_mount_cache", {})
+        key, cache = (idx, str(device)), self._mount_cache
         if key not in cache:
             m, sel = self._model, torch.tensor(idx)
             posedirs = m.posedirs.view(-1, m.v_template.shape[0], 3)[:, sel]  # (207, n, 3)

@@ -270,7 +270,7 @@ class MaskedScorer(ModelScorer):
             precision=self.precision,
             windows_per_pass=self.windows_per_pass,
         )
-        sub.training, sub.sensors, sub._infer = self.training, self.sensors, self._infer
+        sub.training, sub.sensors, sub._infer = self.training, self.sensors, self.inference_model
         return sub
 
     def describe(self) -> dict:
