@@ -97,6 +97,9 @@ class BenchmarkConfig:
     train: dict[str, Any] = field(default_factory=dict)
     retrain: dict[str, Any] = field(default_factory=lambda: {"epochs": 5})
     site_cost: dict[str, float] = field(default_factory=dict)
+    #: sites every search and every random reference placement holds (the pelvis for
+    #: root-relative entries); joins the digest only when set
+    required: list[str] = field(default_factory=list)
     #: where it trains and scores ("auto", "cpu", "cuda", ...); not part of the digest
     device: str = "auto"
 
@@ -112,6 +115,8 @@ class BenchmarkConfig:
                     del ds[name]
         d.pop("name")
         d.pop("device")
+        if not d["required"]:
+            d.pop("required")
         return hashlib.sha1(json.dumps(d, sort_keys=True, default=str).encode()).hexdigest()[:12]
 
 
@@ -149,5 +154,14 @@ def load_config(path_or_name: str | Path) -> BenchmarkConfig:
                     f"dataset {d.name}: params synthesise with smoothing = {n} but "
                     f"{field_name} with smoothing = {other}; set the same smoothing in both"
                 )
+    # root-relative features are relative to the pelvis sensor: a placement without it would
+    # read a sensor it does not have, so every entry's placements must hold it (and entries
+    # compared side by side must share their random placements)
+    rooted = [d.name for d in datasets if d.normalization == "root_relative"]
+    if rooted and "pelvis" not in raw.get("required", []):
+        raise ValueError(
+            f"{path}: datasets {rooted} use root-relative features, which need the pelvis "
+            f'sensor in every placement; add required = ["pelvis"] at the top of the config'
+        )
     raw.setdefault("name", path.stem)
     return BenchmarkConfig(datasets=datasets, **raw)

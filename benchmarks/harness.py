@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import json
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import asdict
 from pathlib import Path
 
@@ -72,7 +72,22 @@ def latency_ms_per_frame(model, n_sites: int, window: int, repeats: int = 7) -> 
     return float(np.min(times)) / (8 * window) * 1000.0
 
 
-def reference_placements(pool, k_values, references, seed: int = 0) -> dict[str, tuple[str, ...]]:
+def random_placement(
+    rng: np.random.Generator, pool, k: int, required: Sequence[str] = ()
+) -> tuple[str, ...]:
+    """``k`` seeded random sites of ``pool`` in pool order, ``required`` among them (without
+    required sites the draw is the one earlier versions made)."""
+    required = [n for n in pool.names if n in set(required)]
+    others = [n for n in pool.names if n not in set(required)]
+    drawn = rng.choice(others, k - len(required), replace=False) if others else []
+    return tuple(sorted([*required, *drawn], key=pool.names.index))
+
+
+def reference_placements(
+    pool, k_values, references, seed: int = 0, required: Sequence[str] = ()
+) -> dict[str, tuple[str, ...]]:
+    """The reference placements by label; every one holds ``required`` (named ones that do
+    not are refused)."""
     named = {**pool.named_presets(), f"all{len(pool)}": pool.names}
     out = {}
     for ref in references:
@@ -82,14 +97,19 @@ def reference_placements(pool, k_values, references, seed: int = 0) -> dict[str,
             rng = np.random.default_rng(seed)
             for k in k_values:
                 for i in range(count):
-                    sites = tuple(
-                        sorted(rng.choice(pool.names, k, replace=False), key=pool.names.index)
-                    )
+                    sites = random_placement(rng, pool, k, required)
                     out[f"random{k}" + (f"_{i}" if i else "")] = sites
         elif ref == "all":
             out[f"all{len(pool)}"] = pool.names
         elif ref in named:
             out[ref] = tuple(named[ref])
+    for label, sites in out.items():
+        missing = sorted(set(required) - set(sites))
+        if missing:
+            raise ValueError(
+                f"reference {label!r} lacks the required sites {missing}; drop it from the "
+                f"config's references"
+            )
     return out
 
 
@@ -212,7 +232,11 @@ def _search(config, ds, store, model, val_w, arch, common, counts, progress):
         scorer = MaskedScorer(
             model, group_windows(val_w, ds, ds.groups[group]), device=config.device
         )
-        sel = registry.load("strategy", strategy).from_params(params).select(scorer, k, seed=seed)
+        sel = (
+            registry.load("strategy", strategy)
+            .from_params(params)
+            .select(scorer, k, constraints=Constraints(required=config.required), seed=seed)
+        )
         store.put(
             rid,
             {
@@ -267,7 +291,8 @@ def _validate(
     for rec in store.records("search"):
         if rec["dataset"] == ds.name and rec["arch"] == arch and rec["config"] == common["config"]:
             placements.setdefault(tuple(rec["sites"]), set()).add(rec["strategy"])
-    for label, sites in reference_placements(pool, config.k, config.references).items():
+    refs = reference_placements(pool, config.k, config.references, required=config.required)
+    for label, sites in refs.items():
         placements.setdefault(tuple(sites), set()).add(label)
     params = config.surrogate_params.get(arch, {})
     jobs = [(p, s) for p in sorted(placements) for s in config.validation_seeds]
@@ -345,8 +370,8 @@ def _fidelity(config, store, pool, train_w, val_w, arch, model, common, cache, c
     rng = np.random.default_rng(0)
     cands = []
     while len(cands) < config.fidelity_candidates:
-        k = int(rng.integers(2, min(12, len(pool)) + 1))
-        c = Candidate(pool, frozenset(rng.choice(pool.names, k, replace=False)))
+        k = int(rng.integers(max(2, len(config.required)), min(12, len(pool)) + 1))
+        c = Candidate(pool, frozenset(random_placement(rng, pool, k, config.required)))
         if c not in cands:
             cands.append(c)
     plain = MaskedScorer(model, val_w, device=config.device).score(cands)

@@ -272,6 +272,33 @@ def check_strategy_constraints(strategy, params=None, scorer_factory=None) -> No
         assert sel.config["constraints"] == c.to_dict()
 
 
+def check_strategy_scorer_requirements(strategy, params=None, scorer_factory=None) -> None:
+    """A site the scorer needs in every placement (:attr:`Scorer.required_sites`, e.g. the
+    pelvis for root-relative features) is in the placement, and in the recorded
+    constraints, even when no constraint asks for it; forbidding it is refused up front."""
+    name, cls = _strategy_class(strategy)
+    factory = scorer_factory or oracle_scorer
+    scorer = factory()
+    need = next(n for n in scorer.pool.names if n not in SIGNAL)
+    scorer.required_sites = frozenset({need})
+    try:
+        sel = _make(strategy, params).select(scorer, K, seed=0)
+    except InputError as exc:
+        assert not getattr(cls, "searches", True), f"{name} refused a scorer's site: {exc}"
+        assert "constraint" in str(exc), f"{name}: refusal must name the constraint"
+    else:
+        assert need in sel.sites, f"{name} left out {need!r}, which the scorer needs"
+        assert need in sel.config["constraints"]["required"]
+    scorer = factory()
+    scorer.required_sites = frozenset({need})
+    try:
+        _make(strategy, params).select(scorer, K, constraints=Constraints(forbidden={need}))
+    except InputError as exc:
+        assert need in str(exc) and "forbidden" in str(exc)
+    else:
+        raise AssertionError(f"{name} searched with a forbidden site the scorer needs")
+
+
 def check_strategy_search_pool(strategy, params=None, scorer_factory=None) -> None:
     """Only sites of the search pool are chosen."""
     pool = ["pelvis", "spine3", "head", "left_knee", "left_foot"]
@@ -342,6 +369,7 @@ def strategy_checks() -> list[Callable]:
         check_strategy_returns_k_sites,
         check_strategy_deterministic,
         check_strategy_constraints,
+        check_strategy_scorer_requirements,
         check_strategy_search_pool,
         check_strategy_budget,
         check_strategy_exact_budget,

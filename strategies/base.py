@@ -11,7 +11,7 @@ from __future__ import annotations
 import time
 from abc import ABC, abstractmethod
 from collections.abc import Iterable, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any, ClassVar
 
 import numpy as np
@@ -276,7 +276,7 @@ class Strategy(BaseEstimator, ABC):
         self.check_params()
         check_seed(seed)
         pool = search_pool(scorer.pool, pool)
-        constraints = constraints or Constraints()
+        constraints = with_scorer_requirements(constraints or Constraints(), scorer)
         budget = budget or Budget()
         check_k(k, len(pool))
         inner = constraints_for_pool(constraints, scorer.pool, pool)
@@ -360,6 +360,22 @@ def search_pool(full: SitePool, pool: SitePool | Sequence[str] | None) -> SitePo
     if isinstance(pool, str):
         pool = [pool]
     return full.subset(full.resolve(list(pool)))
+
+
+def with_scorer_requirements(constraints: Constraints, scorer: Scorer) -> Constraints:
+    """The user's constraints with the sites the scorer needs in every placement
+    (:attr:`Scorer.required_sites`, e.g. the pelvis for root-relative features) required."""
+    needed = scorer.required_sites - constraints.required
+    if not needed:
+        return constraints
+    clash = sorted(needed & constraints.forbidden)
+    if clash:
+        raise InputError(
+            f"sites {clash} are forbidden, but the scorer needs them in every placement (its "
+            f"windows' root-relative features are relative to the pelvis sensor): allow them, "
+            f"or use normalization='global'"
+        )
+    return replace(constraints, required=constraints.required | needed)
 
 
 def constraints_for_pool(constraints: Constraints, full: SitePool, pool: SitePool) -> Constraints:

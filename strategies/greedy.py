@@ -95,12 +95,16 @@ class BackwardStrategy(Strategy):
             eliminated += [s for s in order[::-1] if s not in done.members]
             current = done
         survivors = list(current.sites)
-        if self.rank_survivors and len(current) > 1 and not exhausted:
+        # a site the scorer cannot do without (root-relative features' pelvis) has no
+        # removal to score: it ranks first
+        fixed = [s for s in survivors if s in ctx.scorer.required_sites]
+        rankable = [s for s in survivors if s not in ctx.scorer.required_sites]
+        if self.rank_survivors and len(rankable) > 1 and not exhausted:
             try:
                 base = ctx.objective([current])[0]
-                scores = ctx.objective([current.remove(s) for s in survivors])
-                importances.update({s: v - base for s, v in zip(survivors, scores)})
-                survivors.sort(key=importances.get, reverse=True)
+                scores = ctx.objective([current.remove(s) for s in rankable])
+                importances.update({s: v - base for s, v in zip(rankable, scores)})
+                survivors = fixed + sorted(rankable, key=importances.get, reverse=True)
             except BudgetExhausted:
                 exhausted = True
         ranking = survivors + eliminated[::-1]

@@ -132,12 +132,18 @@ class TrainConfig:
         return cls(**d)
 
 
-def _random_site_mask(n: int, s: int, gen: torch.Generator) -> torch.Tensor:
+def _random_site_mask(
+    n: int, s: int, gen: torch.Generator, always: Sequence[int] = ()
+) -> torch.Tensor:
+    """Random site masks (n, s) for any-subset training: each row keeps a random share of
+    the sites (at least one), and the sites ``always`` (indices) in every row."""
     keep_p = torch.rand(n, 1, generator=gen) * 0.9 + 0.1
     mask = torch.rand(n, s, generator=gen) < keep_p
     empty = ~mask.any(1)
     if empty.any():
         mask[empty, torch.randint(0, s, (int(empty.sum()),), generator=gen)] = True
+    if len(always):
+        mask[:, list(always)] = True
     return mask
 
 
@@ -247,6 +253,8 @@ def _fit(model, train, val, config, progress, checkpoint, callbacks, dev) -> dic
     models = sensor_models(config.sensors, train.pool.names) if config.sensors else None
     val_data = None if val.lazy else (val.flat.to(dev), val.y.to(dev))
     n, s = len(train), len(train.pool)
+    # sites every placement holds (root-relative features: the pelvis) stay in every mask
+    always = sorted(train.pool.index(name) for name in train.required_sites)
     epochs = range(state["epoch"] + 1, config.epochs)
     bar = tqdm(epochs, desc=f"train {model.arch}", disable=not progress, leave=False)
     for epoch in bar:
@@ -262,7 +270,8 @@ def _fit(model, train, val, config, progress, checkpoint, callbacks, dev) -> dic
                 draw = np.random.default_rng([config.seed, epoch, i])
                 x = train.corrupt(x.cpu(), models, draw).to(dev)
             if config.any_subset:
-                mask = _random_site_mask(len(idx), s, gen).to(device=dev, dtype=x.dtype)
+                mask = _random_site_mask(len(idx), s, gen, always)
+                mask = mask.to(device=dev, dtype=x.dtype)
                 x = x * mask[:, None, :, None]
             with autocast(dev, config.precision):
                 loss = model.loss_per_example(x.flatten(-2), y).mean()

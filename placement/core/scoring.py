@@ -75,6 +75,10 @@ class Scorer(ABC):
         The sites candidates are drawn from.
     objective : str
         The metric searches minimise.
+    required_sites : iterable of str
+        Sites every candidate must hold, because the scorer's data cannot represent a
+        placement without them (root-relative features need the pelvis sensor).  Strategies
+        add them to the required sites of every search.
     """
 
     #: short name used in configs and reports
@@ -84,10 +88,20 @@ class Scorer(ABC):
     #: whether :meth:`_evaluate_some` computes a subset of the metrics for less than all
     partial_metrics: bool = False
 
-    def __init__(self, pool: SitePool, objective: str = "loc_rot_err"):
+    def __init__(
+        self,
+        pool: SitePool,
+        objective: str = "loc_rot_err",
+        *,
+        required_sites: Iterable[str] = (),
+    ):
         check_objective(objective, self.robust)
         self.pool = pool
         self.objective = objective
+        self.required_sites = frozenset(required_sites)
+        unknown = sorted(self.required_sites - set(pool.names))
+        if unknown:
+            raise InputError(f"required sites {unknown} are not in the scorer's pool")
         self.cost = Cost()
         self._cache: dict[frozenset[str], dict[str, float]] = {}
         self._complete: set[frozenset[str]] = set()  # cached with every metric
@@ -114,6 +128,13 @@ class Scorer(ABC):
                 raise InputError("candidate comes from a different site pool than the scorer's")
             if len(c) == 0:
                 raise InputError("cannot score an empty placement")
+            missing = sorted(self.required_sites - set(c.sites))
+            if missing:
+                raise InputError(
+                    f"this scorer needs {missing} in every placement (its windows' "
+                    f"root-relative features are relative to the pelvis sensor); "
+                    f"{list(c.sites)} lacks them: add them, or use normalization='global'"
+                )
             have = self._cache.get(c.members)
             if have is not None and (
                 c.members in self._complete or (metrics is not None and wanted <= have.keys())
@@ -159,7 +180,10 @@ class Scorer(ABC):
         return self._evaluate(candidates)
 
     def describe(self) -> dict[str, Any]:
-        return {"name": self.name, "objective": self.objective}
+        out: dict[str, Any] = {"name": self.name, "objective": self.objective}
+        if self.required_sites:
+            out["required_sites"] = sorted(self.required_sites)
+        return out
 
 
 class ModelScorer(Scorer):

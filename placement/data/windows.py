@@ -24,6 +24,9 @@ from placement.body.sensor_profiles import SensorSpec, sensor_models
 from placement.core.errors import InputError
 from placement.core.sites import SitePool
 
+#: The site root-relative features are taken relative to (TransPose's root sensor).
+ROOT_SITE = "pelvis"
+
 #: Windows gathered per step when a frame-backed set is read whole (hashing, ``x``/``y``).
 _CHUNK = 256
 
@@ -233,8 +236,26 @@ class Windows:
         labels = (self.subjects[idx], self.activities[idx], self.sources[idx])
         return self._like(self._x[t], self._y[t], labels, draws=draws)
 
+    @property
+    def required_sites(self) -> frozenset[str]:
+        """Sites every placement over these windows must hold: the pelvis for root-relative
+        features, whose every leaf orientation and acceleration is taken relative to the
+        pelvis sensor (a placement without it would read a sensor it does not have)."""
+        return frozenset({ROOT_SITE}) if self.normalization == "root_relative" else frozenset()
+
+    def check_placement(self, sites: Sequence[str]) -> None:
+        """Raise :class:`InputError` when ``sites`` lacks a :attr:`required_sites` site."""
+        missing = sorted(self.required_sites - set(sites))
+        if missing:
+            raise InputError(
+                f"placement {list(sites)} lacks {missing}: these windows' root-relative "
+                f"features are relative to the pelvis sensor, so every placement needs it; "
+                f"add {missing[0]!r}, or use normalization='global'"
+            )
+
     def with_sites(self, sites: Sequence[str]) -> Windows:
         """Only ``sites`` (in pool order), e.g. to train a surrogate on one candidate."""
+        self.check_placement(sites)
         pool = self.pool.subset(sites)
         pos = np.array([self.pool.index(n) for n in pool.names], dtype=np.int64)
         if self._frames is not None:
@@ -248,6 +269,7 @@ class Windows:
     def masked(self, sites: Sequence[str]) -> Windows:
         """The same pool with every site but ``sites`` zeroed (the masking convention), e.g. to
         fine-tune a whole-pool surrogate on one candidate."""
+        self.check_placement(sites)
         wanted = set(sites)
         keep = np.array([n in wanted for n in self.pool.names], dtype=np.float32)
         if self._frames is not None:
@@ -303,7 +325,7 @@ class Windows:
     @property
     def root(self) -> int | None:
         """Position of the root sensor (pelvis) in the pool, or None."""
-        return self.pool.names.index("pelvis") if "pelvis" in self.pool.names else None
+        return self.pool.names.index(ROOT_SITE) if ROOT_SITE in self.pool.names else None
 
     def with_errors(self, sensors: SensorSpec, draws: int = 1, seed: int = 0) -> Windows:
         """The windows as real sensors would report them: ``draws`` independent draws of the

@@ -72,7 +72,7 @@ class FinetuneScorer(Scorer):
         cache_dir: str | Path | None = None,
         base_key: str | None = None,
     ):
-        super().__init__(val.pool, objective)
+        super().__init__(val.pool, objective, required_sites=val.required_sites)
         if not getattr(base, "any_subset", False):
             raise InputError(
                 "the fine-tune scorer starts from an any-subset surrogate (trained with random "

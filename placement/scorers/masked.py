@@ -91,7 +91,7 @@ class MaskedScorer(ModelScorer):
         draws: int = 1,
         seed: int = 0,
     ):
-        super().__init__(windows.pool, objective)
+        super().__init__(windows.pool, objective, required_sites=windows.required_sites)
         if sensors is not None:
             windows = windows.with_errors(sensors, draws, seed)
         self.sensors = sensors

@@ -122,7 +122,7 @@ class RetrainScorer(Scorer):
         n_jobs: int = 1,
         holdout: Windows | None = None,
     ):
-        super().__init__(val.pool, objective)
+        super().__init__(val.pool, objective, required_sites=val.required_sites)
         if train.pool != val.pool:
             raise InputError("train and validation windows must cover the same pool")
         if isinstance(n_jobs, bool) or not isinstance(n_jobs, int) or n_jobs < 1:
