@@ -135,3 +135,18 @@ def test_a_30hz_clip_upsampled_on_splines_loses_the_interpolation_zigzag():
     assert shares["spline"] < 0.7 * shares["linear"]
     with pytest.raises(ValueError, match="interpolation"):
         read_clip(path, interpolation="cubic")
+
+
+def test_the_shipped_clip_coordination_is_fitted_to_the_training_clips_only():
+    from placement.data.deepmimic import TRAINING_CLIPS, clip_coordination_model
+    from placement.data.extended_activities import clip_coordination
+
+    shipped, refit = clip_coordination(), clip_coordination_model(TRAINING_CLIPS)
+    np.testing.assert_allclose(refit.mean, shipped.mean, atol=1e-8)
+    np.testing.assert_allclose(refit.scale, shipped.scale, rtol=1e-8)
+    # components up to sign (an SVD's sign is its LAPACK's choice)
+    np.testing.assert_allclose(
+        np.abs(refit.components @ shipped.components.T), np.eye(16), atol=1e-6
+    )
+    with pytest.raises(ValueError, match="held out for evaluation"):
+        clip_coordination_model(["roll", "walk"])

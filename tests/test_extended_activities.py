@@ -5,7 +5,7 @@ import pytest
 import torch
 from scipy.spatial.transform import Rotation
 
-from placement.body.rom import JOINT_LIMITS, soft_limit, within_limits
+from placement.body.rom import JOINT_LIMITS, joint_angles, soft_limit, within_limits
 from placement.body.skeleton import Skeleton
 from placement.data.extended_activities import (
     EXPLORATION_ACTIVITIES,
@@ -14,26 +14,31 @@ from placement.data.extended_activities import (
     CoordinationModel,
     activity_coordination,
     ballistic_height,
+    clip_coordination,
 )
 from placement.data.generator import _JOINT_RADIUS, generate_motion
 
 
-def _wrap(a):
-    return (a + 180) % 360 - 180
-
-
 def _limited_angles(m) -> np.ndarray:
-    """XYZ angles (T, 24, 3) of a motion's local rotations, degrees (root included).
+    """XYZ angles (T, 24, 3) of a motion's local rotations, degrees (root included)."""
+    return joint_angles(m.rotations)
 
-    XYZ angles with |y| > 90 (the elbows flex to 145) come back from scipy as the other
-    solution ``(x + 180, 180 - y, z + 180)``; where that one is inside the joint's ranges and
-    scipy's is not, it is the generator's."""
-    flat = Rotation.from_matrix(m.rotations.reshape(-1, 3, 3).astype(np.float64))
-    angles = flat.as_euler("XYZ", degrees=True).reshape(m.n_frames, 24, 3)
-    x, y, z = np.moveaxis(angles, -1, 0)
-    other = np.stack([_wrap(x + 180), np.where(y > 0, 180 - y, -180 - y), _wrap(z + 180)], -1)
-    use_other = within_limits(other).all(-1) & ~within_limits(angles).all(-1)
-    return np.where(use_other[..., None], other, angles)
+
+def test_joint_angles_invert_the_generators_angles():
+    rng = np.random.default_rng(0)
+    lo, hi = (
+        np.nan_to_num(JOINT_LIMITS[..., 0], nan=-170),
+        np.nan_to_num(JOINT_LIMITS[..., 1], nan=170),
+    )
+    angles = rng.uniform(lo, hi, size=(400, 24, 3))
+    angles[:, 0, 1] = rng.uniform(-85, 85, 400)  # the root: scipy's own decomposition
+    rot = Rotation.from_euler("XYZ", angles.reshape(-1, 3), degrees=True).as_matrix()
+    back = joint_angles(rot.reshape(400, 24, 3, 3))
+    np.testing.assert_allclose(back, angles, atol=1e-9)
+    # a flexed elbow reads as flexion, not as scipy's (180, -60, 180)
+    elbow = np.tile(np.eye(3), (24, 1, 1))
+    elbow[18] = Rotation.from_euler("Y", -120, degrees=True).as_matrix()
+    np.testing.assert_allclose(joint_angles(elbow)[18], [0, -120, 0], atol=1e-9)
 
 
 @pytest.mark.parametrize("activity", sorted({**EXTENDED_ACTIVITIES, **EXPLORATION_ACTIVITIES}))
@@ -86,6 +91,35 @@ def test_coordination_model_fits_any_angles():
     model = CoordinationModel.fit(x.reshape(500, 23, 3), n_components=3)
     np.testing.assert_allclose(np.abs(model.components @ basis.T), np.eye(3), atol=0.05)
     np.testing.assert_allclose(model.scale, [5.0, 2.0, 1.0], rtol=0.1)
+
+
+def test_weighted_coordination_fit_equals_repeating_frames(tmp_path):
+    rng = np.random.default_rng(1)
+    x = rng.standard_normal((60, 69)) @ rng.standard_normal((69, 69))
+    repeat = np.repeat(np.arange(60), np.where(np.arange(60) < 20, 3, 1))
+    weighted = CoordinationModel.fit(x, 5, weights=np.where(np.arange(60) < 20, 3.0, 1.0))
+    repeated = CoordinationModel.fit(x[repeat], 5)
+    np.testing.assert_allclose(weighted.mean, repeated.mean, atol=1e-9)
+    np.testing.assert_allclose(weighted.scale, repeated.scale, rtol=1e-9)
+    np.testing.assert_allclose(
+        np.abs(weighted.components @ repeated.components.T), np.eye(5), atol=1e-6
+    )
+    weighted.save(tmp_path / "m.npz")
+    back = CoordinationModel.load(tmp_path / "m.npz")
+    np.testing.assert_array_equal(back.components, weighted.components)
+
+
+def test_clip_free_motion_follows_the_shipped_clip_coordination():
+    model = clip_coordination()
+    assert model.components.shape == (16, 69) and (np.diff(model.scale) <= 0).all()
+    np.testing.assert_allclose(model.components @ model.components.T, np.eye(16), atol=1e-9)
+    m = generate_motion("free_clips", Skeleton(), np.random.default_rng(0), duration=8.0)
+    centred = (x := _limited_angles(m)[:, 1:].reshape(m.n_frames, 69)) - x.mean(0)
+    inside = ((centred @ model.components.T) ** 2).sum()
+    assert inside / (centred**2).sum() > 0.5
+    # the clips' coordination is not the activities': their subspaces differ
+    overlap = np.linalg.svd(model.components[:6] @ activity_coordination().components[:6].T)[1]
+    assert overlap.min() < 0.9
 
 
 def test_jump_flight_is_ballistic():
@@ -167,6 +201,7 @@ def test_activity_sets_join_with_plus():
     from placement.data.synthetic import ACTIVITY_SETS, synthetic_dataset
 
     assert len(ACTIVITY_SETS["all"]) == 21 and "explore" not in ACTIVITY_SETS["all"]
+    assert ACTIVITY_SETS["explore"] == ("explore",) and "free_clips" not in ACTIVITY_SETS["all"]
     ds = synthetic_dataset(n_subjects=1, trials=1, duration=1.0, activities="extended+explore")
     assert sorted(set(ds.activities)) == sorted((*EXTENDED_ACTIVITIES, "explore"))
     with pytest.raises(KeyError, match="joined by"):

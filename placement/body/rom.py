@@ -25,7 +25,8 @@ import numpy as np
 from placement.core.sites import JOINT_NAMES, N_JOINTS
 
 # left and midline joints: ((x_lo, x_hi), (y_lo, y_hi), (z_lo, z_hi)), degrees; every y range
-# lies inside (-90, 90), so the XYZ angles of a limited rotation are unique
+# but the elbows' lies inside (-90, 90), so the XYZ angles of a limited rotation are unique
+# there (joint_angles picks the decomposition of a flexed elbow)
 _LEFT_AND_MID: dict[str, tuple[tuple[float, float], ...]] = {
     "spine1": ((-10, 27), (-15, 15), (-12, 12)),
     "spine2": ((-10, 27), (-15, 15), (-12, 12)),
@@ -99,3 +100,43 @@ def within_limits(angles: np.ndarray, limits: np.ndarray = JOINT_LIMITS, tol: fl
     lo, hi = limits[..., 0], limits[..., 1]
     inside = (angles >= lo - tol) & (angles <= hi + tol)
     return inside | np.isnan(lo)
+
+
+def _wrap(a: np.ndarray) -> np.ndarray:
+    return (a + 180.0) % 360.0 - 180.0
+
+
+def joint_angles(rotations: np.ndarray, limits: np.ndarray = JOINT_LIMITS) -> np.ndarray:
+    """The XYZ angles of local joint rotations: the inverse of the generator's
+    ``Rotation.from_euler("XYZ", angles)``, e.g. to fit a coordination model to mocap.
+
+    A rotation has two XYZ decompositions, ``(x, y, z)`` with ``|y| <= 90`` and
+    ``(x + 180, 180 - y, z + 180)`` (wrapped); each joint takes the one nearer the centre of
+    its range of motion, so a flexed elbow reads ``y = -120`` rather than
+    ``(180, -60, 180)``.  The root (NaN limits) keeps scipy's decomposition.
+
+    Parameters
+    ----------
+    rotations : ndarray, shape (..., 24, 3, 3)
+    limits : ndarray, shape (24, 3, 2)
+
+    Returns
+    -------
+    ndarray, shape (..., 24, 3)
+        Degrees in [-180, 180).
+    """
+    from scipy.spatial.transform import Rotation
+
+    r = np.asarray(rotations, dtype=np.float64)
+    flat = Rotation.from_matrix(r.reshape(-1, 3, 3)).as_euler("XYZ", degrees=True)
+    angles = flat.reshape(*r.shape[:-2], 3)
+    x, y, z = angles[..., 0], angles[..., 1], angles[..., 2]
+    twin = np.stack(
+        [_wrap(x + 180.0), np.where(y >= 0, 180.0 - y, -180.0 - y), _wrap(z + 180.0)], -1
+    )
+    centre = limits.mean(-1)
+    free = np.isnan(centre).any(-1)
+    centre = np.where(np.isnan(centre), 0.0, centre)
+    far = np.abs(_wrap(angles - centre)).sum(-1)
+    near_twin = (np.abs(_wrap(twin - centre)).sum(-1) < far) & ~free
+    return np.where(near_twin[..., None], twin, _wrap(angles))

@@ -52,10 +52,16 @@ from scipy.interpolate import interp1d
 from scipy.spatial.transform import Rotation, Slerp
 
 from placement.body.motion import TARGET_FPS, Motion, interpolate_positions, interpolate_rotations
+from placement.body.rom import joint_angles
 from placement.body.skeleton import Skeleton
 from placement.core.sites import SMPL_SITES, SitePool
 from placement.data.augment import blend_motions
 from placement.data.datasets import PoseDataset, from_motions
+from placement.data.extended_activities import (
+    CLIP_COORDINATION_FILE,
+    CoordinationModel,
+    activity_angles,
+)
 
 #: The 15 clips pybullet ships (``pybullet_data/data/motions/humanoid3d_*.txt``).
 CLIPS = (
@@ -294,3 +300,35 @@ def deepmimic_dataset(
     }
     ds.preferred_split = split if split["train"] and split["val"] else None
     return ds
+
+
+def clip_coordination_model(
+    names: Iterable[str] = TRAINING_CLIPS, n_components: int = 16
+) -> CoordinationModel:
+    """The coordination model of the activities and the clips ``names`` (the training clips
+    by default), mirrored, half the weight each: what the ``free_clips`` activity samples.
+
+    The shipped model (:data:`~placement.data.extended_activities.CLIP_COORDINATION_FILE`)
+    is this function's result; :func:`write_clip_coordination` rewrites it.  Held-out clips
+    are refused: the generator is never fitted to the evaluation set.
+    """
+    names = list(names)
+    held = sorted(set(names) & set(HELD_OUT_CLIPS))
+    if held:
+        raise ValueError(f"clips {held} are held out for evaluation; fit to training clips")
+    motions = augment_clips(deepmimic_motions(names), mirror=True)
+    clips = np.concatenate([joint_angles(m.rotations)[:, 1:] for m in motions])
+    activities = activity_angles()
+    weights = np.concatenate(
+        [np.full(len(activities), 0.5 / len(activities)), np.full(len(clips), 0.5 / len(clips))]
+    )
+    return CoordinationModel.fit(
+        np.concatenate([activities, clips]), n_components=n_components, weights=weights
+    )
+
+
+def write_clip_coordination(path: str | Path = CLIP_COORDINATION_FILE) -> Path:
+    """Fit :func:`clip_coordination_model` to the training clips and save it (needs the
+    ``mocap`` extra)."""
+    clip_coordination_model().save(path)
+    return Path(path)

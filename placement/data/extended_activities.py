@@ -27,12 +27,16 @@ range-of-motion exploration: every joint angle wanders independently over most o
 (cubic-spline paths through a tanh of Gaussian knots), with the root tilted and turned, so a
 network sees joint configurations no scripted activity makes.  It trades coordination for
 coverage: the motion is not a human's, the local-from-global mapping a surrogate must learn is.
+``free_clips`` (also outside ``"all"``) is ``free`` with a coordination model fitted to the
+activities and the DeepMimic *training* clips together (half the weight each, the clips
+mirrored; never the held-out ones), so joints move together as in real motion capture too.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 from scipy.interpolate import CubicSpline
@@ -209,14 +213,32 @@ class CoordinationModel:
     scale: np.ndarray
 
     @classmethod
-    def fit(cls, angles: np.ndarray, n_components: int = 12) -> CoordinationModel:
+    def fit(
+        cls, angles: np.ndarray, n_components: int = 12, weights: np.ndarray | None = None
+    ) -> CoordinationModel:
         """Fit to joint angles ``(F, 23, 3)`` or ``(F, 69)``, degrees, of any source (the
-        activities by default, or your own motion, e.g. converted training clips)."""
+        activities by default, or your own motion, e.g. converted training clips), each
+        frame weighted by ``weights`` (F,) (equal by default)."""
         x = np.asarray(angles, dtype=np.float64).reshape(len(angles), -1)
-        mean = x.mean(0)
-        _, sv, vt = np.linalg.svd(x - mean, full_matrices=False)
+        if weights is None:  # (kept apart: the same bits as before weights existed)
+            mean = x.mean(0)
+            _, sv, vt = np.linalg.svd(x - mean, full_matrices=False)
+            sv = sv / np.sqrt(len(x))
+        else:
+            w = np.asarray(weights, dtype=np.float64) / np.sum(weights)
+            mean = w @ x
+            _, sv, vt = np.linalg.svd(np.sqrt(w)[:, None] * (x - mean), full_matrices=False)
         d = min(n_components, len(sv))
-        return cls(mean, vt[:d], sv[:d] / np.sqrt(len(x)))
+        return cls(mean, vt[:d], sv[:d])
+
+    def save(self, path: str | Path) -> None:
+        """Write the model as an ``.npz`` of plain arrays (read back with :meth:`load`)."""
+        np.savez(path, mean=self.mean, components=self.components, scale=self.scale)
+
+    @classmethod
+    def load(cls, path: str | Path) -> CoordinationModel:
+        with np.load(path, allow_pickle=False) as f:
+            return cls(f["mean"], f["components"], f["scale"])
 
     def sample(self, t: np.ndarray, rng: np.random.Generator, spacing: float, gain: float = 1.0):
         """Joint angles (T, 23, 3), degrees: each latent coordinate a cubic spline through
@@ -226,8 +248,9 @@ class CoordinationModel:
 
 
 @lru_cache(maxsize=1)
-def activity_coordination() -> CoordinationModel:
-    """The coordination model of the 13 activities (fixed seed: the same on every machine)."""
+def activity_angles() -> np.ndarray:
+    """Joint angles (F, 23, 3), degrees, of four 8 s trials of each of the 13 activities at
+    30 Hz (fixed seed: the same on every machine)."""
     rng = np.random.default_rng(1214)
     t = np.arange(240) / 30.0
     frames = []
@@ -237,7 +260,27 @@ def activity_coordination() -> CoordinationModel:
             pose = Pose(len(t))
             fn(pose, trial)
             frames.append(pose.angles[:, 1:])
-    return CoordinationModel.fit(np.concatenate(frames))
+    out = np.concatenate(frames)
+    out.setflags(write=False)
+    return out
+
+
+@lru_cache(maxsize=1)
+def activity_coordination() -> CoordinationModel:
+    """The coordination model of the 13 activities."""
+    return CoordinationModel.fit(activity_angles())
+
+
+#: The coordination model of the activities and the DeepMimic training clips together
+#: (:func:`placement.data.deepmimic.clip_coordination_model` writes it; shipped so that
+#: the ``free_clips`` activity needs no mocap download).
+CLIP_COORDINATION_FILE = Path(__file__).with_name("clip_coordination.npz")
+
+
+@lru_cache(maxsize=1)
+def clip_coordination() -> CoordinationModel:
+    """The shipped coordination model of the activities and the training clips."""
+    return CoordinationModel.load(CLIP_COORDINATION_FILE)
 
 
 def _free(p: Pose, tr: Trial) -> None:
@@ -294,6 +337,17 @@ EXTENDED_ACTIVITIES = {
 }
 
 
+def _free_clips(p: Pose, tr: Trial) -> None:
+    rng = tr.rng
+    p.angles[:, 1:] += clip_coordination().sample(
+        tr.t, rng, spacing=float(rng.uniform(0.45, 0.9)) / tr.tempo, gain=tr.amp
+    )
+    wander = smooth_random(tr.t, rng, spacing=1.5, size=2)
+    p.speed[:] = 0.5 * (1.0 + np.tanh(wander[:, 0] - 0.5))
+    p.yaw += 60 * wander[:, 1]
+    p.ground = "body"  # the clips' floor work bends legs no stance would
+
+
 def _explore(p: Pose, tr: Trial) -> None:
     rng = tr.rng
     lo, hi = JOINT_LIMITS[1:, :, 0], JOINT_LIMITS[1:, :, 1]
@@ -308,5 +362,5 @@ def _explore(p: Pose, tr: Trial) -> None:
     p.ground = "body"
 
 
-#: Activities outside the ``"all"`` set (module docstring): ``explore``.
-EXPLORATION_ACTIVITIES = {"explore": _explore}
+#: Activities outside the ``"all"`` set (module docstring): ``explore``, ``free_clips``.
+EXPLORATION_ACTIVITIES = {"explore": _explore, "free_clips": _free_clips}

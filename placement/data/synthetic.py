@@ -21,7 +21,8 @@ ACTIVITY_SETS: dict[str, tuple[str, ...]] = {
     "activities": tuple(ACTIVITIES),
     "extended": tuple(EXTENDED_ACTIVITIES),
     "all": tuple(ACTIVITIES) + tuple(EXTENDED_ACTIVITIES),
-    "explore": tuple(EXPLORATION_ACTIVITIES),
+    # one set per exploration activity (sets join with "+": "all+free_clips")
+    **{name: (name,) for name in EXPLORATION_ACTIVITIES},
 }
 
 
