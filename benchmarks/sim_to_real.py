@@ -33,6 +33,31 @@ def _mean_per_window(by_seed: dict, metric: str) -> tuple[np.ndarray, np.ndarray
     return errs, np.asarray(by_seed[seeds[0]]["sequence"])
 
 
+def _activities(seqs: np.ndarray) -> np.ndarray:
+    """The activity part of ``subject/activity`` sequence labels."""
+    return np.array([q.rpartition("/")[2] for q in seqs])
+
+
+def shared_activities(errors: dict, entries: list[tuple[str, str]]) -> set[str]:
+    """Activities every entry's synthetic test set holds: a gap ratio on these alone compares
+    entries whose synthetic test sets differ (one adds harder trials, which lowers its gap
+    ratio without any change on real data)."""
+    per_entry = []
+    for dataset, arch in entries:
+        acts = set()
+        for (d, a, _, g), by_seed in errors.items():
+            if d == dataset and a == arch and g == "all":
+                acts |= set(_activities(next(iter(by_seed.values()))["sequence"]))
+        per_entry.append(acts)
+    return set.intersection(*per_entry) if per_entry else set()
+
+
+def _restrict(errs: tuple[np.ndarray, np.ndarray], keep: set[str]):
+    e, q = errs
+    inside = np.isin(_activities(q), sorted(keep))
+    return e[inside], q[inside]
+
+
 def _cluster_means(errs: np.ndarray, seqs: np.ndarray, rng, n_boot: int) -> np.ndarray:
     """Bootstrap means of ``errs`` resampling whole sequences: shape (n_boot,)."""
     names, inverse = np.unique(seqs, return_inverse=True)
@@ -134,12 +159,13 @@ def section(
         "sets, and compare real errors paired (below).",
         "",
     ]
+    shared = shared_activities(errors, entries)
     for metric in metrics:
-        out += _metric_part(errors, labels, all_sites, metric, entries)
+        out += _metric_part(errors, labels, all_sites, metric, entries, shared)
     return out
 
 
-def _metric_part(errors, labels, all_sites, metric, entries) -> list[str]:
+def _metric_part(errors, labels, all_sites, metric, entries, shared=frozenset()) -> list[str]:
     out = [f"### {metric}", ""]
     summary = []
     for dataset, arch in entries:
@@ -170,6 +196,7 @@ def _metric_part(errors, labels, all_sites, metric, entries) -> list[str]:
             )
         out.append("")
         full = tuple(all_sites.get(dataset, ()))
+        own = set(_activities(synth[0][1])) if synth else set()
         if full in keys:
             g, lo, hi = gaps[keys.index(full)]
             verdict = "meets" if hi <= GAP_TARGET else "misses" if lo > GAP_TARGET else "may meet"
@@ -177,6 +204,15 @@ def _metric_part(errors, labels, all_sites, metric, entries) -> list[str]:
                 f"- {dataset} × {arch}: all {len(full)} sites gap ratio {g:.2f} [{lo:.2f}, "
                 f"{hi:.2f}]: {verdict} the <= {GAP_TARGET} target"
             )
+            if shared and own - shared:
+                r_full = real[keys.index(full)]
+                s_full = _restrict(synth[keys.index(full)], shared)
+                g, lo, hi = gap_ratio(r_full, s_full)
+                summary.append(
+                    f"- {dataset} × {arch}: all {len(full)} sites gap ratio on the synthetic "
+                    f"activities every entry shares (without {', '.join(sorted(own - shared))}"
+                    f"): {g:.2f} [{lo:.2f}, {hi:.2f}] (synthetic {s_full[0].mean():.2f})"
+                )
         # placements of different sizes agree trivially (more sensors, lower error on both
         # test sets): the target is judged among placements of one size, the most common
         sizes = [len(s) for s in keys]
@@ -201,6 +237,15 @@ def _metric_part(errors, labels, all_sites, metric, entries) -> list[str]:
                 f"{ra['spearman']:.2f} [{ra['low']:.2f}, {ra['high']:.2f}], p = "
                 f"{ra['p_value']:.2g}: {verdict}"
             )
+            if judged and shared and own - shared:
+                ra = rank_agreement(
+                    [real[i] for i in idx], [_restrict(synth[i], shared) for i in idx]
+                )
+                summary.append(
+                    f"- {dataset} × {arch}: the same on the shared synthetic activities: rho = "
+                    f"{ra['spearman']:.2f} [{ra['low']:.2f}, {ra['high']:.2f}], p = "
+                    f"{ra['p_value']:.2g}"
+                )
     out += [f"Summary ({metric}):", "", *summary, ""]
     if len(entries) > 1:
         base = entries[0]

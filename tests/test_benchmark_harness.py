@@ -310,6 +310,44 @@ def test_gap_ratio_and_rank_agreement_statistics():
     assert flipped["spearman"] == pytest.approx(-1.0) and flipped["high"] < 0
 
 
+def test_sim_to_real_gap_on_the_synthetic_activities_entries_share():
+    """An entry whose synthetic test set adds harder trials gets its gap ratio also on the
+    activities every entry shares, where the harder trials cannot lower it."""
+    import numpy as np
+
+    from benchmarks.sim_to_real import section, shared_activities
+
+    rng = np.random.default_rng(0)
+    sites = ("pelvis", "head")
+
+    def errs(mean, seqs):
+        return {0: {"loc_rot_err": rng.normal(mean, 0.1, len(seqs)), "sequence": seqs}}
+
+    walk = np.array([f"s{i}/walk" for i in range(8) for _ in range(4)])
+    hard = np.array([f"s{i}/free_clips" for i in range(8) for _ in range(4)])
+    real = np.array([f"clip{i}/clip{i}" for i in range(5) for _ in range(4)])
+    errors = {
+        ("base", "t", sites, "all"): errs(5.0, walk),
+        ("base", "t", sites, "real"): errs(10.0, real),
+        ("more", "t", sites, "all"): {
+            0: {
+                "loc_rot_err": np.r_[rng.normal(5.0, 0.1, 32), rng.normal(15.0, 0.1, 32)],
+                "sequence": np.r_[walk, hard],
+            }
+        },
+        ("more", "t", sites, "real"): errs(10.0, real),
+    }
+    entries = [("base", "t"), ("more", "t")]
+    assert shared_activities(errors, entries) == {"walk"}
+    text = "\n".join(
+        section(errors, {}, {"base": sites, "more": sites}, ("loc_rot_err",), ["base", "more"])
+    )
+    assert "more × t: all 2 sites gap ratio 1.00" in text  # 10 / mean(5, 15): the artefact
+    line = next(x for x in text.splitlines() if "every entry shares" in x)
+    assert "without free_clips" in line and ": 2.00 [" in line and "(synthetic 5.0" in line
+    assert sum("every entry shares" in x for x in text.splitlines()) == 1  # not for "base"
+
+
 def test_config_digest_ignores_later_fields_at_their_defaults():
     from dataclasses import replace
 
