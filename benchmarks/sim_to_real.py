@@ -254,16 +254,33 @@ def _metric_part(errors, labels, all_sites, metric, entries, shared=frozenset())
             f"windows and seeds; negative: better than `{base[0]}`; named placements):",
             "",
         ]
-        for dataset, arch in entries[1:]:
-            for d, a, sites, g in sorted(errors):
-                if d != dataset or a != arch or g != "real":
-                    continue
-                if (base[0], arch, sites, "real") not in errors:
-                    continue
-                name = labels.get((d, a, sites), ", ".join(sites))
-                if name.startswith("random"):
-                    continue
-                c = paired(errors, (d, a, sites, "real"), (base[0], arch, sites, "real"), metric)
-                out.append(f"- {dataset} × {arch}, {name}: {fmt_paired(c)}")
+        for entry in entries[1:]:
+            out += _paired_lines(errors, labels, entry, base[0], metric)
+        out.append("")
+    if len(entries) > 2:
+        # configs are written as a progression (each entry adds one thing to the one before)
+        out += [
+            "Real test error of the same placement against the entry before it (same real "
+            "windows and seeds; negative: better than the entry before; named placements):",
+            "",
+        ]
+        for before, entry in zip(entries[1:], entries[2:]):
+            out += _paired_lines(errors, labels, entry, before[0], metric, vs=True)
         out.append("")
     return out
+
+
+def _paired_lines(errors, labels, entry, other: str, metric: str, vs: bool = False) -> list:
+    """``- entry, placement: paired difference`` against dataset entry ``other``."""
+    dataset, arch = entry
+    lines = []
+    for d, a, sites, g in sorted(errors):
+        if d != dataset or a != arch or g != "real" or (other, arch, sites, "real") not in errors:
+            continue
+        name = labels.get((d, a, sites), ", ".join(sites))
+        if name.startswith("random"):
+            continue
+        c = paired(errors, (d, a, sites, "real"), (other, arch, sites, "real"), metric)
+        against = f" − {other}" if vs else ""
+        lines.append(f"- {dataset}{against} × {arch}, {name}: {fmt_paired(c)}")
+    return lines

@@ -371,9 +371,9 @@ def with_scorer_requirements(constraints: Constraints, scorer: Scorer) -> Constr
     clash = sorted(needed & constraints.forbidden)
     if clash:
         raise InputError(
-            f"sites {clash} are forbidden, but the scorer needs them in every placement (its "
-            f"windows' root-relative features are relative to the pelvis sensor): allow them, "
-            f"or use normalization='global'"
+            f"sites {clash} are forbidden, but the scorer needs them in every placement "
+            f"(Scorer.required_sites; root-relative features are relative to the pelvis "
+            f"sensor): allow them, or score on normalization='global' windows"
         )
     return replace(constraints, required=constraints.required | needed)
 

@@ -348,6 +348,31 @@ def test_sim_to_real_gap_on_the_synthetic_activities_entries_share():
     assert sum("every entry shares" in x for x in text.splitlines()) == 1  # not for "base"
 
 
+def test_sim_to_real_compares_each_entry_with_the_one_before():
+    import numpy as np
+
+    from benchmarks.sim_to_real import section
+
+    rng = np.random.default_rng(1)
+    sites = ("pelvis", "head")
+    walk = np.array([f"s{i}/walk" for i in range(8) for _ in range(4)])
+    real = np.array([f"clip{i}/clip{i}" for i in range(5) for _ in range(4)])
+    noise = rng.normal(0, 0.05, len(real))
+    errors = {}
+    for name, real_mean in (("a", 12.0), ("b", 10.0), ("c", 9.0)):
+        errors[(name, "t", sites, "all")] = {
+            0: {"loc_rot_err": rng.normal(5.0, 0.1, len(walk)), "sequence": walk}
+        }
+        errors[(name, "t", sites, "real")] = {
+            0: {"loc_rot_err": real_mean + noise, "sequence": real}
+        }
+    labels = {(n, "t", sites): "dip6" for n in "abc"}
+    lines = section(errors, labels, {}, ("loc_rot_err",), ["a", "b", "c"])
+    assert any(x.startswith("- c × t, dip6: -3.00") for x in lines)  # against the first
+    assert any(x.startswith("- c − b × t, dip6: -1.00") for x in lines)  # against the one before
+    assert not any(x.startswith("- b − a") for x in lines)  # that one is the first comparison
+
+
 def test_config_digest_ignores_later_fields_at_their_defaults():
     from dataclasses import replace
 

@@ -1,4 +1,5 @@
-"""A non-editable install ships everything the commands need (the benchmark configs)."""
+"""A non-editable install ships everything the commands need (the benchmark configs, the
+shipped coordination model)."""
 
 from __future__ import annotations
 
@@ -24,6 +25,7 @@ def test_the_built_wheel_ships_the_benchmark_configs(tmp_path):
         entry_points = next(n for n in names if n.endswith("entry_points.txt"))
         groups = z.read(entry_points).decode()
     assert {"benchmarks/configs/quick.toml", "benchmarks/configs/full.toml"} <= names
+    assert "placement/data/clip_coordination.npz" in names  # the free_clips activity's model
     for group in ("strategies", "surrogates", "scorers", "datasets", "bodies"):
         assert f"[imuoptimize.{group}]" in groups
     # unpacked on its own (no source tree on the path), the shipped config loads by name

@@ -131,9 +131,10 @@ class Scorer(ABC):
             missing = sorted(self.required_sites - set(c.sites))
             if missing:
                 raise InputError(
-                    f"this scorer needs {missing} in every placement (its windows' "
-                    f"root-relative features are relative to the pelvis sensor); "
-                    f"{list(c.sites)} lacks them: add them, or use normalization='global'"
+                    f"this scorer needs {missing} in every placement ({list(c.sites)} lacks "
+                    f"them): its data cannot represent a placement without them (root-relative "
+                    f"features are relative to the pelvis sensor); add them, or score on "
+                    f"normalization='global' windows"
                 )
             have = self._cache.get(c.members)
             if have is not None and (
