@@ -67,6 +67,29 @@ def _cluster_means(errs: np.ndarray, seqs: np.ndarray, rng, n_boot: int) -> np.n
     return sums[pick].sum(1) / counts[pick].sum(1)
 
 
+def _cluster_sums(tests: list[tuple[np.ndarray, np.ndarray]]):
+    """Per-sequence error sums (P, C) and window counts (C,) of P placements tested on the
+    same windows, with the sequence names (C,)."""
+    seqs = tests[0][1]
+    if not all(np.array_equal(q, seqs) for _, q in tests):
+        raise ValueError("placements compared by rank must share their test windows")
+    names, inverse = np.unique(seqs, return_inverse=True)
+    sums = np.stack([np.bincount(inverse, e, minlength=len(names)) for e, _ in tests])
+    return names, sums, np.bincount(inverse, minlength=len(names))
+
+
+def _shared_cluster_means(tests, rng, n_boot: int, pick: np.ndarray | None = None):
+    """Bootstrap means (n_boot, P) of P placements tested on the same windows: each
+    replicate resamples the same sequences for every placement (``pick``, (n_boot, C), or
+    drawn), since they share their test set (a hard clip is hard for all of them; resampling
+    it per placement would add noise the comparison does not have and pull a rank
+    correlation towards 0)."""
+    names, sums, counts = _cluster_sums(tests)
+    if pick is None:
+        pick = rng.integers(0, len(names), (n_boot, len(names)))
+    return sums[:, pick].sum(-1).T / counts[pick].sum(-1)[:, None]
+
+
 def gap_ratio(
     real: tuple[np.ndarray, np.ndarray],
     synthetic: tuple[np.ndarray, np.ndarray],
@@ -91,14 +114,15 @@ def rank_agreement(
     seed: int = 0,
 ) -> dict:
     """Spearman correlation of placements' real and synthetic mean errors, its p-value, and a
-    95 % bootstrap interval resampling placements and, within each test set, sequences."""
+    95 % bootstrap interval resampling placements and, within each test set, sequences (the
+    same sequences for every placement of a replicate: they share the test set)."""
     r_mean = np.array([e.mean() for e, _ in real])
     s_mean = np.array([e.mean() for e, _ in synthetic])
     res = stats.spearmanr(r_mean, s_mean)
     rng = np.random.default_rng(seed)
     n = len(real)
-    r_boot = np.stack([_cluster_means(e, q, rng, n_boot) for e, q in real], 1)
-    s_boot = np.stack([_cluster_means(e, q, rng, n_boot) for e, q in synthetic], 1)
+    r_boot = _shared_cluster_means(real, rng, n_boot)
+    s_boot = _shared_cluster_means(synthetic, rng, n_boot)
     rhos = []
     for b in range(n_boot):
         pick = rng.integers(0, n, n)
@@ -110,6 +134,49 @@ def rank_agreement(
         "p_value": float(res.pvalue),
         "low": float(low),
         "high": float(high),
+        "n": n,
+    }
+
+
+def rank_agreement_difference(
+    first: tuple[list, list], second: tuple[list, list], n_boot: int = 2000, seed: int = 0
+) -> dict:
+    """Rank agreement of ``second`` minus that of ``first``: two entries' ``(real,
+    synthetic)`` test errors of the same placements, in the same order, on the same real
+    windows.  95 % bootstrap interval and two-sided p-value; each replicate resamples the
+    placements and the real sequences jointly for both entries, and each entry's synthetic
+    sequences on its own."""
+    (real_a, synth_a), (real_b, synth_b) = first, second
+
+    def rho(real, synth):
+        return stats.spearmanr([e.mean() for e, _ in real], [e.mean() for e, _ in synth]).statistic
+
+    point = float(rho(real_b, synth_b) - rho(real_a, synth_a))
+    names = _cluster_sums(real_a)[0]
+    if not np.array_equal(names, _cluster_sums(real_b)[0]):
+        raise ValueError("the two entries must share their real test windows")
+    rng = np.random.default_rng(seed)
+    pick = rng.integers(0, len(names), (n_boot, len(names)))
+    ra = _shared_cluster_means(real_a, rng, n_boot, pick)
+    rb = _shared_cluster_means(real_b, rng, n_boot, pick)
+    sa = _shared_cluster_means(synth_a, rng, n_boot)
+    sb = _shared_cluster_means(synth_b, rng, n_boot)
+    n = len(real_a)
+    diffs = []
+    for b in range(n_boot):
+        chosen = rng.integers(0, n, n)
+        if len(set(chosen)) > 2:
+            after = stats.spearmanr(rb[b, chosen], sb[b, chosen]).statistic
+            before = stats.spearmanr(ra[b, chosen], sa[b, chosen]).statistic
+            diffs.append(after - before)
+    diffs = np.asarray(diffs)
+    low, high = np.nanquantile(diffs, [0.025, 0.975])
+    p = min(1.0, 2 * min(np.nanmean(diffs <= 0), np.nanmean(diffs >= 0)))
+    return {
+        "difference": point,
+        "low": float(low),
+        "high": float(high),
+        "p_value": float(p),
         "n": n,
     }
 
@@ -168,6 +235,9 @@ def section(
 def _metric_part(errors, labels, all_sites, metric, entries, shared=frozenset()) -> list[str]:
     out = [f"### {metric}", ""]
     summary = []
+    # (keys, real, synthetic) of each entry's placements of its most common size, to compare
+    # an entry's rank agreement with the one before it on the placements both validated
+    judged_sets: dict[tuple[str, str], dict] = {}
     for dataset, arch in entries:
         keys = sorted(
             (
@@ -226,6 +296,8 @@ def _metric_part(errors, labels, all_sites, metric, entries, shared=frozenset())
                 continue
             ra = rank_agreement([real[i] for i in idx], [synth[i] for i in idx])
             judged = scope != "all placements"
+            if judged:
+                judged_sets[(dataset, arch)] = {keys[i]: (real[i], synth[i]) for i in idx}
             verdict = (
                 ("meets" if ra["low"] >= RANK_TARGET else "does not show")
                 + f" the >= {RANK_TARGET} target"
@@ -246,6 +318,20 @@ def _metric_part(errors, labels, all_sites, metric, entries, shared=frozenset())
                     f"{ra['spearman']:.2f} [{ra['low']:.2f}, {ra['high']:.2f}], p = "
                     f"{ra['p_value']:.2g}"
                 )
+    for before, entry in zip(entries, entries[1:]):
+        a, b = judged_sets.get(before), judged_sets.get(entry)
+        common = sorted(set(a or {}) & set(b or {}))
+        if len(common) < 4 or before[1] != entry[1]:
+            continue
+        d = rank_agreement_difference(
+            ([a[c][0] for c in common], [a[c][1] for c in common]),
+            ([b[c][0] for c in common], [b[c][1] for c in common]),
+        )
+        summary.append(
+            f"- {entry[0]} × {entry[1]}: rank agreement minus `{before[0]}`'s, over the "
+            f"{d['n']} placements both validated: {d['difference']:+.2f} [{d['low']:+.2f}, "
+            f"{d['high']:+.2f}], p = {d['p_value']:.2g}"
+        )
     out += [f"Summary ({metric}):", "", *summary, ""]
     if len(entries) > 1:
         base = entries[0]

@@ -348,6 +348,44 @@ def test_sim_to_real_gap_on_the_synthetic_activities_entries_share():
     assert sum("every entry shares" in x for x in text.splitlines()) == 1  # not for "base"
 
 
+def test_rank_agreement_resamples_the_shared_test_sequences_jointly():
+    """Placements tested on the same clips share each clip's difficulty: a bootstrap that
+    resampled clips separately per placement would scatter their means and pull rho to 0,
+    leaving the point estimate above its own interval."""
+    import numpy as np
+
+    from benchmarks.sim_to_real import rank_agreement
+
+    rng = np.random.default_rng(0)
+    clips = np.repeat([f"c{i}" for i in range(5)], 8)
+    clip_effect = np.repeat(rng.normal(0, 5.0, 5), 8)  # far larger than the placements' spread
+    subjects = np.repeat([f"s{i}" for i in range(10)], 6)
+    real, synth = [], []
+    for p in range(12):
+        real.append((10 + 0.3 * p + clip_effect + rng.normal(0, 0.2, 40), clips))
+        synth.append((5 + 0.2 * p + rng.normal(0, 0.2, 60), subjects))
+    ra = rank_agreement(real, synth)
+    assert ra["spearman"] > 0.9
+    assert ra["low"] <= ra["spearman"] <= ra["high"] and ra["low"] > 0.6
+
+
+def test_rank_agreement_difference_between_two_entries():
+    import numpy as np
+
+    from benchmarks.sim_to_real import rank_agreement_difference
+
+    rng = np.random.default_rng(2)
+    clips = np.repeat([f"c{i}" for i in range(5)], 8)
+    subjects = np.repeat([f"s{i}" for i in range(10)], 6)
+    real = [(10 + 0.5 * p + rng.normal(0, 0.3, 40), clips) for p in range(12)]
+    agree = [(5 + 0.3 * p + rng.normal(0, 0.2, 60), subjects) for p in range(12)]
+    disagree = [(5 - 0.3 * p + rng.normal(0, 0.2, 60), subjects) for p in range(12)]
+    same = rank_agreement_difference((real, agree), (real, agree))
+    assert same["difference"] == 0 and same["low"] <= 0 <= same["high"] and same["n"] == 12
+    worse = rank_agreement_difference((real, agree), (real, disagree))
+    assert worse["difference"] < -1.5 and worse["high"] < 0 and worse["p_value"] < 0.01
+
+
 def test_sim_to_real_compares_each_entry_with_the_one_before():
     import numpy as np
 
