@@ -78,6 +78,8 @@ def random_placement(
     """``k`` seeded random sites of ``pool`` in pool order, ``required`` among them (without
     required sites the draw is the one earlier versions made)."""
     required = [n for n in pool.names if n in set(required)]
+    if k < len(required):
+        raise ValueError(f"k = {k} is smaller than the {len(required)} required sites {required}")
     others = [n for n in pool.names if n not in set(required)]
     drawn = rng.choice(others, k - len(required), replace=False) if others else []
     return tuple(sorted([*required, *drawn], key=pool.names.index))
