@@ -23,7 +23,7 @@ from placement.core.errors import IncompatibleError, InputError
 from placement.core.scoring import Scorer
 from placement.core.selection import Selection
 from placement.data.datasets import PoseDataset
-from placement.data.windows import Windows
+from placement.data.windows import ROOT_SITE, Windows
 
 #: How subjects are split into (validation, test) fractions when a source prescribes no split.
 DEFAULT_SPLIT = (0.2, 0.2)
@@ -440,7 +440,13 @@ def select_sensors(
     >>> sel = select_sensors(6, "ablation")          # doctest: +SKIP
     >>> sel.sites                                     # doctest: +SKIP
     """
-    from strategies.base import Budget, check_k, constraints_for_pool, search_pool
+    from strategies.base import (
+        Budget,
+        check_k,
+        constraints_for_pool,
+        search_pool,
+        with_required_sites,
+    )
 
     start = time.perf_counter()
     check_seed_value(seed)
@@ -485,6 +491,13 @@ def select_sensors(
     the_pool = search_pool(full_pool, pool)
     if zones is not None:
         constraints = _with_zones(constraints, full_pool, zones)
+    if workbench is not None:
+        needed = workbench.scorer.required_sites
+    else:  # what the scorer will require (root-relative features: their root sensor)
+        rooted = prepare_kwargs.get("normalization", "global") == "root_relative"
+        needed = frozenset({ROOT_SITE}) if rooted else frozenset()
+    constraints = with_required_sites(constraints, needed)
+    _check_references(full_pool, references, needed)
     check_k(k, len(the_pool))
     constraints_for_pool(constraints, full_pool, the_pool).check_feasible(full_pool, k)
     if workbench is None:
@@ -596,6 +609,19 @@ def stability(
         progress=progress,
         device=device,
     )
+
+
+def _check_references(pool, references: Sequence[str], needed: frozenset[str]) -> None:
+    """Refuse a named reference placement that lacks a site every placement needs."""
+    named = pool.named_presets()
+    for name in references:
+        missing = sorted(needed - set(named.get(name, needed)))
+        if missing:
+            raise InputError(
+                f"reference {name!r} lacks {missing}, which every placement needs here "
+                f"(root-relative features are relative to the pelvis sensor); drop it from "
+                f"references or use normalization='global'"
+            )
 
 
 def _verify_config(verify: Any, references: Sequence[str]):

@@ -276,7 +276,7 @@ class Strategy(BaseEstimator, ABC):
         self.check_params()
         check_seed(seed)
         pool = search_pool(scorer.pool, pool)
-        constraints = with_scorer_requirements(constraints or Constraints(), scorer)
+        constraints = with_required_sites(constraints or Constraints(), scorer.required_sites)
         budget = budget or Budget()
         check_k(k, len(pool))
         inner = constraints_for_pool(constraints, scorer.pool, pool)
@@ -362,10 +362,10 @@ def search_pool(full: SitePool, pool: SitePool | Sequence[str] | None) -> SitePo
     return full.subset(full.resolve(list(pool)))
 
 
-def with_scorer_requirements(constraints: Constraints, scorer: Scorer) -> Constraints:
-    """The user's constraints with the sites the scorer needs in every placement
+def with_required_sites(constraints: Constraints, sites: Iterable[str]) -> Constraints:
+    """The user's constraints with the sites a scorer needs in every placement
     (:attr:`Scorer.required_sites`, e.g. the pelvis for root-relative features) required."""
-    needed = scorer.required_sites - constraints.required
+    needed = frozenset(sites) - constraints.required
     if not needed:
         return constraints
     clash = sorted(needed & constraints.forbidden)

@@ -96,3 +96,27 @@ def test_a_root_relative_benchmark_entry_needs_the_pelvis_required(tmp_path):
     # every shipped root-relative config requires it
     for name in ("sim_to_real_features", "sim_to_real_smooth", "sim_to_real_explore"):
         assert "pelvis" in load_config(name).required
+
+
+def test_select_sensors_on_root_relative_features_keeps_the_pelvis(cache_dir, tiny_dataset):
+    from placement.api import select_sensors
+
+    common = {
+        "dataset": signal_dataset(n=20),
+        "window": 12,
+        "stride": 12,
+        "normalization": "root_relative",
+        "surrogate_params": {"d_model": 16, "layers": 1, "heads": 2, "ff": 32},
+        "train": {"epochs": 1, "batch_size": 8},
+        "cache_dir": cache_dir,
+        "progress": False,
+    }
+    # refused before any training: a forbidden pelvis, a reference without it
+    with pytest.raises(InputError, match=r"\['pelvis'\] are forbidden"):
+        select_sensors(2, "backward", constraints={"forbidden": ["pelvis"]}, **common)
+    with pytest.raises(InputError, match="reference 'imuposer' lacks"):
+        select_sensors(
+            2, "backward", references=("imuposer",), **{**common, "dataset": tiny_dataset}
+        )
+    sel = select_sensors(2, "backward", references=("all",), **common)
+    assert "pelvis" in sel.sites and sel.config["constraints"]["required"] == ["pelvis"]
