@@ -91,6 +91,7 @@ def _cmd_select(args: argparse.Namespace) -> int:
         any_subset=args.any_subset,
         window=args.window,
         stride=args.stride,
+        normalization=args.normalization,
         split=tuple(args.split),
         dataset_params=dataset_params,
         strategy_params=strategy_params,
@@ -389,6 +390,13 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--retrain", help="the same as --scorer-params (older name)")
     s.add_argument("--window", type=_positive_int, default=64, help="window length, frames")
     s.add_argument("--stride", type=_positive_int, default=32, help="window stride, frames")
+    s.add_argument(
+        "--normalization",
+        choices=("global", "root_relative"),
+        default="global",
+        help="input features: global (the paper's) or root_relative (TransPose's: relative "
+        "to the pelvis sensor, which every placement then holds)",
+    )
     s.add_argument(
         "--split",
         type=float,

@@ -382,3 +382,15 @@ def test_select_reports_cost_params_and_summary_honestly(tmp_path, capsys):
     assert rc == 0 and "no importance chart: the random strategy gives no per-site" in out
     saved = json.loads((tmp_path / "selection-random-transformer-k2-seed0.json").read_text())
     assert saved["cost"]["trainings"] == 0  # loaded from the cache
+
+
+def test_select_on_root_relative_features_keeps_the_pelvis(tmp_path, capsys):
+    argv = ["select", "--k", "3", "--strategy", "forward", "--out", str(tmp_path)]
+    argv += ["--normalization", "root_relative", "--cache-dir", str(tmp_path / "cache"), *TINY]
+    forbid = ["--constraints", json.dumps({"forbidden": ["pelvis"]})]
+    assert main([*argv, *forbid]) == 2  # refused before training, naming the reason
+    assert "['pelvis'] are forbidden" in capsys.readouterr().err
+    assert not (tmp_path / "cache").exists() or not any((tmp_path / "cache").rglob("*.pt"))
+    assert main(argv) == 0
+    saved = json.loads(next(tmp_path.glob("selection-forward-*.json")).read_text())
+    assert "pelvis" in saved["sites"]
