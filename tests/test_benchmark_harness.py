@@ -419,3 +419,31 @@ def test_config_digest_ignores_later_fields_at_their_defaults():
     assert quick.digest() == "ecb6be1e2858"
     real = replace(quick, datasets=[replace(quick.datasets[0], real_test="deepmimic")])
     assert real.digest() != quick.digest()
+
+
+def test_sim_to_real_training_table_pairs_epoch_counts():
+    import numpy as np
+
+    from benchmarks.sim_to_real_training import table
+
+    rng = np.random.default_rng(3)
+    real_seqs = np.repeat([f"c{i}/c{i}" for i in range(5)], 6)
+    synth_seqs = np.repeat([f"s{i}/walk" for i in range(6)], 5)
+
+    def group(mean, n):
+        return {m: [rng.normal(mean, 0.1, n) for _ in range(2)] for m in ("loc_rot_err", "sip_err")}
+
+    result = {
+        "errors": {
+            4: {"synthetic": group(6.0, 30), "real": group(12.0, 30)},
+            40: {"synthetic": group(3.0, 30), "real": group(7.5, 30)},
+        },
+        "sequences": {"synthetic": synth_seqs, "real": real_seqs},
+    }
+    lines = table(result, [4, 40])
+    row4 = next(x for x in lines if x.startswith("| 4 | loc_rot_err"))
+    row40 = next(x for x in lines if x.startswith("| 40 | loc_rot_err"))
+    cells4, cells40 = row4.split(" | "), row40.split(" | ")
+    assert float(cells4[4].split()[0]) == pytest.approx(2.0, abs=0.03) and row4.endswith("| – |")
+    assert float(cells40[4].split()[0]) == pytest.approx(2.5, abs=0.03)
+    assert cells40[5].startswith("-4.5")  # paired: real error at 40 epochs minus at 4
