@@ -496,6 +496,12 @@ def select_sensors(
     else:  # what the scorer will require (root-relative features: their root sensor)
         rooted = prepare_kwargs.get("normalization", "global") == "root_relative"
         needed = frozenset({ROOT_SITE}) if rooted else frozenset()
+    if not needed <= set(the_pool.names):
+        raise InputError(
+            f"root-relative features are relative to the pelvis sensor, so the search pool "
+            f"{list(the_pool.names)} must hold {sorted(needed)}: add it to the pool, or use "
+            f"normalization='global'"
+        )
     constraints = with_required_sites(constraints, needed)
     _check_references(full_pool, references, needed)
     check_k(k, len(the_pool))

@@ -114,6 +114,8 @@ def test_select_sensors_on_root_relative_features_keeps_the_pelvis(cache_dir, ti
     # refused before any training: a forbidden pelvis, a reference without it
     with pytest.raises(InputError, match=r"\['pelvis'\] are forbidden"):
         select_sensors(2, "backward", constraints={"forbidden": ["pelvis"]}, **common)
+    with pytest.raises(InputError, match="search pool .* must hold \\['pelvis'\\]"):
+        select_sensors(2, "backward", pool=["head", "left_wrist", "right_knee"], **common)
     with pytest.raises(InputError, match="reference 'imuposer' lacks"):
         select_sensors(
             2, "backward", references=("imuposer",), **{**common, "dataset": tiny_dataset}
