@@ -4,10 +4,14 @@ real test set (dataset entries with ``real_test``, :class:`benchmarks.config.Dat
 For every validated placement (retrained per seed) the section gives its synthetic and real
 test errors and their **gap ratio** (real over synthetic), and over all placements of an
 entry the **rank agreement** (Spearman) of their synthetic and real errors: whether a
-placement that is better on synthetic test data is also better on real data.  Intervals are
-cluster bootstraps over test sequences (each test set resampled on its own; seeds averaged
-per window first) and, for the rank agreement, over placements too.  Entries that share the
-real test set are compared on it, paired over the same windows and seeds.
+placement that is better on synthetic test data is also better on real data.  Intervals
+are cluster bootstraps over test sequences (each test set resampled on its own; seeds
+averaged per window first) and, for the rank agreement, over placements too, every
+placement of a replicate drawing the same sequences (they share the test set).  Entries
+that share the real test set are compared on it, paired over the same windows and seeds:
+real errors against the first entry and against the entry before, rank agreements against
+the entry before; an entry whose synthetic test set adds activities also gets its gap
+ratio on the activities every entry shares.
 
 Targets (issue 11): gap ratio <= 1.5 for all sites, placement rank agreement >= 0.7.
 
