@@ -9,6 +9,8 @@ from dataclasses import MISSING, asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from placement.data.windows import required_sites
+
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover
@@ -157,11 +159,14 @@ def load_config(path_or_name: str | Path) -> BenchmarkConfig:
     # root-relative features are relative to the pelvis sensor: a placement without it would
     # read a sensor it does not have, so every entry's placements must hold it (and entries
     # compared side by side must share their random placements)
-    rooted = [d.name for d in datasets if d.normalization == "root_relative"]
-    if rooted and "pelvis" not in raw.get("required", []):
+    needs = {d.name: required_sites(d.normalization) for d in datasets}
+    missing = sorted(set().union(*needs.values()) - set(raw.get("required", [])))
+    if missing:
+        rooted = [name for name, sites in needs.items() if sites]
         raise ValueError(
             f"{path}: datasets {rooted} use root-relative features, which need the pelvis "
-            f'sensor in every placement; add required = ["pelvis"] at the top of the config'
+            f"sensor in every placement; add required = {json.dumps(missing)} at the top of "
+            f"the config"
         )
     raw.setdefault("name", path.stem)
     return BenchmarkConfig(datasets=datasets, **raw)

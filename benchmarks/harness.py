@@ -77,10 +77,11 @@ def random_placement(
 ) -> tuple[str, ...]:
     """``k`` seeded random sites of ``pool`` in pool order, ``required`` among them (without
     required sites the draw is the one earlier versions made)."""
-    required = [n for n in pool.names if n in set(required)]
+    wanted = set(required)
+    required = [n for n in pool.names if n in wanted]
     if k < len(required):
         raise ValueError(f"k = {k} is smaller than the {len(required)} required sites {required}")
-    others = [n for n in pool.names if n not in set(required)]
+    others = [n for n in pool.names if n not in wanted]
     drawn = rng.choice(others, k - len(required), replace=False) if others else []
     return tuple(sorted([*required, *drawn], key=pool.names.index))
 
@@ -140,7 +141,7 @@ def run_benchmark(
         train_w, val_w, test_w, _ = data.split_windows(
             config.window, config.stride, seed=0, normalization=ds.normalization
         )
-        train_w, val_w, real_w = _extra_and_real(config, ds, train_w, val_w, log)
+        train_w, val_w, real_w = extra_and_real_windows(config, ds, train_w, val_w, log)
         if ds.sensors is not None:  # real sensors' readings to search and test on
             val_w = val_w.with_errors(ds.sensors, ds.draws, seed=0)
             test_w = test_w.with_errors(ds.sensors, ds.draws, seed=1)
@@ -259,7 +260,7 @@ def _search(config, ds, store, model, val_w, arch, common, counts, progress):
         counts["done"] += 1
 
 
-def _extra_and_real(config, ds, train_w, val_w, log):
+def extra_and_real_windows(config, ds, train_w, val_w, log):
     """Training windows with ``ds.train_extra``'s added, and ``ds.real_test``'s windows."""
     seen = set(train_w.subjects) | set(val_w.subjects)
     if ds.train_extra:

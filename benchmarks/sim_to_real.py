@@ -62,15 +62,6 @@ def _restrict(errs: tuple[np.ndarray, np.ndarray], keep: set[str]):
     return e[inside], q[inside]
 
 
-def _cluster_means(errs: np.ndarray, seqs: np.ndarray, rng, n_boot: int) -> np.ndarray:
-    """Bootstrap means of ``errs`` resampling whole sequences: shape (n_boot,)."""
-    names, inverse = np.unique(seqs, return_inverse=True)
-    sums = np.bincount(inverse, errs, minlength=len(names))
-    counts = np.bincount(inverse, minlength=len(names))
-    pick = rng.integers(0, len(names), (n_boot, len(names)))
-    return sums[pick].sum(1) / counts[pick].sum(1)
-
-
 def _cluster_sums(tests: list[tuple[np.ndarray, np.ndarray]]):
     """Per-sequence error sums (P, C) and window counts (C,) of P placements tested on the
     same windows, with the sequence names (C,)."""
@@ -106,7 +97,10 @@ def gap_ratio(
     """
     rng = np.random.default_rng(seed)
     point = float(real[0].mean() / synthetic[0].mean())
-    boots = _cluster_means(*real, rng, n_boot) / _cluster_means(*synthetic, rng, n_boot)
+    boots = (
+        _shared_cluster_means([real], rng, n_boot)[:, 0]
+        / _shared_cluster_means([synthetic], rng, n_boot)[:, 0]
+    )
     low, high = np.quantile(boots, [0.025, 0.975])
     return point, float(low), float(high)
 
@@ -156,11 +150,11 @@ def rank_agreement_difference(
         return stats.spearmanr([e.mean() for e, _ in real], [e.mean() for e, _ in synth]).statistic
 
     point = float(rho(real_b, synth_b) - rho(real_a, synth_a))
-    names = _cluster_sums(real_a)[0]
-    if not np.array_equal(names, _cluster_sums(real_b)[0]):
+    if not np.array_equal(real_a[0][1], real_b[0][1]):
         raise ValueError("the two entries must share their real test windows")
     rng = np.random.default_rng(seed)
-    pick = rng.integers(0, len(names), (n_boot, len(names)))
+    n_clusters = len(np.unique(real_a[0][1]))
+    pick = rng.integers(0, n_clusters, (n_boot, n_clusters))
     ra = _shared_cluster_means(real_a, rng, n_boot, pick)
     rb = _shared_cluster_means(real_b, rng, n_boot, pick)
     sa = _shared_cluster_means(synth_a, rng, n_boot)

@@ -28,7 +28,7 @@ from surrogates.model import build_surrogate
 from surrogates.training import TrainConfig, fit
 
 from .config import load_config
-from .harness import _extra_and_real
+from .harness import extra_and_real_windows
 from .sim_to_real import gap_ratio
 from .stats import fmt_paired
 
@@ -46,7 +46,7 @@ def run(entry: str, epochs: list[int], seeds: list[int], log=print) -> dict:
     train_w, val_w, test_w, _ = data.split_windows(
         cfg.window, cfg.stride, seed=0, normalization=ds.normalization
     )
-    train_w, val_w, real_w = _extra_and_real(cfg, ds, train_w, val_w, log)
+    train_w, val_w, real_w = extra_and_real_windows(cfg, ds, train_w, val_w, log)
     params = cfg.surrogate_params.get("transformer", {})
     groups = {"synthetic": test_w, "real": real_w}
     errors = {e: {g: {m: [] for m in METRICS} for g in groups} for e in epochs}

@@ -23,7 +23,7 @@ from placement.core.errors import IncompatibleError, InputError
 from placement.core.scoring import Scorer
 from placement.core.selection import Selection
 from placement.data.datasets import PoseDataset
-from placement.data.windows import ROOT_SITE, Windows
+from placement.data.windows import Windows, required_sites
 
 #: How subjects are split into (validation, test) fractions when a source prescribes no split.
 DEFAULT_SPLIT = (0.2, 0.2)
@@ -494,8 +494,7 @@ def select_sensors(
     if workbench is not None:
         needed = workbench.scorer.required_sites
     else:  # what the scorer will require (root-relative features: their root sensor)
-        rooted = prepare_kwargs.get("normalization", "global") == "root_relative"
-        needed = frozenset({ROOT_SITE}) if rooted else frozenset()
+        needed = required_sites(prepare_kwargs.get("normalization", "global"))
     if not needed <= set(the_pool.names):
         raise InputError(
             f"root-relative features are relative to the pelvis sensor, so the search pool "

@@ -283,14 +283,19 @@ def clip_coordination() -> CoordinationModel:
     return CoordinationModel.load(CLIP_COORDINATION_FILE)
 
 
-def _free(p: Pose, tr: Trial) -> None:
+def _free_motion(p: Pose, tr: Trial, model: CoordinationModel, gain: float) -> None:
+    """Joint angles from ``model``'s latent paths, slow wandering travel and heading."""
     rng = tr.rng
-    p.angles[:, 1:] += activity_coordination().sample(
-        tr.t, rng, spacing=float(rng.uniform(0.45, 0.9)) / tr.tempo, gain=1.2 * tr.amp
+    p.angles[:, 1:] += model.sample(
+        tr.t, rng, spacing=float(rng.uniform(0.45, 0.9)) / tr.tempo, gain=gain
     )
     wander = smooth_random(tr.t, rng, spacing=1.5, size=2)
     p.speed[:] = 0.5 * (1.0 + np.tanh(wander[:, 0] - 0.5))  # 0 to 1 m/s, mostly slow
     p.yaw += 60 * wander[:, 1]
+
+
+def _free(p: Pose, tr: Trial) -> None:
+    _free_motion(p, tr, activity_coordination(), gain=1.2 * tr.amp)
 
 
 #: Activities ``transitions`` blends: the upright ones.
@@ -338,13 +343,7 @@ EXTENDED_ACTIVITIES = {
 
 
 def _free_clips(p: Pose, tr: Trial) -> None:
-    rng = tr.rng
-    p.angles[:, 1:] += clip_coordination().sample(
-        tr.t, rng, spacing=float(rng.uniform(0.45, 0.9)) / tr.tempo, gain=tr.amp
-    )
-    wander = smooth_random(tr.t, rng, spacing=1.5, size=2)
-    p.speed[:] = 0.5 * (1.0 + np.tanh(wander[:, 0] - 0.5))
-    p.yaw += 60 * wander[:, 1]
+    _free_motion(p, tr, clip_coordination(), gain=tr.amp)
     p.ground = "body"  # the clips' floor work bends legs no stance would
 
 

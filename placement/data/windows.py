@@ -27,6 +27,14 @@ from placement.core.sites import SitePool
 #: The site root-relative features are taken relative to (TransPose's root sensor).
 ROOT_SITE = "pelvis"
 
+
+def required_sites(normalization: str) -> frozenset[str]:
+    """Sites every placement needs under ``normalization``: the pelvis for root-relative
+    features, whose every leaf orientation and acceleration is taken relative to the pelvis
+    sensor (a placement without it would read a sensor it does not have)."""
+    return frozenset({ROOT_SITE}) if normalization == "root_relative" else frozenset()
+
+
 #: Windows gathered per step when a frame-backed set is read whole (hashing, ``x``/``y``).
 _CHUNK = 256
 
@@ -238,10 +246,8 @@ class Windows:
 
     @property
     def required_sites(self) -> frozenset[str]:
-        """Sites every placement over these windows must hold: the pelvis for root-relative
-        features, whose every leaf orientation and acceleration is taken relative to the
-        pelvis sensor (a placement without it would read a sensor it does not have)."""
-        return frozenset({ROOT_SITE}) if self.normalization == "root_relative" else frozenset()
+        """Sites every placement over these windows must hold (:func:`required_sites`)."""
+        return required_sites(self.normalization)
 
     def check_placement(self, sites: Sequence[str]) -> None:
         """Raise :class:`InputError` when ``sites`` lacks a :attr:`required_sites` site."""
