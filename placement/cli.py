@@ -231,6 +231,10 @@ def _cmd_show(args: argparse.Namespace) -> int:
         motion = generate_motion(args.activity, body, rng, duration=args.duration)
     else:
         raise ValueError("name an ACTIVITY or a DeepMimic --clip")
+    if args.perturb:
+        from placement.data.augment import perturb_motion
+
+        motion = perturb_motion(motion, args.perturb, seed=args.seed)
     stick_figure_strip(motion, body, args.out, n_frames=args.frames)
     print(f"wrote {args.out}")
     return 0
@@ -483,6 +487,14 @@ def build_parser() -> argparse.ArgumentParser:
     sh.add_argument("--frames", type=int, default=8)
     sh.add_argument("--duration", type=float, default=4.0)
     sh.add_argument("--seed", type=int, default=0)
+    sh.add_argument(
+        "--perturb",
+        type=float,
+        default=0.0,
+        metavar="DEG",
+        help="draw a smooth random variation of it instead, DEG degrees in size (the clip "
+        "augmentation's, placement.data.augment.perturb_motion; seeded by --seed)",
+    )
     sh.set_defaults(func=_cmd_show)
 
     cv = sub.add_parser("convert-smpl", help="rewrite an SMPL model file as a plain .npz")

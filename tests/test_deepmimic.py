@@ -50,6 +50,12 @@ def test_clips_as_a_dataset_and_from_the_cli(tmp_path):
     out = tmp_path / "walk.png"
     assert main(["show", "--clip", "walk", "--out", str(out), "--frames", "4"]) == 0
     assert out.read_bytes()[:4] == b"\x89PNG"
+    varied = tmp_path / "walk-varied.png"
+    assert (
+        main(["show", "--clip", "walk", "--perturb", "10", "--out", str(varied), "--frames", "4"])
+        == 0
+    )
+    assert varied.read_bytes()[:4] == b"\x89PNG" and varied.read_bytes() != out.read_bytes()
     rc = main(
         [
             "select",
@@ -98,6 +104,42 @@ def test_held_out_clips_never_enter_training():
     n_train = sum(r.subject == "deepmimic:roll" for r in ds.recordings)
     assert n_train >= 6  # original + 2 retimed, all mirrored
     assert len(test.x) > 0 and len(train.x) > len(val.x)
+
+
+def test_perturbed_clips_are_variations_of_training_clips_only():
+    from placement.data.deepmimic import HELD_OUT_CLIPS, augment_clips
+
+    motions = deepmimic_motions(["roll", "kick", "walk"])  # training, validation, held out
+    out = augment_clips(motions, speeds=(0.8,), perturb=3, amplitude=6.0, mirror=True, seed=2)
+    # (2 clips + 2 retimed) x (1 + 3 variations), mirrored, and the held-out clip as recorded
+    assert len(out) == 4 * 4 * 2 + 1
+    held = [m for m in out if m.activity in HELD_OUT_CLIPS]
+    assert len(held) == 1 and "perturbation" not in held[0].meta
+    varied = [m for m in out if "perturbation" in m.meta]
+    assert len(varied) == 4 * 3 * 2
+    assert {m.subject for m in varied} == {"deepmimic:roll", "deepmimic:kick"}
+    assert len({m.meta["perturbation"]["seed"] for m in varied}) == 12  # mirrored share seeds
+    again = augment_clips(motions, speeds=(0.8,), perturb=3, amplitude=6.0, mirror=True, seed=2)
+    for a, b in zip(out, again, strict=True):
+        np.testing.assert_array_equal(a.rotations, b.rotations)
+
+
+def test_the_development_folds_never_hold_a_held_out_clip():
+    from benchmarks.sim_to_real_dev import folds, parse_variant
+    from placement.data.deepmimic import HELD_OUT_CLIPS, TRAINING_CLIPS, VALIDATION_CLIPS
+
+    dev = set(TRAINING_CLIPS) | set(VALIDATION_CLIPS)
+    fs = folds(64)
+    assert {clip for clip, _ in fs} == dev - {"run"}  # run is shorter than a window
+    for clip, train in fs:
+        assert clip not in train and set(train) == dev - {clip}
+        assert not (set(train) | {clip}) & set(HELD_OUT_CLIPS)
+    assert parse_variant("p:perturb=4,amplitude=8,speeds=0.8/1.25,mirror=true") == (
+        "p",
+        {"perturb": 4, "amplitude": 8.0, "speeds": [0.8, 1.25], "mirror": True},
+    )
+    with pytest.raises(SystemExit, match="held"):
+        parse_variant("p:held=1")
 
 
 def test_retimed_clip_is_faster_and_blend_joins_two_clips():

@@ -1,4 +1,4 @@
-"""Augmenting recorded motion: blends of two clips.
+"""Augmenting recorded motion: blends of two clips, and smooth perturbations of one.
 
 Retiming and mirroring are :meth:`~placement.body.motion.Motion.retimed` and
 :meth:`~placement.body.motion.Motion.mirrored`.
@@ -7,9 +7,11 @@ Retiming and mirroring are :meth:`~placement.body.motion.Motion.retimed` and
 from __future__ import annotations
 
 import numpy as np
+from scipy.interpolate import CubicSpline
 from scipy.spatial.transform import Rotation
 
 from placement.body.motion import Motion
+from placement.body.rom import JOINT_LIMITS, soft_limit
 
 
 def _heading(root: np.ndarray) -> np.ndarray:
@@ -70,4 +72,165 @@ def blend_motions(a: Motion, b: Motion, overlap: float = 0.5) -> Motion:
         activity=f"{a.activity}+{b.activity}",
         source=a.source,
         meta={"blend": [a.activity, b.activity], "overlap_s": overlap},
+    )
+
+
+#: A joint whose middle Euler angle comes closer than this to +-90 degrees (gimbal lock, where
+#: the outer two angles are ill-defined) in every order is left as recorded by
+#: :func:`perturb_motion`.
+_GIMBAL_MARGIN = 15.0
+#: Joints the recording moves through less than this (degrees, on every axis) are held still
+#: by :func:`perturb_motion`: the recording does not animate them.
+_STILL = 1.0
+#: A joint axis with at least this range (degrees) varies by the full amplitude in
+#: :func:`perturb_motion`; a narrower one by its share of it.
+_FULL_RANGE = 90.0
+#: Intrinsic Tait-Bryan orders, the generator's (XYZ, in which the ranges of motion are
+#: given) first.
+_ORDERS = ("XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX")
+
+
+def _joint_angles(rot: Rotation, centre: np.ndarray | None) -> tuple[str, np.ndarray, float]:
+    """One joint's Euler angles (T, 3) along a motion, continuous in time: the order, the
+    angles and their smallest distance from gimbal lock, degrees.
+
+    The generator's XYZ order is kept when it stays clear of gimbal lock, with the one of
+    its two decompositions nearer ``centre`` (the range of motion's centre; ``None`` for
+    scipy's); otherwise the order that stays clearest.  Angles are unwrapped across +-180,
+    so a smooth offset added to them is a smooth rotation path.
+    """
+    margins = {}
+    for order in _ORDERS:
+        margins[order] = float((90.0 - np.abs(rot.as_euler(order, degrees=True)[:, 1])).min())
+        if order == "XYZ" and margins[order] > _GIMBAL_MARGIN:
+            break
+    order = "XYZ" if margins["XYZ"] > _GIMBAL_MARGIN else max(margins, key=margins.get)
+    a = rot.as_euler(order, degrees=True)
+    if order == "XYZ" and centre is not None:
+        twin = np.stack(
+            [a[:, 0] + 180.0, np.where(a[:, 1] >= 0, 180.0, -180.0) - a[:, 1], a[:, 2] + 180.0],
+            -1,
+        )
+
+        def far(x):
+            return np.abs((x - centre + 180.0) % 360.0 - 180.0).sum(-1).mean()
+
+        if far(twin) < far(a):
+            a = twin
+    return order, np.unwrap(a, period=360.0, axis=0), margins[order]
+
+
+def perturb_motion(
+    motion: Motion,
+    amplitude: float = 10.0,
+    *,
+    root_amplitude: float | None = None,
+    period: float = 0.5,
+    seed: int = 0,
+    limits: np.ndarray = JOINT_LIMITS,
+) -> Motion:
+    """A smooth random variation of a recorded motion: another performance of it.
+
+    Every joint the recording animates gets an offset on each of its three Euler angles, a
+    cubic spline through independent normal knots every ``period`` seconds, so the variation
+    is twice differentiable.  The knots' standard deviation is ``amplitude`` degrees on an
+    axis whose range spans at least 90 degrees and that share of it on a narrower one (a
+    knee's ab/adduction, the spine's segments).  The root's
+    orientation gets such an offset too (``root_amplitude``, default half of ``amplitude``),
+    as a rotation in its own frame; root translation is kept.
+
+    Joint limits.  Angles are in the generator's XYZ convention where the recording keeps a
+    joint clear of gimbal lock there; the offset angles then pass through the generator's
+    smooth limiter (:func:`placement.body.rom.soft_limit`) with the joint's range of motion
+    widened to the angles the recording itself reaches, so the variation never leaves the
+    range of motion or the recording's.  Joints whose XYZ angles pass within 15 degrees of
+    gimbal lock (an elbow flexed past 90 degrees is one) use the Tait-Bryan order that
+    stays clearest, and are limited to the recording's own angles widened by ``amplitude``.
+
+    Joints left as recorded: those the recording holds still (they move less than 1 degree:
+    the recording does not animate them) and those near gimbal lock in every order.
+
+    Parameters
+    ----------
+    motion : Motion
+    amplitude : float
+        Degrees, standard deviation of the knots of each joint angle's offset.
+    root_amplitude : float, optional
+        Degrees, the same for the root orientation's offset (about its own axes).
+    period : float
+        Seconds between knots: the offset's time scale.
+    seed : int
+    limits : ndarray, shape (24, 3, 2)
+        Ranges of motion in XYZ angles, degrees (:data:`placement.body.rom.JOINT_LIMITS`);
+        NaN rows (the root) are free.
+
+    Returns
+    -------
+    Motion
+        Labels kept; ``meta["perturbation"]`` records the parameters and each perturbed
+        joint's Euler order.
+    """
+    if not np.isfinite(amplitude) or amplitude < 0:
+        raise ValueError(f"amplitude must be a non-negative number of degrees; got {amplitude}")
+    if not np.isfinite(period) or period <= 0:
+        raise ValueError(f"period must be a positive number of seconds; got {period}")
+    root_amp = 0.5 * amplitude if root_amplitude is None else float(root_amplitude)
+    if not np.isfinite(root_amp) or root_amp < 0:
+        raise ValueError(f"root_amplitude must be a non-negative number of degrees; got {root_amp}")
+    if amplitude == 0 and root_amp == 0:
+        return motion
+    rng = np.random.default_rng(seed)
+    times = np.arange(motion.n_frames) / motion.fps
+    # knots every ``period`` from 0 past the end: the same offsets at any frame rate
+    n_knots = max(4, int(np.ceil(motion.duration / period)) + 1)
+    knots = period * np.arange(n_knots)
+
+    def offsets(scale: float, width: int) -> np.ndarray:
+        values = rng.normal(0.0, 1.0, (n_knots, width)) * scale
+        return CubicSpline(knots, values, axis=0)(times)
+
+    n_joints = motion.rotations.shape[1]
+    # drawn for every joint, perturbed or not, so one joint's treatment leaves the others'
+    # offsets as they are
+    joint_noise = offsets(amplitude, n_joints * 3).reshape(-1, n_joints, 3)
+    root_noise = offsets(root_amp, 3)
+
+    rot = motion.rotations.astype(np.float64).copy()
+    orders = {}
+    for j in range(n_joints):
+        if np.isnan(limits[j]).any():
+            continue
+        r = Rotation.from_matrix(rot[:, j])
+        order, angles, margin = _joint_angles(r, limits[j].mean(-1))
+        lo, hi = angles.min(0), angles.max(0)
+        if (hi - lo).max() <= _STILL or margin <= _GIMBAL_MARGIN:
+            continue
+        if order == "XYZ":
+            bounds = np.stack([np.fmin(limits[j, :, 0], lo), np.fmax(limits[j, :, 1], hi)], -1)
+        else:
+            bounds = np.stack([lo - amplitude, hi + amplitude], -1)
+        # an axis varies in proportion to its range (up to _FULL_RANGE): full-size offsets on
+        # a knee's +-5 degree ab/adduction would bend through the limiter within a few frames
+        scale = np.minimum(1.0, (bounds[:, 1] - bounds[:, 0]) / _FULL_RANGE)
+        new = soft_limit(angles + scale * joint_noise[:, j], bounds)
+        rot[:, j] = Rotation.from_euler(order, new, degrees=True).as_matrix()
+        orders[j] = order
+    rot[:, 0] = rot[:, 0] @ Rotation.from_euler("XYZ", root_noise, degrees=True).as_matrix()
+    return Motion(
+        rot.astype(np.float32),
+        motion.translation,
+        motion.fps,
+        subject=motion.subject,
+        activity=motion.activity,
+        source=motion.source,
+        meta={
+            **motion.meta,
+            "perturbation": {
+                "amplitude": float(amplitude),
+                "root_amplitude": root_amp,
+                "period": float(period),
+                "seed": int(seed),
+                "orders": orders,
+            },
+        },
     )

@@ -55,7 +55,7 @@ from placement.body.motion import TARGET_FPS, Motion, interpolate_positions, int
 from placement.body.rom import joint_angles
 from placement.body.skeleton import Skeleton
 from placement.core.sites import SMPL_SITES, SitePool
-from placement.data.augment import blend_motions
+from placement.data.augment import blend_motions, perturb_motion
 from placement.data.datasets import PoseDataset, from_motions
 from placement.data.extended_activities import (
     CLIP_COORDINATION_FILE,
@@ -231,10 +231,14 @@ def augment_clips(
     speeds: Iterable[float] = (),
     mirror: bool = False,
     blends: int = 0,
+    perturb: int = 0,
+    amplitude: float = 10.0,
     seed: int = 0,
 ) -> list[Motion]:
     """The clips plus retimed copies (one per factor in ``speeds``), then ``blends`` cross-fades
-    of two clips (drawn with ``seed``; the first clip's subject), then every one mirrored.
+    of two clips (drawn with ``seed``; the first clip's subject), then ``perturb`` smooth
+    random variations of each of those (:func:`placement.data.augment.perturb_motion`,
+    ``amplitude`` degrees), then every one mirrored.
 
     Clips of :data:`HELD_OUT_CLIPS` are returned as they are: augmenting the evaluation set
     would only change what is measured.
@@ -254,6 +258,13 @@ def augment_clips(
         a, b = group[i], group[j]
         overlap = min(0.5, 0.5 * min(a.duration, b.duration))
         out.append(blend_motions(a, b, overlap))
+    if perturb:
+        seeds = rng.integers(0, 2**31, (len(out), perturb))
+        out += [
+            perturb_motion(m, amplitude, seed=int(v))
+            for m, row in zip(out, seeds, strict=True)
+            for v in row
+        ]
     if mirror:
         out += [m.mirrored() for m in out]
     return out + held
@@ -273,6 +284,8 @@ def deepmimic_dataset(
     speeds: Iterable[float] = (),
     mirror: bool = False,
     blends: int = 0,
+    perturb: int = 0,
+    amplitude: float = 10.0,
     seed: int = 0,
 ) -> PoseDataset:
     """The clips with IMUs synthesised on the built-in skeleton (``skeleton``, 1.70 m by
@@ -286,12 +299,18 @@ def deepmimic_dataset(
         A part of the leave-clips-out protocol (module docstring).  The dataset's
         ``preferred_split`` is that protocol, so ``prepare("deepmimic")`` trains on the
         training clips, stops early on the validation clips and tests on the held-out ones.
-    speeds, mirror, blends, seed
+    speeds, mirror, blends, perturb, amplitude, seed
         Augmentation of the non-held-out clips (:func:`augment_clips`).
     """
     names = list(names) if names is not None else list(clips_of(part))
     motions = augment_clips(
-        deepmimic_motions(names), speeds=speeds, mirror=mirror, blends=blends, seed=seed
+        deepmimic_motions(names),
+        speeds=speeds,
+        mirror=mirror,
+        blends=blends,
+        perturb=perturb,
+        amplitude=amplitude,
+        seed=seed,
     )
     ds = from_motions(motions, skeleton or Skeleton(), pool, smoothing=smoothing, name="deepmimic")
     present = set(ds.subjects)
