@@ -60,11 +60,20 @@ def test_shipped_configs_load():
         d.real_test == "deepmimic" and d.real_params == {"part": "test"} for d in s2r.datasets
     )
     assert any(d.train_extra == "deepmimic" for d in s2r.datasets)
+    from benchmarks.config import CONFIG_DIR
+
+    shipped = {p.stem: load_config(p.stem) for p in CONFIG_DIR.glob("*.toml")}
+    assert {"sim_to_real_root", "sim_to_real_clips"} <= set(shipped)
     # an entry's features are computed one way for its training and its test data alike
-    for d in load_config("sim_to_real_smooth").datasets:
-        n = d.params.get("smoothing", 1)
-        assert d.real_params.get("smoothing", 1) == n
-        assert d.train_extra is None or d.train_extra_params.get("smoothing", 1) == n
+    for config in shipped.values():
+        for d in config.datasets:
+            n = d.params.get("smoothing", 1)
+            assert d.real_test is None or d.real_params.get("smoothing", 1) == n
+            assert d.train_extra is None or d.train_extra_params.get("smoothing", 1) == n
+    varied = {d.name: d.train_extra_params for d in shipped["sim_to_real_clips"].datasets}
+    assert (
+        varied["clips_varied"]["perturb"] == 4 and "perturb" not in varied["extended_clips_n4_root"]
+    )
 
 
 def test_config_refuses_a_real_test_set_synthesised_differently(tmp_path):
@@ -447,3 +456,40 @@ def test_sim_to_real_training_table_pairs_epoch_counts():
     assert float(cells4[4].split()[0]) == pytest.approx(2.0, abs=0.03) and row4.endswith("| – |")
     assert float(cells40[4].split()[0]) == pytest.approx(2.5, abs=0.03)
     assert cells40[5].startswith("-4.5")  # paired: real error at 40 epochs minus at 4
+
+
+def test_sim_to_real_dev_table_pairs_variants_by_clip():
+    import numpy as np
+
+    from benchmarks.sim_to_real_dev import table
+
+    rng = np.random.default_rng(4)
+    clips = [f"c{i}" for i in range(9)]
+    real_seqs = np.repeat(clips, 4)
+    synth_seqs = np.repeat([f"s{i}/walk" for i in range(6)], 5)
+
+    def group(mean, n):
+        return {m: rng.normal(mean, 0.1, (1, n)) for m in ("loc_rot_err", "sip_err")}
+
+    result = {
+        "errors": {
+            "base": {"synthetic": group(5.0, 30), "real": group(12.0, 36)},
+            "varied": {"synthetic": group(5.0, 30), "real": group(9.0, 36)},
+        },
+        "sequences": {"synthetic": synth_seqs, "real": real_seqs},
+        "clips": clips,
+    }
+    lines = table(result, [("base", {}), ("varied", {"perturb": 4})])
+    base = next(x for x in lines if x.startswith("| base | loc_rot_err"))
+    varied = next(x for x in lines if x.startswith("| varied | loc_rot_err"))
+    assert base.endswith("| – |") and float(base.split(" | ")[4].split()[0]) == pytest.approx(
+        2.4, abs=0.03
+    )
+    diff = varied.split(" | ")[5]
+    assert float(diff.split()[0]) == pytest.approx(-3.0, abs=0.05)
+    assert "p=0.0039" in diff  # nine clips: the sign-flip floor, 2 / 2**9
+    per_clip = [
+        x.strip("| ").split(" | ") for x in lines if x.startswith("| c") and "clip" not in x
+    ]
+    assert [c[0] for c in per_clip] == clips
+    assert all(abs(float(c[1]) - 12) < 0.2 and abs(float(c[2]) - 9) < 0.2 for c in per_clip)
