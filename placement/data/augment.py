@@ -135,17 +135,19 @@ def perturb_motion(
     cubic spline through independent normal knots every ``period`` seconds, so the variation
     is twice differentiable.  The knots' standard deviation is ``amplitude`` degrees on an
     axis whose range spans at least 90 degrees and that share of it on a narrower one (a
-    knee's ab/adduction, the spine's segments).  The root's
-    orientation gets such an offset too (``root_amplitude``, default half of ``amplitude``),
-    as a rotation in its own frame; root translation is kept.
+    knee's ab/adduction, the spine's segments).  The root's orientation gets such an offset
+    too (``root_amplitude``, default half of ``amplitude``), as a rotation in its own frame;
+    root translation is kept.
 
     Joint limits.  Angles are in the generator's XYZ convention where the recording keeps a
     joint clear of gimbal lock there; the offset angles then pass through the generator's
     smooth limiter (:func:`placement.body.rom.soft_limit`) with the joint's range of motion
-    widened to the angles the recording itself reaches, so the variation never leaves the
-    range of motion or the recording's.  Joints whose XYZ angles pass within 15 degrees of
-    gimbal lock (an elbow flexed past 90 degrees is one) use the Tait-Bryan order that
-    stays clearest, and are limited to the recording's own angles widened by ``amplitude``.
+    widened to take in the angles the recording itself reaches, so a variation never leaves
+    that range.  (The limiter's bend, 5 % of the range wide, also draws the recording's own
+    extreme angles in by up to 3.5 % of the range.)  Joints whose XYZ angles pass within 15
+    degrees of gimbal lock (an elbow flexed past 90 degrees is one) use the Tait-Bryan order
+    that stays clearest, and are limited to the recording's own angles widened by
+    ``amplitude``.
 
     Joints left as recorded: those the recording holds still (they move less than 1 degree:
     the recording does not animate them) and those near gimbal lock in every order.
