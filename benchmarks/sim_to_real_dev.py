@@ -9,10 +9,11 @@ once; choosing between generator or augmentation settings by their score there w
 them.  This protocol makes the choice on the ten others instead.  For each of those at least
 one window long (``run`` is shorter, so it only ever trains) one fold trains the entry's
 surrogate for all 24 sites on the entry's synthetic data plus the *other* clips, augmented as
-the variant says, and tests on the left-out clip (windows every 8 frames).  Every variant uses
-the same folds, synthetic windows and seeds, so variants are compared paired, per window,
-with the bootstrap and sign-flip test clustered by clip: nine clusters, so p can reach
-2/2**9 = 0.004 (five held-out clips stop at 0.0625).
+the variant says, and tests on the left-out clip (windows every 8 frames).  The entry, its
+data, windows, surrogate size and retraining come from the ``sim_to_real_root`` config.
+Every variant uses the same folds, synthetic windows and seeds, so variants are compared
+paired, per window, with the bootstrap and sign-flip test clustered by clip: nine clusters,
+so p can reach 2/2**9 = 0.004 (five held-out clips stop at 0.0625).
 
 A variant is ``name:key=value,...`` with keys of
 :func:`placement.data.deepmimic.augment_clips` (``speeds`` as ``0.8/1.25``); unset keys take

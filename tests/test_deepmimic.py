@@ -119,6 +119,8 @@ def test_perturbed_clips_are_variations_of_training_clips_only():
     assert len(varied) == 4 * 3 * 2
     assert {m.subject for m in varied} == {"deepmimic:roll", "deepmimic:kick"}
     assert len({m.meta["perturbation"]["seed"] for m in varied}) == 12  # mirrored share seeds
+    with pytest.raises(ValueError, match="whole number"):
+        augment_clips(motions, perturb=1.5)
     again = augment_clips(motions, speeds=(0.8,), perturb=3, amplitude=6.0, mirror=True, seed=2)
     for a, b in zip(out, again, strict=True):
         np.testing.assert_array_equal(a.rotations, b.rotations)

@@ -243,6 +243,11 @@ def augment_clips(
     Clips of :data:`HELD_OUT_CLIPS` are returned as they are: augmenting the evaluation set
     would only change what is measured.
     """
+    if isinstance(perturb, bool) or not isinstance(perturb, (int, np.integer)) or perturb < 0:
+        raise ValueError(
+            f"perturb is how many variations of each clip to add: a whole number >= 0; "
+            f"got {perturb!r}"
+        )
     held = [m for m in motions if m.activity in HELD_OUT_CLIPS]
     out = [m for m in motions if m.activity not in HELD_OUT_CLIPS]
     originals = list(out)
