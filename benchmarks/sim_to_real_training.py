@@ -2,13 +2,14 @@
 entry retrained for several epoch counts, tested on its synthetic test subjects and on the
 held-out clips.
 
-    python -m benchmarks.sim_to_real_training [--entry extended_clips_n4_root]
-        [--epochs 4 16 40] [--seeds 0 1] [--out sim_to_real_training.json]
+    python -m benchmarks.sim_to_real_training [--config sim_to_real_root]
+        [--entry extended_clips_n4_root] [--epochs 4 16 40] [--seeds 0 1]
+        [--out sim_to_real_training.json]
 
-The config is ``sim_to_real_root`` (its data, windows and surrogate size); every run uses
-the same windows and seeds, so the epoch counts are compared paired (real error minus that
-of the fewest epochs, bootstrap over clips) and each gap ratio has its cluster-bootstrap
-interval (:func:`benchmarks.sim_to_real.gap_ratio`).  Early stopping is off
+The config (default ``sim_to_real_root``) gives the data, windows and surrogate size; every
+run uses the same windows and seeds, so the epoch counts are compared paired (real error
+minus that of the fewest epochs, bootstrap over clips) and each gap ratio has its
+cluster-bootstrap interval (:func:`benchmarks.sim_to_real.gap_ratio`).  Early stopping is off
 (``patience = epochs``): the runs differ in length only.
 """
 
@@ -35,13 +36,15 @@ from .stats import fmt_paired
 METRICS = ("loc_rot_err", "sip_err")
 
 
-def run(entry: str, epochs: list[int], seeds: list[int], log=print) -> dict:
+def run(
+    entry: str, epochs: list[int], seeds: list[int], log=print, config: str = "sim_to_real_root"
+) -> dict:
     """Per-window errors ``{epochs: {group: {metric: (seeds, windows)}}}`` and sequences."""
-    cfg = load_config("sim_to_real_root")
+    cfg = load_config(config)
     ds = next((d for d in cfg.datasets if d.name == entry), None)
     if ds is None:
         names = ", ".join(d.name for d in cfg.datasets)
-        raise SystemExit(f"no entry {entry!r} in sim_to_real_root; entries: {names}")
+        raise SystemExit(f"no entry {entry!r} in {config}; entries: {names}")
     data = load_dataset(ds.spec, seed=0, **ds.params)
     train_w, val_w, test_w, _ = data.split_windows(
         cfg.window, cfg.stride, seed=0, normalization=ds.normalization
@@ -101,13 +104,14 @@ def table(result: dict, epochs: list[int]) -> list[str]:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--config", default="sim_to_real_root")
     ap.add_argument("--entry", default="extended_clips_n4_root")
     ap.add_argument("--epochs", type=int, nargs="+", default=[4, 16, 40])
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
     ap.add_argument("--out", default="sim_to_real_training.json")
     args = ap.parse_args(argv)
     epochs = sorted(args.epochs)
-    result = run(args.entry, epochs, args.seeds)
+    result = run(args.entry, epochs, args.seeds, config=args.config)
     print("\n".join(table(result, epochs)))
     with open(args.out, "w") as f:
         json.dump(
