@@ -30,7 +30,6 @@ import time
 
 import numpy as np
 
-from placement.api import load_dataset
 from placement.body.skeleton import Skeleton
 from placement.data import deepmimic
 from placement.data.datasets import from_motions
@@ -41,8 +40,8 @@ from surrogates.evaluation import predict_batched
 from surrogates.model import build_surrogate
 from surrogates.training import TrainConfig, fit
 
-from .config import load_config
 from .sim_to_real import gap_ratio
+from .sim_to_real_training import errors_json, load_entry
 from .stats import fmt_paired
 
 METRICS = ("loc_rot_err", "sip_err")
@@ -72,32 +71,36 @@ def parse_variant(text: str) -> tuple[str, dict]:
     return name or text, params
 
 
-def folds(window: int) -> list[tuple[str, list[str]]]:
+DEV_CLIPS = deepmimic.TRAINING_CLIPS + deepmimic.VALIDATION_CLIPS
+
+
+def folds(window: int, motions: dict | None = None) -> list[tuple[str, list[str]]]:
     """``(left-out clip, training clips)`` for every non-held-out clip with at least one
-    window; the held-out clips are in none."""
-    names = deepmimic.TRAINING_CLIPS + deepmimic.VALIDATION_CLIPS
-    long_enough = sorted(
-        m.activity for m in deepmimic.deepmimic_motions(names) if m.n_frames >= window
-    )
-    return [(clip, [c for c in names if c != clip]) for clip in long_enough]
+    window; the held-out clips are in none.  ``motions``: the clips by name, if loaded."""
+    motions = motions or {m.activity: m for m in deepmimic.deepmimic_motions(DEV_CLIPS)}
+    long_enough = sorted(c for c in DEV_CLIPS if motions[c].n_frames >= window)
+    return [(clip, [c for c in DEV_CLIPS if c != clip]) for clip in long_enough]
 
 
 def run(entry: str, variants: list[tuple[str, dict]], seeds: list[int], log=print) -> dict:
     """Per-window errors ``{variant: {group: {metric: (seeds, windows)}}}`` and sequences;
     group ``"real"`` concatenates the folds' left-out clips, ``"synthetic"`` averages the
     folds' errors on the entry's synthetic test windows."""
-    cfg = load_config("sim_to_real_root")
-    ds = next((d for d in cfg.datasets if d.name == entry), None)
-    if ds is None or ds.train_extra != "deepmimic":
-        names = ", ".join(d.name for d in cfg.datasets if d.train_extra == "deepmimic")
-        raise SystemExit(f"no entry {entry!r} with DeepMimic training clips; entries: {names}")
-    data = load_dataset(ds.spec, seed=0, **ds.params)
-    train_w, val_w, test_w, _ = data.split_windows(
-        cfg.window, cfg.stride, seed=0, normalization=ds.normalization
+    cfg, ds, data, (train_w, val_w, test_w) = load_entry(
+        "sim_to_real_root", entry, extra="deepmimic"
     )
     extra_params = {k: v for k, v in ds.train_extra_params.items() if k in AUGMENT_KEYS}
     smoothing = ds.train_extra_params.get("smoothing", 1)
-    fold_clips = folds(cfg.window)
+    real_smoothing = ds.real_params.get("smoothing", 1)
+    clips = {m.activity: m for m in deepmimic.deepmimic_motions(DEV_CLIPS)}
+    fold_clips = folds(cfg.window, clips)
+    # the left-out clips' windows, the same for every variant
+    held_windows = {
+        clip: from_motions([clips[clip]], Skeleton(), data.pool, smoothing=real_smoothing).windows(
+            cfg.window, TEST_STRIDE, normalization=ds.normalization
+        )
+        for clip, _ in fold_clips
+    }
     params = cfg.surrogate_params.get("transformer", {})
     errors: dict = {}
     real_seqs: list[str] = []
@@ -108,13 +111,10 @@ def run(entry: str, variants: list[tuple[str, dict]], seeds: list[int], log=prin
         seqs: list[str] = []
         for clip, others in fold_clips:
             start = time.perf_counter()
-            motions = deepmimic.augment_clips(deepmimic.deepmimic_motions(others), **augment)
-            extra = from_motions(
-                motions, Skeleton(), data.pool, smoothing=smoothing, name="deepmimic"
-            )
+            motions = deepmimic.augment_clips([clips[c] for c in others], **augment)
+            extra = from_motions(motions, Skeleton(), data.pool, smoothing=smoothing)
             extra_w = extra.windows(cfg.window, cfg.stride, normalization=ds.normalization)
-            held = deepmimic.deepmimic_dataset([clip], smoothing=ds.real_params.get("smoothing", 1))
-            held_w = held.windows(cfg.window, TEST_STRIDE, normalization=ds.normalization)
+            held_w = held_windows[clip]
             fold_train = Windows.concat([train_w, extra_w])
             seqs += [clip] * len(held_w)
             for i, seed in enumerate(seeds):
@@ -202,13 +202,7 @@ def main(argv=None) -> int:
         json.dump(
             {
                 "config": {**vars(args), "variants": dict(variants)},
-                "errors": {
-                    v: {
-                        g: {m: np.asarray(x).round(5).tolist() for m, x in gm.items()}
-                        for g, gm in ge.items()
-                    }
-                    for v, ge in result["errors"].items()
-                },
+                "errors": errors_json(result["errors"]),
                 "sequences": {g: np.asarray(s).tolist() for g, s in result["sequences"].items()},
             },
             f,

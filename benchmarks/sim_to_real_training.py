@@ -36,19 +36,39 @@ from .stats import fmt_paired
 METRICS = ("loc_rot_err", "sip_err")
 
 
-def run(
-    entry: str, epochs: list[int], seeds: list[int], log=print, config: str = "sim_to_real_root"
-) -> dict:
-    """Per-window errors ``{epochs: {group: {metric: (seeds, windows)}}}`` and sequences."""
+def load_entry(config: str, entry: str, extra: str | None = None):
+    """``(config, entry, dataset, (train, val, test) windows)`` of a benchmark config's
+    dataset entry named ``entry``: its synthetic data split as the harness splits it.
+    ``extra`` requires the entry's ``train_extra`` to be that dataset spec."""
     cfg = load_config(config)
-    ds = next((d for d in cfg.datasets if d.name == entry), None)
+    fits = [d for d in cfg.datasets if extra is None or d.train_extra == extra]
+    ds = next((d for d in fits if d.name == entry), None)
     if ds is None:
-        names = ", ".join(d.name for d in cfg.datasets)
-        raise SystemExit(f"no entry {entry!r} in {config}; entries: {names}")
+        names = ", ".join(d.name for d in fits)
+        which = f" with {extra} training data" if extra else ""
+        raise SystemExit(f"no entry {entry!r}{which} in {config}; entries: {names}")
     data = load_dataset(ds.spec, seed=0, **ds.params)
     train_w, val_w, test_w, _ = data.split_windows(
         cfg.window, cfg.stride, seed=0, normalization=ds.normalization
     )
+    return cfg, ds, data, (train_w, val_w, test_w)
+
+
+def errors_json(errors: dict) -> dict:
+    """Nested ``{key: {group: {metric: array}}}`` errors as JSON-ready lists (5 decimals)."""
+    return {
+        str(k): {
+            g: {m: np.asarray(x).round(5).tolist() for m, x in gm.items()} for g, gm in ge.items()
+        }
+        for k, ge in errors.items()
+    }
+
+
+def run(
+    entry: str, epochs: list[int], seeds: list[int], log=print, config: str = "sim_to_real_root"
+) -> dict:
+    """Per-window errors ``{epochs: {group: {metric: (seeds, windows)}}}`` and sequences."""
+    cfg, ds, _, (train_w, val_w, test_w) = load_entry(config, entry)
     train_w, val_w, real_w = extra_and_real_windows(cfg, ds, train_w, val_w, log)
     params = cfg.surrogate_params.get("transformer", {})
     groups = {"synthetic": test_w, "real": real_w}
@@ -117,13 +137,7 @@ def main(argv=None) -> int:
         json.dump(
             {
                 "config": vars(args),
-                "errors": {
-                    str(e): {
-                        g: {m: np.asarray(v).round(5).tolist() for m, v in gm.items()}
-                        for g, gm in ge.items()
-                    }
-                    for e, ge in result["errors"].items()
-                },
+                "errors": errors_json(result["errors"]),
                 "sequences": {g: s.tolist() for g, s in result["sequences"].items()},
             },
             f,

@@ -106,6 +106,21 @@ def _wrap(a: np.ndarray) -> np.ndarray:
     return (a + 180.0) % 360.0 - 180.0
 
 
+def twin_angles(angles: np.ndarray) -> np.ndarray:
+    """The other XYZ decomposition (..., 3) of the same rotations: ``(x + 180, 180 - y,
+    z + 180)``, wrapped into [-180, 180)."""
+    x, y, z = angles[..., 0], angles[..., 1], angles[..., 2]
+    return np.stack(
+        [_wrap(x + 180.0), np.where(y >= 0, 180.0 - y, -180.0 - y), _wrap(z + 180.0)], -1
+    )
+
+
+def distance_from(angles: np.ndarray, centre: np.ndarray) -> np.ndarray:
+    """Summed absolute angle differences (...,) of XYZ angles (..., 3) from ``centre``,
+    degrees, each taken the short way round."""
+    return np.abs(_wrap(angles - centre)).sum(-1)
+
+
 def joint_angles(rotations: np.ndarray, limits: np.ndarray = JOINT_LIMITS) -> np.ndarray:
     """The XYZ angles of local joint rotations: the inverse of the generator's
     ``Rotation.from_euler("XYZ", angles)``, e.g. to fit a coordination model to mocap.
@@ -130,13 +145,9 @@ def joint_angles(rotations: np.ndarray, limits: np.ndarray = JOINT_LIMITS) -> np
     r = np.asarray(rotations, dtype=np.float64)
     flat = Rotation.from_matrix(r.reshape(-1, 3, 3)).as_euler("XYZ", degrees=True)
     angles = flat.reshape(*r.shape[:-2], 3)
-    x, y, z = angles[..., 0], angles[..., 1], angles[..., 2]
-    twin = np.stack(
-        [_wrap(x + 180.0), np.where(y >= 0, 180.0 - y, -180.0 - y), _wrap(z + 180.0)], -1
-    )
+    twin = twin_angles(angles)
     centre = limits.mean(-1)
     free = np.isnan(centre).any(-1)
     centre = np.where(np.isnan(centre), 0.0, centre)
-    far = np.abs(_wrap(angles - centre)).sum(-1)
-    near_twin = (np.abs(_wrap(twin - centre)).sum(-1) < far) & ~free
+    near_twin = (distance_from(twin, centre) < distance_from(angles, centre)) & ~free
     return np.where(near_twin[..., None], twin, _wrap(angles))

@@ -11,7 +11,7 @@ from scipy.interpolate import CubicSpline
 from scipy.spatial.transform import Rotation
 
 from placement.body.motion import Motion
-from placement.body.rom import JOINT_LIMITS, soft_limit
+from placement.body.rom import JOINT_LIMITS, distance_from, soft_limit, twin_angles
 
 
 def _heading(root: np.ndarray) -> np.ndarray:
@@ -99,23 +99,17 @@ def _joint_angles(rot: Rotation, centre: np.ndarray | None) -> tuple[str, np.nda
     scipy's); otherwise the order that stays clearest.  Angles are unwrapped across +-180,
     so a smooth offset added to them is a smooth rotation path.
     """
-    margins = {}
+    angles, margins = {}, {}
     for order in _ORDERS:
-        margins[order] = float((90.0 - np.abs(rot.as_euler(order, degrees=True)[:, 1])).min())
+        angles[order] = rot.as_euler(order, degrees=True)
+        margins[order] = float((90.0 - np.abs(angles[order][:, 1])).min())
         if order == "XYZ" and margins[order] > _GIMBAL_MARGIN:
             break
     order = "XYZ" if margins["XYZ"] > _GIMBAL_MARGIN else max(margins, key=margins.get)
-    a = rot.as_euler(order, degrees=True)
+    a = angles[order]
     if order == "XYZ" and centre is not None:
-        twin = np.stack(
-            [a[:, 0] + 180.0, np.where(a[:, 1] >= 0, 180.0, -180.0) - a[:, 1], a[:, 2] + 180.0],
-            -1,
-        )
-
-        def far(x):
-            return np.abs((x - centre + 180.0) % 360.0 - 180.0).sum(-1).mean()
-
-        if far(twin) < far(a):
+        twin = twin_angles(a)
+        if distance_from(twin, centre).mean() < distance_from(a, centre).mean():
             a = twin
     return order, np.unwrap(a, period=360.0, axis=0), margins[order]
 
