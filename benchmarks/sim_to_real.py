@@ -29,6 +29,8 @@ from .stats import fmt_paired, paired
 #: The targets the section checks.
 GAP_TARGET = 1.5
 RANK_TARGET = 0.7
+#: The habitual placement every placement is compared with on the real test set.
+REFERENCE = "dip6"
 
 
 def _mean_per_window(by_seed: dict, metric: str) -> tuple[np.ndarray, np.ndarray]:
@@ -249,18 +251,31 @@ def _metric_part(errors, labels, all_sites, metric, entries, shared=frozenset())
             continue
         real = [_mean_per_window(errors[(dataset, arch, s, "real")], metric) for s in keys]
         synth = [_mean_per_window(errors[(dataset, arch, s, "all")], metric) for s in keys]
+        # whether a placement chosen on synthetic data beats the habit on real motion is the
+        # claim users act on: it gets its paired statistics on the real windows
+        dip = next((s for s in keys if labels.get((dataset, arch, s)) == REFERENCE), None)
         out += [
             f"{dataset} × {arch}:",
             "",
-            "| placement | k | synthetic test | real test | gap ratio [95 % CI] |",
-            "|---|---|---|---|---|",
+            "| placement | k | synthetic test | real test | gap ratio [95 % CI] | "
+            f"real: vs {REFERENCE} (paired) |",
+            "|---|---|---|---|---|---|",
         ]
         gaps = [gap_ratio(r, s) for r, s in zip(real, synth)]
         for sites, r, s, (g, lo, hi) in zip(keys, real, synth, gaps):
             name = labels.get((dataset, arch, sites), ", ".join(sites))
+            vs = (
+                fmt_paired(
+                    paired(
+                        errors, (dataset, arch, sites, "real"), (dataset, arch, dip, "real"), metric
+                    )
+                )
+                if dip is not None
+                else "–"
+            )
             out.append(
                 f"| {name} | {len(sites)} | {s[0].mean():.2f} | {r[0].mean():.2f} | "
-                f"{g:.2f} [{lo:.2f}, {hi:.2f}] |"
+                f"{g:.2f} [{lo:.2f}, {hi:.2f}] | {vs} |"
             )
         out.append("")
         full = tuple(all_sites.get(dataset, ()))

@@ -420,6 +420,37 @@ def test_sim_to_real_compares_each_entry_with_the_one_before():
     assert not any(x.startswith("- b − a") for x in lines)  # that one is the first comparison
 
 
+def test_sim_to_real_pairs_each_placement_with_dip6_on_the_real_clips():
+    """ "Beats dip6 on real motion" is the claim users act on: every row of the sim-to-real
+    table carries it, paired over the real windows, and says n.s. when the interval holds 0."""
+    import numpy as np
+
+    from benchmarks.sim_to_real import section
+
+    rng = np.random.default_rng(4)
+    walk = np.array([f"s{i}/walk" for i in range(8) for _ in range(4)])
+    real = np.array([f"clip{i}/clip{i}" for i in range(6) for _ in range(4)])
+    clip = np.repeat(rng.normal(0, 3.0, 6), 4)  # hard clips are hard for every placement
+    rows = {"dip6": 12.0, "chosen": 10.0, "tie": 12.0}
+    errors, labels = {}, {}
+    for i, (name, real_mean) in enumerate(rows.items()):
+        sites = ("pelvis", f"site{i}")
+        labels[("e", "t", sites)] = name
+        errors[("e", "t", sites, "all")] = {
+            0: {"loc_rot_err": rng.normal(5.0, 0.1, len(walk)), "sequence": walk}
+        }
+        errors[("e", "t", sites, "real")] = {
+            0: {"loc_rot_err": real_mean + clip + rng.normal(0, 0.3, len(real)), "sequence": real}
+        }
+    lines = section(errors, labels, {}, ("loc_rot_err",), ["e"])
+    assert any("real: vs dip6 (paired)" in x for x in lines)
+    row = {x.split("|")[1].strip(): x for x in lines if x.startswith("| ")}
+    assert row["dip6"].endswith("| 0 (itself) |")
+    chosen = row["chosen"].split("|")[-2]
+    assert float(chosen.split()[0]) == pytest.approx(-2.0, abs=0.3) and "n.s." not in chosen
+    assert "(n.s.)" in row["tie"].split("|")[-2]
+
+
 def test_config_digest_ignores_later_fields_at_their_defaults():
     from dataclasses import replace
 

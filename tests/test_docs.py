@@ -1,0 +1,55 @@
+"""The docs' relative links lead to files the repository holds (a report kept only on the
+machine that wrote it, or caught by a .gitignore pattern, is a dead link for everyone else)."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+LINK = re.compile(r"\]\(([^)#\s]+)(?:#[^)]*)?\)")
+
+
+def _shipped() -> set[str] | None:
+    """Paths git tracks or would add (untracked, not ignored); None outside a git checkout."""
+    try:
+        listing = subprocess.run(
+            ["git", "ls-files", "--cached", "--others", "--exclude-standard"],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    return set(listing.splitlines())
+
+
+def _relative_links(page: Path) -> list[str]:
+    return [t for t in LINK.findall(page.read_text()) if "://" not in t and ":" not in t[:8]]
+
+
+def test_relative_links_in_the_readme_and_docs_resolve():
+    shipped = _shipped()
+    pages = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
+    dead = []
+    for page in pages:
+        for target in _relative_links(page):
+            path = (page.parent / target).resolve()
+            rel = path.relative_to(ROOT).as_posix() if path.is_relative_to(ROOT) else None
+            present = path.exists() and (
+                shipped is None
+                or rel is None
+                or rel in shipped
+                or any(s.startswith(rel + "/") for s in shipped)
+            )
+            if not present:
+                dead.append(f"{page.relative_to(ROOT)} -> {target}")
+    assert not dead, "dead or unshipped links:\n" + "\n".join(dead)
+
+
+def test_the_link_check_sees_a_dead_link(tmp_path):
+    page = tmp_path / "page.md"
+    page.write_text("[report](results/missing.md), [site](https://example.org/x.md)")
+    assert _relative_links(page) == ["results/missing.md"]
