@@ -11,7 +11,9 @@ placement of a replicate drawing the same sequences (they share the test set).  
 that share the real test set are compared on it, paired over the same windows and seeds:
 real errors against the first entry and against the entry before, rank agreements against
 the entry before; an entry whose synthetic test set adds activities also gets its gap
-ratio on the activities every entry shares.
+ratio on the activities every entry shares.  Every placement's real error is also paired
+with ``dip6``'s on the same real windows and seeds: whether a placement chosen on synthetic
+data beats the habit on real motion.
 
 Targets (issue 11): gap ratio <= 1.5 for all sites, placement rank agreement >= 0.7.
 
@@ -223,7 +225,9 @@ def section(
         f"over placements and sequences]; target >= {RANK_TARGET}. A gap ratio depends on "
         "what the synthetic test set holds (harder synthetic trials lower it without any "
         "change on real data): compare it only between entries with alike synthetic test "
-        "sets, and compare real errors paired (below).",
+        "sets, and compare real errors paired (below). Last column: the placement's real "
+        f"error minus {REFERENCE}'s, paired on the same real windows and seeds; with few real "
+        "sequences its p-value has a floor (five clips: 0.0625).",
         "",
     ]
     shared = shared_activities(errors, entries)
