@@ -421,8 +421,8 @@ def test_sim_to_real_compares_each_entry_with_the_one_before():
 
 
 def test_sim_to_real_pairs_each_placement_with_dip6_on_the_real_clips():
-    """ "Beats dip6 on real motion" is the claim users act on: every row of the sim-to-real
-    table carries it, paired over the real windows, and says n.s. when the interval holds 0."""
+    """Whether a placement beats dip6 on real motion is the claim users act on: every row of
+    the sim-to-real table carries it, paired over the real windows, n.s. where it holds 0."""
     import numpy as np
 
     from benchmarks.sim_to_real import section
