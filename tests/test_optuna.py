@@ -80,10 +80,14 @@ def test_two_processes_share_one_journal_study(tmp_path):
     done = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
     workers = {t.user_attrs["worker"] for t in done}
     assert len(workers) == 2  # both processes contributed trials
-    distinct = {tuple(t.user_attrs["sites"]) for t in done}
-    # the shared target; a worker finishing its trial in flight, or the two racing to the same
-    # placement, overshoots it by a few
-    assert len(distinct) >= 20 and len(done) <= 24
+    by_placement: dict[frozenset, list] = {}
+    for t in done:
+        by_placement.setdefault(frozenset(t.user_attrs["sites"]), []).append(t.user_attrs["worker"])
+    # the shared target; when it is reached each worker finishes at most the trial it has in
+    # flight.  How often the two race to the same placement depends on the interleaving, so
+    # the total is not bounded here; what is: no worker repeats a placement it has seen.
+    assert 20 <= len(by_placement) <= 20 + len(procs)
+    assert all(len(w) == len(set(w)) for w in by_placement.values())
 
 
 def test_rdb_storage_url(tmp_path):
