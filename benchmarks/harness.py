@@ -137,10 +137,7 @@ def run_benchmark(
     start = time.perf_counter()
     counts = {"done": 0, "skipped": 0}
     for ds in config.datasets:
-        data = load_dataset(ds.spec, seed=0, body=ds.body, **ds.params)
-        train_w, val_w, test_w, _ = data.split_windows(
-            config.window, config.stride, seed=0, normalization=ds.normalization
-        )
+        data, (train_w, val_w, test_w) = entry_windows(config, ds)
         train_w, val_w, real_w = extra_and_real_windows(config, ds, train_w, val_w, log)
         if ds.sensors is not None:  # real sensors' readings to search and test on
             val_w = val_w.with_errors(ds.sensors, ds.draws, seed=0)
@@ -258,6 +255,16 @@ def _search(config, ds, store, model, val_w, arch, common, counts, progress):
             },
         )
         counts["done"] += 1
+
+
+def entry_windows(config: BenchmarkConfig, ds: DatasetSpec):
+    """``(dataset, (train, val, test) windows)`` of dataset entry ``ds``: its own data split
+    by subject as every phase of a run sees it (extra and real data: below)."""
+    data = load_dataset(ds.spec, seed=0, body=ds.body, **ds.params)
+    train_w, val_w, test_w, _ = data.split_windows(
+        config.window, config.stride, seed=0, normalization=ds.normalization
+    )
+    return data, (train_w, val_w, test_w)
 
 
 def extra_and_real_windows(config, ds, train_w, val_w, log):

@@ -268,14 +268,9 @@ def _metric_part(errors, labels, all_sites, metric, entries, shared=frozenset())
         gaps = [gap_ratio(r, s) for r, s in zip(real, synth)]
         for sites, r, s, (g, lo, hi) in zip(keys, real, synth, gaps):
             name = labels.get((dataset, arch, sites), ", ".join(sites))
-            vs = (
-                fmt_paired(
-                    paired(
-                        errors, (dataset, arch, sites, "real"), (dataset, arch, dip, "real"), metric
-                    )
-                )
-                if dip is not None
-                else "–"
+            # without a dip6 row ``paired`` finds no errors for it and the cell reads "–"
+            vs = fmt_paired(
+                paired(errors, (dataset, arch, sites, "real"), (dataset, arch, dip, "real"), metric)
             )
             out.append(
                 f"| {name} | {len(sites)} | {s[0].mean():.2f} | {r[0].mean():.2f} | "

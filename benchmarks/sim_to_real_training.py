@@ -21,7 +21,6 @@ import time
 
 import numpy as np
 
-from placement.api import load_dataset
 from placement.metrics import per_window_errors
 from placement.stats import paired_difference
 from surrogates.evaluation import predict_batched
@@ -29,7 +28,7 @@ from surrogates.model import build_surrogate
 from surrogates.training import TrainConfig, fit
 
 from .config import load_config
-from .harness import extra_and_real_windows
+from .harness import entry_windows, extra_and_real_windows
 from .sim_to_real import gap_ratio
 from .stats import fmt_paired
 
@@ -38,7 +37,7 @@ METRICS = ("loc_rot_err", "sip_err")
 
 def load_entry(config: str, entry: str, extra: str | None = None):
     """``(config, entry, dataset, (train, val, test) windows)`` of a benchmark config's
-    dataset entry named ``entry``: its synthetic data split as the harness splits it.
+    dataset entry named ``entry``: its data split by :func:`benchmarks.harness.entry_windows`.
     ``extra`` requires the entry's ``train_extra`` to be that dataset spec."""
     cfg = load_config(config)
     fits = [d for d in cfg.datasets if extra is None or d.train_extra == extra]
@@ -47,11 +46,7 @@ def load_entry(config: str, entry: str, extra: str | None = None):
         names = ", ".join(d.name for d in fits)
         which = f" with {extra} training data" if extra else ""
         raise SystemExit(f"no entry {entry!r}{which} in {config}; entries: {names}")
-    data = load_dataset(ds.spec, seed=0, **ds.params)
-    train_w, val_w, test_w, _ = data.split_windows(
-        cfg.window, cfg.stride, seed=0, normalization=ds.normalization
-    )
-    return cfg, ds, data, (train_w, val_w, test_w)
+    return cfg, ds, *entry_windows(cfg, ds)
 
 
 def errors_json(errors: dict) -> dict:

@@ -60,12 +60,5 @@ def fmt_paired(c) -> str:
         return "–"
     if c.low == c.high == 0:
         return "0 (itself)"
-    # with few sequences a bootstrap interval can exclude 0 where the sign-flip test cannot
-    # (five clips: p >= 0.0625): that is a hint, not a result
-    if not c.significant:
-        mark = " (n.s.)"
-    elif c.p_value > 1 - c.level:
-        mark = " (indicative)"
-    else:
-        mark = ""
+    mark = " (n.s.)" if not c.significant else " (indicative)" if c.indicative else ""
     return f"{c.mean:+.2f} [{c.low:+.2f}, {c.high:+.2f}] p={c.p_value:.2g}{mark}"

@@ -63,6 +63,13 @@ class PairedComparison:
         """Whether the interval excludes zero."""
         return self.low > 0 or self.high < 0
 
+    @property
+    def indicative(self) -> bool:
+        """Whether the interval excludes zero but the sign-flip p-value is above
+        ``1 - level``: with few sequences (five: p >= 0.0625) a bootstrap interval is
+        optimistic, so this is a hint, not a result."""
+        return self.significant and self.p_value > 1 - self.level
+
     def to_dict(self) -> dict:
         return {**asdict(self), "significant": self.significant}
 
