@@ -717,10 +717,12 @@ def main(argv=None) -> int:
     extra: dict[str, Any] = {}
     start = time.perf_counter()
     if {"scoring", "strategies"} & set(args.sections):
-        kw = dict(progress=False, cache_dir=args.cache_dir, device=str(device))
+        compute_cfg = {"progress": False, "cache_dir": args.cache_dir, "device": str(device)}
         if args.quick:
-            kw.update(dataset_params=DATA, surrogate_params=NET, train={"epochs": 3})
-        wb = prepare(**kw)
+            wb = prepare({"params": DATA}, {"network": NET, "train": {"epochs": 3}},
+                         compute=compute_cfg)  # fmt: skip
+        else:
+            wb = prepare(compute=compute_cfg)
         if "scoring" in args.sections:
             scoring(table, wb, device, args.quick)
         if "strategies" in args.sections:

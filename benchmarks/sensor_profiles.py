@@ -40,7 +40,7 @@ from .setups import DATA, NET
 from .stats import fmt_paired
 
 PROFILE_ORDER = ("ideal", "xsens", "watch", "phone_pocket", "earbud")
-QUICK = {"dataset_params": DATA, "surrogate_params": NET, "train": {"epochs": 3}}
+QUICK = {"data": {"params": DATA}, "surrogate": {"network": NET, "train": {"epochs": 3}}}
 
 
 def main(argv=None) -> int:
@@ -57,7 +57,8 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
     kw = dict(QUICK) if args.quick else {}
-    wb = prepare(progress=False, cache_dir=args.cache_dir, **kw)
+    compute = {"progress": False, "cache_dir": args.cache_dir}
+    wb = prepare(**kw, compute=compute)
     pool = wb.scorer.pool
     seqs = None
     chosen, rankings, per_window, record = {}, {}, {}, {"config": vars(args), "profiles": {}}
@@ -119,8 +120,9 @@ def main(argv=None) -> int:
     body_diagram({n: chosen[n].sites for n in PROFILE_ORDER}, out / "placements.png")
     if args.train_real:
         real = args.train_real
-        train = {**dict(kw.get("train", {})), "sensors": real}
-        wb_real = prepare(progress=False, cache_dir=args.cache_dir, **{**kw, "train": train})
+        net = dict(kw.get("surrogate", {}))
+        net["train"] = {**net.get("train", {}), "sensors": real}
+        wb_real = prepare(kw.get("data"), net, compute=compute)
         everything = Candidate.from_sites(pool, pool.names)
         test = scorers[real]
         other = MaskedScorer(wb_real.surrogate, wb.val, sensors=real, draws=args.draws, seed=0)

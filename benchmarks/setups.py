@@ -14,14 +14,13 @@ NET = {"d_model": 64, "layers": 2, "heads": 4, "ff": 128}
 
 def workbenches(dataset_params: dict, cache_dir) -> tuple[Workbench, Workbench]:
     """(full-pool, any-subset) workbenches on the built-in data, 8 training epochs each."""
-    common = dict(
-        dataset_params=dataset_params,
-        surrogate_params=NET,
-        train={"epochs": 8},
-        cache_dir=cache_dir,
-        progress=False,
+    data = {"params": dataset_params}
+    net = {"network": NET, "train": {"epochs": 8}}
+    compute = {"cache_dir": cache_dir, "progress": False}
+    return (
+        prepare(data, net, compute=compute),
+        prepare(data, {**net, "any_subset": True}, compute=compute),
     )
-    return prepare(**common), prepare(any_subset=True, **common)
 
 
 def finetune_scorer(anys: Workbench, epochs: int, cache_dir) -> FinetuneScorer:

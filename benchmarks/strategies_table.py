@@ -28,7 +28,7 @@ def main(argv=None) -> int:
     p.add_argument("--strategies", nargs="+", default=None)
     p.add_argument("--json", help="also write the rows here")
     args = p.parse_args(argv)
-    wb = prepare("synthetic", args.surrogate, seed=args.seed, progress=False)
+    wb = prepare("synthetic", args.surrogate, seed=args.seed, compute={"progress": False})
     print(
         f"k={args.k}, surrogate={args.surrogate}, seed={args.seed}, val windows={len(wb.val)}",
         flush=True,

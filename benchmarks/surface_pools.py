@@ -51,10 +51,9 @@ ZONES = ["wrist", "pocket", "head", "shoe"]
 
 def _workbench(pool: str):
     return prepare(
-        dataset_params={**DATA, "pool": pool},
-        surrogate_params=NET,
-        train={"epochs": 8},
-        progress=False,
+        {"params": {**DATA, "pool": pool}},
+        {"network": NET, "train": {"epochs": 8}},
+        compute={"progress": False},
     )
 
 

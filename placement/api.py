@@ -11,22 +11,29 @@ import inspect
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field
-from pathlib import Path
 from typing import Any
 
-from placement.compute import check_precision, resolve_device
+from placement.compute import resolve_device
+from placement.config import (
+    ComputeConfig,
+    DataConfig,
+    RunConfig,
+    ScorerConfig,
+    SearchProblem,
+    StrategyConfig,
+    SurrogateConfig,
+    section,
+)
 from placement.core import registry
-from placement.core.cache import resolve_cache_dir
 from placement.core.candidates import Candidate
 from placement.core.constraints import Constraints
-from placement.core.errors import IncompatibleError, InputError
+from placement.core.errors import ConfigError, InputError
 from placement.core.scoring import Scorer
 from placement.core.selection import Selection
 from placement.data.datasets import PoseDataset
+from placement.data.sources import dataset_source, plugin
 from placement.data.windows import Windows, required_sites
-
-#: How subjects are split into (validation, test) fractions when a source prescribes no split.
-DEFAULT_SPLIT = (0.2, 0.2)
+from strategies.base import Budget
 
 
 def load_dataset(
@@ -68,7 +75,7 @@ def load_dataset(
                 f"it on that body yourself or drop the body"
             )
         return spec
-    loader, path = _dataset_source(spec)
+    loader, path = dataset_source(spec)
     sig = inspect.signature(loader)
     kwargs = dict(params)
     unknown = [
@@ -104,29 +111,6 @@ def load_dataset(
     return loader(path, **kwargs) if path else loader(**kwargs)
 
 
-def _dataset_source(spec: str):
-    """The registered loader for ``spec`` and its PATH part (``""`` when none)."""
-    if not isinstance(spec, str):
-        raise InputError(f"a dataset is a spec string or a PoseDataset; got {type(spec).__name__}")
-    kind, _, path = spec.partition(":")
-    loader = _plugin("dataset", kind, spec, "as NAME or NAME:PATH, or pass a PoseDataset")
-    first = next(iter(inspect.signature(loader).parameters.values()), None)
-    needs_path = (
-        first is not None
-        and first.default is inspect.Parameter.empty
-        and first.kind
-        in (
-            inspect.Parameter.POSITIONAL_ONLY,
-            inspect.Parameter.POSITIONAL_OR_KEYWORD,
-        )
-    )
-    if needs_path and not path:
-        raise InputError(f"dataset {kind!r} needs a path: use '{kind}:PATH'")
-    if path and not needs_path:
-        raise InputError(f"dataset {kind!r} takes no path; use '{kind}'")
-    return loader, path
-
-
 def parse_body(spec: str | None) -> Any:
     """The value a dataset's ``body`` argument receives for a body spec ``NAME[:PATH]``.
 
@@ -136,19 +120,8 @@ def parse_body(spec: str | None) -> Any:
     if spec in (None, "", "skeleton"):
         return None
     kind, _, path = str(spec).partition(":")
-    make = _plugin("body", kind, spec, "e.g. 'skeleton' or 'smpl:PATH'")
+    make = plugin("body", kind, spec, "e.g. 'skeleton' or 'smpl:PATH'")
     return make(path or None)
-
-
-def _plugin(kind: str, name: str, spec: str | None = None, hint: str = ""):
-    """A registered plug-in, or an :class:`InputError` naming the registered ones."""
-    try:
-        return registry.load(kind, name)
-    except KeyError as exc:
-        raise InputError(
-            f"unknown {kind} {spec or name!r}; registered: {', '.join(registry.names(kind))}"
-            + (f" ({hint})" if hint else "")
-        ) from exc
 
 
 def evaluate(
@@ -163,7 +136,12 @@ def evaluate(
 
 @dataclass
 class Workbench:
-    """Everything the main path builds before a strategy runs: data, surrogate, scorer."""
+    """Everything the main path builds before a strategy runs: data, surrogate, scorer.
+
+    ``sections`` holds the :class:`~placement.config.DataConfig`,
+    :class:`~placement.config.SurrogateConfig`, :class:`~placement.config.ScorerConfig` and
+    :class:`~placement.config.ComputeConfig` it was prepared from (what a run on it records).
+    """
 
     dataset: PoseDataset
     train: Windows
@@ -175,444 +153,461 @@ class Workbench:
     config: dict[str, Any] = field(default_factory=dict)
     #: what scorers of other fidelities are built from (verification)
     setup: Any = None
+    sections: dict[str, Any] = field(default_factory=dict)
+
+
+#: What a selection's scores are, by scorer kind: printed and recorded with them.
+SCORES_NOTES = {
+    "masked": "These scores come from the all-site surrogate with absent sites zeroed: an "
+    "estimate of reliance, not the error of a model trained on those sites (--verify N "
+    "retrains).",
+    "finetune": "These scores come from the any-subset surrogate fine-tuned on each "
+    "placement's sites (--verify N retrains from scratch).",
+    "retrain": "These scores come from a surrogate trained on each placement's sites alone, "
+    "on the validation subjects (--verify N compares on the test subjects with statistics).",
+}
 
 
 def prepare(
-    dataset: str | PoseDataset = "synthetic",
-    surrogate: str = "transformer",
+    data: DataConfig | Mapping | str | PoseDataset | None = None,
+    surrogate: SurrogateConfig | Mapping | str | None = None,
+    scorer: ScorerConfig | Mapping | str | None = None,
     *,
     seed: int = 0,
-    size: str = "small",
-    any_subset: bool = False,
-    window: int = 64,
-    stride: int = 32,
-    split: tuple[float, float] = DEFAULT_SPLIT,
-    normalization: str = "global",
-    objective: str = "loc_rot_err",
-    scorer: str = "masked",
-    train: Mapping[str, Any] | None = None,
-    retrain: Mapping[str, Any] | None = None,
-    surrogate_params: Mapping[str, Any] | None = None,
-    dataset_params: Mapping[str, Any] | None = None,
-    body: str | None = None,
-    cache_dir: str | Path | None = None,
-    progress: bool = True,
-    dataset_spec: str | None = None,
-    device: str = "auto",
-    precision: str = "fp32",
-    window_store: str | Path | None = None,
-    sensors: Any = None,
-    draws: int = 1,
+    compute: ComputeConfig | Mapping | None = None,
 ) -> Workbench:
     """Load data, split by subject, cut windows, train (or load) a surrogate, build a scorer.
 
     Parameters
     ----------
-    dataset : str or PoseDataset
-        A spec (``"synthetic"``, ``"amass:PATH"``, ...; see :func:`load_dataset`) or your own
-        :class:`PoseDataset` (e.g. from :func:`placement.data.datasets.from_arrays`).
-    surrogate : str
-        A registered surrogate (``"transformer"``, ``"birnn"``).
+    data : DataConfig, mapping, str or PoseDataset, optional
+        Where the motion comes from and how it is windowed (:class:`~placement.config.DataConfig`;
+        a string is its ``source``, a PoseDataset your own data).  Default: the built-in
+        synthetic dataset.
+    surrogate : SurrogateConfig, mapping or str, optional
+        The pose model and its training; a string is its ``architecture``.
+    scorer : ScorerConfig, mapping or str, optional
+        How candidates are scored; a string is its ``kind``.  ``"retrain"`` trains no
+        whole-pool surrogate.
     seed : int
-        Seeds data generation, the split and training.
-    size : str
-        Surrogate preset: ``"small"`` (CPU-friendly) or ``"paper"``.
-    any_subset : bool
-        Train with random site masks so the masked scorer is in distribution for any subset.
-    window, stride : int
-        Window length and stride in frames (60 Hz).
-    split : (float, float)
-        Fractions of subjects for validation and test, when the source prescribes no split.
-    normalization : {"global", "root_relative"}
-    objective : str
-        Metric the scorer minimises.
-    scorer : str
-        A registered scorer. ``"masked"``: one surrogate trained on the whole pool, absent
-        sites zeroed (cheap). ``"retrain"``: a fresh surrogate per candidate, trained on only
-        its sites (slow; the ground truth); no whole-pool surrogate is trained then.
-    train : mapping, optional
-        Fields of :class:`surrogates.training.TrainConfig` for the whole-pool surrogate.
-    retrain : mapping, optional
-        Options of the scorer's own constructor (``from_setup``): for ``"retrain"``, each
-        candidate's TrainConfig fields (default 5 epochs) and ``n_jobs``.
-    surrogate_params, dataset_params : mapping, optional
-        Passed to the surrogate constructor and the dataset loader.
-    body : str, optional
-        ``"skeleton"`` (default) or ``"smpl:PATH"`` for datasets synthesised on bodies (AMASS).
-    cache_dir : path, optional
-        Trained-model cache (default ``$IMUOPT_CACHE`` or ``~/.cache/imuoptimize``);
-        ``""`` disables it.
-    progress : bool
-    dataset_spec : str, optional
-        The spec ``dataset`` was loaded from (with ``body`` and ``dataset_params``), recorded
-        in the config when ``dataset`` is passed already loaded.
-    device : str
-        Where surrogates train and score: ``"auto"`` (CUDA, then Apple MPS, else the CPU) or a
-        torch device name (``"cpu"``, ``"cuda:1"``).  A device this machine lacks is refused
-        before any work.  The resolved device is recorded in the config.
-    precision : {"fp32", "bf16", "fp16"}
-        Precision of the whole-pool surrogate's training (autocast; ``train`` may set its
-        own) and of scoring forward passes (a copy of the network in that dtype).  ``bf16``
-        measured 1.1-2x faster training and about 2x faster scoring on a CPU with AMX
-        (docs/performance.md), the objective within about 0.01 deg of fp32's; ``fp16`` needs
-        a GPU.
-    window_store : path, optional
-        A scratch folder for the windows' frames (``train/``, ``val/``, ``test/``, rewritten on
-        each call): training then streams memory-mapped batches, so a collection whose windows
-        exceed memory still trains (the scorer still holds the validation windows).  See
-        :meth:`~placement.data.datasets.PoseDataset.windows`.
-    sensors : sensor spec, optional
-        Score candidates on real sensors' readings: a profile (``"xsens"``, ``"watch"``,
-        ``"phone_pocket"``, ``"earbud"``; :data:`placement.body.sensor_profiles.PROFILES`),
-        ``"xsens,left_wrist=watch"`` per site, or a dict of ``ErrorModel`` fields.  The
-        surrogate still trains on ideal signals unless ``train={"sensors": ...}``.
-    draws : int
-        Error-model draws of the validation windows (metrics average over them).
+        Seeds data synthesis, the split and training.
+    compute : ComputeConfig or mapping, optional
+        Device, precision, threads, cache and progress bars.
+
+    Returns
+    -------
+    Workbench
     """
-    from placement.body.sensor_profiles import check_sensor_spec
-    from placement.scorers.setup import ScorerSetup
-
-    if sensors is not None:
-        check_sensor_spec(sensors)
-
+    data_cfg = section(DataConfig, data, "source")
+    surrogate_cfg = section(SurrogateConfig, surrogate, "architecture")
+    scorer_cfg = section(ScorerConfig, scorer, "kind")
+    compute_cfg = section(ComputeConfig, compute)
     check_seed_value(seed)
-    resolve_cache_dir(cache_dir)
-    device = str(resolve_device(device))
-    check_precision(precision, device)
-    scorer_cls = _scorer_class(scorer)
-    registry.load("surrogate", surrogate)  # fail early on an unknown name
-    if isinstance(dataset, PoseDataset) and dataset_spec is not None:
-        data = dataset  # loaded by select_sensors from dataset_spec, body and dataset_params
-    else:
-        data = _load(dataset, seed, body, progress, dataset_params)
-    train_w, val_w, test_w, subjects = data.split_windows(
-        window,
-        stride,
-        normalization=normalization,
-        split=tuple(split),
+    dataset = _load_data(data_cfg, seed, compute_cfg.progress)
+    return _prepare_loaded(dataset, data_cfg, surrogate_cfg, scorer_cfg, seed, compute_cfg)
+
+
+def _load_data(data: DataConfig, seed: int, progress: bool, pool: str | None = None):
+    """The dataset ``data`` names (a synthesised ``pool`` name joins its parameters)."""
+    if isinstance(data.source, PoseDataset):
+        return data.source
+    params = dict(data.params)
+    if pool is not None:
+        params["pool"] = pool
+    return load_dataset(
+        data.source,
         seed=seed,
-        store=window_store,
+        body=data.body,
+        progress=params.pop("progress", progress),
+        **params,
+    )
+
+
+def _prepare_loaded(
+    dataset: PoseDataset,
+    data: DataConfig,
+    surrogate: SurrogateConfig,
+    scorer: ScorerConfig,
+    seed: int,
+    compute: ComputeConfig,
+) -> Workbench:
+    from placement.scorers.setup import ScorerSetup
+    from surrogates.training import TrainConfig
+
+    device = str(resolve_device(compute.device))
+    train_w, val_w, test_w, subjects = dataset.split_windows(
+        data.window,
+        data.stride,
+        normalization=data.normalization,
+        split=data.split,
+        seed=seed,
+        store=data.window_store,
     )
     setup = ScorerSetup(
         train_w,
         val_w,
-        arch=surrogate,
-        size=size,
-        any_subset=any_subset,
-        surrogate_params=dict(surrogate_params or {}),
-        train_config={"precision": precision, **dict(train or {})},
-        objective=objective,
+        arch=surrogate.architecture,
+        size=surrogate.size,
+        any_subset=surrogate.any_subset,
+        surrogate_params=dict(surrogate.network),
+        train_config={"precision": compute.precision, **surrogate.train},
+        objective=scorer.objective,
         seed=seed,
-        cache_dir=cache_dir,
-        progress=progress,
+        cache_dir=compute.cache_dir,
+        progress=compute.progress,
         device=device,
-        precision=precision,
-        sensors=sensors,
-        draws=draws,
+        precision=compute.precision,
+        sensors=data.sensors,
+        draws=data.draws,
     )
-    the_scorer = scorer_cls.from_setup(setup, **dict(retrain or {}))
+    the_scorer = registry.load("scorer", scorer.kind).from_setup(setup, **scorer.options)
     model = getattr(the_scorer, "model", None)
     info = getattr(the_scorer, "training", {}) or {}
-    from surrogates.training import TrainConfig
-
     tcfg = TrainConfig.from_dict(
-        setup.train_config, seed=seed, any_subset=any_subset, device=device
+        setup.train_config, seed=seed, any_subset=surrogate.any_subset, device=device
     )
-    if isinstance(dataset, str):
-        label = dataset
-    else:
-        label = dataset_spec or dataset.name
+    label = data.source if isinstance(data.source, str) else dataset.name
     config = {
         "dataset": label,
-        "dataset_params": dict(dataset_params or {}),
-        "body": body or "skeleton",
-        "surrogate": surrogate,
-        "size": size,
-        "any_subset": any_subset,
+        "dataset_params": dict(data.params),
+        "body": data.body,
+        "surrogate": surrogate.architecture,
+        "size": surrogate.size,
+        "any_subset": surrogate.any_subset,
         "surrogate_config": model.config if model is not None else None,
         "train": asdict(tcfg),
-        "window": window,
-        "stride": stride,
-        "split": list(split),
-        "normalization": normalization,
-        "objective": objective,
+        "window": data.window,
+        "stride": data.stride,
+        "split": list(data.split),
+        "normalization": data.normalization,
+        "objective": scorer.objective,
         "seed": seed,
         "split_subjects": subjects,
         "device": device,
-        "precision": precision,
-        "sensors": sensors,
-        "draws": draws,
+        "precision": compute.precision,
+        "sensors": data.sensors,
+        "draws": data.draws,
+        "scorer": the_scorer.describe(),
     }
-    config["scorer"] = the_scorer.describe()
-    return Workbench(data, train_w, val_w, test_w, model, the_scorer, info, config, setup)
-
-
-def _load(dataset, seed: int, body, progress: bool, params: Mapping | None) -> PoseDataset:
-    """:func:`load_dataset` where ``params`` may set the loader's own ``progress``."""
-    params = dict(params or {})
-    return load_dataset(
-        dataset, seed=seed, body=body, progress=params.pop("progress", progress), **params
+    sections = {"data": data, "surrogate": surrogate, "scorer": scorer, "compute": compute}
+    return Workbench(
+        dataset, train_w, val_w, test_w, model, the_scorer, info, config, setup, sections
     )
-
-
-def _scorer_class(name: str):
-    return _plugin("scorer", name)
 
 
 def check_seed_value(seed: Any) -> None:
     from strategies.base import check_seed
 
-    check_seed(seed)
+    try:
+        check_seed(seed)
+    except InputError as exc:
+        raise ConfigError("problem.seed", str(exc)) from None
 
 
 def select_sensors(
     k: int,
-    strategy: str = "ablation",
+    strategy: str | Any = "ablation",
     *,
-    dataset: str | PoseDataset = "synthetic",
-    surrogate: str = "transformer",
-    seed: int = 0,
-    pool: Sequence[str] | None = None,
+    data: DataConfig | Mapping | str | PoseDataset | None = None,
+    surrogate: SurrogateConfig | Mapping | str | None = None,
+    scorer: ScorerConfig | Mapping | str | None = None,
     constraints: Constraints | Mapping | None = None,
-    budget: Any = None,
-    strategy_params: Mapping[str, Any] | None = None,
-    references: Sequence[str] = ("dip6", "all"),
-    workbench: Workbench | None = None,
-    verify: int | Mapping[str, Any] | None = None,
+    problem: SearchProblem | Mapping | None = None,
+    verify: int | Mapping | Any = None,
     nested: bool = False,
-    zones: Sequence[str] | str | None = None,
-    **prepare_kwargs: Any,
+    compute: ComputeConfig | Mapping | None = None,
+    seed: int = 0,
+    workbench: Workbench | None = None,
 ) -> Selection:
     """Choose ``k`` sensor sites with a search strategy.
 
-    Every input (k, pool, constraints, budget, strategy and its parameters, seed, cache and
-    data) is checked before the surrogate trains, so a mistake costs seconds, not minutes.
+    Every input is checked before any data is synthesised or loaded, and what needs the
+    data (site names, k against the pool) right after loading, before the surrogate trains:
+    a mistake costs seconds, not minutes.  Each section may be given as its config object or
+    as a mapping of its fields (:mod:`placement.config`, ``docs/run-files.md``).
 
     Parameters
     ----------
     k : int
         Number of sensors (1 <= k <= pool size).
-    strategy : str
-        A registered strategy (``imuopt strategies`` lists them).
-    dataset, surrogate, seed, **prepare_kwargs
-        See :func:`prepare`.
-    pool : sequence of str or str, optional
-        Candidate sites (a subset of the dataset's); all by default.  A pool name instead
-        (``"surface:100"``, ``"surface"``, ``"joints"``) makes the built-in dataset synthesise
-        that pool (:func:`placement.body.surface.pool_from_spec`).
-    constraints : Constraints or dict, optional
-    budget : strategies.Budget or dict, optional
-    strategy_params : mapping, optional
-        Constructor arguments of the strategy.
-    references : sequence of str
-        Presets scored beside the choice, with the same scorer; ``"all"`` is the whole pool
-        (reported as ``all24`` for the SMPL joints, ``all17`` for DIP-IMU's sensors).
-    workbench : Workbench, optional
-        Reuse data, surrogate and scorer from :func:`prepare` instead of building them.
-    verify : int or mapping, optional
+    strategy : str or Strategy
+        A registered strategy (``imuopt strategies`` lists them), a
+        :class:`~placement.config.StrategyConfig` (name and parameters) or a strategy
+        instance, registered or not (``MyStrategy(alpha=2)``).
+    data : DataConfig, mapping, str or PoseDataset, optional
+        The dataset and its windows; a string is the source (``"amass:PATH"``), a
+        PoseDataset your own data (:func:`placement.data.datasets.from_arrays`).
+    surrogate : SurrogateConfig, mapping or str, optional
+        The pose model that scores candidates; a string is its architecture (``"birnn"``).
+    scorer : ScorerConfig, mapping or str, optional
+        How candidates are scored (``"masked"``, ``"retrain"``) and the objective.
+    constraints : Constraints or mapping, optional
+        ``required``, ``forbidden``, ``groups``, ``site_cost``, ``max_cost``.
+    problem : SearchProblem or mapping, optional
+        The rest of the search problem: ``pool``, ``zones``, ``budget``, ``references``
+        (its ``k`` and ``seed`` are this call's).
+    verify : int, mapping or VerifyConfig, optional
         Verify by retraining (:func:`placement.verify.verify`): the ``verify`` best distinct
-        placements of the search go through successive halving (fine-tune, then retrain) and
-        the winner is retrained with several seeds and compared, on the held-out test
-        subjects, with the runner-up and the references (paired differences with 95 %
-        intervals and p-values).  A mapping gives :class:`placement.verify.VerifyConfig`
-        fields (``n``, ``eta``, ``finetune_epochs``, ``retrain_epochs``, ``seeds``,
-        ``references``, ``n_jobs``).  The returned placement is then the verified winner, and
-        ``Selection.verification`` holds the evidence.
-    zones : sequence of str or str, optional
-        Wearability zones (``"wrist,pocket,head,shoe"``; :data:`placement.body.surface.ZONES`,
-        sided ``left_wrist`` allowed): only sites in these zones, at most one sensor per
-        (sided) zone, added to ``constraints``.
+        placements go through successive halving (fine-tune, then retrain), and the winner
+        is retrained with several seeds and compared, on the held-out test subjects, with
+        the runner-up and the references (paired differences with 95 % intervals and
+        p-values).  The returned placement is then the verified winner.
     nested : bool
-        Also build the upgrade path of 1..k sensors, each step adding one site (greedy
-        forward selection), and at each size the best placement the strategy finds without
-        nesting, with the paired loss of nesting (``Selection.nested``,
-        :func:`placement.nested.nested_path`).  Costs a forward search plus one search per size.
+        Also build the upgrade path of 1..k sensors, each step adding one site
+        (:func:`placement.nested.nested_path`).
+    compute : ComputeConfig or mapping, optional
+        Device, precision, threads, cache and progress bars.
+    seed : int
+        Seeds data synthesis, the split, training and the search.
+    workbench : Workbench, optional
+        Reuse data, surrogate and scorer from :func:`prepare` (then give no ``data``,
+        ``surrogate``, ``scorer`` or ``compute``).
 
     Returns
     -------
     Selection
         ``sites``, ``score``, ``importances``/``ranking`` where the strategy has them,
-        ``references``, ``cost``, ``seed``, the full ``config`` and, with ``verify``,
-        ``verification``.
+        ``references``, ``cost``, ``seed``, the full ``config`` (``config["run"]`` reruns it:
+        :func:`run`) and, with ``verify``, ``verification``.
 
     Examples
     --------
-    >>> sel = select_sensors(6, "ablation")          # doctest: +SKIP
-    >>> sel.sites                                     # doctest: +SKIP
+    >>> sel = select_sensors(6, "ablation")                        # doctest: +SKIP
+    >>> sel = select_sensors(4, "forward", data={"params": {"n_subjects": 4}},
+    ...                      problem={"zones": ["wrist", "pocket", "shoe"]})  # doctest: +SKIP
     """
-    from strategies.base import (
-        Budget,
-        check_k,
-        constraints_for_pool,
-        search_pool,
-        with_required_sites,
+    sections = _run_sections(data, surrogate, scorer, compute, workbench)
+    config = RunConfig(
+        problem=_problem(k, seed, constraints, problem),
+        strategy=_strategy_section(strategy),
+        verify=verify,
+        nested=nested,
+        **sections,
     )
+    return run(config, workbench=workbench)
 
-    start = time.perf_counter()
-    check_seed_value(seed)
-    pool = _pool_spec_into(pool, prepare_kwargs, dataset, workbench)
-    strategy_cls = registry.load("strategy", strategy)  # KeyError naming the registered ones
-    strat = strategy_cls.from_params(strategy_params)
-    if isinstance(constraints, Mapping) or constraints is None:
-        constraints = Constraints.from_dict(constraints)
-    elif not isinstance(constraints, Constraints):
-        raise InputError(
-            f"constraints must be a Constraints or a dict; got {type(constraints).__name__}"
-        )
-    if isinstance(budget, Mapping):
-        budget = Budget(**budget)
-    verify_config = _verify_config(verify, references)
+
+def _run_sections(data, surrogate, scorer, compute, workbench) -> dict[str, Any]:
     if workbench is None:
-        prepare_kwargs.setdefault("progress", True)
-        resolve_cache_dir(prepare_kwargs.get("cache_dir"))
-        check_precision(
-            prepare_kwargs.get("precision", "fp32"),
-            resolve_device(prepare_kwargs.get("device", "auto")),
+        return {"data": data, "surrogate": surrogate, "scorer": scorer, "compute": compute}
+    given = [n for n, v in (("data", data), ("surrogate", surrogate), ("scorer", scorer),
+                            ("compute", compute)) if v is not None]  # fmt: skip
+    if given:
+        raise InputError(
+            f"a workbench already holds its data, surrogate, scorer and compute settings; "
+            f"drop {', '.join(given)}= or drop workbench="
         )
-        _scorer_class(prepare_kwargs.get("scorer", "masked"))
-        registry.load("surrogate", surrogate)
-        data = _load(
-            dataset,
-            seed,
-            prepare_kwargs.get("body"),
-            prepare_kwargs["progress"],
-            prepare_kwargs.get("dataset_params"),
-        )
-        full_pool = data.pool
-        split = prepare_kwargs.get("split", DEFAULT_SPLIT)
-        if verify_config is not None and not data.preferred_split and split[1] <= 0:
-            raise InputError(
-                "verification compares placements on held-out test subjects: give the test "
-                "split a share (split=(val, test) with test > 0, --split VAL TEST)"
-            )
+    if not workbench.sections:
+        raise InputError("this workbench was not made by prepare(); make it with prepare()")
+    return dict(workbench.sections)
+
+
+def _problem(k, seed, constraints, problem) -> SearchProblem:
+    if isinstance(problem, SearchProblem):
+        fields_ = {f: getattr(problem, f) for f in ("pool", "zones", "budget", "references")}
+        if problem.constraints:
+            fields_["constraints"] = problem.constraints
     else:
-        data, full_pool = None, workbench.scorer.pool
-    # everything a search will check, checked now: before minutes of training
-    the_pool = search_pool(full_pool, pool)
-    if zones is not None:
-        constraints = _with_zones(constraints, full_pool, zones)
+        fields_ = dict(problem or {}) if isinstance(problem, Mapping) or problem is None else None
+        if fields_ is None:
+            raise ConfigError("problem", f"must be a SearchProblem or a mapping; got {problem!r}")
+        for name, where in (("k", "select_sensors' first argument"), ("seed", "seed=")):
+            if name in fields_:
+                raise ConfigError(f"problem.{name}", f"give it as {where}")
+    if constraints is not None:
+        if fields_.get("constraints"):
+            raise ConfigError("problem.constraints", "given twice: drop constraints= or this")
+        fields_["constraints"] = constraints
+    return section(SearchProblem, {"k": k, "seed": seed, **fields_})
+
+
+def _strategy_section(strategy) -> Any:
+    from strategies.base import Strategy
+
+    if isinstance(strategy, type) and issubclass(strategy, Strategy):
+        raise ConfigError("strategy", f"pass an instance, {strategy.__name__}(), not the class")
+    if isinstance(strategy, Strategy):
+        strategy.check_params()
+        return strategy
+    return section(StrategyConfig, strategy, "name")
+
+
+def run(config: RunConfig | Mapping, *, workbench: Workbench | None = None) -> Selection:
+    """Run a :class:`~placement.config.RunConfig` (or a mapping of its sections, e.g. a
+    parsed run file, or a selection's ``config["run"]``): the whole main path.
+
+    With ``workbench``, its data, surrogate and scorer are used, and ``config``'s sections
+    of those must be the ones it was prepared from.
+    """
+    if not isinstance(config, RunConfig):
+        config = RunConfig.from_dict(config)
     if workbench is not None:
-        needed = workbench.scorer.required_sites
-    else:  # what the scorer will require (root-relative features: their root sensor)
-        needed = required_sites(prepare_kwargs.get("normalization", "global"))
-    if not needed <= set(the_pool.names):
-        raise InputError(
-            f"root-relative features are relative to the pelvis sensor, so the search pool "
-            f"{list(the_pool.names)} must hold {sorted(needed)}: add it to the pool, or use "
-            f"normalization='global'"
-        )
-    constraints = with_required_sites(constraints, needed)
-    _check_references(full_pool, references, needed)
-    check_k(k, len(the_pool))
-    constraints_for_pool(constraints, full_pool, the_pool).check_feasible(full_pool, k)
+        for name, value in workbench.sections.items():
+            if getattr(config, name) != value:
+                raise ConfigError(name, "differs from the workbench's; drop the workbench")
+    with _run_threads(config.compute.threads):
+        return _run(config, workbench)
+
+
+def _run_threads(threads):
+    from contextlib import nullcontext
+
+    from placement.compute import command_threads
+
+    return nullcontext() if threads is None else command_threads(threads)
+
+
+def _run(config: RunConfig, workbench: Workbench | None) -> Selection:
+    start = time.perf_counter()
+    problem, progress = config.problem, config.compute.progress
     if workbench is None:
-        scorer_name = prepare_kwargs.get("scorer", "masked")
-        if not issubclass(_scorer_class(scorer_name), strategy_cls.requires):
-            raise IncompatibleError(
-                f"the {strategy} strategy needs a {strategy_cls.requires.__name__}; the "
-                f"{scorer_name!r} scorer is not one: use scorer='masked'"
-            )
-        spec = dataset if isinstance(dataset, str) else dataset.name
-        wb = prepare(data, surrogate, seed=seed, dataset_spec=spec, **prepare_kwargs)
+        dataset = _load_data(config.data, problem.seed, progress, problem.synthesised_pool)
+        full_pool = dataset.pool
+        needed = required_sites(config.data.normalization)
     else:
-        wb = workbench
-    progress = prepare_kwargs.get("progress", True)
+        full_pool, needed = workbench.scorer.pool, workbench.scorer.required_sites
+    the_pool, constraints = _problem_on_pool(problem, full_pool, needed)
+    if workbench is None:
+        workbench = _prepare_loaded(
+            dataset, config.data, config.surrogate, config.scorer, problem.seed, config.compute
+        )
+    strat = config.strategy_instance()
     sel = strat.select(
-        wb.scorer,
-        k,
+        workbench.scorer,
+        problem.k,
         pool=the_pool,
         constraints=constraints,
-        budget=budget,
-        seed=seed,
+        budget=Budget(**problem.budget) if problem.budget else None,
+        seed=problem.seed,
         progress=progress,
     )
-    pool_ = wb.scorer.pool
-    named = {**pool_.named_presets(), f"all{len(pool_)}": pool_.names}
-    for name in references:
-        name = f"all{len(pool_)}" if name == "all" else name
-        if name in named:
-            cand = Candidate.from_sites(pool_, named[name])
-            sel.references[name] = {"sites": list(cand.sites), "score": wb.scorer.score_one(cand)}
-    sel.config.update({"main": wb.config, "surrogate_training": _training_summary(wb.training)})
-    sel.config.update({"zones": zones, "nested": nested})
-    if workbench is None and wb.training and not wb.training.get("cached", False):
+    _score_references(sel, workbench.scorer, problem.references)
+    sel.config.update(
+        {
+            "main": workbench.config,
+            "surrogate_training": _training_summary(workbench.training),
+            "zones": problem.zones,
+            "nested": config.nested,
+            "run": config.to_dict(),
+            "scores_note": SCORES_NOTES.get(config.scorer.kind),
+        }
+    )
+    if workbench.training and not workbench.training.get("cached", False):
         sel.cost["trainings"] = sel.cost.get("trainings", 0) + 1  # the surrogate it trained
-    if nested:
-        from placement.nested import nested_path
-
-        before = wb.scorer.cost.evaluations
-        sel.nested = nested_path(
-            wb.scorer,
-            k,
-            strat,
-            pool=the_pool,
-            constraints=constraints,
-            seed=seed,
-            progress=progress,
-        )
-        sel.cost["nested_evaluations"] = wb.scorer.cost.evaluations - before
-    if verify_config is not None:
-        _verify_into(sel, wb, verify_config, constraints, progress)
+    if config.nested:
+        _nested_into(sel, workbench, strat, the_pool, constraints, problem, progress)
+    if config.verify is not None:
+        _verify_into(sel, workbench, config.verify, constraints, progress)
     sel.cost["total_seconds"] = round(time.perf_counter() - start, 3)
     return sel
 
 
+def _problem_on_pool(problem: SearchProblem, full_pool, needed: frozenset[str]):
+    """The search pool and constraints on the dataset's pool: the checks that need the data."""
+    from strategies.base import check_k, constraints_for_pool, search_pool, with_required_sites
+
+    pool = None if problem.synthesised_pool else problem.pool
+    try:
+        the_pool = search_pool(full_pool, pool)
+    except (InputError, KeyError) as exc:
+        raise ConfigError("problem.pool", exc.args[0] if exc.args else str(exc)) from None
+    constraints = Constraints.from_dict(problem.constraints)
+    if problem.zones is not None:
+        constraints = _with_zones(constraints, full_pool, problem.zones)
+    if not needed <= set(the_pool.names):
+        raise ConfigError(
+            "problem.pool",
+            f"root-relative features are relative to the pelvis sensor, so the search pool "
+            f"{list(the_pool.names)} must hold {sorted(needed)}: add it to the pool, or use "
+            f"normalization='global'",
+        )
+    constraints = with_required_sites(constraints, needed)
+    _check_references(full_pool, problem.references, needed)
+    try:
+        check_k(problem.k, len(the_pool))
+    except InputError as exc:
+        raise ConfigError("problem.k", str(exc)) from None
+    constraints_for_pool(constraints, full_pool, the_pool).check_feasible(full_pool, problem.k)
+    return the_pool, constraints
+
+
+def _score_references(sel: Selection, scorer: Scorer, references: Sequence[str]) -> None:
+    pool = scorer.pool
+    named = {**pool.named_presets(), f"all{len(pool)}": pool.names}
+    for name in references:
+        name = f"all{len(pool)}" if name == "all" else name
+        if name in named:
+            cand = Candidate.from_sites(pool, named[name])
+            sel.references[name] = {"sites": list(cand.sites), "score": scorer.score_one(cand)}
+
+
+def _nested_into(sel, wb, strat, the_pool, constraints, problem, progress) -> None:
+    from placement.nested import nested_path
+
+    before = wb.scorer.cost.evaluations
+    sel.nested = nested_path(
+        wb.scorer,
+        problem.k,
+        strat,
+        pool=the_pool,
+        constraints=constraints,
+        seed=problem.seed,
+        progress=progress,
+    )
+    sel.cost["nested_evaluations"] = wb.scorer.cost.evaluations - before
+
+
 def stability(
     k: int,
-    strategy: str = "ablation",
+    strategy: str | Mapping | StrategyConfig = "ablation",
     *,
-    dataset: str | PoseDataset = "synthetic",
-    surrogate: str = "transformer",
-    seed: int = 0,
+    data: DataConfig | Mapping | str | PoseDataset | None = None,
+    surrogate: SurrogateConfig | Mapping | str | None = None,
+    problem: SearchProblem | Mapping | None = None,
     resamples: int = 10,
     threshold: float = 0.8,
-    window: int = 64,
-    stride: int = 32,
-    split: tuple[float, float] = DEFAULT_SPLIT,
-    dataset_params: Mapping[str, Any] | None = None,
-    body: str | None = None,
-    train: Mapping[str, Any] | None = None,
-    surrogate_params: Mapping[str, Any] | None = None,
-    strategy_params: Mapping[str, Any] | None = None,
-    pool: Sequence[str] | None = None,
-    constraints: Constraints | Mapping | None = None,
-    size: str = "small",
-    any_subset: bool = False,
-    cache_dir: str | Path | None = None,
-    progress: bool = True,
-    device: str = "auto",
+    seed: int = 0,
+    compute: ComputeConfig | Mapping | None = None,
 ):
     """How often each site is chosen when the training subjects are resampled
     (:func:`placement.stability.selection_stability`): ``resamples`` surrogates, one search
-    each, on the same validation subjects.  Returns a
+    each, on the same validation subjects.  The sections are those of :func:`select_sensors`
+    (``problem`` gives the ``pool`` and ``constraints``).  Returns a
     :class:`~placement.stability.StabilityResult`."""
     from placement.stability import selection_stability
 
-    check_seed_value(seed)
-    resolve_cache_dir(cache_dir)
-    data = _load(dataset, seed, body, progress, dataset_params)
-    if not isinstance(constraints, Constraints):
-        constraints = Constraints.from_dict(constraints)
-    train_w, val_w, _, _ = data.split_windows(window, stride, split=tuple(split), seed=seed)
+    data_cfg = section(DataConfig, data, "source")
+    surrogate_cfg = section(SurrogateConfig, surrogate, "architecture")
+    strategy_cfg = section(StrategyConfig, strategy, "name")
+    compute_cfg = section(ComputeConfig, compute)
+    prob = _problem(k, seed, None, problem)
+    dataset = _load_data(data_cfg, seed, compute_cfg.progress)
+    train_w, val_w, _, _ = dataset.split_windows(
+        data_cfg.window,
+        data_cfg.stride,
+        normalization=data_cfg.normalization,
+        split=data_cfg.split,
+        seed=seed,
+    )
     return selection_stability(
         k,
-        strategy,
+        strategy_cfg.name,
         train_w,
         val_w,
-        surrogate=surrogate,
+        surrogate=surrogate_cfg.architecture,
         resamples=resamples,
         threshold=threshold,
         seed=seed,
-        strategy_params=strategy_params,
-        size=size,
-        any_subset=any_subset,
-        surrogate_params=surrogate_params,
-        train_config=train,
-        pool=pool,
-        constraints=constraints,
-        cache_dir=cache_dir,
-        progress=progress,
-        device=device,
+        strategy_params=strategy_cfg.params,
+        size=surrogate_cfg.size,
+        any_subset=surrogate_cfg.any_subset,
+        surrogate_params=surrogate_cfg.network,
+        train_config={"precision": compute_cfg.precision, **surrogate_cfg.train},
+        pool=prob.pool,
+        constraints=Constraints.from_dict(prob.constraints),
+        cache_dir=compute_cfg.cache_dir,
+        progress=compute_cfg.progress,
+        device=compute_cfg.device,
     )
 
 
@@ -622,63 +617,21 @@ def _check_references(pool, references: Sequence[str], needed: frozenset[str]) -
     for name in references:
         missing = sorted(needed - set(named.get(name, needed)))
         if missing:
-            raise InputError(
+            raise ConfigError(
+                "problem.references",
                 f"reference {name!r} lacks {missing}, which every placement needs here "
                 f"(root-relative features are relative to the pelvis sensor); drop it from "
-                f"references or use normalization='global'"
+                f"references or use normalization='global'",
             )
-
-
-def _verify_config(verify: Any, references: Sequence[str]):
-    """A VerifyConfig from ``verify=N`` or a mapping of its fields (None: no verification)."""
-    from placement.verify import VerifyConfig
-
-    if verify is None or verify is False:
-        return None
-    if isinstance(verify, VerifyConfig):
-        return verify
-    if isinstance(verify, Mapping):
-        fields = set(VerifyConfig.__dataclass_fields__)
-        unknown = sorted(set(verify) - fields)
-        if unknown:
-            raise InputError(
-                f"unknown verify options {unknown}; known: {', '.join(sorted(fields))}"
-            )
-        return VerifyConfig(**{"references": tuple(references), **verify})
-    if isinstance(verify, bool) or not isinstance(verify, int):
-        raise InputError(f"verify must be a number of candidates or a mapping; got {verify!r}")
-    return VerifyConfig(n=verify, references=tuple(references))
-
-
-def _pool_spec_into(pool, prepare_kwargs: dict, dataset, workbench):
-    """A pool *name* (``"surface:100"``, ``"vertices:200"``, ``"joints"``) asks a dataset that
-    synthesises IMUs (the built-in one, AMASS) for that pool: it moves into
-    ``dataset_params["pool"]``, and the search uses all of it."""
-    spec = pool[0] if isinstance(pool, (list, tuple)) and len(pool) == 1 else pool
-    if not (isinstance(spec, str) and spec.split(":")[0] in ("surface", "joints", "vertices")):
-        return pool
-    source = dataset if isinstance(dataset, str) else ""
-    if workbench is not None or source.split(":")[0] not in ("synthetic", "amass"):
-        raise InputError(
-            f"pool {spec!r} is synthesised: it works with the synthetic and AMASS datasets "
-            f"(give a dataset's own site names as the pool otherwise)"
-        )
-    if spec.split(":")[0] != "vertices":
-        from placement.body.surface import pool_from_spec
-
-        pool_from_spec(spec)  # a bad name is refused now
-    params = dict(prepare_kwargs.get("dataset_params") or {})
-    params["pool"] = spec
-    prepare_kwargs["dataset_params"] = params
-    return None
 
 
 def _with_zones(constraints: Constraints, full_pool, zones) -> Constraints:
     from placement.body.surface import zone_constraints
 
-    if isinstance(zones, str):
-        zones = [z for z in zones.split(",") if z.strip()]
-    extra = zone_constraints(full_pool, zones)
+    try:
+        extra = zone_constraints(full_pool, zones)
+    except InputError as exc:
+        raise ConfigError("problem.zones", str(exc)) from None
     d = constraints.to_dict()
     d["forbidden"] = sorted(set(d["forbidden"]) | set(extra["forbidden"]))
     d["groups"] = d["groups"] + extra["groups"]
@@ -691,9 +644,10 @@ def _verify_into(sel: Selection, wb: Workbench, config, constraints, progress: b
     if wb.setup is None:
         raise InputError("verification needs a workbench made by prepare() (it holds the setup)")
     if wb.test is wb.val:
-        raise InputError(
+        raise ConfigError(
+            "data.split",
             "verification compares placements on held-out test subjects, and this split has "
-            "none; give the test split a share (split=(val, test) with test > 0)"
+            "none; give the test split a share (split = [val, test] with test > 0)",
         )
     start = time.perf_counter()
     test, setup = wb.test, wb.setup

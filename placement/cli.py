@@ -15,29 +15,8 @@ import traceback
 from pathlib import Path
 
 from placement.core import registry
-from placement.core.constraints import Constraints
 from placement.core.errors import ImuoptError, InputError
 from placement.core.io import atomic_write_text
-
-
-def _json_option(value: str | None, option: str):
-    """Parse a JSON-valued option, naming the option when the JSON is bad."""
-    if not value:
-        return None
-    try:
-        return json.loads(value)
-    except json.JSONDecodeError as exc:
-        raise InputError(
-            f"{option} is not valid JSON ({exc.msg} at character {exc.pos}): {value!r}; quote "
-            f"it for the shell, e.g. {option} '{{\"key\": 1}}'"
-        ) from None
-
-
-def _json_object(value: str | None, option: str) -> dict | None:
-    parsed = _json_option(value, option)
-    if parsed is not None and not isinstance(parsed, dict):
-        raise InputError(f"{option} must be a JSON object ({{...}}); got {value!r}")
-    return parsed
 
 
 def _writable_folder(path: str, option: str = "--out") -> Path:
@@ -58,77 +37,93 @@ def _writable_folder(path: str, option: str = "--out") -> Path:
     return out
 
 
-def _cmd_select(args: argparse.Namespace) -> int:
-    from placement.api import select_sensors
-    from placement.plotting import importance_bars
+#: The common flags of ``select`` and ``config``: each sets one run-file field.
+FLAG_FIELDS = {
+    "k": "problem.k",
+    "strategy": "strategy.name",
+    "dataset": "data.source",
+    "body": "data.body",
+    "surrogate": "surrogate.architecture",
+    "scorer": "scorer.kind",
+    "objective": "scorer.objective",
+    "zones": "problem.zones",
+    "budget": "problem.budget.evaluations",
+    "sensors": "data.sensors",
+    "seed": "problem.seed",
+    "device": "compute.device",
+    "precision": "compute.precision",
+    "threads": "compute.threads",
+    "cache_dir": "compute.cache_dir",
+    "verify": "verify.n",
+}
 
-    dataset_params = _json_object(args.dataset_params, "--dataset-params")
-    strategy_params = _json_object(args.strategy_params, "--strategy-params")
-    train = _json_object(args.train, "--train")
-    if args.train_sensors:
-        train = {**(train or {}), "sensors": args.train_sensors}
-    surrogate_params = _json_object(args.surrogate_params, "--surrogate-params")
-    scorer_params = _json_object(args.scorer_params or args.retrain, "--scorer-params")
-    constraints = _json_option(args.constraints, "--constraints")
-    constraints = Constraints.from_dict(constraints)  # refuses lists, numbers, unknown keys
+
+def run_config_from_args(args: argparse.Namespace):
+    """The :class:`~placement.config.RunConfig` of a ``select``/``config`` command line:
+    ``--config``, then each ``--set``, then the flags given."""
+    from placement.runfile import load_run
+
+    fields = {path: getattr(args, flag) for flag, path in FLAG_FIELDS.items()}
+    fields = {path: value for path, value in fields.items() if value is not None}
+    if args.pool:
+        fields["problem.pool"] = args.pool
+    if args.nested:
+        fields["nested"] = True
+    if args.quiet:
+        fields["compute.progress"] = False
+    config = load_run(args.config, args.set or (), fields)
     if args.required or args.forbidden:
-        d = constraints.to_dict()
-        d["required"] = sorted(set(d["required"]) | set(args.required or ()))
-        d["forbidden"] = sorted(set(d["forbidden"]) | set(args.forbidden or ()))
-        constraints = Constraints.from_dict(d)
-    budget = {"evaluations": args.budget} if args.budget is not None else None
-    verify = _json_object(args.verify_params, "--verify-params")
-    if args.verify is not None:
-        verify = {**(verify or {}), "n": args.verify}
+        from dataclasses import replace
+
+        c = dict(config.problem.constraints)
+        for key in ("required", "forbidden"):
+            c[key] = sorted(set(c.get(key, ())) | set(getattr(args, key) or ()))
+        config = replace(config, problem=replace(config.problem, constraints=c))
+    return config
+
+
+def _cmd_config(args: argparse.Namespace) -> int:
+    from placement.runfile import resolved_toml
+
+    print(resolved_toml(run_config_from_args(args)), end="")
+    return 0
+
+
+def _cmd_select(args: argparse.Namespace) -> int:
+    from placement.api import run
+    from placement.runfile import resolved_toml
+
+    config = run_config_from_args(args)
     out = _writable_folder(args.out)
-    sel = select_sensors(
-        args.k,
-        args.strategy,
-        dataset=args.dataset,
-        surrogate=args.surrogate,
-        seed=args.seed,
-        size=args.size,
-        any_subset=args.any_subset,
-        window=args.window,
-        stride=args.stride,
-        normalization=args.normalization,
-        split=tuple(args.split),
-        dataset_params=dataset_params,
-        strategy_params=strategy_params,
-        train=train,
-        surrogate_params=surrogate_params,
-        constraints=constraints,
-        budget=budget,
-        scorer=args.scorer,
-        retrain=scorer_params,
-        body=args.body,
-        pool=args.pool,
-        cache_dir=args.cache_dir,
-        progress=not args.quiet,
-        verify=verify,
-        device=args.device,
-        precision=args.precision,
-        window_store=args.window_store,
-        sensors=args.sensors,
-        draws=args.draws,
-        objective=args.objective,
-        nested=args.nested,
-        zones=args.zones,
-    )
+    sel = run(config)  # its compute.threads, when set, replace --threads' default
+    _print_selection(sel, config)
+    stem = f"selection-{sel.strategy}-{config.surrogate.architecture}-k{sel.k}-seed{sel.seed}"
+    path = sel.save(out / f"{stem}.json")
+    print(f"wrote {path}")
+    toml = atomic_write_text(out / f"{stem}-run.toml", resolved_toml(config))
+    print(f"wrote {toml} (imuopt select --config {toml} reruns it)")
+    _write_figures(sel, out, stem, config.surrogate.architecture)
+    return 0
+
+
+def _print_selection(sel, config) -> None:
+    from placement.conventions import CONVENTIONS
+
     training = sel.config["surrogate_training"]
+    arch = config.surrogate.architecture
     if training["val_loss"] is not None:
         how = "loaded from cache" if training["cached"] else "trained"
-        print(f"surrogate: {args.surrogate} ({how}, val loss {training['val_loss']:.5f})")
+        print(f"surrogate: {arch} ({how}, val loss {training['val_loss']:.5f})")
     print(f"strategy: {sel.strategy}, k={sel.k}, seed={sel.seed}, objective={sel.objective}")
     print(f"\nchosen sites: {', '.join(sel.sites)}\n")
     if sel.importances:
         print(sel.to_frame().to_string(float_format=lambda v: f"{v:.5f}"))
         print()
     print(sel.summary())
-    from placement.conventions import CONVENTIONS
-
     # the scores above are scorer means: every validation window weighs the same
     print(CONVENTIONS["per_window"].describe())
+    if sel.config.get("scores_note"):
+        print(sel.config["scores_note"])
     if sel.verification is not None:
         from placement.verify import verification_table
 
@@ -142,35 +137,34 @@ def _cmd_select(args: argparse.Namespace) -> int:
         print(f"\nupgrade path (each step adds one sensor; loss = nested - best {sel.strategy}):")
         print(format_path(sel.nested, sel.objective))
     print(f"\ncost: {sel.cost}")
-    stem = f"selection-{sel.strategy}-{args.surrogate}-k{sel.k}-seed{sel.seed}"
-    path = sel.save(out / f"{stem}.json")
-    print(f"wrote {path}")
+
+
+def _write_figures(sel, out: Path, stem: str, arch: str) -> None:
+    from placement.plotting import importance_bars
+
     if sel.nested is not None:
         from placement.plotting import nested_path_figure
 
         png = out / f"{stem}-nested.png"
         nested_path_figure(sel.nested, sel.objective, png)
         print(f"wrote {png}")
-    if sel.importances:
-        from placement.body.surface import known_sites
-        from placement.plotting import body_heat_map
-
-        sites = known_sites(sel.pool)
-        if sites is not None:
-            heat = out / f"{stem}-heatmap.png"
-            body_heat_map(
-                sel.importances, sites, heat, selected=sel.sites,
-                title=f"{sel.strategy} importance ({args.surrogate})",
-            )  # fmt: skip
-            print(f"wrote {heat}")
-        png = out / f"{stem}-importance.png"
-        importance_bars(
-            sel.importances, sel.sites, png, title=f"{sel.strategy} importance ({args.surrogate})"
-        )
-        print(f"wrote {png}")
-    else:
+    if not sel.importances:
         print(f"no importance chart: the {sel.strategy} strategy gives no per-site importances")
-    return 0
+        return
+    from placement.body.surface import known_sites
+    from placement.plotting import body_heat_map
+
+    sites = known_sites(sel.pool)
+    if sites is not None:
+        heat = out / f"{stem}-heatmap.png"
+        body_heat_map(
+            sel.importances, sites, heat, selected=sel.sites,
+            title=f"{sel.strategy} importance ({arch})",
+        )  # fmt: skip
+        print(f"wrote {heat}")
+    png = out / f"{stem}-importance.png"
+    importance_bars(sel.importances, sel.sites, png, title=f"{sel.strategy} importance ({arch})")
+    print(f"wrote {png}")
 
 
 def _cmd_stability(args: argparse.Namespace) -> int:
@@ -178,31 +172,28 @@ def _cmd_stability(args: argparse.Namespace) -> int:
     from placement.plotting import importance_bars
 
     out = _writable_folder(args.out)
+    config = run_config_from_args(args)
     result = stability(
-        args.k,
-        args.strategy,
-        dataset=args.dataset,
-        surrogate=args.surrogate,
-        seed=args.seed,
+        config.problem.k,
+        config.strategy,
+        data=config.data,
+        surrogate=config.surrogate,
+        problem={"pool": config.problem.pool, "constraints": config.problem.constraints},
         resamples=args.resamples,
         threshold=args.threshold,
-        dataset_params=_json_object(args.dataset_params, "--dataset-params"),
-        train=_json_object(args.train, "--train"),
-        surrogate_params=_json_object(args.surrogate_params, "--surrogate-params"),
-        strategy_params=_json_object(args.strategy_params, "--strategy-params"),
-        cache_dir=args.cache_dir,
-        progress=not args.quiet,
-        device=args.device,
+        seed=config.problem.seed,
+        compute=config.compute,
     )
     print(result.summary())
-    stem = f"stability-{args.strategy}-{args.surrogate}-k{args.k}-seed{args.seed}"
+    name, arch = config.strategy.name, config.surrogate.architecture
+    stem = f"stability-{name}-{arch}-k{config.problem.k}-seed{config.problem.seed}"
     path = atomic_write_text(out / f"{stem}.json", json.dumps(result.to_dict(), indent=1))
     png = out / f"{stem}.png"
     importance_bars(
         result.frequencies,
         result.core,
         png,
-        title=f"selection frequency over {args.resamples} resamples ({args.strategy})",
+        title=f"selection frequency over {args.resamples} resamples ({name})",
         ylabel="share of resamples choosing the site",
         selected_label="core",
     )
@@ -231,10 +222,10 @@ def _cmd_show(args: argparse.Namespace) -> int:
         motion = generate_motion(args.activity, body, rng, duration=args.duration)
     else:
         raise ValueError("name an ACTIVITY or a DeepMimic --clip")
-    if args.perturb:
+    if args.perturb_degrees:
         from placement.data.augment import perturb_motion
 
-        motion = perturb_motion(motion, args.perturb, seed=args.seed)
+        motion = perturb_motion(motion, args.perturb_degrees, seed=args.seed)
     stick_figure_strip(motion, body, args.out, n_frames=args.frames)
     print(f"wrote {args.out}")
     return 0
@@ -254,7 +245,7 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
     from benchmarks.report import write_results
 
     config = load_config(args.config)
-    if args.device != "auto":
+    if args.device not in (None, "auto"):
         from dataclasses import replace
 
         from placement.compute import resolve_device
@@ -317,20 +308,12 @@ def _int(text: str) -> int:
         raise argparse.ArgumentTypeError(f"must be an integer; got {text!r}") from None
 
 
-def _add_compute_options(p: argparse.ArgumentParser, precision: bool = False) -> None:
+def _add_compute_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--device",
-        default="auto",
+        default=None,
         help="auto (CUDA, then MPS, else CPU; default), cpu, cuda, cuda:N or mps",
     )
-    if precision:
-        p.add_argument(
-            "--precision",
-            default="fp32",
-            choices=["fp32", "bf16", "fp16"],
-            help="precision of training (autocast) and scoring (the network in that dtype); "
-            "fp16 needs a GPU",
-        )
     p.add_argument(
         "--threads",
         default=None,
@@ -338,9 +321,77 @@ def _add_compute_options(p: argparse.ArgumentParser, precision: bool = False) ->
     )
 
 
-def build_parser() -> argparse.ArgumentParser:
-    from placement.data.generator import ALL_ACTIVITIES
+def _add_run_options(p: argparse.ArgumentParser) -> None:
+    """The options that make a run configuration: a run file, overrides, the common flags.
+    Every default is ``None``: a flag left out keeps the run file's value (or its default)."""
+    p.add_argument(
+        "--config",
+        metavar="FILE",
+        help="a run file (TOML; `imuopt config` prints one) or a selection JSON to rerun",
+    )
+    p.add_argument(
+        "--set",
+        action="append",
+        metavar="PATH=VALUE",
+        help="override one field, e.g. --set data.params.n_subjects=4 --set "
+        "surrogate.train.epochs=2 (repeatable; see `imuopt config` for every field)",
+    )
+    p.add_argument("--k", type=_int, help="number of sensors (default 6)")
+    p.add_argument("--strategy", help="see `imuopt strategies` (default ablation)")
+    p.add_argument(
+        "--dataset", help="synthetic (default), amass:PATH, dip:PATH, totalcapture:PATH, deepmimic"
+    )
+    p.add_argument("--body", help="skeleton (default) or smpl:PATH (for AMASS)")
+    p.add_argument("--surrogate", help="transformer (default) or birnn")
+    p.add_argument("--scorer", help="masked (default), retrain or finetune")
+    p.add_argument(
+        "--objective",
+        help="metric to minimise (default loc_rot_err), or a robust form: cvar:METRIC (worst "
+        "10%% of windows), drop_mean:METRIC / drop_worst:METRIC (one sensor dropped)",
+    )
+    p.add_argument(
+        "--pool",
+        nargs="+",
+        help="candidate sites (default: all), or a pool to synthesise: surface:N (N of the "
+        "built-in body's 480 surface sites), surface, vertices:N (SMPL mesh vertices, AMASS "
+        "with --body smpl:PATH), joints",
+    )
+    p.add_argument(
+        "--zones",
+        help="wearability zones, e.g. wrist,pocket,head,shoe (also upper_arm, chest, belt, "
+        "shin; left_/right_ for one side): only these, at most one sensor per zone",
+    )
+    p.add_argument("--required", nargs="+", help="sites every placement must hold")
+    p.add_argument("--forbidden", nargs="+", help="sites no placement may hold")
+    p.add_argument("--budget", type=_int, help="maximum scorer evaluations (>= 1)")
+    p.add_argument(
+        "--sensors",
+        metavar="SPEC",
+        help="score on real sensors: a profile (xsens, watch, phone_pocket, earbud) or "
+        "'xsens,left_wrist=watch,...' per site (default: ideal signals)",
+    )
+    p.add_argument(
+        "--verify",
+        type=_int,
+        metavar="N",
+        help="verify by retraining: successive halving over the search's N best placements, "
+        "then the winner against dip6 and all sites on held-out subjects, with statistics",
+    )
+    p.add_argument(
+        "--nested",
+        action="store_true",
+        help="also build the upgrade path 1..k (each step adds one sensor)",
+    )
+    p.add_argument("--seed", type=_int, help="seed of the whole run (default 0)")
+    p.add_argument(
+        "--precision", choices=["fp32", "bf16", "fp16"], help="fp32 (default); fp16 needs a GPU"
+    )
+    p.add_argument("--cache-dir", help="trained-model cache ('' disables)")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    _add_compute_options(p)
 
+
+def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="imuopt", description="Data-driven IMU sensor placement.")
     p.add_argument(
         "--traceback",
@@ -350,135 +401,28 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True)
 
     s = sub.add_parser("select", help="choose k sensor sites")
-    s.add_argument("--k", type=int, default=6, help="number of sensors (default 6)")
-    s.add_argument("--strategy", default="ablation", help="see `imuopt strategies`")
-    s.add_argument("--surrogate", default="transformer", help="transformer or birnn")
-    s.add_argument("--size", default="small", help="surrogate size preset: small or paper")
-    s.add_argument(
-        "--any-subset", action="store_true", help="train the surrogate with random site masks"
-    )
-    s.add_argument(
-        "--dataset",
-        default="synthetic",
-        help="synthetic, amass:PATH, dip:PATH, totalcapture:PATH or deepmimic",
-    )
-    s.add_argument("--body", default=None, help="skeleton (default) or smpl:PATH (for AMASS)")
-    s.add_argument("--dataset-params", help="JSON, e.g. '{\"n_subjects\": 4}'")
-    s.add_argument("--strategy-params", help="JSON constructor arguments of the strategy")
-    s.add_argument("--surrogate-params", help="JSON network overrides, e.g. '{\"layers\": 1}'")
-    s.add_argument("--train", help="JSON TrainConfig fields, e.g. '{\"epochs\": 2}'")
-    s.add_argument(
-        "--pool",
-        nargs="+",
-        help="candidate sites (default: all), or a pool to synthesise: surface:N (N sites on "
-        "the built-in body's surface), surface (all 480), vertices:N (N SMPL mesh vertices, "
-        "AMASS with --body smpl:PATH), joints",
-    )
-    s.add_argument(
-        "--zones",
-        default=None,
-        help="wearability zones, e.g. wrist,pocket,head,shoe (also upper_arm, chest, belt, "
-        "shin; left_/right_ for one side): only these, at most one sensor per zone",
-    )
-    s.add_argument("--required", nargs="+", help="sites every placement must hold")
-    s.add_argument("--forbidden", nargs="+", help="sites no placement may hold")
-    s.add_argument(
-        "--constraints", help="JSON Constraints (required, forbidden, groups, site_cost, max_cost)"
-    )
-    s.add_argument("--budget", type=_positive_int, help="maximum scorer evaluations (>= 1)")
-    s.add_argument("--scorer", default="masked", help="a registered scorer: masked or retrain")
-    s.add_argument(
-        "--scorer-params",
-        help='JSON options of the scorer, e.g. for retrain \'{"epochs": 3, "n_jobs": 2}\'',
-    )
-    s.add_argument("--retrain", help="the same as --scorer-params (older name)")
-    s.add_argument("--window", type=_positive_int, default=64, help="window length, frames")
-    s.add_argument("--stride", type=_positive_int, default=32, help="window stride, frames")
-    s.add_argument(
-        "--normalization",
-        choices=("global", "root_relative"),
-        default="global",
-        help="input features: global (the paper's) or root_relative (TransPose's: relative "
-        "to the pelvis sensor, which every placement then holds)",
-    )
-    s.add_argument(
-        "--split",
-        type=float,
-        nargs=2,
-        default=(0.2, 0.2),
-        metavar=("VAL", "TEST"),
-        help="fractions of subjects held out for validation and test (default 0.2 0.2)",
-    )
-    s.add_argument(
-        "--verify",
-        type=_at_least_two,
-        metavar="N",
-        help="verify by retraining: successive halving over the search's N best placements, "
-        "then the winner against dip6 and all sites on held-out subjects, with statistics",
-    )
-    s.add_argument(
-        "--verify-params",
-        help='JSON VerifyConfig fields, e.g. \'{"seeds": [0, 1], "retrain_epochs": 3}\'',
-    )
-    s.add_argument("--seed", type=_non_negative_int, default=0)
-    s.add_argument("--out", default="imuopt-out", help="output folder (JSON, PNG)")
-    s.add_argument("--cache-dir", default=None, help="trained-model cache ('' disables)")
-    s.add_argument(
-        "--objective",
-        default="loc_rot_err",
-        help="metric to minimise, or a robust form: cvar:METRIC (worst 10%% of windows), "
-        "drop_mean:METRIC / drop_worst:METRIC (one sensor dropped); default loc_rot_err",
-    )
-    s.add_argument(
-        "--nested",
-        action="store_true",
-        help="also build the upgrade path 1..k (each step adds one sensor) and its loss "
-        "against the best placement of each size",
-    )
-    s.add_argument(
-        "--sensors",
-        default=None,
-        metavar="SPEC",
-        help="score on real sensors: a profile (xsens, watch, phone_pocket, earbud) or "
-        "'xsens,left_wrist=watch,...' per site (default: ideal signals)",
-    )
-    s.add_argument(
-        "--train-sensors",
-        default=None,
-        metavar="SPEC",
-        help="train the surrogate on real sensors too (augmentation; same form as --sensors)",
-    )
-    s.add_argument(
-        "--draws", type=_positive_int, default=1, help="error-model draws to score on (R)"
-    )
-    s.add_argument(
-        "--window-store",
-        default=None,
-        metavar="DIR",
-        help="write the windows' frames to DIR and train from them memory-mapped (for "
-        "collections larger than memory; same results)",
-    )
-    s.add_argument("--quiet", action="store_true", help="no progress bars")
-    _add_compute_options(s, precision=True)
+    _add_run_options(s)
+    s.add_argument("--out", default="imuopt-out", help="output folder (JSON, TOML, PNG)")
     s.set_defaults(func=_cmd_select)
 
+    c = sub.add_parser(
+        "config", help="print the resolved run configuration as a commented TOML run file"
+    )
+    _add_run_options(c)
+    c.set_defaults(func=_cmd_config)
+
     sb = sub.add_parser("stability", help="selection frequency over resampled training subjects")
-    sb.add_argument("--k", type=_positive_int, default=6)
-    sb.add_argument("--strategy", default="ablation")
-    sb.add_argument("--surrogate", default="transformer")
+    _add_run_options(sb)
     sb.add_argument("--resamples", type=_at_least_two, default=10)
     sb.add_argument("--threshold", type=float, default=0.8, help="frequency of a core site")
-    sb.add_argument("--dataset", default="synthetic")
-    sb.add_argument("--dataset-params")
-    sb.add_argument("--strategy-params")
-    sb.add_argument("--surrogate-params")
-    sb.add_argument("--train")
-    sb.add_argument("--seed", type=_non_negative_int, default=0)
     sb.add_argument("--out", default="imuopt-out")
-    sb.add_argument("--cache-dir", default=None)
-    sb.add_argument("--quiet", action="store_true")
-    _add_compute_options(sb)
     sb.set_defaults(func=_cmd_stability)
+    _add_other_commands(sub)
+    return p
+
+
+def _add_other_commands(sub) -> None:
+    from placement.data.generator import ALL_ACTIVITIES
 
     sh = sub.add_parser("show", help="draw stick figures of a synthetic activity")
     sh.add_argument("activity", nargs="?", help=f"one of {', '.join(ALL_ACTIVITIES)}")
@@ -488,7 +432,7 @@ def build_parser() -> argparse.ArgumentParser:
     sh.add_argument("--duration", type=float, default=4.0)
     sh.add_argument("--seed", type=int, default=0)
     sh.add_argument(
-        "--perturb",
+        "--perturb-degrees",
         type=float,
         default=0.0,
         metavar="DEG",
@@ -503,7 +447,7 @@ def build_parser() -> argparse.ArgumentParser:
     cv.set_defaults(func=_cmd_convert)
 
     bm = sub.add_parser("benchmark", help="run (or resume) a benchmark grid")
-    bm.add_argument("config", help="a TOML file, or a shipped config: quick, full")
+    bm.add_argument("config", help="a TOML file, or a shipped config: quick, full, sensors")
     bm.add_argument("--out", help="results folder (default results/NAME)")
     bm.add_argument("--quiet", action="store_true")
     _add_compute_options(bm)
@@ -516,7 +460,6 @@ def build_parser() -> argparse.ArgumentParser:
 
     st = sub.add_parser("strategies", help="list registered strategies and their cost")
     st.set_defaults(func=_cmd_strategies)
-    return p
 
 
 #: What counts as the user's mistake: one line and exit 2.  Anything else (a TypeError from

@@ -32,7 +32,7 @@ from tqdm.auto import tqdm
 from placement.conventions import CONVENTIONS
 from placement.core.candidates import Candidate
 from placement.core.constraints import Constraints
-from placement.core.errors import InputError
+from placement.core.errors import ConfigError, InputError
 from placement.core.metric_names import SUMMARY_METRICS, unit_symbol
 from placement.core.scoring import Scorer
 from placement.core.selection import Selection
@@ -125,7 +125,7 @@ def candidates_from_selection(
     return [Candidate(pool, m) for m in ranked[:n]]
 
 
-@dataclass
+@dataclass(frozen=True)
 class VerifyConfig:
     """Budgets of a verification (recorded with its results).
 
@@ -161,12 +161,36 @@ class VerifyConfig:
     n_jobs: int = 1
 
     def __post_init__(self) -> None:
-        if isinstance(self.n, bool) or not isinstance(self.n, int) or self.n < 2:
-            raise InputError(f"verify needs n >= 2 candidates (winner and runner-up); got {self.n}")
-        if self.seeds is not None and not len(self.seeds):
-            raise InputError("verify needs at least one retraining seed")
-        if self.retrain_epochs < 1 or self.finetune_epochs < 0:
-            raise InputError("retrain_epochs must be >= 1 and finetune_epochs >= 0")
+        def whole(value: Any) -> bool:
+            return isinstance(value, int) and not isinstance(value, bool)
+
+        if not whole(self.n) or self.n < 2:
+            raise ConfigError(
+                "verify.n", f"verify needs n >= 2 candidates (winner and runner-up); got {self.n!r}"
+            )
+        if isinstance(self.eta, bool) or not isinstance(self.eta, (int, float)) or self.eta <= 1:
+            raise ConfigError("verify.eta", f"must be a number > 1; got {self.eta!r}")
+        for name, low in (("finetune_epochs", 0), ("retrain_epochs", 1), ("n_jobs", 1)):
+            value = getattr(self, name)
+            if not whole(value) or value < low:
+                raise ConfigError(f"verify.{name}", f"must be an integer >= {low}; got {value!r}")
+        s = self.supernet_epochs
+        if s is not None and (not whole(s) or s < 1):
+            raise ConfigError("verify.supernet_epochs", f"must be a positive integer; got {s!r}")
+        if self.seeds is not None:
+            if isinstance(self.seeds, str) or not all(whole(x) and x >= 0 for x in self.seeds):
+                raise ConfigError(
+                    "verify.seeds", f"must be a list of non-negative integers; got {self.seeds!r}"
+                )
+            if not len(self.seeds):
+                raise ConfigError("verify.seeds", "verify needs at least one retraining seed")
+        refs = self.references
+        if (
+            isinstance(refs, str)
+            or not isinstance(refs, Sequence)
+            or not all(isinstance(r, str) for r in refs)
+        ):
+            raise ConfigError("verify.references", f"must be a list of names; got {refs!r}")
 
 
 def verify(

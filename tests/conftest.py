@@ -30,6 +30,8 @@ TINY_NET = {
     "birnn": {"hidden": 32, "layers": 1},
 }
 TINY_TRAIN = {"epochs": 3, "batch_size": 16}
+#: compute settings of a test run: no cache, no progress bars
+NO_CACHE = {"cache_dir": "", "progress": False}
 
 
 @pytest.fixture(scope="session")
@@ -46,30 +48,20 @@ def cache_dir(tmp_path_factory):
 def workbench(request, tiny_dataset, cache_dir):
     arch = request.param
     return prepare(
-        tiny_dataset,
-        arch,
+        {"source": tiny_dataset, "window": 32, "stride": 16},
+        {"architecture": arch, "network": TINY_NET[arch], "train": TINY_TRAIN},
         seed=0,
-        window=32,
-        stride=16,
-        train=TINY_TRAIN,
-        surrogate_params=TINY_NET[arch],
-        cache_dir=cache_dir,
-        progress=False,
+        compute={"cache_dir": cache_dir, "progress": False},
     )
 
 
 @pytest.fixture(scope="session")
 def transformer_workbench(tiny_dataset, cache_dir):
     return prepare(
-        tiny_dataset,
-        "transformer",
+        {"source": tiny_dataset, "window": 32, "stride": 16},
+        {"network": TINY_NET["transformer"], "train": TINY_TRAIN},
         seed=0,
-        window=32,
-        stride=16,
-        train=TINY_TRAIN,
-        surrogate_params=TINY_NET["transformer"],
-        cache_dir=cache_dir,
-        progress=False,
+        compute={"cache_dir": cache_dir, "progress": False},
     )
 
 
@@ -86,14 +78,9 @@ SIGNAL_TRAIN = {"epochs": 25, "batch_size": 8, "patience": 25}
 def signal_workbench():
     """A surrogate on data where only left_wrist and right_knee determine the pose."""
     return prepare(
-        signal_dataset(),
-        "transformer",
-        window=24,
-        stride=24,
-        cache_dir="",
-        surrogate_params=SIGNAL_NET,
-        train=SIGNAL_TRAIN,
-        progress=False,
+        {"source": signal_dataset(), "window": 24, "stride": 24},
+        {"network": SIGNAL_NET, "train": SIGNAL_TRAIN},
+        compute=NO_CACHE,
     )
 
 
@@ -102,12 +89,7 @@ def nested_workbench():
     """Signal split 12/8/4 joints over left_wrist, right_knee, head: the optimum is nested."""
     data = signal_dataset(("left_wrist", "right_knee", "head"), shares=(12, 8, 4))
     return prepare(
-        data,
-        "transformer",
-        window=24,
-        stride=24,
-        cache_dir="",
-        surrogate_params=SIGNAL_NET,
-        train=SIGNAL_TRAIN,
-        progress=False,
+        {"source": data, "window": 24, "stride": 24},
+        {"network": SIGNAL_NET, "train": SIGNAL_TRAIN},
+        compute=NO_CACHE,
     )

@@ -64,14 +64,10 @@ def test_select_sensors_reports_and_records(tiny_dataset, cache_dir):
     sel = select_sensors(
         3,
         "ablation",
-        dataset=tiny_dataset,
-        surrogate="birnn",
+        data={"source": tiny_dataset, "window": 32},
+        surrogate={"architecture": "birnn", "network": {"hidden": 16}, "train": {"epochs": 1}},
+        compute={"cache_dir": cache_dir, "progress": False},
         seed=1,
-        window=32,
-        train={"epochs": 1},
-        surrogate_params={"hidden": 16},
-        cache_dir=cache_dir,
-        progress=False,
     )
     assert len(set(sel.sites)) == 3 and set(sel.sites) <= set(sel.pool)
     assert set(sel.references) == {"dip6", "all24"}
@@ -84,8 +80,8 @@ def test_select_sensors_reports_and_records(tiny_dataset, cache_dir):
 
 def test_select_sensors_validates_k(tiny_dataset):
     with pytest.raises(ValueError, match="1 <= k <= 24"):
-        select_sensors(25, dataset=tiny_dataset)
-    with pytest.raises(ValueError, match="out of range"):
-        select_sensors(0, dataset=tiny_dataset)
-    with pytest.raises(KeyError, match="registered"):
-        select_sensors(3, "simulated_annealing", dataset=tiny_dataset)
+        select_sensors(25, data=tiny_dataset)
+    with pytest.raises(ValueError, match="problem.k: must be a positive integer"):
+        select_sensors(0, data=tiny_dataset)
+    with pytest.raises(ValueError, match="strategy.name: unknown strategy .* registered"):
+        select_sensors(3, "simulated_annealing", data=tiny_dataset)

@@ -5,12 +5,13 @@ import pytest
 from placement.cli import main
 
 TINY = [
-    "--dataset-params",
-    json.dumps({"n_subjects": 4, "trials": 1, "duration": 2.0, "activities": ["walk", "squat"]}),
-    "--train",
-    json.dumps({"epochs": 1, "batch_size": 16}),
-    "--surrogate-params",
-    json.dumps({"d_model": 16, "layers": 1, "heads": 2, "ff": 32}),
+    "--set",
+    "data.params="
+    + json.dumps({"n_subjects": 4, "trials": 1, "duration": 2.0, "activities": ["walk", "squat"]}),
+    "--set",
+    "surrogate.train=" + json.dumps({"epochs": 1, "batch_size": 16}),
+    "--set",
+    "surrogate.network=" + json.dumps({"d_model": 16, "layers": 1, "heads": 2, "ff": 32}),
     "--quiet",
 ]
 
@@ -65,8 +66,8 @@ def test_select_end_to_end(tmp_path, capsys):
             str(tmp_path),
             "--cache-dir",
             str(tmp_path / "cache"),
-            "--window-store",
-            str(tmp_path / "frames"),
+            "--set",
+            "data.window_store=" + str(tmp_path / "frames"),
             *TINY,
         ]
     )
@@ -120,8 +121,8 @@ def test_every_strategy_from_the_command_line(strategy, tmp_path, capsys):
             "2",
             "--strategy",
             strategy,
-            "--strategy-params",
-            params,
+            "--set",
+            "strategy.params=" + params,
             "--out",
             str(tmp_path),
             "--cache-dir",
@@ -172,8 +173,14 @@ def _garbage(path, data=b"this is not the format you are looking for\n" * 4):
 #: (name, extra argv, expected fragment of the one-line error, files to create first)
 BAD_INPUT = [
     ("k out of range", ["--k", "40"], "1 <= k <= 24", {}),
-    ("unknown pool site", ["--pool", "pelvis", "hed", "left_knee"], "unknown site 'hed'", {}),
+    (
+        "unknown pool site",
+        ["--k", "2", "--pool", "pelvis", "hed", "left_knee"],
+        "unknown site 'hed'",
+        {},
+    ),
     ("duplicate pool sites", ["--pool", "pelvis", "pelvis", "head"], "duplicate sites", {}),
+    ("k above the pool", ["--k", "4", "--pool", "pelvis", "head"], "more than the 2 sites", {}),
     (
         "required outside pool",
         ["--k", "2", "--required", "head", "--pool", "pelvis", "spine3", "left_knee"],
@@ -187,39 +194,49 @@ BAD_INPUT = [
         "3 required sites do not fit in k=2",
         {},
     ),
-    ("constraints list", ["--constraints", "[1, 2]"], "must be a JSON object", {}),
-    ("constraints number", ["--constraints", "5"], "must be a JSON object", {}),
+    ("constraints list", ["--set", "problem.constraints=[1, 2]"], "must be a table", {}),
+    ("constraints number", ["--set", "problem.constraints=5"], "must be a table", {}),
     (
         "constraints bad json",
-        ["--constraints", "{required: head}"],
-        "--constraints is not valid JSON",
+        ["--set", "problem.constraints=" + "{required: head}"],
+        "neither a TOML nor a JSON value",
         {},
     ),
-    ("constraints unknown key", ["--constraints", '{"bogus": 1}'], "unknown constraint keys", {}),
+    (
+        "constraints unknown key",
+        ["--set", "problem.constraints=" + '{"bogus": 1}'],
+        "unknown constraint keys",
+        {},
+    ),
     (
         "non-numeric site cost",
-        ["--constraints", '{"site_cost": {"head": "x"}}'],
+        ["--set", "problem.constraints=" + '{"site_cost": {"head": "x"}}'],
         "must be a finite number",
         {},
     ),
-    ("non-numeric max cost", ["--constraints", '{"max_cost": "x"}'], "max_cost must be", {}),
+    (
+        "non-numeric max cost",
+        ["--set", "problem.constraints=" + '{"max_cost": "x"}'],
+        "max_cost must be",
+        {},
+    ),
     (
         "group without a name",
-        ["--constraints", '{"groups": [{"sites": ["head"], "min": 1}]}'],
+        ["--set", "problem.constraints=" + '{"groups": [{"sites": ["head"], "min": 1}]}'],
         "has no 'name'",
         {},
     ),
     ("unknown strategy", ["--strategy", "annealing"], "unknown strategy 'annealing'", {}),
     (
         "bad strategy parameter",
-        ["--strategy", "optuna", "--strategy-params", '{"n_trials": 0}'],
+        ["--strategy", "optuna", "--set", "strategy.params=" + '{"n_trials": 0}'],
         "n_trials must be a positive integer",
         {},
     ),
     (
         "unknown strategy parameter",
-        ["--strategy", "random", "--strategy-params", '{"n_cands": 3}'],
-        "unknown parameters ['n_cands']",
+        ["--strategy", "random", "--set", "strategy.params=" + '{"n_cands": 3}'],
+        "strategy.params.n_cands: unknown field; did you mean n_candidates?",
         {},
     ),
     (
@@ -232,13 +249,13 @@ BAD_INPUT = [
     ("unknown dataset", ["--dataset", "mocapx"], "unknown dataset 'mocapx'", {}),
     (
         "dataset without its path",
-        ["--dataset", "amass", "--dataset-params", "{}"],
+        ["--dataset", "amass", "--set", "data.params=" + "{}"],
         "needs a path",
         {},
     ),
     (
         "missing AMASS folder",
-        ["--dataset", "amass:{tmp}/nowhere", "--dataset-params", "{}"],
+        ["--dataset", "amass:{tmp}/nowhere", "--set", "data.params=" + "{}"],
         "does not exist",
         {},
     ),
@@ -250,19 +267,19 @@ BAD_INPUT = [
     ),
     (
         "corrupt AMASS npz",
-        ["--dataset", "amass:{tmp}/amass", "--dataset-params", "{}"],
+        ["--dataset", "amass:{tmp}/amass", "--set", "data.params=" + "{}"],
         "not a readable AMASS .npz",
         {"amass/CMU/01/01_01_poses.npz": None},
     ),
     (
         "garbage DIP pickle",
-        ["--dataset", "dip:{tmp}/dip", "--dataset-params", "{}"],
+        ["--dataset", "dip:{tmp}/dip", "--set", "data.params=" + "{}"],
         "not a readable pickle",
         {"dip/s_01/01.pkl": None},
     ),
     (
         "garbage TotalCapture pickle",
-        ["--dataset", "totalcapture:{tmp}/tc", "--dataset-params", "{}"],
+        ["--dataset", "totalcapture:{tmp}/tc", "--set", "data.params=" + "{}"],
         "not a readable pickle",
         {"tc/s1_acting1.pkl": None},
     ),
@@ -273,8 +290,8 @@ BAD_INPUT = [
             "amass:{tmp}/amass_ok",
             "--body",
             "smpl:{tmp}/SMPL_NEUTRAL.pkl",
-            "--dataset-params",
-            "{}",
+            "--set",
+            "data.params=" + "{}",
         ],
         "not a readable pickle",
         {"SMPL_NEUTRAL.pkl": None, "amass_ok/CMU/01/01_01_poses.npz": None},
@@ -312,19 +329,22 @@ def test_imuopt_cache_env_pointing_at_a_file(tmp_path, monkeypatch, capsys):
 
 
 @pytest.mark.parametrize(
-    "argv, option",
+    "argv, field",
     [
-        (["--budget", "0"], "--budget"),
-        (["--budget", "-1"], "--budget"),
-        (["--seed", "-1"], "--seed"),
+        (["--budget", "0"], "problem.budget"),
+        (["--budget", "-1"], "problem.budget"),
+        (["--seed", "-1"], "problem.seed"),
+        (["--k", "four"], "argument --k"),
     ],
 )
-def test_argument_ranges_name_the_option(argv, option, tmp_path, capsys):
-    with pytest.raises(SystemExit) as exit_:
-        main(["select", "--out", str(tmp_path), *argv, *TINY])
-    assert exit_.value.code == 2
+def test_argument_ranges_name_the_field(argv, field, tmp_path, capsys):
+    try:
+        rc = main(["select", "--out", str(tmp_path), *argv, *TINY])
+    except SystemExit as exit_:  # argparse: not an integer at all
+        rc = exit_.code
+    assert rc == 2
     err = capsys.readouterr().err
-    assert f"argument {option}" in err and "must be" in err
+    assert field in err and "must be" in err
 
 
 def test_a_bug_keeps_its_traceback(monkeypatch):
@@ -369,8 +389,8 @@ def test_select_reports_cost_params_and_summary_honestly(tmp_path, capsys):
             "2",
             "--strategy",
             "random",
-            "--strategy-params",
-            '{"n_candidates": 3}',
+            "--set",
+            "strategy.params=" + '{"n_candidates": 3}',
             "--out",
             str(tmp_path),
             "--cache-dir",
@@ -386,8 +406,14 @@ def test_select_reports_cost_params_and_summary_honestly(tmp_path, capsys):
 
 def test_select_on_root_relative_features_keeps_the_pelvis(tmp_path, capsys):
     argv = ["select", "--k", "3", "--strategy", "forward", "--out", str(tmp_path)]
-    argv += ["--normalization", "root_relative", "--cache-dir", str(tmp_path / "cache"), *TINY]
-    forbid = ["--constraints", json.dumps({"forbidden": ["pelvis"]})]
+    argv += [
+        "--set",
+        "data.normalization=" + "root_relative",
+        "--cache-dir",
+        str(tmp_path / "cache"),
+        *TINY,
+    ]
+    forbid = ["--set", "problem.constraints=" + json.dumps({"forbidden": ["pelvis"]})]
     assert main([*argv, *forbid]) == 2  # refused before training, naming the reason
     assert "['pelvis'] are forbidden" in capsys.readouterr().err
     assert not (tmp_path / "cache").exists() or not any((tmp_path / "cache").rglob("*.pt"))

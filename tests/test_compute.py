@@ -84,23 +84,19 @@ def test_train_config_refuses_a_missing_device_and_keys_ignore_the_device():
 
 
 def test_every_scorer_and_the_api_take_device_cpu(tiny_dataset, cache_dir):
-    common = dict(
-        window=32,
-        stride=16,
-        train=TINY_TRAIN,
-        surrogate_params=TINY_NET["transformer"],
-        cache_dir=cache_dir,
-        progress=False,
-        device="cpu",
-    )
-    wb = prepare(tiny_dataset, "transformer", **common)
+    data = {"source": tiny_dataset, "window": 32, "stride": 16}
+    net = {"network": TINY_NET["transformer"], "train": TINY_TRAIN}
+    compute = {"cache_dir": str(cache_dir), "progress": False, "device": "cpu"}
+    wb = prepare(data, net, compute=compute)
     assert wb.config["device"] == "cpu" and wb.scorer.device == torch.device("cpu")
     assert wb.scorer.describe()["device"] == "cpu"
-    sel = select_sensors(3, "ablation", dataset=tiny_dataset, references=(), **common)
+    sel = select_sensors(
+        3, "ablation", data=data, surrogate=net, compute=compute, problem={"references": ()}
+    )
     assert sel.config["main"]["device"] == "cpu" and len(sel.sites) == 3
     retrain = RetrainScorer.from_setup(wb.setup, epochs=1)
     assert retrain.train_config.device == "cpu"
-    anys = prepare(tiny_dataset, "transformer", any_subset=True, **common)
+    anys = prepare(data, {**net, "any_subset": True}, compute=compute)
     fine = FinetuneScorer.from_setup(anys.setup, epochs=1)
     assert fine.train_config.device == "cpu"
     assert MaskedScorer(wb.surrogate, wb.val, device="cpu").device.type == "cpu"
@@ -108,14 +104,14 @@ def test_every_scorer_and_the_api_take_device_cpu(tiny_dataset, cache_dir):
 
 def test_a_missing_device_is_refused_before_any_work(tiny_dataset, tmp_path, capsys):
     with pytest.raises(InputError, match="not available"):
-        select_sensors(3, "ablation", dataset=tiny_dataset, device=MISSING, cache_dir=tmp_path)
+        select_sensors(3, data=tiny_dataset, compute={"device": MISSING, "cache_dir": tmp_path})
     with pytest.raises(InputError, match="not available"):
         oracle = oracle_scorer()
         MaskedScorer(oracle.model, oracle.windows, device=MISSING)
     with pytest.raises(InputError, match="needs a GPU"):
-        prepare(tiny_dataset, device="cpu", precision="fp16", cache_dir=tmp_path)
+        prepare(tiny_dataset, compute={"device": "cpu", "precision": "fp16", "cache_dir": tmp_path})
     params = '{"n_subjects": 3, "trials": 1, "duration": 2.0}'
-    code = main(["select", "--k", "3", "--device", MISSING, "--dataset-params", params,
+    code = main(["select", "--k", "3", "--device", MISSING, "--set", "data.params=" + params,
                  "--out", str(tmp_path), "--quiet"])  # fmt: skip
     assert code == 2
     assert "not available" in capsys.readouterr().err

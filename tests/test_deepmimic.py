@@ -52,7 +52,19 @@ def test_clips_as_a_dataset_and_from_the_cli(tmp_path):
     assert out.read_bytes()[:4] == b"\x89PNG"
     varied = tmp_path / "walk-varied.png"
     assert (
-        main(["show", "--clip", "walk", "--perturb", "10", "--out", str(varied), "--frames", "4"])
+        main(
+            [
+                "show",
+                "--clip",
+                "walk",
+                "--perturb-degrees",
+                "10",
+                "--out",
+                str(varied),
+                "--frames",
+                "4",
+            ]
+        )
         == 0
     )
     assert varied.read_bytes()[:4] == b"\x89PNG" and varied.read_bytes() != out.read_bytes()
@@ -63,10 +75,10 @@ def test_clips_as_a_dataset_and_from_the_cli(tmp_path):
             "2",
             "--dataset",
             "deepmimic",
-            "--train",
-            '{"epochs": 1}',
-            "--surrogate-params",
-            '{"d_model": 16, "layers": 1, "heads": 2, "ff": 32}',
+            "--set",
+            "surrogate.train=" + '{"epochs": 1}',
+            "--set",
+            "surrogate.network=" + '{"d_model": 16, "layers": 1, "heads": 2, "ff": 32}',
             "--quiet",
             "--out",
             str(tmp_path),

@@ -68,7 +68,9 @@ def test_required_sites_start_the_path():
 
 
 def test_a_nested_optimum_costs_nothing_and_carries_statistics(nested_workbench):
-    sel = select_sensors(3, "exhaustive", workbench=nested_workbench, nested=True, references=())
+    sel = select_sensors(
+        3, "exhaustive", workbench=nested_workbench, nested=True, problem={"references": ()}
+    )
     steps = sel.nested
     assert [s["sites"] for s in steps][-1] == sorted(
         ["left_wrist", "right_knee", "head"], key=nested_workbench.scorer.pool.index

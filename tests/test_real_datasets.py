@@ -127,12 +127,12 @@ def test_select_on_amass_with_smpl_from_the_cli(amass_root, smpl_file, tmp_path,
             f"amass:{amass_root}",
             "--body",
             f"smpl:{smpl_file}",
-            "--dataset-params",
-            '{"progress": false}',
-            "--train",
-            '{"epochs": 1}',
-            "--surrogate-params",
-            '{"d_model": 16, "layers": 1, "heads": 2, "ff": 32}',
+            "--set",
+            "data.params=" + '{"progress": false}',
+            "--set",
+            "surrogate.train=" + '{"epochs": 1}',
+            "--set",
+            "surrogate.network=" + '{"d_model": 16, "layers": 1, "heads": 2, "ff": 32}',
             "--quiet",
             "--out",
             str(tmp_path),
@@ -197,14 +197,11 @@ def test_placement_among_the_17_real_sensors(dip_root, tmp_path):
     sel = select_sensors(
         3,
         "ablation",
-        dataset=f"dip:{dip_root}",
-        window=16,
-        stride=8,
-        train={"epochs": 1},
-        cache_dir=tmp_path,
-        progress=False,
-        surrogate_params={"d_model": 16, "layers": 1, "heads": 2, "ff": 32},
-    )
+        data={"source": f"dip:{dip_root}", "window": 16, "stride": 8},
+        surrogate={"network": {"d_model": 16, "layers": 1, "heads": 2, "ff": 32},
+                   "train": {"epochs": 1}},
+        compute={"cache_dir": tmp_path, "progress": False},
+    )  # fmt: skip
     assert set(sel.sites) <= set(DIP_POOL.names) and len(sel.sites) == 3
     assert "dip6" in sel.references and "all17" in sel.references
     split = sel.config["main"]["split_subjects"]
@@ -256,9 +253,10 @@ def test_surrogate_trained_on_synthetic_evaluates_on_real_imus(dip_root):
     synth = synthetic_dataset(n_subjects=3, trials=1, duration=2.0, activities=["walk"],
                               pool=DIP_POOL)  # fmt: skip
     assert synth.pool == DIP_POOL
-    wb = prepare(synth, "transformer", window=16, stride=16, train={"epochs": 1},
-                 surrogate_params={"d_model": 16, "layers": 1, "heads": 2, "ff": 32},
-                 cache_dir="", progress=False)  # fmt: skip
+    wb = prepare({"source": synth, "window": 16, "stride": 16},
+                 {"network": {"d_model": 16, "layers": 1, "heads": 2, "ff": 32},
+                  "train": {"epochs": 1}},
+                 compute={"cache_dir": "", "progress": False})  # fmt: skip
     real = dip_imu_dataset(dip_root).windows(16, 16)
     errors = evaluate(wb.surrogate, real)
     assert set(errors) >= {"loc_rot_err", "ang_err", "pos_err"}

@@ -82,20 +82,15 @@ def test_backward_with_the_retrain_scorer(windows, tmp_path):
 
 def test_prepare_with_retrain_scorer_trains_no_whole_pool_model(tmp_path):
     wb = prepare(
-        signal_dataset(),
-        "transformer",
-        window=24,
-        stride=24,
-        scorer="retrain",
-        surrogate_params=SIGNAL_NET,
-        retrain={"epochs": 1},
-        cache_dir=tmp_path,
-        progress=False,
+        {"source": signal_dataset(), "window": 24, "stride": 24},
+        {"network": SIGNAL_NET},
+        {"kind": "retrain", "options": {"epochs": 1}},
+        compute={"cache_dir": tmp_path, "progress": False},
     )
     assert wb.surrogate is None and isinstance(wb.scorer, RetrainScorer)
     assert wb.config["scorer"]["train"]["epochs"] == 1
     with pytest.raises(ValueError, match="unknown scorer"):
-        prepare(signal_dataset(), scorer="oracle", progress=False)
+        prepare(signal_dataset(), scorer="oracle", compute={"progress": False})
 
 
 def test_random_site_masks_keep_at_least_one_site():
@@ -112,16 +107,13 @@ def test_random_site_masks_keep_at_least_one_site():
 
 
 def test_any_subset_surrogate_ranks_subsets(tmp_path):
-    kw = dict(
-        window=24,
-        stride=24,
-        surrogate_params=SIGNAL_NET,
-        cache_dir="",
-        progress=False,
-        train={"epochs": 25, "batch_size": 8, "patience": 25},
-    )
     data = signal_dataset(("left_wrist", "right_knee", "head"), shares=(12, 8, 4))
-    anys = prepare(data, "transformer", any_subset=True, **kw)
+    anys = prepare(
+        {"source": data, "window": 24, "stride": 24},
+        {"network": SIGNAL_NET, "any_subset": True,
+         "train": {"epochs": 25, "batch_size": 8, "patience": 25}},
+        compute={"cache_dir": "", "progress": False},
+    )  # fmt: skip
     assert anys.scorer.surrogate_kind == "any-subset"
     assert anys.scorer.describe()["surrogate"] == "any-subset"
     assert anys.config["train"]["any_subset"] and anys.surrogate.any_subset

@@ -202,17 +202,12 @@ def test_short_recordings_are_dropped_with_a_count():
 
 def test_split_fractions_are_exposed_and_named_in_the_error():
     data = signal_dataset(n=30, t=12)  # 10 subjects
-    with pytest.raises(InputError, match="split=\\(val, test\\)"):
-        prepare(data, split=(0.5, 0.5), window=12, stride=12, cache_dir="", progress=False)
+    with pytest.raises(InputError, match="data.split: the validation and test fractions sum"):
+        prepare({"source": data, "split": (0.5, 0.5)})
     wb = prepare(
-        data,
-        window=12,
-        stride=12,
-        split=(0.3, 0.1),
-        cache_dir="",
-        progress=False,
-        train={"epochs": 1},
-        surrogate_params=TINY_NET["transformer"],
+        {"source": data, "window": 12, "stride": 12, "split": (0.3, 0.1)},
+        {"network": TINY_NET["transformer"], "train": {"epochs": 1}},
+        compute={"cache_dir": "", "progress": False},
     )
     subjects = wb.config["split_subjects"]
     assert (len(subjects["train"]), len(subjects["val"]), len(subjects["test"])) == (6, 3, 1)

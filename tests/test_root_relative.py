@@ -101,24 +101,26 @@ def test_a_root_relative_benchmark_entry_needs_the_pelvis_required(tmp_path):
 def test_select_sensors_on_root_relative_features_keeps_the_pelvis(cache_dir, tiny_dataset):
     from placement.api import select_sensors
 
+    data = {"source": signal_dataset(n=20), "window": 12, "stride": 12,
+            "normalization": "root_relative"}  # fmt: skip
     common = {
-        "dataset": signal_dataset(n=20),
-        "window": 12,
-        "stride": 12,
-        "normalization": "root_relative",
-        "surrogate_params": {"d_model": 16, "layers": 1, "heads": 2, "ff": 32},
-        "train": {"epochs": 1, "batch_size": 8},
-        "cache_dir": cache_dir,
-        "progress": False,
+        "data": data,
+        "surrogate": {
+            "network": {"d_model": 16, "layers": 1, "heads": 2, "ff": 32},
+            "train": {"epochs": 1, "batch_size": 8},
+        },
+        "compute": {"cache_dir": cache_dir, "progress": False},
     }
     # refused before any training: a forbidden pelvis, a reference without it
     with pytest.raises(InputError, match=r"\['pelvis'\] are forbidden"):
         select_sensors(2, "backward", constraints={"forbidden": ["pelvis"]}, **common)
     with pytest.raises(InputError, match="search pool .* must hold \\['pelvis'\\]"):
-        select_sensors(2, "backward", pool=["head", "left_wrist", "right_knee"], **common)
+        select_sensors(2, "backward", problem={"pool": ["head", "left_wrist", "right_knee"]},
+                       **common)  # fmt: skip
     with pytest.raises(InputError, match="reference 'imuposer' lacks"):
         select_sensors(
-            2, "backward", references=("imuposer",), **{**common, "dataset": tiny_dataset}
-        )
-    sel = select_sensors(2, "backward", references=("all",), **common)
+            2, "backward", problem={"references": ("imuposer",)},
+            **{**common, "data": {**data, "source": tiny_dataset}},
+        )  # fmt: skip
+    sel = select_sensors(2, "backward", problem={"references": ("all",)}, **common)
     assert "pelvis" in sel.sites and sel.config["constraints"]["required"] == ["pelvis"]

@@ -290,16 +290,11 @@ def twins_workbench():
         name="twins",
     )
     return prepare(
-        data,
-        "transformer",
-        window=24,
-        stride=24,
-        cache_dir="",
-        any_subset=True,
-        surrogate_params=SIGNAL_NET,
-        train={"epochs": 60, "batch_size": 8, "patience": 60},
-        progress=False,
-    )
+        {"source": data, "window": 24, "stride": 24},
+        {"network": SIGNAL_NET, "any_subset": True,
+         "train": {"epochs": 60, "batch_size": 8, "patience": 60}},
+        compute={"cache_dir": "", "progress": False},
+    )  # fmt: skip
 
 
 @pytest.mark.parametrize("name", sorted(SEARCHES))

@@ -144,13 +144,12 @@ def test_zone_constraints_mean_only_these_zones_and_one_per_zone():
 @pytest.fixture(scope="module")
 def surface_workbench():
     return prepare(
-        dataset_params={
-            "n_subjects": 4, "trials": 1, "duration": 2.0, "activities": ["walk", "waving"],
-            "pool": "surface:40",
-        },
-        train={"epochs": 1, "batch_size": 16},
-        surrogate_params={"d_model": 16, "layers": 1, "heads": 2, "ff": 32},
-        window=32, stride=32, cache_dir="", progress=False,
+        {"params": {"n_subjects": 4, "trials": 1, "duration": 2.0,
+                    "activities": ["walk", "waving"], "pool": "surface:40"},
+         "window": 32, "stride": 32},
+        {"network": {"d_model": 16, "layers": 1, "heads": 2, "ff": 32},
+         "train": {"epochs": 1, "batch_size": 16}},
+        compute={"cache_dir": "", "progress": False},
     )  # fmt: skip
 
 
@@ -158,8 +157,8 @@ def surface_workbench():
 def test_zones_are_honoured_by_every_strategy(name, surface_workbench):
     zones = ["wrist", "pocket", "head", "shoe"]
     sel = select_sensors(
-        4, name, workbench=surface_workbench, zones=zones, strategy_params=SEARCHES[name],
-        references=(),
+        4, {"name": name, "params": SEARCHES[name]}, workbench=surface_workbench,
+        problem={"zones": zones, "references": ()},
     )  # fmt: skip
     members = zone_members(surface_workbench.scorer.pool)
     wanted = {label for label in members if any(label.endswith(z) for z in zones)}
@@ -173,10 +172,10 @@ def test_the_zone_command_prints_surface_sites_and_writes_a_heat_map(tmp_path, c
     rc = main(
         ["select", "--k", "6", "--pool", "surface:100", "--zones", "wrist,pocket,head,shoe",
          "--strategy", "backward", "--out", str(tmp_path), "--cache-dir", "", "--quiet",
-         "--dataset-params",
-         '{"n_subjects": 4, "trials": 1, "duration": 2.0, "activities": ["walk", "waving"]}',
-         "--train", '{"epochs": 1}',
-         "--surrogate-params", '{"d_model": 16, "layers": 1, "heads": 2, "ff": 32}']
+         "--set", "data.params={n_subjects = 4, trials = 1, duration = 2.0, "
+         "activities = ['walk', 'waving']}",
+         "--set", "surrogate.train=" + '{"epochs": 1}',
+         "--set", "surrogate.network=" + '{"d_model": 16, "layers": 1, "heads": 2, "ff": 32}']
     )  # fmt: skip
     assert rc == 0
     out = capsys.readouterr().out
@@ -206,9 +205,9 @@ def test_surface_sites_need_a_body_with_surfaces():
 
 def test_exhaustive_refuses_a_wide_surface_pool_and_zones_make_it_affordable(surface_workbench):
     with pytest.raises(InputError, match="max_candidates"):
-        select_sensors(6, "exhaustive", workbench=surface_workbench, references=())
+        select_sensors(6, "exhaustive", workbench=surface_workbench, problem={"references": ()})
     sel = select_sensors(
-        4, "exhaustive", workbench=surface_workbench, references=(),
-        zones=["wrist", "head", "shoe"],
+        4, "exhaustive", workbench=surface_workbench,
+        problem={"references": (), "zones": ["wrist", "head", "shoe"]},
     )  # fmt: skip
     assert len(sel.sites) == 4

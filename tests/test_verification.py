@@ -136,18 +136,21 @@ def test_finetune_scorer_keeps_the_scorer_contract(tmp_path):
 
 
 VERIFY = {"n": 4, "finetune_epochs": 1, "retrain_epochs": 1, "seeds": [0, 1]}
-SMALL = {
-    "dataset_params": {**TINY_DATA, "n_subjects": 6},
-    "window": 32,
-    "stride": 16,
-    "train": {"epochs": 2, "batch_size": 16},
-    "surrogate_params": TINY_NET["transformer"],
-    "progress": False,
-}
+SMALL_DATA = {"params": {**TINY_DATA, "n_subjects": 6}, "window": 32, "stride": 16}
+SMALL_NET = {"network": TINY_NET["transformer"], "train": {"epochs": 2, "batch_size": 16}}
+
+
+def small(tmp_path, **data):
+    """select_sensors keywords of the small verification runs (``data``: DataConfig fields)."""
+    return {
+        "data": {**SMALL_DATA, **data},
+        "surrogate": SMALL_NET,
+        "compute": {"cache_dir": str(tmp_path), "progress": False},
+    }
 
 
 def test_verified_selection_records_statistics_and_resumes(tmp_path):
-    first = select_sensors(3, "forward", cache_dir=tmp_path, verify=VERIFY, **SMALL)
+    first = select_sensors(3, "forward", verify=VERIFY, **small(tmp_path))
     v = first.verification
     assert list(first.sites) == v["winner"] and v["runner_up"] and v["winner"] != v["runner_up"]
     assert [r["rung"] for r in v["rungs"]] == ["finetune", "retrain"]
@@ -163,18 +166,18 @@ def test_verified_selection_records_statistics_and_resumes(tmp_path):
     saved = json.loads(first.to_json())
     assert saved["verification"]["comparisons"]["dip6"]["loc_rot_err"]["n_seeds"] == 2
     # a second run finds every fine-tune, retrain and per-seed result on disk
-    again = select_sensors(3, "forward", cache_dir=tmp_path, verify=VERIFY, **SMALL)
+    again = select_sensors(3, "forward", verify=VERIFY, **small(tmp_path))
     assert again.verification["cost"]["trainings"] == 0
     assert again.verification["comparisons"] == v["comparisons"]
 
 
 def test_verify_is_checked_before_training(tmp_path):
     with pytest.raises(InputError, match="n >= 2"):
-        select_sensors(3, "forward", cache_dir=tmp_path, verify=1, **SMALL)
-    with pytest.raises(InputError, match="unknown verify options"):
-        select_sensors(3, "forward", cache_dir=tmp_path, verify={"rounds": 2}, **SMALL)
+        select_sensors(3, "forward", verify=1, **small(tmp_path))
+    with pytest.raises(InputError, match="verify.rounds: unknown field"):
+        select_sensors(3, "forward", verify={"rounds": 2}, **small(tmp_path))
     with pytest.raises(InputError, match="held-out test subjects"):
-        select_sensors(3, "forward", cache_dir=tmp_path, verify=4, split=(0.2, 0.0), **SMALL)
+        select_sensors(3, "forward", verify=4, **small(tmp_path, split=(0.2, 0.0)))
     assert not (tmp_path / "surrogates").exists()
 
 
@@ -190,8 +193,8 @@ def test_verify_from_the_command_line(tmp_path, capsys):
             "ablation",
             "--verify",
             "3",
-            "--verify-params",
-            json.dumps({"finetune_epochs": 1, "retrain_epochs": 1, "seeds": [0, 1]}),
+            "--set",
+            "verify=" + json.dumps({"finetune_epochs": 1, "retrain_epochs": 1, "seeds": [0, 1]}),
             "--out",
             str(tmp_path),
             "--cache-dir",
@@ -279,11 +282,9 @@ def test_verification_on_real_sensors_with_a_robust_objective(tmp_path):
     sel = select_sensors(
         2,
         "forward",
-        cache_dir=tmp_path,
         verify={**VERIFY, "n": 3},
-        sensors="watch",
-        objective="drop_mean:loc_rot_err",
-        **SMALL,
+        scorer={"objective": "drop_mean:loc_rot_err"},
+        **small(tmp_path, sensors="watch"),
     )
     v = sel.verification
     # the rungs rank by the robust objective; the test windows carry the same sensors

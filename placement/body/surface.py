@@ -270,6 +270,12 @@ def pool_from_spec(spec) -> SitePool:
         if not count:
             return surface_pool()
         if count.isdigit() and int(count) > 0:
+            n_all = len(all_surface_sites())
+            if int(count) > n_all:
+                raise InputError(
+                    f"pool {spec!r} asks for more surface sites than the body has: choose "
+                    f"'surface:N' with N <= {n_all}, or 'surface' for all of them"
+                )
             return surface_pool(int(count))
     raise InputError(
         f"unknown pool {spec!r}: use 'joints', 'surface' (480 sites) or 'surface:N' (N spread "
@@ -315,6 +321,12 @@ _ZONE_JOINTS: dict[str, tuple[str, ...]] = {
 }
 ZONES: tuple[str, ...] = tuple(_ZONE_RULES)
 _SIDED = {z for z, (segs, _, _) in _ZONE_RULES.items() if any("{s}" in s for s in segs)}
+
+
+def known_zone(zone: str) -> bool:
+    """Whether ``zone`` names a wearability zone (``wrist``) or one side of one
+    (``left_wrist``)."""
+    return zone in ZONES or any(zone == f"{s}_{k}" for s in ("left", "right") for k in _SIDED)
 
 
 def zone_members(pool: SitePool) -> dict[str, list[str]]:
@@ -370,8 +382,7 @@ def zone_constraints(pool: SitePool, zones: Iterable[str] | None, *, one_per_zon
         for z in zones:
             z = z.strip()
             hits = [label for label in members if label == z or label.endswith(f"_{z}")]
-            known = z in ZONES or any(z == f"{s}_{k}" for s in ("left", "right") for k in _SIDED)
-            if not known:
+            if not known_zone(z):
                 raise InputError(f"unknown zone {z!r}; zones: {', '.join(ZONES)} (or left_/right_)")
             if not hits:
                 raise InputError(f"zone {z!r} has no site in this pool")

@@ -28,3 +28,11 @@ class CorruptFileError(InputError):
 
 class UnsafePickleError(InputError, pickle.UnpicklingError):
     """A pickle names a global outside the allowed numpy/scipy/chumpy set: refused unread."""
+
+
+class ConfigError(InputError):
+    """A configuration value is wrong; ``field`` is its dotted path (``data.window``)."""
+
+    def __init__(self, path: str, problem: str):
+        super().__init__(f"{path}: {problem}")
+        self.field = path

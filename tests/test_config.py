@@ -1,0 +1,224 @@
+"""Run configurations: every field refused with its path before any work, run files, reruns."""
+
+from __future__ import annotations
+
+import inspect
+import json
+from dataclasses import fields
+
+import pytest
+
+import placement.api as api
+from placement.cli import main
+from placement.config import SECTIONS, RunConfig
+from placement.core.errors import ConfigError, InputError
+from placement.runfile import apply_override, parse_value
+from placement.verify import VerifyConfig
+
+from .test_cli import TINY
+
+#: (field, a bad --set value or None, else the flags that set it, a fragment of the one-line
+#: error); "{tmp}" is the test's folder.  Every field of every section has a row.
+BAD_FIELDS = [
+    ("data.source", "mocapx", [], "data.source"),
+    ("data.source", "amass:{tmp}/nowhere", [], "data.source"),
+    ("data.params", "{n_subjectz = 4}", [], "data.params.n_subjectz: unknown field; did you mean"),
+    ("data.params", "{n_subjects = 'four'}", [], "data.params.n_subjects: must be an integer"),
+    ("data.body", "smpl:{tmp}/SMPL_NEUTRAL.npz", [], "data.body: no SMPL model"),
+    ("data.window", "0", [], "data.window"),
+    ("data.stride", "-3", [], "data.stride"),
+    ("data.split", "[0.6, 0.6]", [], "data.split: the validation and test fractions sum to 1.2"),
+    ("data.normalization", "local", [], "data.normalization"),
+    ("data.sensors", "fitbit", [], "data.sensors: unknown sensor profile 'fitbit'"),
+    ("data.draws", "4", [], "data.draws: 4 draws of sensor errors need data.sensors"),
+    ("data.window_store", "{tmp}/afile", [], "data.window_store: "),
+    ("surrogate.architecture", "gru", [], "surrogate.architecture"),
+    ("surrogate.size", "huge", [], "surrogate.size"),
+    ("surrogate.any_subset", "yes", [], "surrogate.any_subset"),
+    ("surrogate.network", "{layers = -1}", [], "surrogate.network.layers"),
+    ("surrogate.network", "{heads = 3}", [], "surrogate.network: transformer cannot be built"),
+    ("surrogate.train", "{epochs = 0}", [], "surrogate.train.epochs"),
+    ("surrogate.train", "{seed = 1}", [], "surrogate.train.seed: set it as problem.seed"),
+    ("scorer.kind", "oracle", [], "scorer.kind: unknown scorer 'oracle'"),
+    ("scorer.objective", "cvar:nonsense", [], "scorer.objective: unknown objective"),
+    ("scorer.options", "{epochz = 2}", [], "scorer.options.epochz: unknown field"),
+    ("problem.k", "0", [], "problem.k"),
+    ("problem.pool", "surface:100000", [], "problem.pool: pool 'surface:100000' asks for more"),
+    (
+        "problem.pool",
+        "vertices:50",
+        [],
+        "problem.pool: pool 'vertices:50' takes vertices of an SMPL",
+    ),
+    ("problem.constraints", "{bogus = 1}", [], "problem.constraints: unknown constraint keys"),
+    ("problem.zones", '""', [], "problem.zones: names no zone"),
+    ("problem.zones", "ankle_bracelet", [], "problem.zones: unknown zone 'ankle_bracelet'"),
+    ("problem.budget", "{evaluations = 0}", [], "problem.budget"),
+    ("problem.seed", "-1", [], "problem.seed"),
+    ("problem.references", "5", [], "problem.references"),
+    ("strategy.name", "annealing", [], "strategy.name: unknown strategy 'annealing'"),
+    ("strategy.params", "{bogus = 1}", [], "strategy.params.bogus: unknown field"),
+    ("verify.n", "1", [], "verify.n"),
+    ("verify.eta", "0.5", [], "verify.eta"),
+    ("verify.finetune_epochs", "-1", [], "verify.finetune_epochs"),
+    ("verify.supernet_epochs", "0", [], "verify.supernet_epochs"),
+    ("verify.retrain_epochs", '"three"', [], "verify.retrain_epochs: must be an integer"),
+    ("verify.seeds", "[]", [], "verify.seeds"),
+    ("verify.references", "3", [], "verify.references"),
+    ("verify.n_jobs", "0", [], "verify.n_jobs"),
+    ("compute.device", "cuda:7", [], "compute.device"),
+    ("compute.precision", "fp64", [], "compute.precision"),
+    ("compute.threads", "many", [], "compute.threads"),
+    ("compute.cache_dir", None, ["--cache-dir", "{tmp}/afile"], "compute.cache_dir"),
+    ("compute.progress", "loud", [], "compute.progress"),
+    ("nested", "yes", [], "nested"),
+    # the common flags go the same way
+    ("problem.k", None, ["--k", "0"], "problem.k"),
+    ("data.sensors", None, ["--sensors", "fitbit"], "data.sensors"),
+    ("problem.zones", None, ["--zones", "ankle_bracelet"], "problem.zones"),
+    ("scorer.objective", None, ["--objective", "cvar:nonsense"], "scorer.objective"),
+    ("problem.seed", None, ["--seed", "-1"], "problem.seed"),
+    ("problem.budget", None, ["--budget", "0"], "problem.budget"),
+    ("verify.n", None, ["--verify", "1"], "verify.n"),
+]
+
+
+def _every_field() -> set[str]:
+    out = {f"{name}.{f.name}" for name, cls in SECTIONS.items() for f in fields(cls)}
+    out |= {f"verify.{f.name}" for f in fields(VerifyConfig)}
+    return out | {"nested"}
+
+
+def test_the_table_covers_every_field_of_every_section():
+    assert {row[0] for row in BAD_FIELDS} == _every_field()
+
+
+@pytest.fixture
+def count_loads(monkeypatch):
+    """How often a dataset is loaded or synthesised (the real loader, counted)."""
+    calls = []
+    real = api.load_dataset
+
+    def counted(*args, **kwargs):
+        calls.append(args)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(api, "load_dataset", counted)
+    return calls
+
+
+@pytest.mark.parametrize(
+    "path, value, argv, fragment", BAD_FIELDS, ids=[f"{r[0]}={r[1] or r[2]}" for r in BAD_FIELDS]
+)
+def test_a_bad_field_is_refused_by_name_before_any_data(
+    path, value, argv, fragment, tmp_path, capsys, count_loads
+):
+    (tmp_path / "afile").write_text("not a folder")
+    (tmp_path / "SMPL_NEUTRAL.npz").unlink(missing_ok=True)
+    cache = tmp_path / "cache"
+    cache.mkdir()
+    (cache / "keep.txt").write_text("an earlier result")
+    extra = ["--set", f"{path}={value}"] if value is not None else argv
+    extra = [a.replace("{tmp}", str(tmp_path)) for a in extra]
+    quiet = [a for a in TINY if a != "--quiet"]  # --quiet would set compute.progress
+    base = ["select", "--out", str(tmp_path / "out"), "--cache-dir", str(cache), *quiet]
+    rc = main(base + extra)
+    err = capsys.readouterr().err
+    assert rc == 2, err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith("imuopt: error: "), err
+    assert fragment.replace("{tmp}", str(tmp_path)) in lines[0], lines[0]
+    assert count_loads == []  # nothing was synthesised or loaded
+    assert sorted(p.name for p in cache.rglob("*")) == ["keep.txt"]
+
+
+def test_a_bad_field_from_the_api_names_its_path():
+    with pytest.raises(ConfigError, match="data.params.n_subjectz: unknown field; did you mean"):
+        api.select_sensors(6, data={"params": {"n_subjectz": 4}})
+    with pytest.raises(ConfigError, match="surrogate.netwrok: unknown field; did you mean network"):
+        api.select_sensors(6, surrogate={"netwrok": {}})
+    with pytest.raises(ConfigError, match="problem.k: give it as select_sensors' first argument"):
+        api.select_sensors(6, problem={"k": 4})
+    with pytest.raises(ConfigError, match="datta: unknown field; did you mean data"):
+        RunConfig.from_dict({"datta": {}})
+    with pytest.raises(InputError, match="drop data= or drop workbench="):
+        api.select_sensors(6, data="synthetic", workbench=object())
+
+
+def test_select_sensors_is_small_and_takes_no_kwargs():
+    params = inspect.signature(api.select_sensors).parameters
+    assert len(params) <= 12
+    assert not any(p.kind is p.VAR_KEYWORD for p in params.values())
+
+
+def test_the_json_flags_are_gone(capsys):
+    with pytest.raises(SystemExit):
+        main(["select", "--help"])
+    text = capsys.readouterr().out
+    for flag in ("--dataset-params", "--strategy-params", "--surrogate-params", "--train ",
+                 "--scorer-params", "--verify-params", "--constraints"):  # fmt: skip
+        assert flag not in text, flag
+    assert "--config" in text and "--set" in text
+
+
+def test_set_values_read_as_toml_then_json_then_text():
+    assert parse_value("4") == 4 and parse_value("0.5") == 0.5 and parse_value("true") is True
+    assert parse_value('["walk", "jog"]') == ["walk", "jog"]
+    assert parse_value("{epochs = 2}") == {"epochs": 2} == parse_value('{"epochs": 2}')
+    assert parse_value("birnn") == "birnn" and parse_value("/a/b c") == "/a/b c"
+    with pytest.raises(ConfigError, match="neither a TOML nor a JSON value"):
+        parse_value("{epochs: 2}")
+    run: dict = {"verify": 8}
+    apply_override(run, "verify.seeds=[0, 1]")
+    apply_override(run, "data.params.n_subjects=4")
+    assert run == {"verify": {"n": 8, "seeds": [0, 1]}, "data": {"params": {"n_subjects": 4}}}
+    with pytest.raises(ConfigError, match="is not PATH=VALUE"):
+        apply_override(run, "data.window")
+
+
+def _select(argv, out, capsys):
+    rc = main(["select", "--out", str(out), "--cache-dir", "", *argv])
+    assert rc == 0, capsys.readouterr().err
+    capsys.readouterr()
+    (path,) = out.glob("selection-*.json")
+    return json.loads(path.read_text())
+
+
+def test_imuopt_config_then_select_config_equals_the_flags(tmp_path, capsys):
+    flags = ["--k", "3", "--strategy", "ablation", "--seed", "1", *TINY]
+    assert main(["config", *flags]) == 0
+    toml = capsys.readouterr().out
+    assert "[data]" in toml and "n_subjects = 4" in toml and "[problem]" in toml
+    (tmp_path / "run.toml").write_text(toml)
+    direct = _select(flags, tmp_path / "direct", capsys)
+    from_file = _select(["--config", str(tmp_path / "run.toml")], tmp_path / "file", capsys)
+    # each trained its own surrogate (no cache), so this is a rerun, not a cache hit
+    assert direct["sites"] == from_file["sites"] and direct["score"] == from_file["score"]
+    assert direct["importances"] == from_file["importances"]
+    assert direct["config"]["run"] == from_file["config"]["run"]
+    # the selection JSON and the run file written beside it rerun it too
+    first = next((tmp_path / "direct").glob("selection-*.json"))
+    again = _select(["--config", str(first)], tmp_path / "again", capsys)
+    assert again["sites"] == direct["sites"] and again["score"] == direct["score"]
+    beside = next((tmp_path / "direct").glob("*-run.toml"))
+    third = _select(["--config", str(beside)], tmp_path / "third", capsys)
+    assert third["score"] == direct["score"]
+
+
+def test_a_selection_says_what_its_numbers_are(tmp_path, capsys):
+    rc = main(["select", "--k", "2", "--out", str(tmp_path), "--cache-dir", "", *TINY])
+    assert rc == 0
+    out = capsys.readouterr().out
+    assert "absent sites zeroed" in out and "--verify" in out
+    saved = json.loads(next(tmp_path.glob("selection-*.json")).read_text())
+    assert "absent sites zeroed" in saved["config"]["scores_note"]
+
+
+def test_flags_override_the_run_file(tmp_path, capsys):
+    (tmp_path / "run.toml").write_text('[problem]\nk = 5\n[strategy]\nname = "forward"\n')
+    assert main(["config", "--config", str(tmp_path / "run.toml"), "--k", "3"]) == 0
+    toml = capsys.readouterr().out
+    assert "k = 3" in toml and 'name = "forward"' in toml
+    (tmp_path / "bad.toml").write_text("[problem]\nkk = 5\n")
+    assert main(["config", "--config", str(tmp_path / "bad.toml")]) == 2
+    assert "problem.kk: unknown field; did you mean k?" in capsys.readouterr().err
