@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import difflib
 import hashlib
 import json
 import sys
@@ -9,6 +10,7 @@ from dataclasses import MISSING, asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from placement.core.errors import ConfigError
 from placement.data.windows import required_sites
 
 if sys.version_info >= (3, 11):
@@ -137,7 +139,7 @@ def load_config(path_or_name: str | Path) -> BenchmarkConfig:
         raise ValueError(f"{path}: unknown keys {sorted(unknown)}; known: {sorted(known)}")
     if not raw.get("datasets"):
         raise ValueError(f"{path}: at least one [[datasets]] table is needed")
-    datasets = [DatasetSpec(**d) for d in raw.pop("datasets")]
+    datasets = [_dataset_spec(i, d) for i, d in enumerate(raw.pop("datasets"))]
     for d in datasets:
         if d.group_by not in ("activity", "dataset", "subject"):
             raise ValueError(f"dataset {d.name}: group_by must be activity, dataset or subject")
@@ -169,4 +171,96 @@ def load_config(path_or_name: str | Path) -> BenchmarkConfig:
             f"the config"
         )
     raw.setdefault("name", path.stem)
-    return BenchmarkConfig(datasets=datasets, **raw)
+    config = BenchmarkConfig(datasets=datasets, **raw)
+    check_grid(config)
+    return config
+
+
+def _dataset_spec(i: int, entry: Any) -> DatasetSpec:
+    """A ``[[datasets]]`` table as a DatasetSpec; unknown keys named with a suggestion."""
+    if not isinstance(entry, dict):
+        raise ConfigError(f"datasets[{i}]", "must be a table ([[datasets]])")
+    known = list(DatasetSpec.__dataclass_fields__)
+    for key in entry:
+        if key not in known:
+            close = difflib.get_close_matches(key, known, n=1)
+            hint = f"did you mean {close[0]}?" if close else f"known: {', '.join(known)}"
+            raise ConfigError(f"datasets[{i}].{key}", f"unknown field; {hint}")
+    if "name" not in entry:
+        raise ConfigError(f"datasets[{i}]", "has no name; give every entry a name")
+    return DatasetSpec(**entry)
+
+
+def check_grid(config: BenchmarkConfig) -> None:
+    """Everything a grid names, checked before its first run with the run configuration's
+    own checks (:mod:`placement.config`): each entry's sources and parameters, every
+    strategy with its parameters, every architecture with its network and training, the
+    retrain options, the device.
+
+    Raises
+    ------
+    ConfigError
+        Naming the field (``datasets[0].params.n_subjectz``, ``strategies``).
+    """
+    from placement.config import ComputeConfig, ScorerConfig, StrategyConfig, SurrogateConfig
+
+    for i, d in enumerate(config.datasets):
+        _check_entry(i, d, config)
+    unknown = sorted(set(config.strategy_params) - set(config.strategies))
+    if unknown:
+        raise ConfigError(
+            f"strategy_params.{unknown[0]}", "names no strategy of the grid's strategies"
+        )
+    for name in config.strategies:
+        try:
+            StrategyConfig(name, config.strategy_params.get(name, {}))
+        except ConfigError as exc:
+            if exc.field == "strategy.name":
+                raise ConfigError("strategies", exc.problem) from None
+            raise exc.under(f"strategy_params.{name}", "strategy.params") from None
+    for arch in config.architectures:
+        try:
+            SurrogateConfig(
+                arch, size=config.size, network=config.surrogate_params.get(arch, {}),
+                train=config.train,
+            )  # fmt: skip
+        except ConfigError as exc:
+            field = {"surrogate.architecture": "architectures", "surrogate.size": "size"}.get(
+                exc.field
+            )
+            if field is None and exc.field.startswith("surrogate.network"):
+                field = f"surrogate_params.{arch}" + exc.field.removeprefix("surrogate.network")
+            raise ConfigError(field or exc.field.removeprefix("surrogate."), exc.problem) from None
+    try:
+        ScorerConfig("retrain", options=config.retrain)
+        ComputeConfig(device=config.device)
+    except ConfigError as exc:
+        field = exc.field.replace("scorer.options", "retrain").replace("compute.", "")
+        raise ConfigError(field, exc.problem) from None
+
+
+def _check_entry(i: int, d: DatasetSpec, config: BenchmarkConfig) -> None:
+    """A dataset entry's sources checked as a run's ``data`` section, errors named by the
+    entry's own fields."""
+    from placement.config import DataConfig
+
+    main = {"source": "spec"}
+    sources = [(main, dict(source=d.spec, params=d.params, body=d.body or "skeleton",
+                           sensors=d.sensors, draws=d.draws))]  # fmt: skip
+    if d.train_extra is not None:
+        names = {"source": "train_extra", "params": "train_extra_params"}
+        sources.append((names, dict(source=d.train_extra, params=d.train_extra_params)))
+    if d.real_test is not None:
+        names = {"source": "real_test", "params": "real_params"}
+        sources.append((names, dict(source=d.real_test, params=d.real_params)))
+    if d.train_sensors is not None:
+        sources.append(({"sensors": "train_sensors"}, dict(sensors=d.train_sensors)))
+    for names, fields in sources:
+        try:
+            DataConfig(normalization=d.normalization, window=config.window,
+                       stride=config.stride, **fields)  # fmt: skip
+        except ConfigError as exc:
+            head, dot, rest = exc.field.removeprefix("data.").partition(".")
+            head = names.get(head, head) if head not in ("window", "stride") else head
+            prefix = "" if head in ("window", "stride") else f"datasets[{i}]."
+            raise ConfigError(f"{prefix}{head}{dot}{rest}", exc.problem) from None

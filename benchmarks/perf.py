@@ -14,7 +14,7 @@ Sections (each row: the figure, its baseline, the ratio):
    the objective alone, in fp32 and with the bf16 network, and against screened
    (:mod:`strategies.screening`), with each variant's effect on the answer.
 3. **Synthesis**: frames/s of the skeleton's one-pass kinematics (rotations, joints, mounting
-   points) against the two separate passes a body model without :meth:`kinematics` makes, and
+   points) against two separate passes (forward kinematics, then the mounting points), and
    SMPL subset skinning against smplx's full-mesh forward (a generated SMPL-size model), at
    batch 1024; the built-in dataset's synthesis end to end, and the time projected for AMASS
    (8.6 M frames at 60 Hz).
@@ -341,11 +341,10 @@ def strategies(table: Table, wb, device, quick: bool) -> dict[str, Any]:
 
 
 def synthesis(table: Table, quick: bool) -> None:
-    from placement.body.base import BodyModel
     from placement.body.skeleton import Skeleton
     from placement.body.smpl import SMPLBody, smplx_model
 
-    from .smpl_synthesis_speed import full_mesh, generated_model
+    from .setups import full_mesh, generated_model
 
     b = 1024
     secs = 0.5 if quick else 2.0
@@ -353,7 +352,11 @@ def synthesis(table: Table, quick: bool) -> None:
     trans = torch.zeros(b, 3, dtype=torch.float64)
     sk = Skeleton()
     one = rate(lambda: sk.kinematics(rot, trans, SMPL_SITES), b, secs)
-    two = rate(lambda: BodyModel.kinematics(sk, rot, trans, SMPL_SITES), b, secs)
+    two = rate(
+        lambda: (sk.forward_kinematics(rot, trans), sk.mount_points(rot, trans, SMPL_SITES)),
+        b,
+        secs,
+    )
     table.add(
         "synthesis", "skeleton kinematics, batch 1024 (frames/s)", one, "/s", "two passes", two
     )

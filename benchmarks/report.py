@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from placement.body.surface import known_sites
+from placement.body.pools import known_sites
 from placement.conventions import CONVENTIONS
 from placement.core.metric_names import unit_symbol
 from placement.core.sites import PRESETS

@@ -1,7 +1,13 @@
-"""The small setups the scorer and strategy benchmarks share: the quick benchmark's data and
-network, trained once as a full-pool and once as an any-subset surrogate."""
+"""The small setups the benchmarks share: the quick benchmark's data and network, trained once
+as a full-pool and once as an any-subset surrogate; a generated SMPL-size model and the
+full-mesh path the synthesis timings compare with."""
 
 from __future__ import annotations
+
+import time
+
+import numpy as np
+import torch
 
 from placement.api import Workbench, prepare
 from placement.scorers.finetune import FinetuneScorer
@@ -32,3 +38,31 @@ def finetune_scorer(anys: Workbench, epochs: int, cache_dir) -> FinetuneScorer:
         train_config=TrainConfig(epochs=epochs, patience=epochs),
         cache_dir=cache_dir,
     )
+
+
+def generated_model() -> dict[str, np.ndarray]:
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    from tests.helpers import make_smpl_arrays
+
+    return make_smpl_arrays()
+
+
+def rate(fn, frames: int, min_seconds: float = 1.0) -> float:
+    fn()  # warm up
+    n, start = 0, time.perf_counter()
+    while time.perf_counter() - start < min_seconds:
+        fn()
+        n += 1
+    return n * frames / (time.perf_counter() - start)
+
+
+@torch.no_grad()
+def full_mesh(model, rot, trans, idx):
+    betas = torch.zeros(rot.shape[0], 10, dtype=rot.dtype)
+    out = model(
+        betas=betas, global_orient=rot[:, :1], body_pose=rot[:, 1:], transl=trans, pose2rot=False
+    )
+    return out.vertices[:, idx]

@@ -626,7 +626,7 @@ def _check_references(pool, references: Sequence[str], needed: frozenset[str]) -
 
 
 def _with_zones(constraints: Constraints, full_pool, zones) -> Constraints:
-    from placement.body.surface import zone_constraints
+    from placement.body.pools import zone_constraints
 
     try:
         extra = zone_constraints(full_pool, zones)

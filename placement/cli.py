@@ -151,7 +151,7 @@ def _write_figures(sel, out: Path, stem: str, arch: str) -> None:
     if not sel.importances:
         print(f"no importance chart: the {sel.strategy} strategy gives no per-site importances")
         return
-    from placement.body.surface import known_sites
+    from placement.body.pools import known_sites
     from placement.plotting import body_heat_map
 
     sites = known_sites(sel.pool)
@@ -317,6 +317,7 @@ def _add_compute_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--threads",
         default=None,
+        type=lambda text: int(text) if text.isdigit() else text,
         help="torch CPU threads: a number, or auto (default: $IMUOPT_THREADS, else the free cores)",
     )
 

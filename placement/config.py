@@ -545,7 +545,7 @@ class SearchProblem:
                 if not (count.isdigit() and int(count) > 0):
                     raise ConfigError("problem.pool", f"use 'vertices:N' with N >= 1; got {pool!r}")
             else:
-                from placement.body.surface import pool_from_spec
+                from placement.body.pools import pool_from_spec
 
                 try:
                     pool_from_spec(pool)
@@ -575,7 +575,7 @@ class SearchProblem:
         if not isinstance(zones, Sequence) or not all(isinstance(z, str) for z in zones):
             raise ConfigError("problem.zones", f"must be a list of zone names; got {zones!r}")
         zones = [z.strip() for z in zones if z.strip()]
-        from placement.body.surface import ZONES, known_zone
+        from placement.body.pools import ZONES, known_zone
 
         if not zones:
             raise ConfigError(
@@ -646,15 +646,10 @@ class StrategyConfig:
         except (InputError, TypeError) as exc:
             _reraise("strategy.params", exc)
 
-    @classmethod
-    def of(cls, strategy) -> StrategyConfig:
-        """The config that rebuilds a strategy instance (its name and parameters)."""
-        return cls(strategy.name, strategy.recorded_params())
-
 
 @dataclass(frozen=True)
 class ComputeConfig:
-    """Where and how the run computes; none of it changes which sites are chosen.
+    """Where and how the run computes: device, precision, threads, cache, progress bars.
 
     Parameters
     ----------
@@ -876,7 +871,8 @@ class RunConfig:
         for f in fields(self):
             value = getattr(self, f.name)
             if f.name == "strategy" and isinstance(value, Strategy):
-                value = StrategyConfig.of(value)
+                # an instance, registered or not, is recorded by its name and parameters
+                value = {"name": value.name, "params": value.recorded_params()}
             if is_dataclass(value):
                 value = _plain(value)
                 if f.name == "data" and not isinstance(self.data.source, str):

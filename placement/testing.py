@@ -12,7 +12,7 @@ or, in a pytest suite, one test per (plug-in, check)::
 
     @parametrize_with_checks("strategy", ["mine"])
     def test_contract(name, check):
-        check(name)
+        check(name, None)           # every kind's checks: check(name, params)
 
 Strategy checks run on a built-in problem whose answer is known: :func:`signal_dataset`
 (only two sites carry the pose) scored through :class:`OracleModel`, an exact pose model
@@ -44,6 +44,7 @@ from placement.core.sites import N_JOINTS, SMPL_SITES, SitePool
 from placement.data.datasets import PoseDataset, from_arrays
 from placement.data.windows import Windows
 from placement.scorers.masked import MaskedScorer
+from placement.scorers.setup import ScorerSetup
 from strategies.base import Budget, BudgetExhausted, Strategy
 from surrogates.model import PoseSurrogate, build_surrogate
 
@@ -179,7 +180,7 @@ CONSTRAINTS = {
 
 def _zone_constraints() -> Constraints:
     """Wearability zones on the check pool: wrists, shins, head only, one sensor per zone."""
-    from placement.body.surface import zone_constraints
+    from placement.body.pools import zone_constraints
 
     pool = SMPL_SITES.subset(SIGNAL_POOL)
     return Constraints.from_dict(zone_constraints(pool, ["wrist", "shin", "head"]))
@@ -403,18 +404,25 @@ def check_strategy(
 N_SITES = 5
 
 
-def _surrogate(name: str, params: dict | None, **kw: Any) -> PoseSurrogate:
-    return build_surrogate(name, N_SITES, seed=0, **{**(params or {}), **kw})
+def _surrogate(name: str | type, params: dict | None, **kw: Any) -> PoseSurrogate:
+    """A registered surrogate by name, or a surrogate class, seeded and small."""
+    kwargs = {**(params or {}), **kw}
+    if isinstance(name, type):
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(0)
+            return name(N_SITES, **kwargs)
+    return build_surrogate(name, N_SITES, seed=0, **kwargs)
 
 
 def _inputs(seed: int = 0) -> torch.Tensor:
     return torch.randn(3, 8, N_SITES * 12, generator=torch.Generator().manual_seed(seed))
 
 
-def check_surrogate_shapes(name: str, params: dict | None = None) -> None:
+def check_surrogate_shapes(name: str | type, params: dict | None = None) -> None:
     """(B, T, S*12) -> (B, T, 24, 3, 3) rotation matrices; a wrong width is refused."""
     model = _surrogate(name, params)
-    assert model.arch == name and model.config["arch"] == name
+    arch = name if isinstance(name, str) else name.arch
+    assert model.arch == arch and model.config["arch"] == arch
     out = model.predict(_inputs())
     assert tuple(out.shape) == (3, 8, 24, 3, 3), f"{name}: output shape {tuple(out.shape)}"
     eye = torch.eye(3)
@@ -427,7 +435,7 @@ def check_surrogate_shapes(name: str, params: dict | None = None) -> None:
         raise AssertionError(f"{name} accepted features of the wrong width")
 
 
-def check_surrogate_loss(name: str, params: dict | None = None) -> None:
+def check_surrogate_loss(name: str | type, params: dict | None = None) -> None:
     """``loss_per_example`` is (B,), finite, and differentiable."""
     model = _surrogate(name, params)
     x, y = _inputs(), torch.eye(3).expand(3, 8, 24, 3, 3)
@@ -438,7 +446,7 @@ def check_surrogate_loss(name: str, params: dict | None = None) -> None:
     assert grads and any(g is not None and g.abs().sum() > 0 for g in grads)
 
 
-def check_surrogate_masking(name: str, params: dict | None = None) -> None:
+def check_surrogate_masking(name: str | type, params: dict | None = None) -> None:
     """Absent sites are zeros; an any-subset model sees which are missing (the output
     changes when a site's features are zeroed, and stays finite)."""
     model = _surrogate(name, params, any_subset=True)
@@ -449,7 +457,7 @@ def check_surrogate_masking(name: str, params: dict | None = None) -> None:
     assert torch.isfinite(b).all() and not torch.allclose(a, b)
 
 
-def check_surrogate_seeded(name: str, params: dict | None = None) -> None:
+def check_surrogate_seeded(name: str | type, params: dict | None = None) -> None:
     """The same seed builds the same weights, without touching the global random state."""
     before = torch.random.get_rng_state()
     a, b = _surrogate(name, params), _surrogate(name, params)
@@ -458,7 +466,7 @@ def check_surrogate_seeded(name: str, params: dict | None = None) -> None:
         assert ka == kb and torch.equal(va, vb), f"{name}: {ka} differs between seeded builds"
 
 
-def check_surrogate_roundtrip(name: str, params: dict | None = None) -> None:
+def check_surrogate_roundtrip(name: str | type, params: dict | None = None) -> None:
     """save -> load through the registry gives the same class and the same predictions."""
     model = _surrogate(name, params)
     with tempfile.TemporaryDirectory() as tmp:
@@ -480,9 +488,9 @@ def surrogate_checks() -> list[Callable]:
     ]
 
 
-def check_surrogate(name: str, params: dict | None = None) -> None:
-    """Run every surrogate check on the registered surrogate ``name``; ``params`` are network
-    overrides that keep it small."""
+def check_surrogate(name: str | type, params: dict | None = None) -> None:
+    """Run every surrogate check on the registered surrogate ``name`` (or a surrogate class);
+    ``params`` are network overrides that keep it small."""
     for check in surrogate_checks():
         check(name, params)
 
@@ -498,9 +506,12 @@ def _candidates(scorer: Scorer) -> list[Candidate]:
     ]
 
 
-def check_scorer_metrics(factory: Callable[[], Scorer]) -> None:
+def check_scorer_metrics(
+    scorer: str | type | Callable[[], Scorer], params: dict | None = None
+) -> None:
     """One dict per candidate with every metric and the objective (a robust one included),
     finite and non-negative, in order."""
+    factory = _scorer_factory(scorer, params)
     scorer = factory()
     cands = _candidates(scorer)
     scores = scorer.score(cands)
@@ -513,9 +524,11 @@ def check_scorer_metrics(factory: Callable[[], Scorer]) -> None:
     assert scorer.score(cands[::-1]) == scores[::-1]
 
 
-def check_scorer_cache(factory: Callable[[], Scorer]) -> None:
+def check_scorer_cache(
+    scorer: str | type | Callable[[], Scorer], params: dict | None = None
+) -> None:
     """Repeats (within a call and across calls) cost no evaluation and count as hits."""
-    scorer = factory()
+    scorer = _scorer_factory(scorer, params)()
     a, b = _candidates(scorer)
     scorer.score([a, a, b])
     assert scorer.cost.evaluations == 2, scorer.cost
@@ -524,10 +537,13 @@ def check_scorer_cache(factory: Callable[[], Scorer]) -> None:
     assert scorer.cached(a) and scorer.cached(b)
 
 
-def check_scorer_metric_subsets(factory: Callable[[], Scorer]) -> None:
+def check_scorer_metric_subsets(
+    scorer: str | type | Callable[[], Scorer], params: dict | None = None
+) -> None:
     """A request for the objective alone gives at least the objective, with the value a full
     request gives; the full request afterwards holds every metric and is not a new
     evaluation."""
+    factory = _scorer_factory(scorer, params)
     scorer, full = factory(), factory()
     a, b = _candidates(scorer)
     part = scorer.score([a, b], metrics=(scorer.objective,))
@@ -545,9 +561,11 @@ def check_scorer_metric_subsets(factory: Callable[[], Scorer]) -> None:
             assert math.isclose(w[m], r[m], rel_tol=1e-5, abs_tol=1e-6), (m, w[m], r[m])
 
 
-def check_scorer_refusals(factory: Callable[[], Scorer]) -> None:
+def check_scorer_refusals(
+    scorer: str | type | Callable[[], Scorer], params: dict | None = None
+) -> None:
     """An empty placement and a candidate of another pool are refused."""
-    scorer = factory()
+    scorer = _scorer_factory(scorer, params)()
     for bad in (
         Candidate(scorer.pool, frozenset()),
         Candidate(SitePool(list(scorer.pool)[:2]), frozenset([scorer.pool.names[0]])),
@@ -559,8 +577,11 @@ def check_scorer_refusals(factory: Callable[[], Scorer]) -> None:
         raise AssertionError(f"scored {bad}")
 
 
-def check_scorer_deterministic(factory: Callable[[], Scorer]) -> None:
+def check_scorer_deterministic(
+    scorer: str | type | Callable[[], Scorer], params: dict | None = None
+) -> None:
     """Two fresh scorers give the same metrics; ``describe`` names scorer and objective."""
+    factory = _scorer_factory(scorer, params)
     a, b = factory(), factory()
     cands = _candidates(a)
     assert a.score(cands) == b.score([Candidate(b.pool, c.members) for c in cands])
@@ -580,10 +601,45 @@ def scorer_checks() -> list[Callable]:
     ]
 
 
-def check_scorer(factory: Callable[[], Scorer]) -> None:
-    """Run every scorer check; ``factory`` returns a fresh scorer (pool of >= 3 sites)."""
+def check_scorer(scorer: str | type | Callable[[], Scorer], params: dict | None = None) -> None:
+    """Run every scorer check.
+
+    Parameters
+    ----------
+    scorer : str, Scorer subclass or callable
+        A registered scorer name or a scorer class: each check builds it with
+        ``from_setup(setup, **params)`` on :func:`scorer_setup` (a tiny transformer on
+        :func:`signal_dataset`, 1 training epoch).  Or a factory that returns a fresh scorer
+        over a pool of at least 3 sites (then ``params`` must be empty).
+    params : dict, optional
+        The scorer's ``from_setup`` options (for ``retrain``, ``{"epochs": 1}`` keeps it quick).
+    """
     for check in scorer_checks():
-        check(factory)
+        check(scorer, params)
+
+
+def scorer_setup() -> ScorerSetup:
+    """What a registered scorer is built from in the checks: :func:`signal_dataset`'s windows,
+    a tiny transformer trained for one epoch, no cache, on the CPU."""
+    w = signal_dataset(n=30, t=12).windows(12, 12)
+    return ScorerSetup(
+        w, w, arch="transformer",
+        surrogate_params={"d_model": 16, "layers": 1, "heads": 2, "ff": 32},
+        train_config={"epochs": 1, "batch_size": 16}, cache_dir="", progress=False,
+        device="cpu",
+    )  # fmt: skip
+
+
+def _scorer_factory(scorer, params: dict | None) -> Callable[[], Scorer]:
+    """A fresh-scorer factory from a name, a class or a factory (see :func:`check_scorer`)."""
+    if isinstance(scorer, str):
+        scorer = registry.load("scorer", scorer)
+    if isinstance(scorer, type):
+        cls, options = scorer, dict(params or {})
+        return lambda: cls.from_setup(scorer_setup(), **options)
+    if params:
+        raise TypeError("params are for a scorer name or class; a factory takes none")
+    return scorer
 
 
 # -- pytest ----------------------------------------------------------------------------------
@@ -594,7 +650,11 @@ _CHECKS = {"strategy": strategy_checks, "surrogate": surrogate_checks, "scorer":
 def parametrize_with_checks(kind: str, names: Iterable[str] | None = None):
     """A ``pytest.mark.parametrize("name, check", ...)`` over every (plug-in, check) pair of
     ``kind`` (``"strategy"``, ``"surrogate"``, ``"scorer"``); all registered plug-ins by
-    default.  Test ids read ``ablation-check_strategy_budget``."""
+    default.  Test ids read ``ablation-check_strategy_budget``.
+
+    Every check of every kind is called the same way, ``check(name, params)``: ``name`` a
+    registered name (or the plug-in's class, or for scorers a factory), ``params`` the
+    plug-in's own parameters (``None`` for the defaults)."""
     import pytest
 
     names = list(names) if names is not None else registry.names(kind)

@@ -56,21 +56,22 @@ def test_shipped_configs_load():
     with pytest.raises(FileNotFoundError, match="quick"):
         load_config("nonexistent")
     s2r = load_config("sim_to_real")
-    assert all(
-        d.real_test == "deepmimic" and d.real_params == {"part": "test"} for d in s2r.datasets
-    )
+    assert all(d.real_test == "deepmimic" and d.real_params["part"] == "test" for d in s2r.datasets)
     assert any(d.train_extra == "deepmimic" for d in s2r.datasets)
     from benchmarks.config import CONFIG_DIR
+    from experiments.common import CONFIG_DIR as EXPERIMENTS
 
     shipped = {p.stem: load_config(p.stem) for p in CONFIG_DIR.glob("*.toml")}
-    assert {"sim_to_real_root", "sim_to_real_clips"} <= set(shipped)
+    assert set(shipped) == {"quick", "full", "sensors", "sim_to_real"}
+    studies = {p.stem: load_config(p) for p in EXPERIMENTS.glob("*.toml")}
+    assert {"sim_to_real_root", "sim_to_real_clips"} <= set(studies)
     # an entry's features are computed one way for its training and its test data alike
-    for config in shipped.values():
+    for config in [*shipped.values(), *studies.values()]:
         for d in config.datasets:
             n = d.params.get("smoothing", 1)
             assert d.real_test is None or d.real_params.get("smoothing", 1) == n
             assert d.train_extra is None or d.train_extra_params.get("smoothing", 1) == n
-    varied = {d.name: d.train_extra_params for d in shipped["sim_to_real_clips"].datasets}
+    varied = {d.name: d.train_extra_params for d in studies["sim_to_real_clips"].datasets}
     assert (
         varied["clips_varied"]["perturb"] == 4 and "perturb" not in varied["extended_clips_n4_root"]
     )
@@ -486,7 +487,7 @@ def test_config_digest_ignores_later_fields_at_their_defaults():
 def test_sim_to_real_training_table_pairs_epoch_counts():
     import numpy as np
 
-    from benchmarks.sim_to_real_training import table
+    from experiments.sim_to_real_training import table
 
     rng = np.random.default_rng(3)
     real_seqs = np.repeat([f"c{i}/c{i}" for i in range(5)], 6)
@@ -514,7 +515,7 @@ def test_sim_to_real_training_table_pairs_epoch_counts():
 def test_sim_to_real_dev_table_pairs_variants_by_clip():
     import numpy as np
 
-    from benchmarks.sim_to_real_dev import table
+    from experiments.sim_to_real_dev import table
 
     rng = np.random.default_rng(4)
     clips = [f"c{i}" for i in range(9)]

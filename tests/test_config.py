@@ -103,7 +103,10 @@ def count_loads(monkeypatch):
         calls.append(args)
         return real(*args, **kwargs)
 
+    import benchmarks.harness
+
     monkeypatch.setattr(api, "load_dataset", counted)
+    monkeypatch.setattr(benchmarks.harness, "load_dataset", counted)
     return calls
 
 
@@ -222,3 +225,69 @@ def test_flags_override_the_run_file(tmp_path, capsys):
     (tmp_path / "bad.toml").write_text("[problem]\nkk = 5\n")
     assert main(["config", "--config", str(tmp_path / "bad.toml")]) == 2
     assert "problem.kk: unknown field; did you mean k?" in capsys.readouterr().err
+
+
+BAD_GRIDS = [
+    ('spek = "synthetic"', "datasets[0].spek: unknown field; did you mean spec?"),
+    ("params = { n_subjectz = 4 }", "datasets[0].params.n_subjectz: unknown field"),
+    ('real_test = "deepmimic"\nreal_params = { prt = "test" }', "datasets[0].real_params.prt"),
+    ('sensors = "fitbit"', "datasets[0].sensors: unknown sensor profile"),
+]
+
+
+@pytest.mark.parametrize("entry, fragment", BAD_GRIDS, ids=[b[1].split(":")[0] for b in BAD_GRIDS])
+def test_a_bad_benchmark_entry_is_refused_by_name(entry, fragment, tmp_path, capsys, count_loads):
+    grid = tmp_path / "grid.toml"
+    grid.write_text(f'name = "g"\n[[datasets]]\nname = "s"\n{entry}\n')
+    assert main(["benchmark", str(grid), "--out", str(tmp_path / "out"), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("imuopt: error: ") and fragment in err and "\n" not in err, err
+    assert count_loads == [] and not list((tmp_path / "out").glob("*"))
+
+
+@pytest.mark.parametrize(
+    "top, fragment",
+    [
+        ('strategies = ["ablation", "anealing"]', "strategies: unknown strategy 'anealing'"),
+        ('strategies = ["optuna"]\n[strategy_params]\noptuna = { n_trails = 3 }',
+         "strategy_params.optuna.n_trails: unknown field; did you mean n_trials?"),
+        ('architectures = ["gru"]', "architectures: unknown surrogate 'gru'"),
+        ("[surrogate_params]\ntransformer = { layers = -1 }",
+         "surrogate_params.transformer.layers"),
+        ("retrain = { epochz = 3 }", "retrain.epochz: unknown field"),
+    ],
+)  # fmt: skip
+def test_a_bad_grid_is_refused_before_its_first_run(top, fragment, tmp_path, capsys, count_loads):
+    grid = tmp_path / "grid.toml"
+    head, _, tables = top.partition("\n[")
+    tables = f"[{tables}\n" if tables else ""
+    grid.write_text(f'name = "g"\n{head}\n{tables}[[datasets]]\nname = "s"\n')
+    assert main(["benchmark", str(grid), "--out", str(tmp_path / "out"), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("imuopt: error: ") and fragment in err, err
+    assert count_loads == [] and not list((tmp_path / "out").glob("*"))
+
+
+def _doc_blocks(page: str) -> list[str]:
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / page).read_text()
+    return [b.split("\n", 1)[1] for b in text.split("```")[1::2] if b.startswith("python")]
+
+
+def test_the_plugin_howto_strategy_passes_the_shipped_checks_and_runs(signal_workbench):
+    blocks = _doc_blocks("howto/strategy-plugin.md")
+    ns: dict = {}
+    exec(blocks[0], ns)  # the class, as the page writes it
+    exec(blocks[2], ns)  # check_strategy(SwapSearch, {"max_rounds": 2}) raises on a broken rule
+    swap = ns["SwapSearch"]
+    assert "swap" not in __import__("placement.core.registry", fromlist=["x"]).names("strategy")
+    sel = api.select_sensors(
+        2, swap(max_rounds=2), workbench=signal_workbench, problem={"references": ()}
+    )
+    assert sorted(sel.sites) == ["left_wrist", "right_knee"]  # the two sites that carry the pose
+    assert sel.config["run"]["strategy"] == {"name": "swap", "params": {"max_rounds": 2}}
+    with pytest.raises(ConfigError, match="pass an instance, SwapSearch\\(\\), not the class"):
+        api.select_sensors(2, swap, workbench=signal_workbench)
+    with pytest.raises(InputError, match="max_rounds must be a positive integer"):
+        api.select_sensors(2, swap(max_rounds=0), workbench=signal_workbench)

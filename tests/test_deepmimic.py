@@ -139,7 +139,7 @@ def test_perturbed_clips_are_variations_of_training_clips_only():
 
 
 def test_the_development_folds_never_hold_a_held_out_clip():
-    from benchmarks.sim_to_real_dev import folds, parse_variant
+    from experiments.sim_to_real_dev import folds, parse_variant
     from placement.data.deepmimic import HELD_OUT_CLIPS, TRAINING_CLIPS, VALIDATION_CLIPS
 
     dev = set(TRAINING_CLIPS) | set(VALIDATION_CLIPS)
@@ -175,7 +175,7 @@ def test_retimed_clip_is_faster_and_blend_joins_two_clips():
 
 
 def test_a_30hz_clip_upsampled_on_splines_loses_the_interpolation_zigzag():
-    from benchmarks.clip_spectra import high_frequency_share
+    from experiments.clip_spectra import high_frequency_share
     from placement.body.imu import synthesize
     from placement.body.skeleton import Skeleton
     from placement.data.deepmimic import clip_dir, read_clip

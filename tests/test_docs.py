@@ -4,8 +4,12 @@ machine that wrote it, or caught by a .gitignore pattern, is a dead link for eve
 from __future__ import annotations
 
 import re
+import shutil
 import subprocess
+import sys
 from pathlib import Path
+
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 LINK = re.compile(r"\]\(([^)#\s]+)(?:#[^)]*)?\)")
@@ -50,6 +54,7 @@ def _dead_links(pages: list[Path], root: Path, shipped: set[str] | None) -> list
 
 def test_relative_links_in_the_readme_and_docs_resolve():
     pages = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
+    pages += sorted((ROOT / "experiments").rglob("*.md"))
     dead = _dead_links(pages, ROOT, _shipped())
     assert not dead, "dead or unshipped links:\n" + "\n".join(dead)
 
@@ -70,3 +75,134 @@ def test_the_link_check_sees_missing_and_unshipped_files(tmp_path):
         "docs/page.md -> results/kept.md",
     ]
     assert _dead_links([page], tmp_path, None) == ["docs/page.md -> results/missing.md"]
+
+
+def test_the_generated_reference_pages_are_current():
+    import runpy
+
+    generate = runpy.run_path(str(ROOT / "docs" / "generate.py"), run_name="docgen")
+    assert generate["main"](["--check"]) == 0, "run: python docs/generate.py"
+
+
+@pytest.fixture(scope="module")
+def site(tmp_path_factory):
+    """The docs site, built strictly (a warning fails the build)."""
+    out = tmp_path_factory.mktemp("site")
+    build = subprocess.run(
+        [sys.executable, "-m", "mkdocs", "build", "--strict", "--site-dir", str(out)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+    )
+    assert build.returncode == 0, build.stderr[-4000:]
+    return out
+
+
+def test_the_docs_build_strictly_with_the_generated_reference(site):
+    api = (site / "api.html").read_text()
+    assert "select_sensors" in api and "DataConfig" in api  # from the numpydoc docstrings
+    assert "data.params" in (site / "run-files.html").read_text()
+    assert "imuopt select" in (site / "cli.html").read_text()
+
+
+def _chromedriver() -> str | None:
+    for path in ("/usr/bin/chromedriver", shutil.which("chromedriver")):
+        if path and Path(path).exists():
+            return path
+    return None
+
+
+@pytest.fixture(scope="module")
+def served(site):
+    """The built site on a loopback HTTP server of the test's own."""
+    import functools
+    import http.server
+    import threading
+
+    class Quiet(http.server.SimpleHTTPRequestHandler):
+        def log_message(self, *args):  # no request lines in the test output
+            pass
+
+    server = http.server.ThreadingHTTPServer(
+        ("127.0.0.1", 0), functools.partial(Quiet, directory=str(site))
+    )
+    thread = threading.Thread(target=server.serve_forever, daemon=True)
+    thread.start()
+    yield f"http://127.0.0.1:{server.server_address[1]}"
+    server.shutdown()
+
+
+#: The pages a new user meets first, and one benchmark report the site publishes.
+PAGES = ["index.html", "getting-started.html", "results/sim_to_real.html"]
+
+
+def test_the_site_loads_in_a_real_browser(served):
+    driver_path = _chromedriver()
+    if driver_path is None or shutil.which("chromium") is None:
+        pytest.skip("needs Debian's chromium and chromium-driver (.ci/run installs them)")
+    from urllib.error import HTTPError
+    from urllib.request import urlopen
+
+    from selenium import webdriver
+    from selenium.webdriver.chrome.service import Service
+
+    options = webdriver.ChromeOptions()
+    options.binary_location = shutil.which("chromium")
+    for arg in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage"):
+        options.add_argument(arg)
+    options.set_capability("goog:loggingPrefs", {"browser": "ALL"})
+    driver = webdriver.Chrome(service=Service(driver_path), options=options)
+    problems, checked = [], set()
+    try:
+        for page in PAGES:
+            driver.get(f"{served}/{page}")
+            assert driver.title, page
+            for entry in driver.get_log("browser"):
+                if entry["level"] == "SEVERE":
+                    problems.append(f"{page}: console: {entry['message']}")
+            broken = driver.execute_script(
+                "return Array.from(document.images)"
+                ".filter(i => !(i.complete && i.naturalWidth > 0)).map(i => i.src)"
+            )
+            problems += [f"{page}: image did not load: {src}" for src in broken]
+            links = driver.execute_script(
+                "return Array.from(document.querySelectorAll('a[href]')).map(a => a.href)"
+            )
+            for link in links:
+                target = link.split("#")[0]
+                if not target.startswith(served) or target in checked:
+                    continue
+                checked.add(target)
+                try:
+                    urlopen(target, timeout=10).close()
+                except HTTPError as exc:
+                    problems.append(f"{page}: broken link {target} ({exc.code})")
+    finally:
+        driver.quit()
+    assert not problems, "\n".join(problems)
+    assert len(checked) > 10  # it did follow the navigation
+
+
+def test_the_concepts_page_lists_the_import_contracts_layers():
+    if sys.version_info >= (3, 11):
+        import tomllib
+    else:  # pragma: no cover
+        import tomli as tomllib
+    contract = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["importlinter"]
+    layers = [" | ".join(p.strip() for p in layer.split("|")) for layer in
+              contract["contracts"][0]["layers"]]  # fmt: skip
+    text = (ROOT / "docs" / "concepts.md").read_text().split("## Layers", 1)[1]
+    block = text.split("```")[1]
+    listed = [
+        line.split("  ")[0].strip()
+        for line in block.splitlines()
+        if line.strip() and not line.startswith(" ")
+    ]
+    assert listed == layers
+
+
+def test_nothing_in_the_package_imports_the_experiments():
+    for package in ("placement", "surrogates", "strategies", "benchmarks"):
+        for path in (ROOT / package).rglob("*.py"):
+            assert "experiments" not in re.findall(r"^\s*(?:from|import) (\w+)", path.read_text(),
+                                                   re.M), path  # fmt: skip

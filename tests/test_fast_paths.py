@@ -57,11 +57,12 @@ def test_forward_kinematics_equals_the_plain_recursion(parents):
 def test_one_kinematic_pass_equals_the_separate_ones():
     sk = Skeleton(1.8, {"arm": 1.1, "girth": 0.9})
     rot, trans = _rotations(2 * 5, 1).reshape(2, 5, 24, 3, 3), torch.randn(2, 5, 3).double()
-    one = sk.kinematics(rot, trans, SMPL_SITES)
-    two = BodyModel.kinematics(sk, rot, trans, SMPL_SITES)
-    for a, b in zip(one, two):
+    glob, joints, mounts = sk.kinematics(rot, trans, SMPL_SITES)
+    # the pass without mounting points, and the mounting points asked for alone
+    alone = (*sk.forward_kinematics(rot, trans), sk.mount_points(rot, trans, SMPL_SITES))
+    for a, b in zip((glob, joints, mounts), alone):
         torch.testing.assert_close(a, b)
-    assert one[2].shape == (2, 5, 24, 3)
+    assert mounts.shape == (2, 5, 24, 3) and sk.kinematics(rot, trans, None)[2] is None
     local = rot.reshape(-1, 24, 3, 3).movedim(0, -1).contiguous()
     root = trans.reshape(-1, 3).T.contiguous()
     for a, b in zip(

@@ -1,10 +1,10 @@
 import numpy as np
 import pytest
 
-from placement.body.imu import synthesize
-from placement.body.mirror import mirror_imu, mirror_name, mirror_permutation
+from placement.body.imu import mirror_imu, synthesize
+from placement.body.mirror import mirror_name, mirror_permutation
+from placement.body.pools import surface_pool
 from placement.body.skeleton import Skeleton
-from placement.body.surface import surface_pool
 from placement.core.errors import InputError
 from placement.core.sites import SMPL_SITES
 from placement.data.generator import generate_motion

@@ -3,6 +3,7 @@ shipped coordination model)."""
 
 from __future__ import annotations
 
+import shutil
 import subprocess
 import sys
 import zipfile
@@ -12,6 +13,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_the_built_wheel_ships_the_benchmark_configs(tmp_path):
+    # setuptools copies into build/lib without removing what a moved file left there
+    shutil.rmtree(ROOT / "build", ignore_errors=True)
     build = subprocess.run(
         [sys.executable, "-m", "build", "--wheel", "--no-isolation", "--outdir", str(tmp_path)],
         cwd=ROOT,
@@ -25,6 +28,11 @@ def test_the_built_wheel_ships_the_benchmark_configs(tmp_path):
         entry_points = next(n for n in names if n.endswith("entry_points.txt"))
         groups = z.read(entry_points).decode()
     assert {"benchmarks/configs/quick.toml", "benchmarks/configs/full.toml"} <= names
+    # one sim-to-real config (the benchmark the docs describe); the studies stay in experiments/
+    assert [n for n in names if "sim_to_real" in n and n.endswith(".toml")] == [
+        "benchmarks/configs/sim_to_real.toml"
+    ]
+    assert not any(n.startswith("experiments/") for n in names)
     assert "placement/data/clip_coordination.npz" in names  # the free_clips activity's model
     for group in ("strategies", "surrogates", "scorers", "datasets", "bodies"):
         assert f"[imuoptimize.{group}]" in groups

@@ -29,6 +29,22 @@ def test_surrogate_contract(name, check):
     check(name, TINY_NET.get(name))
 
 
+#: Each registered scorer's quick options for the checks (one training epoch where it trains).
+QUICK_SCORER = {"retrain": {"epochs": 1}, "finetune": {"epochs": 1}}
+
+
+@parametrize_with_checks("scorer")
+def test_scorer_contract_by_name(name, check):
+    check(name, QUICK_SCORER.get(name))
+
+
+def test_a_surrogate_class_keeps_the_contract_unregistered():
+    from placement.testing import check_surrogate
+    from surrogates.model import TransformerSurrogate
+
+    check_surrogate(TransformerSurrogate, TINY_NET["transformer"])
+
+
 def test_builtin_plugin_groups_are_registered():
     assert {"masked", "retrain"} <= set(registry.names("scorer"))
     assert {"synthetic", "amass", "dip", "totalcapture", "deepmimic"} <= set(
@@ -45,14 +61,6 @@ def _signal_windows():
 SCORERS = {
     "masked-oracle": oracle_scorer,
     "masked-trained": None,  # filled from the session fixture
-    "retrain": lambda: RetrainScorer(
-        _signal_windows(),
-        _signal_windows(),
-        "transformer",
-        surrogate_params=TINY_NET["transformer"],
-        train_config=TrainConfig(epochs=1, batch_size=16),
-        cache_dir="",
-    ),
     # robust objectives keep the contract (the objective is among the metrics, cached, ...)
     "retrain-drop-worst": lambda: RetrainScorer(
         _signal_windows(),

@@ -196,7 +196,7 @@ def test_short_recordings_are_dropped_with_a_count():
     data.recordings.extend(short.recordings)
     with pytest.warns(UserWarning, match="1 of 4 recordings .* shorter than the 12-frame window"):
         assert len(data.windows(12, 12)) == 3
-    with pytest.raises(InputError, match="window= in prepare"):
+    with pytest.raises(InputError, match="data.window in a run file"):
         short.windows(12, 12)
 
 

@@ -94,8 +94,11 @@ def test_a_root_relative_benchmark_entry_needs_the_pelvis_required(tmp_path):
     good.write_text('required = ["pelvis"]\n' + entry)
     assert load_config(good).required == ["pelvis"]
     # every shipped root-relative config requires it
+    from experiments.common import experiment_config
+
     for name in ("sim_to_real_features", "sim_to_real_smooth", "sim_to_real_explore"):
-        assert "pelvis" in load_config(name).required
+        assert "pelvis" in experiment_config(name).required
+    assert "pelvis" in load_config("sim_to_real").required
 
 
 def test_select_sensors_on_root_relative_features_keeps_the_pelvis(cache_dir, tiny_dataset):

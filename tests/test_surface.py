@@ -12,18 +12,14 @@ from scipy.spatial.transform import Rotation
 from placement.api import prepare, select_sensors
 from placement.body.imu import finite_difference_acceleration, synthesize
 from placement.body.motion import Motion
+from placement.body.pools import ZONES, pool_from_spec, surface_pool, zone_constraints, zone_members
 from placement.body.skeleton import Skeleton
 from placement.body.surface import (
     LEVELS,
     SEGMENT_OF_JOINT,
-    ZONES,
     all_surface_sites,
     mirror_name,
-    pool_from_spec,
-    surface_pool,
     surface_site,
-    zone_constraints,
-    zone_members,
 )
 from placement.cli import main
 from placement.core.constraints import Constraints
@@ -193,10 +189,7 @@ def test_surface_sites_need_a_body_with_surfaces():
     class Bare(BodyModel):
         fingerprint = "bare"
 
-        def forward_kinematics(self, rotations, translation):
-            raise NotImplementedError
-
-        def mount_points(self, rotations, translation, sites):
+        def kinematics(self, rotations, translation, sites):
             raise NotImplementedError
 
     with pytest.raises(InputError, match="surface sites"):

@@ -17,10 +17,10 @@ class BodyModel(ABC):
     """
 
     @abstractmethod
-    def forward_kinematics(
-        self, rotations: torch.Tensor, translation: torch.Tensor
-    ) -> tuple[torch.Tensor, torch.Tensor]:
-        """Global joint rotations and joint positions.
+    def kinematics(
+        self, rotations: torch.Tensor, translation: torch.Tensor, sites: SitePool | None
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
+        """Global rotations, joint positions and mounting points in one kinematic pass.
 
         Parameters
         ----------
@@ -28,31 +28,32 @@ class BodyModel(ABC):
             Local joint rotations.
         translation : Tensor, shape (..., 3)
             Root position, metres.
+        sites : SitePool or None
+            The sites whose mounting points are wanted; ``None`` for none.
 
         Returns
         -------
         global_rotations : Tensor, shape (..., 24, 3, 3)
         joints : Tensor, shape (..., 24, 3)
             Joint centres, metres.
+        mounts : Tensor, shape (..., S, 3), or None
+            Each site's mounting point on the body surface, metres (``None`` when ``sites``
+            is).
         """
 
-    @abstractmethod
+    def forward_kinematics(
+        self, rotations: torch.Tensor, translation: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Global joint rotations ``(..., 24, 3, 3)`` and joint positions ``(..., 24, 3)``, m:
+        :meth:`kinematics` without mounting points."""
+        glob, joints, _ = self.kinematics(rotations, translation, None)
+        return glob, joints
+
     def mount_points(
         self, rotations: torch.Tensor, translation: torch.Tensor, sites: SitePool
     ) -> torch.Tensor:
         """Positions of each site's mounting point on the body surface, shape (..., S, 3), m."""
-
-    def kinematics(
-        self, rotations: torch.Tensor, translation: torch.Tensor, sites: SitePool
-    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """Global rotations ``(..., 24, 3, 3)``, joints ``(..., 24, 3)`` and mounting points
-        ``(..., S, 3)`` together.
-
-        Synthesis needs all three; a body model overrides this to share one kinematic pass
-        (the default runs :meth:`forward_kinematics` and :meth:`mount_points` separately).
-        """
-        glob, joints = self.forward_kinematics(rotations, translation)
-        return glob, joints, self.mount_points(rotations, translation, sites)
+        return self.kinematics(rotations, translation, sites)[2]
 
     def mount_rotations(self, sites: SitePool) -> torch.Tensor:
         """Sensor-to-segment rotation of each site, shape (S, 3, 3): the identity for joint and

@@ -15,6 +15,7 @@ import numpy as np
 import torch
 
 from placement.body.base import BodyModel
+from placement.body.mirror import mirror_permutation, mirror_rotations, mirror_vectors
 from placement.body.motion import TARGET_FPS, Motion
 from placement.compute import as_tensor
 from placement.core.sites import SMPL_SITES, SitePool
@@ -216,3 +217,38 @@ def features_to_imu(
             f"unknown normalization {normalization!r}; use 'global' or 'root_relative'"
         )
     return ori, acc
+
+
+def mirror_imu(imu, mount_rotations: np.ndarray | None = None):
+    """The IMU signals of the mirrored motion: sites swapped left/right and reflected.
+
+    Parameters
+    ----------
+    imu : placement.body.imu.IMU
+        Orientation (T, S, 3, 3), acceleration (T, S, 3) in the global frame.
+    mount_rotations : ndarray, shape (S, 3, 3), optional
+        Each sensor's rotation from its segment's frame (identity for joint sites; a body's
+        ``mount_rotations(pool)`` for surface sites).  A reflected sensor frame is
+        left-handed, so a real sensor on the mirrored site is mounted by that site's own
+        rotation: ``O'_j = M O_i R_i^T M R_j`` with ``i`` the mirror of ``j``.  ``None``: the
+        sensor frames are the segments' (joint sites).
+
+    Returns
+    -------
+    IMU
+        Same sites in the same order.
+    """
+    perm = mirror_permutation(imu.sites)
+    orientation = imu.orientation
+    if mount_rotations is not None:
+        mounts = np.asarray(mount_rotations, dtype=np.float64)
+        segment = orientation @ np.swapaxes(mounts, -1, -2)  # O_i R_i^T: the segment's frame
+        mirrored = mirror_rotations(segment, perm, axis=1) @ mounts
+    else:
+        mirrored = mirror_rotations(orientation, perm, axis=1)
+    return IMU(
+        mirrored.astype(imu.orientation.dtype),
+        mirror_vectors(imu.acceleration, perm).astype(imu.acceleration.dtype),
+        imu.sites,
+        imu.fps,
+    )

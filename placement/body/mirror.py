@@ -4,9 +4,10 @@ The reflection ``M = diag(-1, 1, 1)`` (x is the subject's left) maps a rotation 
 ``M R M`` and a vector ``v`` to ``M v``; left and right joints (and sites) swap.  A mirrored
 motion is a left-handed subject doing the same thing; its synthesised IMUs are the original's
 with each left site's signals reflected onto the right site and vice versa, which is what
-:func:`mirror_imu` computes directly from recorded signals (exact on a left/right symmetric
-body and site pool, such as the built-in skeleton's joint and surface pools; surface sensors
-need their mounting rotations, since a reflected sensor frame is not a sensor frame).
+:func:`placement.body.imu.mirror_imu` computes directly from recorded signals (exact on a
+left/right symmetric body and site pool, such as the built-in skeleton's joint and surface
+pools; surface sensors need their mounting rotations, since a reflected sensor frame is not a
+sensor frame).  This module holds the reflections; the IMU and Motion types use them.
 """
 
 from __future__ import annotations
@@ -60,40 +61,3 @@ def mirror_vectors(v: np.ndarray, perm: np.ndarray | None = None, axis: int = -2
     """``M v[perm]`` of vectors ``(..., 3)``."""
     out = v if perm is None else np.take(v, perm, axis=axis)
     return out * np.array([-1.0, 1.0, 1.0], dtype=out.dtype)
-
-
-def mirror_imu(imu, mount_rotations: np.ndarray | None = None):
-    """The IMU signals of the mirrored motion: sites swapped left/right and reflected.
-
-    Parameters
-    ----------
-    imu : placement.body.imu.IMU
-        Orientation (T, S, 3, 3), acceleration (T, S, 3) in the global frame.
-    mount_rotations : ndarray, shape (S, 3, 3), optional
-        Each sensor's rotation from its segment's frame (identity for joint sites; a body's
-        ``mount_rotations(pool)`` for surface sites).  A reflected sensor frame is
-        left-handed, so a real sensor on the mirrored site is mounted by that site's own
-        rotation: ``O'_j = M O_i R_i^T M R_j`` with ``i`` the mirror of ``j``.  ``None``: the
-        sensor frames are the segments' (joint sites).
-
-    Returns
-    -------
-    IMU
-        Same sites in the same order.
-    """
-    from placement.body.imu import IMU
-
-    perm = mirror_permutation(imu.sites)
-    orientation = imu.orientation
-    if mount_rotations is not None:
-        mounts = np.asarray(mount_rotations, dtype=np.float64)
-        segment = orientation @ np.swapaxes(mounts, -1, -2)  # O_i R_i^T: the segment's frame
-        mirrored = mirror_rotations(segment, perm, axis=1) @ mounts
-    else:
-        mirrored = mirror_rotations(orientation, perm, axis=1)
-    return IMU(
-        mirrored.astype(imu.orientation.dtype),
-        mirror_vectors(imu.acceleration, perm).astype(imu.acceleration.dtype),
-        imu.sites,
-        imu.fps,
-    )

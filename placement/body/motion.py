@@ -8,6 +8,7 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 from scipy.spatial.transform import Rotation, RotationSpline
 
+from placement.body.mirror import JOINT_MIRROR, mirror_rotations, mirror_vectors
 from placement.body.rotations import check_rotation_matrices
 from placement.core.sites import N_JOINTS
 
@@ -128,7 +129,6 @@ class Motion:
     def mirrored(self) -> Motion:
         """The motion reflected in the sagittal plane: left and right swap
         (:mod:`placement.body.mirror`); labels are kept and ``meta["mirrored"]`` toggles."""
-        from placement.body.mirror import JOINT_MIRROR, mirror_rotations, mirror_vectors
 
         out = self._replace(
             mirror_rotations(self.rotations, JOINT_MIRROR, axis=1),

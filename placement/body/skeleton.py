@@ -43,6 +43,7 @@ import torch
 
 from placement.body.base import BodyModel
 from placement.body.kinematics import apply_cm, chain, from_component_major, to_component_major
+from placement.body.surface import surface_geometry
 from placement.core.sites import JOINT_NAMES, N_JOINTS, PARENTS, SitePool
 
 # Joint centres at rest as fractions of height H: (x, height above ground, z).
@@ -193,13 +194,6 @@ class Skeleton(BodyModel):
         synthesis asks for both for every motion of a subject."""
         return _surface_geometry(self.height, tuple(sorted(self.scale.items())), sites)
 
-    def forward_kinematics(self, rotations, translation):
-        glob, joints, _ = self.kinematics(rotations, translation, None)
-        return glob, joints
-
-    def mount_points(self, rotations, translation, sites: SitePool):
-        return self.kinematics(rotations, translation, sites)[2]
-
     def forward_kinematics_cm(self, local, root):
         offsets = torch.as_tensor(self.bone_offsets(), dtype=local.dtype, device=local.device)
         return chain(local, offsets, PARENTS, root)
@@ -226,8 +220,6 @@ def _surface_geometry(height: float, scale: tuple, sites: SitePool):
     surf = [i for i, s in enumerate(sites) if s.surface is not None]
     if not surf:
         return surf, np.zeros((0, 3)), np.zeros((0, 3, 3))
-    from placement.body.surface import surface_geometry
-
     body = Skeleton(height, dict(scale))
     offsets, rotations = surface_geometry(
         body.bone_offsets(), height, body.scale.get("girth", 1.0), [sites[i] for i in surf]

@@ -3,7 +3,7 @@
 Model files are the user's (SMPL is distributed after registration).  Both the original
 ``.pkl`` (whose arrays are chumpy objects: read with :mod:`placement.core.safe_pickle`, no chumpy or
 code execution needed) and plain ``.npz`` files load; smplx reads them through its
-``data_struct`` argument (its own ``.npz`` path fails, docs/reference.md §7).
+``data_struct`` argument (its own ``.npz`` path fails, docs/internals.md).
 
 :class:`SMPLBody` skins only the vertices that carry sensors, with the same maths as the full
 mesh (shape and pose blend shapes, linear blend skinning), so synthesis costs a few vertices per
@@ -25,6 +25,7 @@ import torch
 
 from placement.body.base import BodyModel
 from placement.body.kinematics import apply_cm, chain, from_component_major, to_component_major
+from placement.body.surface import SEGMENT_OF_JOINT, farthest_point_indices
 from placement.core.errors import CorruptFileError, InputError
 from placement.core.safe_pickle import safe_load
 from placement.core.sites import N_JOINTS, Site, SitePool
@@ -253,8 +254,6 @@ class SMPLBody(BodyModel):
         rest mesh (this body's shape), each on the joint with its largest skinning weight and
         named ``region:vVERTEX`` by that joint's segment (``left_forearm:v1234``); in joint
         order.  The named vertex sets (:data:`VERTEX_SETS`) remain the presets."""
-        from placement.body.surface import SEGMENT_OF_JOINT, farthest_point_indices
-
         points = self._v_shaped.numpy()
         if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= len(points):
             raise InputError(f"a vertex pool needs 1..{len(points)} sites; got {n!r}")
@@ -283,13 +282,6 @@ class SMPLBody(BodyModel):
                 m.lbs_weights[sel].contiguous().to(device),
             )
         return cache[key]
-
-    def forward_kinematics(self, rotations, translation):
-        glob, joints, _ = self.kinematics(rotations, translation, None)
-        return glob, joints
-
-    def mount_points(self, rotations, translation, sites: SitePool):
-        return self.kinematics(rotations, translation, sites)[2]
 
     def forward_kinematics_cm(self, local, root):
         rest_root = self._joints_rest[0].to(device=local.device, dtype=local.dtype)

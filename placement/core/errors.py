@@ -36,3 +36,10 @@ class ConfigError(InputError):
     def __init__(self, path: str, problem: str):
         super().__init__(f"{path}: {problem}")
         self.field = path
+        self.problem = problem
+
+    def under(self, prefix: str, section: str = "") -> ConfigError:
+        """The same error for a field read from elsewhere: ``section.`` swapped for
+        ``prefix.`` (a benchmark entry's ``datasets[0].params`` for ``data.params``)."""
+        field = self.field.removeprefix(section) if section else self.field
+        return ConfigError(f"{prefix}{field}", self.problem)

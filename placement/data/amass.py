@@ -228,9 +228,29 @@ def _resolve_pool(pool, arrays) -> SitePool:
         from placement.body.smpl import SMPLBody
 
         return SMPLBody(arrays).surface_pool(int(count))
-    from placement.body.surface import pool_from_spec
+    from placement.body.pools import pool_from_spec
 
     return pool_from_spec(pool)
+
+
+def _sequence_files(root: Path, datasets, max_files: int | None) -> list[Path]:
+    """The AMASS ``.npz`` files under ``root/<dataset>/...``, of the named sub-datasets."""
+    files = sorted(root.glob("*/**/*.npz"))
+    if datasets is not None:
+        wanted = set(datasets)
+        files = [f for f in files if f.relative_to(root).parts[0] in wanted]
+    if max_files is not None:
+        files = files[:max_files]
+    if not files:
+        raise FileNotFoundError(f"no AMASS .npz files under {root}/<dataset>/...")
+    return files
+
+
+def _recording(root: Path, path: Path, imu: IMU, pose: np.ndarray) -> Recording:
+    """A sequence's recording: its sub-dataset and subject from its path under ``root``."""
+    rel = path.relative_to(root).parts
+    dataset, subject = rel[0], "/".join(rel[:2]) if len(rel) > 2 else rel[0]
+    return Recording(imu, pose, subject, path.stem, dataset)
 
 
 def amass_dataset(
@@ -287,14 +307,7 @@ def amass_dataset(
     root = Path(root)
     if not root.is_dir():
         raise FileNotFoundError(f"AMASS folder {root} does not exist")
-    files = sorted(root.glob("*/**/*.npz"))
-    if datasets is not None:
-        wanted = set(datasets)
-        files = [f for f in files if f.relative_to(root).parts[0] in wanted]
-    if max_files is not None:
-        files = files[:max_files]
-    if not files:
-        raise FileNotFoundError(f"no AMASS .npz files under {root}/<dataset>/...")
+    files = _sequence_files(root, datasets, max_files)
     arrays = None
     fixed_body = body if isinstance(body, BodyModel) else None
     if body is not None and fixed_body is None:
@@ -349,14 +362,7 @@ def amass_dataset(
             out = (IMU(out["ori"], out["acc"], pool.names, float(out["fps"])), out["pose"])
         results[i] = out
     bar.close()
-    recs = []
-    for i, path in enumerate(files):
-        if results.get(i) is None:
-            continue
-        imu, pose = results[i]
-        rel = path.relative_to(root).parts
-        dataset, subject = rel[0], "/".join(rel[:2]) if len(rel) > 2 else rel[0]
-        recs.append(Recording(imu, pose, subject, path.stem, dataset))
+    recs = [_recording(root, path, *results[i]) for i, path in enumerate(files) if results.get(i)]
     if not recs:
         raise InputError(
             f"no usable AMASS sequence under {root} (all shorter than "

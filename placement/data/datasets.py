@@ -220,28 +220,7 @@ class PoseDataset:
             raise InputError(
                 f"window length must be >= 4 and stride >= 1; got window={length}, stride={stride}"
             )
-        for r in self.recordings:
-            if r.pose is None:
-                raise InputError(f"recording {r.subject}/{r.activity} has no pose ground truth")
-        kept = [r for r in self.recordings if r.n_frames >= length]
-        short = [r for r in self.recordings if r.n_frames < length]
-        if not kept:
-            longest = max(r.n_frames for r in self.recordings) if self.recordings else 0
-            raise InputError(
-                f"no recording of {self.name!r} is at least {length} frames long (the longest "
-                f"has {longest}); use shorter windows (window= in prepare / select_sensors, "
-                f"--window on the command line)"
-            )
-        if short:
-            names = Counter(r.activity for r in short)
-            warnings.warn(
-                f"{len(short)} of {len(self.recordings)} recordings of {self.name!r} are shorter "
-                f"than the {length}-frame window and were dropped "
-                f"({', '.join(f'{a} x{n}' for a, n in sorted(names.items()))}); use a shorter "
-                f"window to keep them",
-                UserWarning,
-                stacklevel=2,
-            )
+        kept = self._long_enough(length)
         root = self.pool.names.index("pelvis") if "pelvis" in self.pool.names else None
 
         def features(r: Recording) -> torch.Tensor:
@@ -254,22 +233,50 @@ class PoseDataset:
             np.array([getattr(r, key) for r, s in zip(kept, starts) for _ in s])
             for key in ("subject", "activity", "source")
         ]
-        fps = self.recordings[0].imu.fps
+        meta = (self.pool, self.recordings[0].imu.fps)
         if store is None:
             xs, ys = [], []
             for r, rec_starts in zip(kept, starts):
                 feats, pose = features(r), as_tensor(r.pose)
                 xs.extend(feats[s : s + length] for s in rec_starts)
                 ys.extend(pose[s : s + length] for s in rec_starts)
-            return Windows(
-                torch.stack(xs),
-                torch.stack(ys).float(),
-                *labels,
-                self.pool,
-                fps,
-                normalization=normalization,
+            x, y = torch.stack(xs), torch.stack(ys).float()
+            return Windows(x, y, *labels, *meta, normalization=normalization)
+        x, y, frame_starts = self._write_frames(Path(store), kept, starts, features)
+        return Windows.from_frames(
+            x, y, frame_starts, length, *labels, *meta, normalization=normalization
+        )
+
+    def _long_enough(self, length: int) -> list[Recording]:
+        """The recordings of at least ``length`` frames (a warning counts the others)."""
+        for r in self.recordings:
+            if r.pose is None:
+                raise InputError(f"recording {r.subject}/{r.activity} has no pose ground truth")
+        kept = [r for r in self.recordings if r.n_frames >= length]
+        short = [r for r in self.recordings if r.n_frames < length]
+        if not kept:
+            longest = max(r.n_frames for r in self.recordings) if self.recordings else 0
+            raise InputError(
+                f"no recording of {self.name!r} is at least {length} frames long (the longest "
+                f"has {longest}); use shorter windows (data.window in a run file, --set "
+                f"data.window=N on the command line)"
             )
-        folder = Path(store)
+        if short:
+            names = Counter(r.activity for r in short)
+            warnings.warn(
+                f"{len(short)} of {len(self.recordings)} recordings of {self.name!r} are shorter "
+                f"than the {length}-frame window and were dropped "
+                f"({', '.join(f'{a} x{n}' for a, n in sorted(names.items()))}); use a shorter "
+                f"window to keep them",
+                UserWarning,
+                stacklevel=3,
+            )
+        return kept
+
+    def _write_frames(self, folder: Path, kept, starts, features):
+        """Every kept frame's features and pose written once to ``folder/x.npy`` and
+        ``y.npy`` (one recording in memory at a time), reopened read-only and memory-mapped;
+        with each window's first frame."""
         folder.mkdir(parents=True, exist_ok=True)
         n_frames = sum(r.n_frames for r in kept)
         shape_x = (n_frames, len(self.pool), FEATURES_PER_SITE)
@@ -288,16 +295,7 @@ class PoseDataset:
         del x, y  # reopen read-only: nothing downstream may write the store
         x = np.load(folder / "x.npy", mmap_mode="r")
         y = np.load(folder / "y.npy", mmap_mode="r")
-        return Windows.from_frames(
-            x,
-            y,
-            np.array(frame_starts),
-            length,
-            *labels,
-            self.pool,
-            fps,
-            normalization=normalization,
-        )
+        return x, y, np.array(frame_starts)
 
 
 def from_motions(

@@ -141,7 +141,7 @@ def read_clip(path: str | Path, fps: float = TARGET_FPS, interpolation: str = "s
     """One DeepMimic clip retargeted to an SMPL-topology Motion at ``fps``.
 
     ``interpolation="linear"`` (slerp and linear positions) is the library's earlier
-    resampling, kept to measure what the splines change (``benchmarks.clip_spectra``).
+    resampling, kept to measure what the splines change (``experiments/clip_spectra.py``).
     """
     if interpolation not in ("spline", "linear"):
         raise ValueError(f"interpolation must be 'spline' or 'linear'; got {interpolation!r}")

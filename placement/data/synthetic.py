@@ -7,8 +7,8 @@ from collections.abc import Sequence
 import numpy as np
 from tqdm.auto import tqdm
 
+from placement.body.pools import pool_from_spec
 from placement.body.skeleton import Skeleton
-from placement.body.surface import pool_from_spec
 from placement.core.errors import InputError
 from placement.core.sites import SMPL_SITES, SitePool
 from placement.data.activities import ACTIVITIES
@@ -63,7 +63,7 @@ def synthetic_dataset(
         Independent smooth per-joint variation, degrees.
     pool : SitePool or str
         Sites to synthesise, or a pool name: ``"joints"``, ``"surface"``, ``"surface:N"``
-        (:func:`placement.body.surface.pool_from_spec`).
+        (:func:`placement.body.pools.pool_from_spec`).
     mirror : bool
         Also add every motion mirrored left/right (:meth:`placement.body.motion.Motion.mirrored`),
         as the same subject, so a split never separates a motion from its mirror image.

@@ -1,6 +1,6 @@
 """How much of a clip's synthesised acceleration is high-frequency, before and after splines.
 
-    python -m benchmarks.clip_spectra [--clips train|all] [--cutoff 12]
+    python -m experiments.clip_spectra [--clips train|all] [--cutoff 12]
 
 For each DeepMimic clip (the training and validation clips by default: the held-out clips
 are for evaluation only, docs/data.md), IMUs are synthesised at all 24 joints at 60 Hz and

@@ -2,7 +2,7 @@
 entry retrained for several epoch counts, tested on its synthetic test subjects and on the
 held-out clips.
 
-    python -m benchmarks.sim_to_real_training [--config sim_to_real_root]
+    python -m experiments.sim_to_real_training [--config sim_to_real_root]
         [--entry extended_clips_n4_root] [--epochs 4 16 40] [--seeds 0 1]
         [--out sim_to_real_training.json]
 
@@ -21,42 +21,17 @@ import time
 
 import numpy as np
 
+from benchmarks.harness import extra_and_real_windows
+from benchmarks.sim_to_real import gap_ratio
+from benchmarks.stats import fmt_paired
+from experiments.common import errors_json, load_entry
 from placement.metrics import per_window_errors
 from placement.stats import paired_difference
 from surrogates.evaluation import predict_batched
 from surrogates.model import build_surrogate
 from surrogates.training import TrainConfig, fit
 
-from .config import load_config
-from .harness import entry_windows, extra_and_real_windows
-from .sim_to_real import gap_ratio
-from .stats import fmt_paired
-
 METRICS = ("loc_rot_err", "sip_err")
-
-
-def load_entry(config: str, entry: str, extra: str | None = None):
-    """``(config, entry, dataset, (train, val, test) windows)`` of a benchmark config's
-    dataset entry named ``entry``: its data split by :func:`benchmarks.harness.entry_windows`.
-    ``extra`` requires the entry's ``train_extra`` to be that dataset spec."""
-    cfg = load_config(config)
-    fits = [d for d in cfg.datasets if extra is None or d.train_extra == extra]
-    ds = next((d for d in fits if d.name == entry), None)
-    if ds is None:
-        names = ", ".join(d.name for d in fits)
-        which = f" with {extra} training data" if extra else ""
-        raise SystemExit(f"no entry {entry!r}{which} in {config}; entries: {names}")
-    return cfg, ds, *entry_windows(cfg, ds)
-
-
-def errors_json(errors: dict) -> dict:
-    """Nested ``{key: {group: {metric: array}}}`` errors as JSON-ready lists (5 decimals)."""
-    return {
-        str(k): {
-            g: {m: np.asarray(x).round(5).tolist() for m, x in gm.items()} for g, gm in ge.items()
-        }
-        for k, ge in errors.items()
-    }
 
 
 def run(

@@ -1,6 +1,6 @@
 """Placements under ideal and realistic sensors, with paired statistics.
 
-    python -m benchmarks.sensor_profiles [--quick] [--k 6] [--draws 2] [--train-real watch]
+    python -m experiments.sensor_profiles [--quick] [--k 6] [--draws 2] [--train-real watch]
 
 One whole-pool surrogate (the main job's, or the quick benchmark's with ``--quick``) scores
 every placement with the masked scorer on ``--draws`` error-model draws of the validation
@@ -27,6 +27,9 @@ import json
 import time
 from pathlib import Path
 
+from benchmarks.figures import body_diagram, error_vs_k
+from benchmarks.setups import DATA, NET
+from benchmarks.stats import fmt_paired
 from placement.api import prepare
 from placement.core import registry
 from placement.core.candidates import Candidate
@@ -34,10 +37,6 @@ from placement.core.io import atomic_write_text, json_default
 from placement.core.sites import PRESETS
 from placement.scorers import MaskedScorer
 from placement.stats import mean_interval, paired_difference
-
-from .figures import body_diagram, error_vs_k
-from .setups import DATA, NET
-from .stats import fmt_paired
 
 PROFILE_ORDER = ("ideal", "xsens", "watch", "phone_pocket", "earbud")
 QUICK = {"data": {"params": DATA}, "surrogate": {"network": NET, "train": {"epochs": 3}}}

@@ -1,6 +1,6 @@
 """Compare every registered strategy at one k on the built-in data with the masked scorer.
 
-    python -m benchmarks.strategies_table --k 6 [--surrogate transformer] [--seed 0]
+    python -m experiments.strategies_table --k 6 [--surrogate transformer] [--seed 0]
 
 Prints a Markdown table: strategy, chosen sites, masked score (loc_rot_err, ang_err), scorer
 evaluations and seconds, with ``dip6`` as the reference.  All strategies share one trained

@@ -1,7 +1,7 @@
 """Surface pools: what each strategy costs at 24 / 100 / 400 sites, and the best six on the
 joint pool against the surface pool and the zone-restricted surface pool, retrained.
 
-    python -m benchmarks.surface_pools [--sizes 24 100 400] [--seeds 2] [--out results/surface]
+    python -m experiments.surface_pools [--sizes 24 100 400] [--seeds 2] [--out results/surface]
 
 On the quick benchmark's data (8 subjects; the same motions for every pool, so test windows
 pair across pools):
@@ -25,8 +25,10 @@ import json
 import time
 from pathlib import Path
 
+from benchmarks.setups import DATA, NET
+from benchmarks.stats import fmt_paired
 from placement.api import prepare
-from placement.body.surface import zone_constraints
+from placement.body.pools import zone_constraints
 from placement.core import registry
 from placement.core.candidates import Candidate
 from placement.core.constraints import Constraints
@@ -34,9 +36,6 @@ from placement.core.io import atomic_write_text, json_default
 from placement.scorers.retrain import RetrainScorer
 from placement.stats import mean_interval, paired_difference
 from surrogates.training import TrainConfig
-
-from .setups import DATA, NET
-from .stats import fmt_paired
 
 STRATEGIES = {
     "ablation": {},

@@ -1,6 +1,6 @@
 """Frames per second of IMU mounting-point synthesis: subset skinning against smplx's full mesh.
 
-    python -m benchmarks.smpl_synthesis_speed [--model PATH] [--batches 1 64 1024]
+    python -m experiments.smpl_synthesis_speed [--model PATH] [--batches 1 64 1024]
 
 Both paths run the same maths (shape and pose blend shapes, linear blend skinning) on the same
 poses in this process; the ratio is what subset skinning saves.  Without ``--model`` a
@@ -11,43 +11,15 @@ cost depends on sizes, not on the values.
 from __future__ import annotations
 
 import argparse
-import time
 from functools import partial
 
 import numpy as np
 import torch
 from scipy.spatial.transform import Rotation
 
+from benchmarks.setups import full_mesh, generated_model, rate
 from placement.body.smpl import SMPLBody, load_smpl_model, smplx_model
 from placement.core.sites import SMPL_SITES
-
-
-def generated_model() -> dict[str, np.ndarray]:
-    import sys
-    from pathlib import Path
-
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-    from tests.helpers import make_smpl_arrays
-
-    return make_smpl_arrays()
-
-
-def rate(fn, frames: int, min_seconds: float = 1.0) -> float:
-    fn()  # warm up
-    n, start = 0, time.perf_counter()
-    while time.perf_counter() - start < min_seconds:
-        fn()
-        n += 1
-    return n * frames / (time.perf_counter() - start)
-
-
-@torch.no_grad()
-def full_mesh(model, rot, trans, idx):
-    betas = torch.zeros(rot.shape[0], 10, dtype=rot.dtype)
-    out = model(
-        betas=betas, global_orient=rot[:, :1], body_pose=rot[:, 1:], transl=trans, pose2rot=False
-    )
-    return out.vertices[:, idx]
 
 
 @torch.no_grad()

@@ -1,7 +1,7 @@
 """A development protocol for the generator and the clip augmentation that never touches the
 held-out clips: leave-one-clip-out over the other DeepMimic clips.
 
-    python -m benchmarks.sim_to_real_dev [--variants base:perturb=0 v:perturb=4,amplitude=35]
+    python -m experiments.sim_to_real_dev [--variants base:perturb=0 v:perturb=4,amplitude=35]
         [--entry extended_clips_n4_root] [--seeds 0] [--out sim_to_real_dev.json]
 
 The held-out clips (:data:`placement.data.deepmimic.HELD_OUT_CLIPS`) judge the generator
@@ -30,6 +30,9 @@ import time
 
 import numpy as np
 
+from benchmarks.sim_to_real import gap_ratio
+from benchmarks.stats import fmt_paired
+from experiments.common import errors_json, load_entry
 from placement.body.skeleton import Skeleton
 from placement.data import deepmimic
 from placement.data.datasets import from_motions
@@ -39,10 +42,6 @@ from placement.stats import paired_difference
 from surrogates.evaluation import predict_batched
 from surrogates.model import build_surrogate
 from surrogates.training import TrainConfig, fit
-
-from .sim_to_real import gap_ratio
-from .sim_to_real_training import errors_json, load_entry
-from .stats import fmt_paired
 
 METRICS = ("loc_rot_err", "sip_err")
 AUGMENT_KEYS = ("speeds", "mirror", "blends", "perturb", "amplitude")
