@@ -10,9 +10,11 @@ surrogates and the scorers all share it.
 from __future__ import annotations
 
 import contextlib
+import copy
 import os
 import time
 from collections.abc import Iterator
+from typing import Any
 
 import torch
 
@@ -103,6 +105,33 @@ def resolve_device(device: str | torch.device | None = "auto") -> torch.device:
     return dev
 
 
+def on_device(module: Any, device: torch.device) -> Any:
+    """``module`` on ``device``: the module itself when every parameter and buffer is there
+    already, else a moved copy.  The caller's module is never moved, since another scorer (or
+    the caller) may be using it on its own device."""
+    if not isinstance(module, torch.nn.Module):
+        return module
+    tensors = [*module.parameters(), *module.buffers()]
+    device = torch.device(device)
+
+    def there(t: torch.Tensor) -> bool:
+        return t.device.type == device.type and device.index in (None, t.device.index)
+
+    if all(there(t) for t in tensors):
+        return module
+    return copy.deepcopy(module).to(device)
+
+
+@contextlib.contextmanager
+def seeded_cpu_rng(seed: int) -> Iterator[None]:
+    """Inside the block torch's global CPU generator starts from ``seed``; afterwards it is
+    back where it was.  No device generator is touched (``torch.manual_seed`` would reseed
+    every CUDA generator, which ``fork_rng(devices=[])`` does not restore)."""
+    with torch.random.fork_rng(devices=[]):
+        torch.random.default_generator.manual_seed(int(seed))
+        yield
+
+
 def metric_dtype(device: torch.device) -> torch.dtype:
     """float64 for metrics and kinematics, except on MPS, which has no float64."""
     return torch.float32 if torch.device(device).type == "mps" else torch.float64
@@ -113,8 +142,15 @@ def check_precision(precision: str, device: torch.device | str | None = None) ->
     will run on (``"auto"`` resolved), that the device supports it: fp16 needs a GPU."""
     if precision not in PRECISIONS:
         raise InputError(f"unknown precision {precision!r}; use one of {', '.join(PRECISIONS)}")
-    if device is not None and precision == "fp16" and resolve_device(device).type == "cpu":
+    dev = resolve_device(device) if device is not None else None
+    if dev is not None and precision == "fp16" and dev.type == "cpu":
         raise InputError("precision 'fp16' needs a GPU; on the CPU use 'bf16' or 'fp32'")
+    if dev is not None and precision == "bf16" and dev.type == "cuda":
+        if not torch.cuda.is_bf16_supported():  # before Ampere: it would fail mid-run
+            raise InputError(
+                f"precision 'bf16' is not supported by {torch.cuda.get_device_name(dev)}; use "
+                f"'fp16' or 'fp32' on this GPU"
+            )
     return precision
 
 

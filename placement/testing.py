@@ -34,6 +34,7 @@ import numpy as np
 import torch
 from scipy.spatial.transform import Rotation
 
+from placement.compute import seeded_cpu_rng
 from placement.core import registry
 from placement.core.candidates import Candidate
 from placement.core.constraints import Constraints, Group
@@ -408,8 +409,7 @@ def _surrogate(name: str | type, params: dict | None, **kw: Any) -> PoseSurrogat
     """A registered surrogate by name, or a surrogate class, seeded and small."""
     kwargs = {**(params or {}), **kw}
     if isinstance(name, type):
-        with torch.random.fork_rng(devices=[]):
-            torch.manual_seed(0)
+        with seeded_cpu_rng(0):
             return name(N_SITES, **kwargs)
     return build_surrogate(name, N_SITES, seed=0, **kwargs)
 

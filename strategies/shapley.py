@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
-import torch
 from captum.attr import ShapleyValueSampling
+
+from placement.compute import seeded_cpu_rng
 
 from .attribution import AttributionStrategy, ceil_div
 from .base import SearchContext, SearchResult, check_positive_int
@@ -57,6 +58,5 @@ class ShapleyStrategy(AttributionStrategy):
     def search(self, ctx: SearchContext) -> SearchResult:
         # captum draws its permutations from torch's global generator: seed a fork of it from
         # the search, so the caller's random state is untouched
-        with torch.random.fork_rng(devices=[]):
-            torch.manual_seed(int(ctx.rng.integers(2**31)))
+        with seeded_cpu_rng(int(ctx.rng.integers(2**31))):
             return super().search(ctx)

@@ -18,6 +18,7 @@ from torch import nn
 
 from placement.body.imu import FEATURES_PER_SITE
 from placement.body.rotations import rotation_6d_to_matrix
+from placement.compute import seeded_cpu_rng
 from placement.core.errors import CorruptFileError, IncompatibleError, InputError
 
 from .networks import BiRNN, Transformer
@@ -28,8 +29,7 @@ def build_surrogate(arch: str, n_sites: int, *, seed: int = 0, **kwargs: Any) ->
     from placement.core import registry
 
     cls = registry.load("surrogate", arch)
-    with torch.random.fork_rng(devices=[]):
-        torch.manual_seed(seed)
+    with seeded_cpu_rng(seed):  # modules are built on the CPU
         return cls(n_sites, **kwargs)
 
 

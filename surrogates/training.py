@@ -235,14 +235,7 @@ def _fit(model, train, val, config, progress, checkpoint, callbacks, dev) -> dic
     checkpoint = Path(checkpoint) if checkpoint is not None else None
     saved = _read_checkpoint(checkpoint) if checkpoint is not None else None
     if saved is not None:
-        model.load_state_dict(saved.pop("model"))
-        opt.load_state_dict(saved.pop("opt"))
-        torch.set_rng_state(saved.pop("torch_rng"))
-        gen.set_state(saved.pop("gen_rng"))
-        cuda_rng = saved.pop("cuda_rng", None)
-        if cuda_rng is not None and dev.type == "cuda":
-            torch.cuda.set_rng_state(cuda_rng, dev)
-        state.update(saved)
+        state.update(_restore_checkpoint(saved, model, opt, gen, scaler, dev))
         if progress:
             tqdm.write(
                 f"resuming {model.arch} training after epoch {state['epoch'] + 1} of "
@@ -298,7 +291,7 @@ def _fit(model, train, val, config, progress, checkpoint, callbacks, dev) -> dic
             state["stale"] += 1
         state["epoch"], state["seconds"] = epoch, time.perf_counter() - start
         if checkpoint is not None:
-            _save_checkpoint(checkpoint, model, opt, gen, state, dev)
+            _save_checkpoint(checkpoint, model, opt, gen, state, dev, scaler)
         for callback in callbacks:
             callback(epoch, losses)
     if state["best_state"] is not None:
@@ -349,7 +342,27 @@ def _read_checkpoint(path: Path) -> dict | None:
         return None
 
 
-def _save_checkpoint(path: Path, model, opt, gen, state: dict, dev: torch.device) -> None:
+def _restore_checkpoint(saved: dict, model, opt, gen, scaler, dev: torch.device) -> dict:
+    """Put a checkpoint's model, optimiser, generators and fp16 loss scale back; returns the
+    loop's own state (epoch, best, history, ...)."""
+    saved = dict(saved)
+    model.load_state_dict(saved.pop("model"))
+    opt.load_state_dict(saved.pop("opt"))
+    torch.set_rng_state(saved.pop("torch_rng"))
+    gen.set_state(saved.pop("gen_rng"))
+    cuda_rng = saved.pop("cuda_rng", None)
+    if cuda_rng is not None and dev.type == "cuda":
+        torch.cuda.set_rng_state(cuda_rng, dev)
+    scaler_state = saved.pop("scaler", None)
+    if scaler_state is not None and scaler.is_enabled():
+        # fp16's loss scale: without it a resumed run steps differently from an unbroken one
+        scaler.load_state_dict(scaler_state)
+    return saved
+
+
+def _save_checkpoint(
+    path: Path, model, opt, gen, state: dict, dev: torch.device, scaler=None
+) -> None:
     payload = {
         "model": model.state_dict(),
         "opt": opt.state_dict(),
@@ -357,6 +370,8 @@ def _save_checkpoint(path: Path, model, opt, gen, state: dict, dev: torch.device
         "gen_rng": gen.get_state(),
         **state,
     }
+    if scaler is not None and scaler.is_enabled():
+        payload["scaler"] = scaler.state_dict()
     if dev.type == "cuda":  # dropout on a GPU draws from its own generator
         payload["cuda_rng"] = torch.cuda.get_rng_state(dev)
     atomic_write(path, lambda tmp: torch.save(payload, tmp))

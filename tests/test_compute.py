@@ -3,12 +3,15 @@ there is refused with the devices that are, checkpoints load on any device."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import pytest
 import torch
 
 from placement import compute
 from placement.api import prepare, select_sensors
 from placement.cli import main
+from placement.core.candidates import Candidate
 from placement.core.errors import InputError
 from placement.scorers import MaskedScorer
 from placement.scorers.finetune import FinetuneScorer
@@ -218,3 +221,72 @@ def test_benchmark_device_is_not_part_of_the_results_digest(tmp_path, capsys):
     code = main(["benchmark", "quick", "--device", MISSING, "--out", str(tmp_path / "r")])
     assert code == 2
     assert "not available" in capsys.readouterr().err
+
+
+def test_a_scorer_never_moves_the_model_it_was_given(transformer_workbench):
+    model = transformer_workbench.surrogate
+    # on the model's own device the scorer uses it as it is (no copy on the CPU path)
+    assert MaskedScorer(model, transformer_workbench.val, device="cpu").model is model
+    # elsewhere it gets a moved copy: the caller's model stays where it was, for the other
+    # scorers that use it (the meta device stands in for a GPU the CPU cannot show)
+    moved = compute.on_device(model, torch.device("meta"))
+    assert moved is not model and next(moved.parameters()).device.type == "meta"
+    assert {p.device.type for p in model.parameters()} == {"cpu"}
+
+
+def test_each_retrain_worker_trains_on_its_share_of_the_threads(monkeypatch):
+    w = signal_dataset(n=12, t=12).windows(12, 12)
+    monkeypatch.setenv("IMUOPT_THREADS", str(compute.usable_cores()))  # as the CLI sets it
+    scorer = RetrainScorer(
+        w, w, "transformer", surrogate_params=TINY_NET["transformer"],
+        train_config=TrainConfig(epochs=1, batch_size=8), cache_dir="", n_jobs=2,
+    )  # fmt: skip
+    pool = scorer.pool
+    scorer.score([Candidate(pool, frozenset(pool.names[i : i + 2])) for i in (0, 2)])
+    share = max(1, compute.usable_cores() // 2)
+    assert scorer.threads_used == [share, share]  # not every core in each worker
+
+
+def test_the_fp16_loss_scale_round_trips_through_a_checkpoint(tmp_path):
+    from surrogates.training import _read_checkpoint, _restore_checkpoint, _save_checkpoint
+
+    cpu = torch.device("cpu")
+    model = build_surrogate("transformer", 3, **TINY_NET["transformer"])
+    opt = torch.optim.Adam(model.parameters())
+    gen = torch.Generator().manual_seed(0)
+    scaler = torch.amp.GradScaler("cpu", enabled=True)  # what fp16 training keeps on a GPU
+    scaler.scale(torch.ones(()))  # its scale starts lazily
+    scaler.update(new_scale=512.0)  # as after some overflowing steps
+    path = tmp_path / "ckpt.pt"
+    _save_checkpoint(path, model, opt, gen, {"epoch": 3}, cpu, scaler)
+    fresh = torch.amp.GradScaler("cpu", enabled=True)
+    rest = _restore_checkpoint(_read_checkpoint(path), model, opt, gen, fresh, cpu)
+    assert rest["epoch"] == 3 and "scaler" not in rest
+    assert fresh.get_scale() == 512.0 and fresh.state_dict() == scaler.state_dict()
+
+
+def test_seeded_builds_and_searches_leave_every_generator_alone(monkeypatch):
+    from strategies.shapley import ShapleyStrategy
+
+    reseeded = []
+    monkeypatch.setattr(torch.cuda, "manual_seed_all", lambda seed: reseeded.append(seed))
+    before = torch.random.get_rng_state()
+    a = build_surrogate("transformer", 3, seed=5, **TINY_NET["transformer"])
+    b = build_surrogate("transformer", 3, seed=5, **TINY_NET["transformer"])
+    assert all(torch.equal(x, y) for x, y in zip(a.state_dict().values(), b.state_dict().values()))
+    first = ShapleyStrategy(n_samples=2).select(oracle_scorer(), 2, seed=3)
+    again = ShapleyStrategy(n_samples=2).select(oracle_scorer(), 2, seed=3)
+    assert first.importances == again.importances
+    assert torch.equal(torch.random.get_rng_state(), before)  # the CPU generator restored
+    assert reseeded == []  # and no CUDA generator reseeded (fork_rng would not restore them)
+
+
+def test_precision_reaches_every_scorer_or_is_refused(transformer_workbench):
+    setup = transformer_workbench.setup
+    with pytest.raises(InputError, match="'fp16' needs a GPU"):  # fp16 on the CPU, refused
+        MaskedScorer(transformer_workbench.surrogate, transformer_workbench.val, precision="fp16")
+    bf16 = dataclasses.replace(setup, precision="bf16")
+    assert RetrainScorer.from_setup(bf16, epochs=1).train_config.precision == "bf16"
+    assert RetrainScorer.from_setup(setup, epochs=1).train_config.precision == "fp32"
+    anys = dataclasses.replace(bf16, any_subset=True, train_config={"epochs": 1})
+    assert FinetuneScorer.from_setup(anys, epochs=1).train_config.precision == "bf16"

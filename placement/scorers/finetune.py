@@ -100,7 +100,12 @@ class FinetuneScorer(Scorer):
         (``train_options``: the fine-tuning TrainConfig, 2 epochs unless given)."""
         base, info = setup.train_surrogate(any_subset=True)
         config = TrainConfig.from_dict(
-            train_options, epochs=2, patience=2, seed=setup.seed, device=setup.device
+            train_options,
+            epochs=2,
+            patience=2,
+            seed=setup.seed,
+            device=setup.device,
+            precision=setup.precision,  # fine-tunes at the run's precision
         )
         scorer = cls(
             base,
@@ -137,7 +142,9 @@ class FinetuneScorer(Scorer):
             val = self.val.masked(c.sites)
             fit(model, self.train.masked(c.sites), val, self.train_config, progress=False)
             # on the device fit trained it on; every window weighs the same, as in masking
-            metrics = evaluate(model, val, convention="per_window")
+            metrics = evaluate(
+                model, val, convention="per_window", precision=self.train_config.precision
+            )
             if self.objective not in metrics:  # a robust objective
                 sensors = [self.pool.index(s) for s in c.sites]
                 metrics[self.objective] = robust_objective(model, val, self.objective, sensors)

@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from placement.compute import check_precision, resolve_device
+from placement.compute import check_precision, on_device, resolve_device
 from placement.core.candidates import Candidate
 from placement.core.errors import InputError
 from placement.core.metric_names import METRICS, split_objective
@@ -96,9 +96,8 @@ class MaskedScorer(ModelScorer):
             windows = windows.with_errors(sensors, draws, seed)
         self.sensors = sensors
         self.device = resolve_device(device)
-        self.precision = check_precision(precision)
-        to = getattr(model, "to", None)
-        self.model = to(self.device) if callable(to) else model
+        self.precision = check_precision(precision, self.device)  # fp16 on the CPU refused
+        self.model = on_device(model, self.device)  # a copy there, never the caller's moved
         self.windows = windows
         self.batch_size = batch_size
         if windows_per_pass is None:

@@ -8,7 +8,6 @@ nothing and a repeated one costs nothing; candidates train in parallel processes
 from __future__ import annotations
 
 import json
-import os
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, replace
 from pathlib import Path
@@ -16,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from placement.compute import usable_cores
 from placement.core import registry
 from placement.core.cache import resolve_cache_dir
 from placement.core.candidates import Candidate
@@ -45,20 +45,24 @@ def _train_and_score(
 ) -> tuple[dict[str, float], dict[str, list[float]] | None]:
     """Train one candidate's surrogate and score it on ``val`` (and, window by window, on
     ``holdout``); ``threads`` is set only in a worker process (``None`` in the caller's own
-    process, whose setting is left alone)."""
+    process, whose setting is left alone).  Also returns the thread count training used."""
+    if threads is not None:
+        # the worker's share, not "auto": that reads $IMUOPT_THREADS, which the command set
+        # to every core, so each worker would take them all
+        config = replace(config, threads=threads)
     with torch_threads(threads):
         model = build_surrogate(arch, len(train.pool), seed=config.seed, size=size, **params)
-        fit(model, train, val, config, progress=False)
+        info = fit(model, train, val, config, progress=False)
         errors = None
         if holdout is not None:
             pred = predict_batched(model, holdout.flat)
             per = per_window_errors(pred, holdout.y.to(pred.device), fps=holdout.fps)
             errors = {k: v.tolist() for k, v in per.items()}
         # a search objective weighs every window the same, as the masked scorer does
-        metrics = evaluate(model, val, convention="per_window")
+        metrics = evaluate(model, val, convention="per_window", precision=config.precision)
         if objective is not None and objective not in metrics:  # a robust objective
             metrics[objective] = robust_objective(model, val, objective, range(len(val.pool)))
-        return metrics, errors
+        return metrics, errors, info["threads"]
 
 
 def _spread_over_gpus(
@@ -133,6 +137,8 @@ class RetrainScorer(Scorer):
         self.train_config = train_config
         self.n_jobs = n_jobs
         self.holdout = holdout
+        #: torch threads each training of this scorer used, in order
+        self.threads_used: list[int] = []
         root = resolve_cache_dir(cache_dir)
         self.cache_root = root / "retrain" if root is not None else None
         registry.load("surrogate", arch)  # fail early on an unknown name
@@ -150,7 +156,11 @@ class RetrainScorer(Scorer):
         """From the main path's windows; ``train_options`` are each candidate's
         :class:`TrainConfig` fields (5 epochs unless given)."""
         config = TrainConfig.from_dict(
-            train_options, epochs=5, seed=setup.seed, device=setup.device
+            train_options,
+            epochs=5,
+            seed=setup.seed,
+            device=setup.device,
+            precision=setup.precision,  # each candidate trains at the run's precision
         )
         return cls(
             setup.train,
@@ -291,7 +301,7 @@ class RetrainScorer(Scorer):
         specs = _spread_over_gpus(specs)
         n_jobs = max(self.n_jobs, len({config.device for _, config, _ in specs}))
         parallel = n_jobs > 1 and len(specs) > 1
-        threads = max(1, (os.cpu_count() or 1) // n_jobs) if parallel else None
+        threads = max(1, usable_cores() // n_jobs) if parallel else None
         args = [
             (
                 self.arch,
@@ -309,11 +319,14 @@ class RetrainScorer(Scorer):
         if parallel:
             from joblib import Parallel, delayed
 
-            return Parallel(n_jobs=n_jobs, backend="loky")(
+            outs = Parallel(n_jobs=n_jobs, backend="loky")(
                 delayed(_train_and_score)(*a) for a in args
             )
-        bar = tqdm(args, desc="retrain", disable=not progress, leave=False)
-        return [_train_and_score(*a) for a in bar]
+        else:
+            bar = tqdm(args, desc="retrain", disable=not progress, leave=False)
+            outs = [_train_and_score(*a) for a in bar]
+        self.threads_used.extend(t for _, _, t in outs)
+        return [(metrics, errors) for metrics, errors, _ in outs]
 
     def _save_errors(self, candidate: Candidate, seed: int, windows: Windows, errors) -> None:
         path = self._path_for(candidate, seed, windows)
