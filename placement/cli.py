@@ -1,8 +1,8 @@
-"""``imuopt``: the command-line interface.
+"""``imuopt``: the command-line interface (every command and option: docs/cli.md).
 
-imuopt select --k 6 --strategy ablation [--surrogate birnn|transformer] [--seed 0] [--out DIR]
-imuopt show ACTIVITY --out strip.png
-imuopt strategies
+imuopt select --k 6 --strategy ablation [--config run.toml] [--set PATH=VALUE ...] [--out DIR]
+imuopt config [same options]            # the resolved run as a commented TOML run file
+imuopt stability | benchmark | report | show | convert-smpl | strategies
 """
 
 from __future__ import annotations
@@ -173,6 +173,7 @@ def _cmd_stability(args: argparse.Namespace) -> int:
 
     out = _writable_folder(args.out)
     config = run_config_from_args(args)
+    _refuse_unused_by_stability(config)
     result = stability(
         config.problem.k,
         config.strategy,
@@ -199,6 +200,31 @@ def _cmd_stability(args: argparse.Namespace) -> int:
     )
     print(f"wrote {path} and {png}")
     return 0
+
+
+def _refuse_unused_by_stability(config) -> None:
+    """A setting ``imuopt stability`` would ignore is refused rather than dropped: it
+    resamples the training subjects and searches with the masked scorer on ideal signals."""
+    from placement.config import ScorerConfig, SearchProblem
+    from placement.core.errors import ConfigError
+
+    unused = {
+        "verify": config.verify is not None,
+        "nested": config.nested,
+        "scorer": config.scorer != ScorerConfig(),
+        "data.sensors": config.data.sensors is not None,
+        "data.draws": config.data.draws != 1,
+        "data.window_store": config.data.window_store is not None,
+        "problem.zones": config.problem.zones is not None,
+        "problem.budget": bool(config.problem.budget),
+        "problem.references": config.problem.references != SearchProblem().references,
+    }
+    for field, given in unused.items():
+        if given:
+            raise ConfigError(
+                field, "imuopt stability does not use it (it resamples the training subjects "
+                "and searches with the masked scorer); drop it, or use imuopt select"
+            )  # fmt: skip
 
 
 def _cmd_show(args: argparse.Namespace) -> int:

@@ -291,3 +291,15 @@ def test_the_plugin_howto_strategy_passes_the_shipped_checks_and_runs(signal_wor
         api.select_sensors(2, swap, workbench=signal_workbench)
     with pytest.raises(InputError, match="max_rounds must be a positive integer"):
         api.select_sensors(2, swap(max_rounds=0), workbench=signal_workbench)
+
+
+@pytest.mark.parametrize(
+    "argv, field",
+    [(["--verify", "4"], "verify"), (["--sensors", "watch"], "data.sensors"),
+     (["--zones", "wrist"], "problem.zones"), (["--objective", "cvar:loc_rot_err"], "scorer")],
+)  # fmt: skip
+def test_stability_refuses_what_it_would_ignore(argv, field, tmp_path, capsys, count_loads):
+    rc = main(["stability", "--out", str(tmp_path), "--cache-dir", "", *TINY, *argv])
+    err = capsys.readouterr().err
+    assert rc == 2 and f"{field}: imuopt stability does not use it" in err, err
+    assert count_loads == []
