@@ -30,8 +30,10 @@ TINY_NET = {
     "birnn": {"hidden": 32, "layers": 1},
 }
 TINY_TRAIN = {"epochs": 3, "batch_size": 16}
-#: compute settings of a test run: no cache, no progress bars
-NO_CACHE = {"cache_dir": "", "progress": False}
+#: compute settings of a test run: no cache, no progress bars, and the CPU, where the tests'
+#: bit-for-bit comparisons hold (CUDA's attention and cuDNN LSTM backward passes are not
+#: deterministic)
+NO_CACHE = {"cache_dir": "", "progress": False, "device": "cpu"}
 
 
 @pytest.fixture(scope="session")
@@ -51,7 +53,7 @@ def workbench(request, tiny_dataset, cache_dir):
         {"source": tiny_dataset, "window": 32, "stride": 16},
         {"architecture": arch, "network": TINY_NET[arch], "train": TINY_TRAIN},
         seed=0,
-        compute={"cache_dir": cache_dir, "progress": False},
+        compute={"cache_dir": cache_dir, "progress": False, "device": "cpu"},
     )
 
 
@@ -61,7 +63,7 @@ def transformer_workbench(tiny_dataset, cache_dir):
         {"source": tiny_dataset, "window": 32, "stride": 16},
         {"network": TINY_NET["transformer"], "train": TINY_TRAIN},
         seed=0,
-        compute={"cache_dir": cache_dir, "progress": False},
+        compute={"cache_dir": cache_dir, "progress": False, "device": "cpu"},
     )
 
 
