@@ -250,13 +250,21 @@ class DataConfig:
                 f"no SMPL model at {path!r}: download SMPL_NEUTRAL.pkl from smpl.is.tue.mpg.de "
                 f"(registration needed), convert it with `imuopt convert-smpl`, and give its path",
             )
-        if not isinstance(self.source, str) or self.source.partition(":")[0] != "amass":
+        if not self._source_takes_body():
             name = self.source if isinstance(self.source, str) else "a PoseDataset"
             raise ConfigError(
                 "data.body",
                 f"{self.body!r} is only used by datasets synthesised on a body model "
                 f"(amass:PATH); {name} does not use it: drop --body or choose such a dataset",
             )
+
+    def _source_takes_body(self) -> bool:
+        """Whether the source synthesises on a body model (its loader takes ``body``)."""
+        if not isinstance(self.source, str):
+            return False
+        from placement.data.sources import dataset_source
+
+        return "body" in inspect.signature(dataset_source(self.source)[0]).parameters
 
     def _check_split(self) -> None:
         split = self.split
