@@ -283,6 +283,15 @@ def strategies(table: Table, wb, device, quick: bool) -> dict[str, Any]:
             higher=False,
         )
         record("exact_bf16", b16, t_b16, n_b16, objective_gap=gap)
+    _screened_backward(table, wb, device, run, record, exact, t_every)
+    _other_strategies(table, run, k, quick, t_exact)
+    return out
+
+
+def _screened_backward(table: Table, wb, device, run, record, exact, t_every: float) -> None:
+    """Backward elimination screened on a quarter and an eighth of the windows (and in bf16
+    where it runs), against the exact search's answer and the every-metric path's time."""
+    pool, objective = wb.scorer.pool, wb.scorer.objective
     n_val = len(wb.scorer.windows)
     screens = [(4, 3, "fp32"), (8, 2, "fp32")]
     if device.type == "cuda" or _has_bf16_cpu():
@@ -318,6 +327,10 @@ def strategies(table: Table, wb, device, quick: bool) -> dict[str, Any]:
             screening=rep,
             objective_gap=gap,
         )
+
+
+def _other_strategies(table: Table, run, k: int, quick: bool, t_exact: float) -> None:
+    """Ablation, forward, random and Optuna at the same k, against exact backward's time."""
     for name, params in (
         ("ablation", None),
         ("forward", None),
@@ -334,7 +347,6 @@ def strategies(table: Table, wb, device, quick: bool) -> dict[str, Any]:
             t_exact,
             higher=False,
         )
-    return out
 
 
 # -- 3. synthesis -------------------------------------------------------------------------------

@@ -255,81 +255,113 @@ def _metric_part(errors, labels, all_sites, metric, entries, shared=frozenset())
             continue
         real = [_mean_per_window(errors[(dataset, arch, s, "real")], metric) for s in keys]
         synth = [_mean_per_window(errors[(dataset, arch, s, "all")], metric) for s in keys]
-        # whether a placement chosen on synthetic data beats the habit on real motion is the
-        # claim users act on: it gets its paired statistics on the real windows
-        dip = next((s for s in keys if labels.get((dataset, arch, s)) == REFERENCE), None)
-        out += [
-            f"{dataset} × {arch}:",
-            "",
-            "| placement | k | synthetic test | real test | gap ratio [95 % CI] | "
-            f"real: vs {REFERENCE} (paired) |",
-            "|---|---|---|---|---|---|",
-        ]
         gaps = [gap_ratio(r, s) for r, s in zip(real, synth)]
-        for sites, r, s, (g, lo, hi) in zip(keys, real, synth, gaps):
-            name = labels.get((dataset, arch, sites), ", ".join(sites))
-            # without a dip6 row ``paired`` finds no errors for it and the cell reads "–"
-            vs = fmt_paired(
-                paired(errors, (dataset, arch, sites, "real"), (dataset, arch, dip, "real"), metric)
-            )
-            out.append(
-                f"| {name} | {len(sites)} | {s[0].mean():.2f} | {r[0].mean():.2f} | "
-                f"{g:.2f} [{lo:.2f}, {hi:.2f}] | {vs} |"
-            )
-        out.append("")
-        full = tuple(all_sites.get(dataset, ()))
+        out += _entry_table(errors, labels, (dataset, arch), keys, real, synth, gaps, metric)
         own = set(_activities(synth[0][1])) if synth else set()
+        full = tuple(all_sites.get(dataset, ()))
         if full in keys:
-            g, lo, hi = gaps[keys.index(full)]
-            verdict = "meets" if hi <= GAP_TARGET else "misses" if lo > GAP_TARGET else "may meet"
-            summary.append(
-                f"- {dataset} × {arch}: all {len(full)} sites gap ratio {g:.2f} [{lo:.2f}, "
-                f"{hi:.2f}]: {verdict} the <= {GAP_TARGET} target"
-            )
-            if shared and own - shared:
-                r_full = real[keys.index(full)]
-                s_full = _restrict(synth[keys.index(full)], shared)
-                g, lo, hi = gap_ratio(r_full, s_full)
-                summary.append(
-                    f"- {dataset} × {arch}: all {len(full)} sites gap ratio on the synthetic "
-                    f"activities every entry shares (without {', '.join(sorted(own - shared))}"
-                    f"): {g:.2f} [{lo:.2f}, {hi:.2f}] (synthetic {s_full[0].mean():.2f})"
-                )
-        # placements of different sizes agree trivially (more sensors, lower error on both
-        # test sets): the target is judged among placements of one size, the most common
-        sizes = [len(s) for s in keys]
-        k = max(set(sizes), key=sizes.count)
-        for scope, idx in (
-            ("all placements", range(len(keys))),
-            (f"placements of {k} sites", [i for i, n in enumerate(sizes) if n == k]),
-        ):
-            idx = list(idx)
-            if len(idx) < 4 or (scope == "all placements" and len(set(sizes)) == 1):
-                continue
-            ra = rank_agreement([real[i] for i in idx], [synth[i] for i in idx])
-            judged = scope != "all placements"
-            if judged:
-                judged_sets[(dataset, arch)] = {keys[i]: (real[i], synth[i]) for i in idx}
-            verdict = (
-                ("meets" if ra["low"] >= RANK_TARGET else "does not show")
-                + f" the >= {RANK_TARGET} target"
-                if judged
-                else "not judged: sizes differ"
-            )
-            summary.append(
-                f"- {dataset} × {arch}: rank agreement over {ra['n']} {scope}: rho = "
+            summary += _gap_summary((dataset, arch), full, keys, real, synth, gaps, own, shared)
+        lines, judged = _rank_summary((dataset, arch), keys, real, synth, own, shared)
+        summary += lines
+        if judged is not None:
+            judged_sets[(dataset, arch)] = judged
+    summary += _rank_differences(entries, judged_sets)
+    out += [f"Summary ({metric}):", "", *summary, ""]
+    return out + _between_entries(errors, labels, entries, metric)
+
+
+def _entry_table(errors, labels, entry, keys, real, synth, gaps, metric) -> list[str]:
+    """One entry's table: each placement's synthetic and real error, gap ratio, and its real
+    error paired with the reference's."""
+    dataset, arch = entry
+    # whether a placement chosen on synthetic data beats the habit on real motion is the
+    # claim users act on: it gets its paired statistics on the real windows
+    dip = next((s for s in keys if labels.get((dataset, arch, s)) == REFERENCE), None)
+    out = [
+        f"{dataset} × {arch}:",
+        "",
+        "| placement | k | synthetic test | real test | gap ratio [95 % CI] | "
+        f"real: vs {REFERENCE} (paired) |",
+        "|---|---|---|---|---|---|",
+    ]
+    for sites, r, s, (g, lo, hi) in zip(keys, real, synth, gaps):
+        name = labels.get((dataset, arch, sites), ", ".join(sites))
+        # without a dip6 row ``paired`` finds no errors for it and the cell reads "–"
+        vs = fmt_paired(
+            paired(errors, (dataset, arch, sites, "real"), (dataset, arch, dip, "real"), metric)
+        )
+        out.append(
+            f"| {name} | {len(sites)} | {s[0].mean():.2f} | {r[0].mean():.2f} | "
+            f"{g:.2f} [{lo:.2f}, {hi:.2f}] | {vs} |"
+        )
+    return [*out, ""]
+
+
+def _gap_summary(entry, full, keys, real, synth, gaps, own, shared) -> list[str]:
+    """The all-sites gap ratio against its target (and on the shared activities)."""
+    dataset, arch = entry
+    g, lo, hi = gaps[keys.index(full)]
+    verdict = "meets" if hi <= GAP_TARGET else "misses" if lo > GAP_TARGET else "may meet"
+    out = [
+        f"- {dataset} × {arch}: all {len(full)} sites gap ratio {g:.2f} [{lo:.2f}, "
+        f"{hi:.2f}]: {verdict} the <= {GAP_TARGET} target"
+    ]
+    if shared and own - shared:
+        r_full = real[keys.index(full)]
+        s_full = _restrict(synth[keys.index(full)], shared)
+        g, lo, hi = gap_ratio(r_full, s_full)
+        out.append(
+            f"- {dataset} × {arch}: all {len(full)} sites gap ratio on the synthetic "
+            f"activities every entry shares (without {', '.join(sorted(own - shared))}"
+            f"): {g:.2f} [{lo:.2f}, {hi:.2f}] (synthetic {s_full[0].mean():.2f})"
+        )
+    return out
+
+
+def _rank_summary(entry, keys, real, synth, own, shared):
+    """Rank agreement lines, and the judged placements' ``{sites: (real, synthetic)}`` (or
+    ``None`` when too few of one size were validated)."""
+    dataset, arch = entry
+    out, judged_set = [], None
+    # placements of different sizes agree trivially (more sensors, lower error on both
+    # test sets): the target is judged among placements of one size, the most common
+    sizes = [len(s) for s in keys]
+    k = max(set(sizes), key=sizes.count)
+    for scope, idx in (
+        ("all placements", range(len(keys))),
+        (f"placements of {k} sites", [i for i, n in enumerate(sizes) if n == k]),
+    ):
+        idx = list(idx)
+        if len(idx) < 4 or (scope == "all placements" and len(set(sizes)) == 1):
+            continue
+        ra = rank_agreement([real[i] for i in idx], [synth[i] for i in idx])
+        judged = scope != "all placements"
+        if judged:
+            judged_set = {keys[i]: (real[i], synth[i]) for i in idx}
+        verdict = (
+            ("meets" if ra["low"] >= RANK_TARGET else "does not show")
+            + f" the >= {RANK_TARGET} target"
+            if judged
+            else "not judged: sizes differ"
+        )
+        out.append(
+            f"- {dataset} × {arch}: rank agreement over {ra['n']} {scope}: rho = "
+            f"{ra['spearman']:.2f} [{ra['low']:.2f}, {ra['high']:.2f}], p = "
+            f"{ra['p_value']:.2g}: {verdict}"
+        )
+        if judged and shared and own - shared:
+            ra = rank_agreement([real[i] for i in idx], [_restrict(synth[i], shared) for i in idx])
+            out.append(
+                f"- {dataset} × {arch}: the same on the shared synthetic activities: rho = "
                 f"{ra['spearman']:.2f} [{ra['low']:.2f}, {ra['high']:.2f}], p = "
-                f"{ra['p_value']:.2g}: {verdict}"
+                f"{ra['p_value']:.2g}"
             )
-            if judged and shared and own - shared:
-                ra = rank_agreement(
-                    [real[i] for i in idx], [_restrict(synth[i], shared) for i in idx]
-                )
-                summary.append(
-                    f"- {dataset} × {arch}: the same on the shared synthetic activities: rho = "
-                    f"{ra['spearman']:.2f} [{ra['low']:.2f}, {ra['high']:.2f}], p = "
-                    f"{ra['p_value']:.2g}"
-                )
+    return out, judged_set
+
+
+def _rank_differences(entries, judged_sets) -> list[str]:
+    """Each entry's rank agreement minus the entry before it, on the placements both judged."""
+    out = []
     for before, entry in zip(entries, entries[1:]):
         a, b = judged_sets.get(before), judged_sets.get(entry)
         common = sorted(set(a or {}) & set(b or {}))
@@ -339,12 +371,18 @@ def _metric_part(errors, labels, all_sites, metric, entries, shared=frozenset())
             ([a[c][0] for c in common], [a[c][1] for c in common]),
             ([b[c][0] for c in common], [b[c][1] for c in common]),
         )
-        summary.append(
+        out.append(
             f"- {entry[0]} × {entry[1]}: rank agreement minus `{before[0]}`'s, over the "
             f"{d['n']} placements both validated: {d['difference']:+.2f} [{d['low']:+.2f}, "
             f"{d['high']:+.2f}], p = {d['p_value']:.2g}"
         )
-    out += [f"Summary ({metric}):", "", *summary, ""]
+    return out
+
+
+def _between_entries(errors, labels, entries, metric) -> list[str]:
+    """The same placements' real error paired between entries: against the first entry, and
+    (for a progression of three or more) against the entry before."""
+    out = []
     if len(entries) > 1:
         base = entries[0]
         out += [

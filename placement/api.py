@@ -223,6 +223,19 @@ def _load_data(data: DataConfig, seed: int, progress: bool, pool: str | None = N
     )
 
 
+def _split(dataset: PoseDataset, data: DataConfig, seed: int):
+    """``(train, val, test, subjects)``: the dataset split by subject and windowed as ``data``
+    says."""
+    return dataset.split_windows(
+        data.window,
+        data.stride,
+        normalization=data.normalization,
+        split=data.split,
+        seed=seed,
+        store=data.window_store,
+    )
+
+
 def _prepare_loaded(
     dataset: PoseDataset,
     data: DataConfig,
@@ -235,14 +248,7 @@ def _prepare_loaded(
     from surrogates.training import TrainConfig
 
     device = str(resolve_device(compute.device))
-    train_w, val_w, test_w, subjects = dataset.split_windows(
-        data.window,
-        data.stride,
-        normalization=data.normalization,
-        split=data.split,
-        seed=seed,
-        store=data.window_store,
-    )
+    train_w, val_w, test_w, subjects = _split(dataset, data, seed)
     setup = ScorerSetup(
         train_w,
         val_w,
@@ -582,13 +588,7 @@ def stability(
     compute_cfg = section(ComputeConfig, compute)
     prob = _problem(k, seed, None, problem)
     dataset = _load_data(data_cfg, seed, compute_cfg.progress)
-    train_w, val_w, _, _ = dataset.split_windows(
-        data_cfg.window,
-        data_cfg.stride,
-        normalization=data_cfg.normalization,
-        split=data_cfg.split,
-        seed=seed,
-    )
+    train_w, val_w, _, _ = _split(dataset, data_cfg, seed)
     return selection_stability(
         k,
         strategy_cfg.name,

@@ -90,32 +90,28 @@ def parse_value(text: str) -> Any:
 def apply_override(run: dict[str, Any], assignment: str) -> None:
     """Set ``SECTION.FIELD[.KEY...]=VALUE`` in ``run`` (a mapping of sections), in place."""
     path, sep, text = assignment.partition("=")
-    keys = [k.strip() for k in path.split(".")]
-    if not sep or not all(keys):
+    if not sep or not all(k.strip() for k in path.split(".")):
         raise ConfigError(
             "--set", f"{assignment!r} is not PATH=VALUE; e.g. --set data.params.n_subjects=4"
         )
-    value = parse_value(text.strip())
+    set_field(run, path.strip(), parse_value(text.strip()))
+
+
+def set_field(run: dict[str, Any], dotted: str, value: Any) -> None:
+    """Set one field (``problem.k``, ``data.params.n_subjects``) of a mapping of sections, in
+    place, making the tables on the way."""
+    keys = [k.strip() for k in dotted.split(".")]
     if keys[0] == "verify" and len(keys) > 1 and not isinstance(run.get("verify"), Mapping):
-        run["verify"] = {} if run.get("verify") is None else {"n": run["verify"]}
+        run["verify"] = {} if run.get("verify") is None else {"n": run["verify"]}  # verify = 8
     node = run
     for key in keys[:-1]:
         child = node.get(key)
         if child is None:
             child = node[key] = {}
         if not isinstance(child, dict):
-            raise ConfigError(path, f"{key} is a value, not a table; set {'.'.join(keys[:-1])}")
+            raise ConfigError(dotted, f"{key} is a value, not a table; set {'.'.join(keys[:-1])}")
         node = child
     node[keys[-1]] = value
-
-
-def set_field(run: dict[str, Any], dotted: str, value: Any) -> None:
-    """Set one field (``problem.k``) of a mapping of sections, in place."""
-    head, _, name = dotted.rpartition(".")
-    node = run
-    for key in head.split(".") if head else ():
-        node = node.setdefault(key, {})
-    node[name] = value
 
 
 def resolved_toml(config: RunConfig) -> str:

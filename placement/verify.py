@@ -230,59 +230,21 @@ def verify(
         each other placement, per metric: mean, interval, p-value), ``config``,
         ``search_choice``, ``cost``.
     """
-    from placement.scorers.finetune import FinetuneScorer
-    from placement.scorers.retrain import RetrainScorer
-
     config = config or VerifyConfig()
     seeds = list(config.seeds) if config.seeds is not None else [setup.seed, setup.seed + 1]
     pool = cheap.pool
     cands = candidates_from_selection(selection, cheap, config.n, constraints)
-    rungs = []
-    if config.finetune_epochs:
-        supernet = setup
-        if config.supernet_epochs is not None:
-            supernet = replace(
-                setup, train_config={**setup.train_config, "epochs": config.supernet_epochs}
-            )
-        ft = FinetuneScorer.from_setup(supernet, epochs=config.finetune_epochs)
-        rungs.append(Rung("finetune", ft))
-    # the retrain rung ranks on validation; its models' test errors wait for the final round
-    retrain = RetrainScorer.from_setup(
-        setup, epochs=config.retrain_epochs, n_jobs=config.n_jobs, holdout=test
-    )
-    rungs.append(Rung("retrain", retrain))
+    rungs = _rungs(setup, config, test)
+    retrain = rungs[-1].scorer
     survivors, history = successive_halving(
         cands, rungs, eta=config.eta, min_keep=2, progress=progress
     )
     winner, runner_up = survivors[0], survivors[1] if len(survivors) > 1 else None
-    named = {**pool.named_presets(), f"all{len(pool)}": pool.names}
-    final = {"winner": winner}
-    if runner_up is not None:
-        final["runner_up"] = runner_up
-    for ref in config.references:
-        ref = f"all{len(pool)}" if ref == "all" else ref
-        if ref in named:
-            final[ref] = Candidate.from_sites(pool, named[ref])
+    final = _final_placements(pool, winner, runner_up, config.references)
     unique = list(dict.fromkeys(final.values()))
     errors = dict(zip(unique, retrain.per_window(unique, test, seeds, progress=progress)))
     seqs = test.sequences
-    placements = {}
-    for label, cand in final.items():
-        placements[label] = {
-            "sites": list(cand.sites),
-            "metrics": {
-                m: dict(zip(("mean", "low", "high"), mean_interval(errors[cand][m], seqs)))
-                for m in SUMMARY_METRICS
-            },
-        }
-    comparisons = {}
-    for label, cand in final.items():
-        if label == "winner":
-            continue
-        comparisons[label] = {
-            m: paired_difference(errors[winner][m], errors[cand][m], seqs).to_dict()
-            for m in SUMMARY_METRICS
-        }
+    placements, comparisons = _compare(final, errors, seqs)
     return {
         "winner": list(winner.sites),
         "runner_up": list(runner_up.sites) if runner_up is not None else None,
@@ -310,6 +272,66 @@ def verify(
             "trainings": sum(r.scorer.cost.trainings for r in rungs),
         },
     }
+
+
+def _rungs(setup: ScorerSetup, config: VerifyConfig, test: Windows) -> list[Rung]:
+    """The fidelities a verification climbs: fine-tuning (unless 0 epochs), then retraining
+    (the last rung; its models' test errors wait for the final round)."""
+    from placement.scorers.finetune import FinetuneScorer
+    from placement.scorers.retrain import RetrainScorer
+
+    rungs = []
+    if config.finetune_epochs:
+        supernet = setup
+        if config.supernet_epochs is not None:
+            supernet = replace(
+                setup, train_config={**setup.train_config, "epochs": config.supernet_epochs}
+            )
+        rungs.append(
+            Rung("finetune", FinetuneScorer.from_setup(supernet, epochs=config.finetune_epochs))
+        )
+    retrain = RetrainScorer.from_setup(
+        setup, epochs=config.retrain_epochs, n_jobs=config.n_jobs, holdout=test
+    )
+    rungs.append(Rung("retrain", retrain))
+    return rungs
+
+
+def _final_placements(pool, winner, runner_up, references) -> dict[str, Candidate]:
+    """The placements the final round retrains: winner, runner-up and the named references."""
+    named = {**pool.named_presets(), f"all{len(pool)}": pool.names}
+    final = {"winner": winner}
+    if runner_up is not None:
+        final["runner_up"] = runner_up
+    for ref in references:
+        ref = f"all{len(pool)}" if ref == "all" else ref
+        if ref in named:
+            final[ref] = Candidate.from_sites(pool, named[ref])
+    return final
+
+
+def _compare(final: dict[str, Candidate], errors, seqs):
+    """Each placement's test metrics with intervals, and the winner minus each other one."""
+    placements = {
+        label: {
+            "sites": list(cand.sites),
+            "metrics": {
+                m: dict(zip(("mean", "low", "high"), mean_interval(errors[cand][m], seqs)))
+                for m in SUMMARY_METRICS
+            },
+        }
+        for label, cand in final.items()
+    }
+    winner = final["winner"]
+    comparisons = {
+        label: {
+            m: paired_difference(errors[winner][m], errors[cand][m], seqs).to_dict()
+            for m in SUMMARY_METRICS
+        }
+        for label, cand in final.items()
+        if label != "winner"
+    }
+    return placements, comparisons
 
 
 def verification_table(verification: dict[str, Any], metric: str | None = None) -> str:

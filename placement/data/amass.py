@@ -253,6 +253,53 @@ def _recording(root: Path, path: Path, imu: IMU, pose: np.ndarray) -> Recording:
     return Recording(imu, pose, subject, path.stem, dataset)
 
 
+def _body_model(body):
+    """``(body model, (model file, mtime), SMPL arrays)`` for ``body``: a BodyModel as is,
+    an SMPL model file found and read, or ``None`` (the built-in skeleton)."""
+    if isinstance(body, BodyModel):
+        return body, None, None
+    if body is None:
+        return None, None, None
+    from placement.body.smpl import find_model_file
+
+    model_file = find_model_file(body)
+    model_ref = (str(model_file), model_file.stat().st_mtime_ns)
+    return None, model_ref, _model_arrays(*model_ref)
+
+
+def _synthesised(out, entry: Path | None, pool: SitePool, mmap: bool):
+    """A worker's result as ``(IMU, poses)``: read back from the cache entry it wrote
+    (``True``), unpacked from its arrays, or ``None`` for a sequence it could not use."""
+    if out is True:
+        return _read_entry(entry, pool, mmap)
+    if out is None:
+        return None
+    return IMU(out["ori"], out["acc"], pool.names, float(out["fps"])), out["pose"]
+
+
+def _body_id(fixed_body: BodyModel | None, arrays) -> str:
+    """What the cache keys name the body by: a body model's fingerprint, the skeleton, or a
+    hash of the SMPL model's template."""
+    if fixed_body is not None:
+        return fixed_body.fingerprint
+    if arrays is None:
+        return "skeleton"
+    template = np.ascontiguousarray(arrays["v_template"], dtype=np.float32)
+    return hashlib.sha1(template.tobytes()).hexdigest()[:10]
+
+
+def _synthesise_all(args: list[tuple], n_jobs: int):
+    """:func:`_synthesise_file` over ``args``, in order: in worker processes (as they finish
+    in order) or here."""
+    if n_jobs != 1 and len(args) > 1:
+        from joblib import Parallel, delayed
+
+        return Parallel(n_jobs=n_jobs, backend="loky", return_as="generator")(
+            delayed(_synthesise_file)(*a) for a in args
+        )
+    return (_synthesise_file(*a) for a in args)
+
+
 def amass_dataset(
     root: str | Path,
     body: str | Path | None = None,
@@ -308,26 +355,11 @@ def amass_dataset(
     if not root.is_dir():
         raise FileNotFoundError(f"AMASS folder {root} does not exist")
     files = _sequence_files(root, datasets, max_files)
-    arrays = None
-    fixed_body = body if isinstance(body, BodyModel) else None
-    if body is not None and fixed_body is None:
-        from placement.body.smpl import find_model_file
-
-        model_file = find_model_file(body)
-        model_ref = (str(model_file), model_file.stat().st_mtime_ns)
-        arrays = _model_arrays(*model_ref)
+    fixed_body, model_ref, arrays = _body_model(body)
     pool = _resolve_pool(pool, arrays)
     cache_root = resolve_cache_dir(cache_dir)
     cache = cache_root / "amass" if cache_root is not None else None
-    body_id = (
-        fixed_body.fingerprint
-        if fixed_body is not None
-        else "skeleton"
-        if arrays is None
-        else hashlib.sha1(
-            np.ascontiguousarray(arrays["v_template"], dtype=np.float32).tobytes()
-        ).hexdigest()[:10]
-    )
+    body_id = _body_id(fixed_body, arrays)
     entries: list[Path | None] = [
         cache / f"{_cache_key(path, body_id + vertices, pool, smoothing)}" if cache else None
         for path in files
@@ -346,21 +378,9 @@ def amass_dataset(
     model = model_ref if arrays is not None and n_jobs != 1 else arrays
     args = [(files[i], model, fixed_body, vertices, pool, smoothing, entries[i]) for i in todo]
     bar = tqdm(total=len(files), initial=len(files) - len(todo), desc="AMASS", disable=not progress)
-    if n_jobs != 1 and len(todo) > 1:
-        from joblib import Parallel, delayed
-
-        outs = Parallel(n_jobs=n_jobs, backend="loky", return_as="generator")(
-            delayed(_synthesise_file)(*a) for a in args
-        )
-    else:
-        outs = (_synthesise_file(*a) for a in args)
-    for i, out in zip(todo, outs):
+    for i, out in zip(todo, _synthesise_all(args, n_jobs)):
         bar.update(1)
-        if out is True:
-            out = _read_entry(entries[i], pool, mmap)
-        elif out is not None:
-            out = (IMU(out["ori"], out["acc"], pool.names, float(out["fps"])), out["pose"])
-        results[i] = out
+        results[i] = _synthesised(out, entries[i], pool, mmap)
     bar.close()
     recs = [_recording(root, path, *results[i]) for i, path in enumerate(files) if results.get(i)]
     if not recs:

@@ -114,6 +114,58 @@ def _joint_angles(rot: Rotation, centre: np.ndarray | None) -> tuple[str, np.nda
     return order, np.unwrap(a, period=360.0, axis=0), margins[order]
 
 
+def _check_perturbation(amplitude: float, root_amplitude: float | None, period: float) -> float:
+    """Refuse amplitudes and periods that are not finite and non-negative (positive for the
+    period); the root's amplitude (half the joints' unless given)."""
+    if not np.isfinite(amplitude) or amplitude < 0:
+        raise ValueError(f"amplitude must be a non-negative number of degrees; got {amplitude}")
+    if not np.isfinite(period) or period <= 0:
+        raise ValueError(f"period must be a positive number of seconds; got {period}")
+    root_amp = 0.5 * amplitude if root_amplitude is None else float(root_amplitude)
+    if not np.isfinite(root_amp) or root_amp < 0:
+        raise ValueError(f"root_amplitude must be a non-negative number of degrees; got {root_amp}")
+    return root_amp
+
+
+def _offsets(motion: Motion, amplitude: float, root_amp: float, period: float, seed: int):
+    """Smooth offsets in degrees: every joint's three angles ``(T, J, 3)``, and the root's
+    ``(T, 3)``; cubic splines through normal knots every ``period`` seconds."""
+    rng = np.random.default_rng(seed)
+    times = np.arange(motion.n_frames) / motion.fps
+    # knots every ``period`` from 0 past the end: the same offsets at any frame rate
+    n_knots = max(4, int(np.ceil(motion.duration / period)) + 1)
+    knots = period * np.arange(n_knots)
+
+    def offsets(scale: float, width: int) -> np.ndarray:
+        values = rng.normal(0.0, 1.0, (n_knots, width)) * scale
+        return CubicSpline(knots, values, axis=0)(times)
+
+    n_joints = motion.rotations.shape[1]
+    # drawn for every joint, perturbed or not, so one joint's treatment leaves the others'
+    # offsets as they are
+    joint_noise = offsets(amplitude, n_joints * 3).reshape(-1, n_joints, 3)
+    return joint_noise, offsets(root_amp, 3)
+
+
+def _perturb_joint(rotations: np.ndarray, limits: np.ndarray, noise: np.ndarray, amplitude):
+    """One joint's rotations ``(T, 3, 3)`` with its angle offsets, inside its widened range of
+    motion, and the Euler order used; ``None`` for a joint held still or near gimbal lock."""
+    r = Rotation.from_matrix(rotations)
+    order, angles, margin = _joint_angles(r, limits.mean(-1))
+    lo, hi = angles.min(0), angles.max(0)
+    if (hi - lo).max() <= _STILL or margin <= _GIMBAL_MARGIN:
+        return None
+    if order == "XYZ":
+        bounds = np.stack([np.fmin(limits[:, 0], lo), np.fmax(limits[:, 1], hi)], -1)
+    else:
+        bounds = np.stack([lo - amplitude, hi + amplitude], -1)
+    # an axis varies in proportion to its range (up to _FULL_RANGE): full-size offsets on a
+    # knee's +-5 degree ab/adduction would bend through the limiter within a few frames
+    scale = np.minimum(1.0, (bounds[:, 1] - bounds[:, 0]) / _FULL_RANGE)
+    new = soft_limit(angles + scale * noise, bounds)
+    return Rotation.from_euler(order, new, degrees=True).as_matrix(), order
+
+
 def perturb_motion(
     motion: Motion,
     amplitude: float = 10.0,
@@ -166,67 +218,23 @@ def perturb_motion(
         Labels kept; ``meta["perturbation"]`` records the parameters and each perturbed
         joint's Euler order.
     """
-    if not np.isfinite(amplitude) or amplitude < 0:
-        raise ValueError(f"amplitude must be a non-negative number of degrees; got {amplitude}")
-    if not np.isfinite(period) or period <= 0:
-        raise ValueError(f"period must be a positive number of seconds; got {period}")
-    root_amp = 0.5 * amplitude if root_amplitude is None else float(root_amplitude)
-    if not np.isfinite(root_amp) or root_amp < 0:
-        raise ValueError(f"root_amplitude must be a non-negative number of degrees; got {root_amp}")
+    root_amp = _check_perturbation(amplitude, root_amplitude, period)
     if amplitude == 0 and root_amp == 0:
         return motion
-    rng = np.random.default_rng(seed)
-    times = np.arange(motion.n_frames) / motion.fps
-    # knots every ``period`` from 0 past the end: the same offsets at any frame rate
-    n_knots = max(4, int(np.ceil(motion.duration / period)) + 1)
-    knots = period * np.arange(n_knots)
-
-    def offsets(scale: float, width: int) -> np.ndarray:
-        values = rng.normal(0.0, 1.0, (n_knots, width)) * scale
-        return CubicSpline(knots, values, axis=0)(times)
-
-    n_joints = motion.rotations.shape[1]
-    # drawn for every joint, perturbed or not, so one joint's treatment leaves the others'
-    # offsets as they are
-    joint_noise = offsets(amplitude, n_joints * 3).reshape(-1, n_joints, 3)
-    root_noise = offsets(root_amp, 3)
-
+    joint_noise, root_noise = _offsets(motion, amplitude, root_amp, period, seed)
     rot = motion.rotations.astype(np.float64).copy()
     orders = {}
-    for j in range(n_joints):
+    for j in range(rot.shape[1]):
         if np.isnan(limits[j]).any():
             continue
-        r = Rotation.from_matrix(rot[:, j])
-        order, angles, margin = _joint_angles(r, limits[j].mean(-1))
-        lo, hi = angles.min(0), angles.max(0)
-        if (hi - lo).max() <= _STILL or margin <= _GIMBAL_MARGIN:
-            continue
-        if order == "XYZ":
-            bounds = np.stack([np.fmin(limits[j, :, 0], lo), np.fmax(limits[j, :, 1], hi)], -1)
-        else:
-            bounds = np.stack([lo - amplitude, hi + amplitude], -1)
-        # an axis varies in proportion to its range (up to _FULL_RANGE): full-size offsets on
-        # a knee's +-5 degree ab/adduction would bend through the limiter within a few frames
-        scale = np.minimum(1.0, (bounds[:, 1] - bounds[:, 0]) / _FULL_RANGE)
-        new = soft_limit(angles + scale * joint_noise[:, j], bounds)
-        rot[:, j] = Rotation.from_euler(order, new, degrees=True).as_matrix()
-        orders[j] = order
+        perturbed = _perturb_joint(rot[:, j], limits[j], joint_noise[:, j], amplitude)
+        if perturbed is not None:
+            rot[:, j], orders[j] = perturbed
     rot[:, 0] = rot[:, 0] @ Rotation.from_euler("XYZ", root_noise, degrees=True).as_matrix()
+    record = {"amplitude": float(amplitude), "root_amplitude": root_amp, "period": float(period),
+              "seed": int(seed), "orders": orders}  # fmt: skip
     return Motion(
-        rot.astype(np.float32),
-        motion.translation,
-        motion.fps,
-        subject=motion.subject,
-        activity=motion.activity,
-        source=motion.source,
-        meta={
-            **motion.meta,
-            "perturbation": {
-                "amplitude": float(amplitude),
-                "root_amplitude": root_amp,
-                "period": float(period),
-                "seed": int(seed),
-                "orders": orders,
-            },
-        },
-    )
+        rot.astype(np.float32), motion.translation, motion.fps, subject=motion.subject,
+        activity=motion.activity, source=motion.source,
+        meta={**motion.meta, "perturbation": record},
+    )  # fmt: skip

@@ -321,6 +321,36 @@ def from_motions(
     return PoseDataset(recs, pool, name)
 
 
+def _imu_arrays(imu, orientation, acceleration, n: int, t: int, s: int):
+    """Orientation ``(N, T, S, 3, 3)`` and acceleration ``(N, T, S, 3)`` from ``imu``
+    ``(N, T, S, 12)`` or given as they are, their shapes checked against the poses' N and T
+    and the ``s`` site names."""
+    if imu is not None:
+        imu = np.asarray(imu, dtype=np.float32)
+        if imu.ndim != 4 or imu.shape[-1] != FEATURES_PER_SITE or imu.shape[:2] != (n, t):
+            raise InputError(
+                f"imu must be (N, T, S, 12) with N={n}, T={t} from poses (9 orientation "
+                f"entries then 3 acceleration per sensor); got {imu.shape}"
+            )
+        orientation = imu[..., :9].reshape(*imu.shape[:3], 3, 3)
+        acceleration = imu[..., 9:]
+    if orientation is None or acceleration is None:
+        raise InputError("give imu=(N,T,S,12) or both orientation=(N,T,S,3,3) and acceleration")
+    orientation = np.asarray(orientation, dtype=np.float32)
+    acceleration = np.asarray(acceleration, dtype=np.float32)
+    if orientation.ndim == 5 and orientation.shape[2] != s:
+        raise InputError(
+            f"{s} site names were given for {orientation.shape[2]} sensors (axis 2 of "
+            f"the IMU arrays); name every sensor once"
+        )
+    if orientation.shape != (n, t, s, 3, 3) or acceleration.shape != (n, t, s, 3):
+        raise InputError(
+            f"orientation must be {(n, t, s, 3, 3)} and acceleration {(n, t, s, 3)}; got "
+            f"{orientation.shape} and {acceleration.shape}"
+        )
+    return orientation, acceleration
+
+
 def from_arrays(
     poses: np.ndarray,
     sites: Sequence[str],
@@ -372,30 +402,8 @@ def from_arrays(
     dupes = sorted(n_ for n_, c in Counter(sites).items() if c > 1)
     if dupes:
         raise InputError(f"site names must be unique; repeated: {dupes}")
-    if imu is not None:
-        imu = np.asarray(imu, dtype=np.float32)
-        if imu.ndim != 4 or imu.shape[-1] != FEATURES_PER_SITE or imu.shape[:2] != (n, t):
-            raise InputError(
-                f"imu must be (N, T, S, 12) with N={n}, T={t} from poses (9 orientation "
-                f"entries then 3 acceleration per sensor); got {imu.shape}"
-            )
-        orientation = imu[..., :9].reshape(*imu.shape[:3], 3, 3)
-        acceleration = imu[..., 9:]
-    if orientation is None or acceleration is None:
-        raise InputError("give imu=(N,T,S,12) or both orientation=(N,T,S,3,3) and acceleration")
-    orientation = np.asarray(orientation, dtype=np.float32)
-    acceleration = np.asarray(acceleration, dtype=np.float32)
-    if orientation.ndim == 5 and orientation.shape[2] != len(sites):
-        raise InputError(
-            f"{len(sites)} site names were given for {orientation.shape[2]} sensors (axis 2 of "
-            f"the IMU arrays); name every sensor once"
-        )
+    orientation, acceleration = _imu_arrays(imu, orientation, acceleration, n, t, len(sites))
     s = len(sites)
-    if orientation.shape != (n, t, s, 3, 3) or acceleration.shape != (n, t, s, 3):
-        raise InputError(
-            f"orientation must be {(n, t, s, 3, 3)} and acceleration {(n, t, s, 3)}; got "
-            f"{orientation.shape} and {acceleration.shape}"
-        )
     for label, arr in (
         ("poses", poses),
         ("orientation", orientation),
@@ -414,14 +422,6 @@ def from_arrays(
     activities = list(activities) if activities is not None else ["unknown"] * n
     if len(subjects) != n or len(activities) != n:
         raise InputError(f"subjects and activities need one label per sequence (N={n})")
-    recs = [
-        Recording(
-            IMU(orientation[i], acceleration[i], pool.names, fps),
-            poses[i],
-            subjects[i],
-            activities[i],
-            name,
-        )
-        for i in range(n)
-    ]
+    imus = [IMU(orientation[i], acceleration[i], pool.names, fps) for i in range(n)]
+    recs = [Recording(*r, name) for r in zip(imus, poses, subjects, activities)]
     return PoseDataset(recs, pool, name)
