@@ -41,19 +41,27 @@ nav:
   - Tutorial:
       - Getting started: getting-started.md
   - How-to guides:
-      - Your own data, AMASS, DIP-IMU, TotalCapture: data.md
-      - Constraints, surface pools and zones: surface.md
-      - Real sensors and robust objectives: sensors.md
-      - Verify a placement: verification.md
-      - Run a benchmark: results.md
+      - Your own recordings: howto/own-data.md
+      - AMASS on SMPL bodies: howto/amass.md
+      - DIP-IMU and TotalCapture: howto/real-imu.md
+      - Where sensors may go: howto/constraints-zones.md
+      - Real sensors, robustly: howto/real-sensors.md
+      - Verify a placement: howto/verify.md
+      - Run a benchmark: howto/benchmarks.md
       - Write a strategy plug-in: howto/strategy-plugin.md
   - Reference:
       - Run files: run-files.md
+      - Benchmark files: benchmark-files.md
       - Command line: cli.md
       - Python API: api.md
+      - Data formats and loaders: data.md
+      - Surface sites and zones: surface.md
+      - Sensor error models: sensors.md
+      - Verification: verification.md
       - Strategies: strategies.md
       - Metrics: metrics.md
       - The built-in synthetic data: synthetic.md
+      - Benchmark results: results.md
       - Performance: performance.md
       - Domain facts and sources: reference.md
   - Explanation:

@@ -18,7 +18,6 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -26,8 +25,7 @@ import torch
 from tqdm.auto import tqdm
 
 import placement
-from placement.api import load_dataset
-from placement.core import registry
+from placement.api import load_data, split_data
 from placement.core.candidates import Candidate
 from placement.core.constraints import Constraints
 from placement.core.io import atomic_write_text, json_default
@@ -39,7 +37,7 @@ from surrogates.evaluation import model_device, predict_batched
 from surrogates.model import build_surrogate
 from surrogates.training import TrainConfig, fit, train_surrogate
 
-from .config import BenchmarkConfig, DatasetSpec
+from .config import BenchmarkConfig, DatasetEntry, build_strategy, load_config, strategy_name
 from .stats import rank_correlations
 from .store import ResultStore, run_id
 
@@ -47,7 +45,7 @@ from .store import ResultStore, run_id
 PAIRED_METRICS = ("loc_rot_err", "ang_err", "pos_err", "sip_err")
 
 
-def group_windows(w: Windows, spec: DatasetSpec, members: list[str]) -> Windows:
+def group_windows(w: Windows, spec: DatasetEntry, members: list[str]) -> Windows:
     """The windows of one group (all when ``members`` is empty)."""
     if not members:
         return w
@@ -117,21 +115,20 @@ def reference_placements(
 
 
 def run_benchmark(
-    config: BenchmarkConfig,
+    config: BenchmarkConfig | str | Path,
     out: str | Path,
     *,
     progress: bool = True,
     log: Callable[[str], None] = print,
 ) -> ResultStore:
-    """Run (or resume) every phase of ``config``; results go to ``out/records``."""
+    """Run (or resume) every phase of ``config`` (a grid, or a TOML path or shipped name);
+    results go to ``out/records``."""
+    if not isinstance(config, BenchmarkConfig):
+        config = load_config(config)
     store = ResultStore(out)
     atomic_write_text(
         Path(out) / "config.json",
-        json.dumps(
-            {"name": config.name, "digest": config.digest(), **asdict(config)},
-            indent=1,
-            default=json_default,
-        ),
+        json.dumps({**config.to_dict(), "digest": config.digest()}, indent=1, default=json_default),
     )
     cache = Path(out) / "cache"
     start = time.perf_counter()
@@ -139,9 +136,9 @@ def run_benchmark(
     for ds in config.datasets:
         data, (train_w, val_w, test_w) = entry_windows(config, ds)
         train_w, val_w, real_w = extra_and_real_windows(config, ds, train_w, val_w, log)
-        if ds.sensors is not None:  # real sensors' readings to search and test on
-            val_w = val_w.with_errors(ds.sensors, ds.draws, seed=0)
-            test_w = test_w.with_errors(ds.sensors, ds.draws, seed=1)
+        if ds.data.sensors is not None:  # real sensors' readings to search and test on
+            val_w = val_w.with_errors(ds.data.sensors, ds.data.draws, seed=0)
+            test_w = test_w.with_errors(ds.data.sensors, ds.data.draws, seed=1)
         train_cfg = dict(config.train)
         if ds.train_sensors is not None:
             train_cfg["sensors"] = ds.train_sensors
@@ -151,17 +148,7 @@ def run_benchmark(
             f"{len(train_w)}/{len(val_w)}/{len(test_w)}"
         )
         for arch in config.architectures:
-            model, _ = train_surrogate(
-                arch,
-                train_w,
-                val_w,
-                size=config.size,
-                surrogate_params=config.surrogate_params.get(arch, {}),
-                train=train_cfg,
-                cache_dir=cache,
-                progress=progress,
-                device=config.device,
-            )
+            model = _surrogate(config, arch, train_w, val_w, train_cfg, cache, progress)
             common = {"dataset": ds.name, "arch": arch, "config": config.digest()}
             _search(config, ds, store, model, val_w, arch, common, counts, progress)
             _validate(
@@ -211,10 +198,10 @@ def _search(config, ds, store, model, val_w, arch, common, counts, progress):
         for k in config.k
         for seed in config.seeds
     ]
-    for group, strategy, k, seed in tqdm(
+    for group, entry, k, seed in tqdm(
         jobs, desc=f"search {ds.name}/{arch}", disable=not progress, leave=False
     ):
-        params = config.strategy_params.get(strategy, {})
+        strategy, params = strategy_name(entry), config.strategy_params(entry)
         rid = run_id(
             "search",
             {
@@ -232,10 +219,8 @@ def _search(config, ds, store, model, val_w, arch, common, counts, progress):
         scorer = MaskedScorer(
             model, group_windows(val_w, ds, ds.groups[group]), device=config.device
         )
-        sel = (
-            registry.load("strategy", strategy)
-            .from_params(params)
-            .select(scorer, k, constraints=Constraints(required=config.required), seed=seed)
+        sel = build_strategy(entry).select(
+            scorer, k, constraints=Constraints(required=config.required), seed=seed
         )
         store.put(
             rid,
@@ -257,40 +242,55 @@ def _search(config, ds, store, model, val_w, arch, common, counts, progress):
         counts["done"] += 1
 
 
-def entry_windows(config: BenchmarkConfig, ds: DatasetSpec):
+def _surrogate(config, arch, train_w, val_w, train_cfg, cache, progress, any_subset=False):
+    """The search surrogate of ``arch`` (from the cache when trained before)."""
+    s = config.surrogate(arch, any_subset=any_subset)
+    model, _ = train_surrogate(
+        s.architecture,
+        train_w,
+        val_w,
+        size=s.size,
+        any_subset=s.any_subset,
+        surrogate_params=dict(s.network),
+        train=train_cfg,
+        cache_dir=cache,
+        progress=progress,
+        device=config.device,
+    )
+    return model
+
+
+def entry_windows(config: BenchmarkConfig, ds: DatasetEntry):
     """``(dataset, (train, val, test) windows)`` of dataset entry ``ds``: its own data split
     by subject as every phase of a run sees it (extra and real data: below)."""
-    data = load_dataset(ds.spec, seed=0, body=ds.body, **ds.params)
-    train_w, val_w, test_w, _ = data.split_windows(
-        config.window, config.stride, seed=0, normalization=ds.normalization
-    )
+    data = load_data(ds.data, seed=0)
+    train_w, val_w, test_w, _ = split_data(data, ds.data, seed=0)
     return data, (train_w, val_w, test_w)
 
 
 def extra_and_real_windows(config, ds, train_w, val_w, log):
     """Training windows with ``ds.train_extra``'s added, and ``ds.real_test``'s windows."""
     seen = set(train_w.subjects) | set(val_w.subjects)
-    if ds.train_extra:
-        extra = load_dataset(ds.train_extra, seed=0, **ds.train_extra_params)
-        e_train, e_val, _, parts = extra.split_windows(
-            config.window, config.stride, seed=0, normalization=ds.normalization
-        )
+    if ds.train_extra is not None:
+        extra = load_data(ds.train_extra, seed=0)
+        e_train, e_val, _, parts = split_data(extra, ds.train_extra, seed=0)
         train_w = Windows.concat([train_w, e_train])
         if e_val is not None:
             val_w = Windows.concat([val_w, e_val])
         seen |= set(parts["train"]) | set(parts["val"])
-        log(f"[{ds.name}] + {ds.train_extra}: {len(e_train)} training windows")
+        log(f"[{ds.name}] + {ds.train_extra.source}: {len(e_train)} training windows")
     real_w = None
-    if ds.real_test:
-        real = load_dataset(ds.real_test, seed=0, **ds.real_params)
-        real_w = real.windows(config.window, ds.real_stride, normalization=ds.normalization)
+    if ds.real_test is not None:
+        r = ds.real_test
+        real = load_data(r, seed=0)
+        real_w = real.windows(r.window, r.stride, normalization=r.normalization)
         leaked = sorted(seen & set(real_w.subjects))
         if leaked:
             raise ValueError(
                 f"dataset {ds.name}: the real test set shares subjects {leaked} with the "
                 f"training or validation data; test on held-out ones (e.g. part = 'test')"
             )
-        log(f"[{ds.name}] real test {ds.real_test}: {len(real_w)} windows")
+        log(f"[{ds.name}] real test {r.source}: {len(real_w)} windows")
     return train_w, val_w, real_w
 
 
@@ -365,18 +365,7 @@ def _fidelity(config, store, pool, train_w, val_w, arch, model, common, cache, c
         counts["skipped"] += 1
         return
     params = config.surrogate_params.get(arch, {})
-    anys, _ = train_surrogate(
-        arch,
-        train_w,
-        val_w,
-        size=config.size,
-        any_subset=True,
-        surrogate_params=params,
-        train=config.train,
-        cache_dir=cache,
-        progress=progress,
-        device=config.device,
-    )
+    anys = _surrogate(config, arch, train_w, val_w, config.train, cache, progress, True)
     rng = np.random.default_rng(0)
     cands = []
     while len(cands) < config.fidelity_candidates:

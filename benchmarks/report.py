@@ -77,7 +77,7 @@ def training_regimes(cfg: dict, errors: dict) -> list[str]:
     rows = []
     for a in entries:
         for b in entries:
-            if not (a["train_sensors"] is None and b["train_sensors"] is not None):
+            if not (a.get("train_sensors") is None and b.get("train_sensors") is not None):
                 continue
             if same_readings(a) != same_readings(b) or a.get("sensors") is None:
                 continue
@@ -100,6 +100,8 @@ def _placements_across_datasets(store: ResultStore, cfg: dict, figs: Path) -> Pa
     """One body-diagram panel per dataset entry (and architecture, when there are several):
     the first strategy's choice at the largest k, group ``all``, seed 0."""
     first = (cfg.get("strategies") or [None])[0]
+    if isinstance(first, dict):  # a {name, params} table
+        first = first["name"]
     archs = cfg.get("architectures") or []
     chosen: dict[str, tuple[int, list[str]]] = {}
     for r in store.records("search"):

@@ -1,5 +1,5 @@
 """The harness report's sim-to-real section: how well synthetic test results carry over to a
-real test set (dataset entries with ``real_test``, :class:`benchmarks.config.DatasetSpec`).
+real test set (dataset entries with ``real_test``, :class:`benchmarks.config.DatasetEntry`).
 
 For every validated placement (retrained per seed) the section gives its synthetic and real
 test errors and their **gap ratio** (real over synthetic), and over all placements of an

@@ -1,5 +1,6 @@
-"""Write the reference pages made from the code: ``docs/cli.md`` from the argparse parser and
-``docs/run-files.md`` from the run configuration's dataclasses.
+"""Write the reference pages made from the code: ``docs/cli.md`` from the argparse parser,
+``docs/run-files.md`` from the run configuration's dataclasses and ``docs/benchmark-files.md``
+from the benchmark grid's.
 
     python docs/generate.py          # rewrite both
     python docs/generate.py --check  # exit 1 if either is out of date (the tests run this)
@@ -70,6 +71,8 @@ def cli_page() -> str:
 
 
 def _default(f) -> str:
+    if f.default is MISSING and f.default_factory is MISSING:
+        return "required"
     value = f.default_factory() if f.default is MISSING else f.default
     if value is None:
         return "not set"
@@ -112,7 +115,52 @@ def run_files_page() -> str:
     return "".join(out).rstrip() + "\n"
 
 
-PAGES = {"cli.md": cli_page, "run-files.md": run_files_page}
+def benchmark_files_page() -> str:
+    from benchmarks.config import ENTRY_DATA_FIELDS, EXTRA_FIELDS, BenchmarkConfig, DatasetEntry
+
+    out = [HEADER, "# Benchmark-file reference\n\n"]
+    out.append(
+        "A benchmark grid is TOML: top-level fields, then one `[[datasets]]` table per dataset "
+        "entry. `imuopt benchmark FILE --out DIR` runs it (or resumes it: finished runs are "
+        "skipped), and `benchmarks.harness.run_benchmark` takes the same grid built in Python "
+        "(`benchmarks.config.BenchmarkConfig`). Its sections are the run file's: a dataset "
+        "entry holds a [`[data]`](run-files.md) table's fields, a strategy entry is a "
+        '`[strategy]` table (`{ name = "optuna", params = { n_trials = 40 } }`, or just the '
+        "name), and each architecture trains as a `[surrogate]` section with `size`, its "
+        "`surrogate_params` entry and `train`. Unknown fields are refused with the nearest "
+        "known name, before the first run. How-to: [Run a benchmark](howto/benchmarks.md).\n\n"
+        "## Top-level fields\n\n| field | default | meaning |\n|---|---|---|\n"
+    )
+    docs = field_docs(BenchmarkConfig)
+    for f in fields(BenchmarkConfig):
+        out.append(f"| `{f.name}` | {_default(f)} | {_cell(_plain_text(docs.get(f.name, '')))} |\n")
+    out.append(
+        "| `window` | `64` | Window length in frames, shared by every entry (`data.window`). |\n"
+        "| `stride` | `32` | Window stride in frames, shared by every entry (`data.stride`). |\n"
+    )
+    out.append("\n## `[[datasets]]` entries\n\n| field | default | meaning |\n|---|---|---|\n")
+    docs = field_docs(DatasetEntry)
+    for f in fields(DatasetEntry):
+        if f.name == "data":
+            names = ", ".join(f"`{n}`" for n in ENTRY_DATA_FIELDS)
+            out.append(
+                f"| {names} | as in `[data]` | The entry's data, as the run file's `[data]` "
+                f"fields ([reference](run-files.md)). |\n"
+            )
+            continue
+        meaning = _plain_text(docs.get(f.name, ""))
+        if f.name in EXTRA_FIELDS:
+            keys = ", ".join(f"`{k}`" for k in EXTRA_FIELDS[f.name])
+            meaning += f" A table of {keys}."
+        out.append(f"| `{f.name}` | {_default(f)} | {_cell(meaning)} |\n")
+    return "".join(out).rstrip() + "\n"
+
+
+PAGES = {
+    "cli.md": cli_page,
+    "run-files.md": run_files_page,
+    "benchmark-files.md": benchmark_files_page,
+}
 
 
 def main(argv: list[str] | None = None) -> int:

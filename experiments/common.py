@@ -25,13 +25,17 @@ def load_entry(config: str, entry: str, extra: str | None = None):
     dataset entry named ``entry``: its data split by :func:`benchmarks.harness.entry_windows`.
     ``extra`` requires the entry's ``train_extra`` to be that dataset spec."""
     cfg = experiment_config(config)
-    fits = [d for d in cfg.datasets if extra is None or d.train_extra == extra]
+    fits = [d for d in cfg.datasets if extra is None or _extra_source(d) == extra]
     ds = next((d for d in fits if d.name == entry), None)
     if ds is None:
         names = ", ".join(d.name for d in fits)
         which = f" with {extra} training data" if extra else ""
         raise SystemExit(f"no entry {entry!r}{which} in {config}; entries: {names}")
     return cfg, ds, *entry_windows(cfg, ds)
+
+
+def _extra_source(entry) -> str | None:
+    return None if entry.train_extra is None else entry.train_extra.source
 
 
 def errors_json(errors: dict) -> dict:

@@ -17,7 +17,7 @@ so p can reach 2/2**9 = 0.004 (five held-out clips stop at 0.0625).
 
 A variant is ``name:key=value,...`` with keys of
 :func:`placement.data.deepmimic.augment_clips` (``speeds`` as ``0.8/1.25``); unset keys take
-the entry's ``train_extra_params``.  The first variant is the baseline of the paired rows.
+the entry's ``train_extra.params``.  The first variant is the baseline of the paired rows.
 ``perturb=4,amplitude=0`` adds four exact copies of every clip: as many clip windows as four
 variations, the control that separates their variety from their volume.
 """
@@ -88,15 +88,15 @@ def run(entry: str, variants: list[tuple[str, dict]], seeds: list[int], log=prin
     cfg, ds, data, (train_w, val_w, test_w) = load_entry(
         "sim_to_real_root", entry, extra="deepmimic"
     )
-    extra_params = {k: v for k, v in ds.train_extra_params.items() if k in AUGMENT_KEYS}
-    smoothing = ds.train_extra_params.get("smoothing", 1)
-    real_smoothing = ds.real_params.get("smoothing", 1)
+    extra_params = {k: v for k, v in ds.train_extra.params.items() if k in AUGMENT_KEYS}
+    smoothing = ds.train_extra.params.get("smoothing", 1)
+    real_smoothing = ds.real_test.params.get("smoothing", 1)
     clips = {m.activity: m for m in deepmimic.deepmimic_motions(DEV_CLIPS)}
     fold_clips = folds(cfg.window, clips)
     # the left-out clips' windows, the same for every variant
     held_windows = {
         clip: from_motions([clips[clip]], Skeleton(), data.pool, smoothing=real_smoothing).windows(
-            cfg.window, TEST_STRIDE, normalization=ds.normalization
+            cfg.window, TEST_STRIDE, normalization=ds.data.normalization
         )
         for clip, _ in fold_clips
     }
@@ -112,7 +112,7 @@ def run(entry: str, variants: list[tuple[str, dict]], seeds: list[int], log=prin
             start = time.perf_counter()
             motions = deepmimic.augment_clips([clips[c] for c in others], **augment)
             extra = from_motions(motions, Skeleton(), data.pool, smoothing=smoothing)
-            extra_w = extra.windows(cfg.window, cfg.stride, normalization=ds.normalization)
+            extra_w = extra.windows(cfg.window, cfg.stride, normalization=ds.data.normalization)
             held_w = held_windows[clip]
             fold_train = Windows.concat([train_w, extra_w])
             seqs += [clip] * len(held_w)
@@ -126,7 +126,7 @@ def run(entry: str, variants: list[tuple[str, dict]], seeds: list[int], log=prin
                         predict_batched(model, w.flat), w.y, fps=w.fps, metrics=METRICS
                     )
                     for m in METRICS:
-                        out[m][i].append(per[m].numpy())
+                        out[m][i].append(per[m].cpu().numpy())
             log(
                 f"{v_name}: {clip} ({len(extra_w)} extra training windows, {len(held_w)} test): "
                 f"{time.perf_counter() - start:.0f} s"

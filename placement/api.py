@@ -8,6 +8,7 @@ asked.  Every input is checked before the expensive work (training) starts.
 from __future__ import annotations
 
 import inspect
+import os
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field
@@ -121,7 +122,7 @@ def parse_body(spec: str | None) -> Any:
         return None
     kind, _, path = str(spec).partition(":")
     make = plugin("body", kind, spec, "e.g. 'skeleton' or 'smpl:PATH'")
-    return make(path or None)
+    return make(os.path.expanduser(path) if path else None)
 
 
 def evaluate(
@@ -203,12 +204,14 @@ def prepare(
     scorer_cfg = section(ScorerConfig, scorer, "kind")
     compute_cfg = section(ComputeConfig, compute)
     check_seed_value(seed)
-    dataset = _load_data(data_cfg, seed, compute_cfg.progress)
+    dataset = load_data(data_cfg, seed, compute_cfg.progress)
     return _prepare_loaded(dataset, data_cfg, surrogate_cfg, scorer_cfg, seed, compute_cfg)
 
 
-def _load_data(data: DataConfig, seed: int, progress: bool, pool: str | None = None):
-    """The dataset ``data`` names (a synthesised ``pool`` name joins its parameters)."""
+def load_data(
+    data: DataConfig, seed: int = 0, progress: bool = False, pool: str | None = None
+) -> PoseDataset:
+    """The dataset a data section names (a synthesised ``pool`` name joins its parameters)."""
     if isinstance(data.source, PoseDataset):
         return data.source
     params = dict(data.params)
@@ -223,9 +226,9 @@ def _load_data(data: DataConfig, seed: int, progress: bool, pool: str | None = N
     )
 
 
-def _split(dataset: PoseDataset, data: DataConfig, seed: int):
-    """``(train, val, test, subjects)``: the dataset split by subject and windowed as ``data``
-    says."""
+def split_data(dataset: PoseDataset, data: DataConfig, seed: int = 0):
+    """``(train, val, test, subjects)``: ``dataset`` split by subject and windowed as the data
+    section ``data`` says."""
     return dataset.split_windows(
         data.window,
         data.stride,
@@ -248,7 +251,7 @@ def _prepare_loaded(
     from surrogates.training import TrainConfig
 
     device = str(resolve_device(compute.device))
-    train_w, val_w, test_w, subjects = _split(dataset, data, seed)
+    train_w, val_w, test_w, subjects = split_data(dataset, data, seed)
     setup = ScorerSetup(
         train_w,
         val_w,
@@ -467,7 +470,7 @@ def _run(config: RunConfig, workbench: Workbench | None) -> Selection:
     start = time.perf_counter()
     problem, progress = config.problem, config.compute.progress
     if workbench is None:
-        dataset = _load_data(config.data, problem.seed, progress, problem.synthesised_pool)
+        dataset = load_data(config.data, problem.seed, progress, problem.synthesised_pool)
         full_pool = dataset.pool
         needed = required_sites(config.data.normalization)
     else:
@@ -533,7 +536,14 @@ def _problem_on_pool(problem: SearchProblem, full_pool, needed: frozenset[str]):
         check_k(problem.k, len(the_pool))
     except InputError as exc:
         raise ConfigError("problem.k", str(exc)) from None
-    constraints_for_pool(constraints, full_pool, the_pool).check_feasible(full_pool, problem.k)
+    on_pool = constraints_for_pool(constraints, full_pool, the_pool)
+    if problem.zones is not None and len(on_pool.allowed(full_pool)) < problem.k:
+        raise ConfigError(
+            "problem.zones",
+            f"the zones {problem.zones} hold {len(on_pool.allowed(full_pool))} sites of the "
+            f"search pool, fewer than k={problem.k}: add zones or lower k",
+        )
+    on_pool.check_feasible(full_pool, problem.k)
     return the_pool, constraints
 
 
@@ -587,8 +597,8 @@ def stability(
     strategy_cfg = section(StrategyConfig, strategy, "name")
     compute_cfg = section(ComputeConfig, compute)
     prob = _problem(k, seed, None, problem)
-    dataset = _load_data(data_cfg, seed, compute_cfg.progress)
-    train_w, val_w, _, _ = _split(dataset, data_cfg, seed)
+    dataset = load_data(data_cfg, seed, compute_cfg.progress)
+    train_w, val_w, _, _ = split_data(dataset, data_cfg, seed)
     return selection_stability(
         k,
         strategy_cfg.name,

@@ -454,9 +454,11 @@ def _add_other_commands(sub) -> None:
     sh = sub.add_parser("show", help="draw stick figures of a synthetic activity")
     sh.add_argument("activity", nargs="?", help=f"one of {', '.join(ALL_ACTIVITIES)}")
     sh.add_argument("--clip", help="a DeepMimic clip instead (walk, run, cartwheel, ...)")
-    sh.add_argument("--out", default="activity.png")
-    sh.add_argument("--frames", type=int, default=8)
-    sh.add_argument("--duration", type=float, default=4.0)
+    sh.add_argument("--out", default="activity.png", help="the PNG to write (default %(default)s)")
+    sh.add_argument("--frames", type=int, default=8, help="figures in the strip (default 8)")
+    sh.add_argument(
+        "--duration", type=float, default=4.0, help="seconds of motion drawn (default 4)"
+    )
     sh.add_argument("--seed", type=int, default=0)
     sh.add_argument(
         "--perturb-degrees",
@@ -474,15 +476,29 @@ def _add_other_commands(sub) -> None:
     cv.set_defaults(func=_cmd_convert)
 
     bm = sub.add_parser("benchmark", help="run (or resume) a benchmark grid")
-    bm.add_argument("config", help="a TOML file, or a shipped config: quick, full, sensors")
+    from importlib.resources import files
+
+    # the package's data files, read without importing the harness (and torch)
+    configs = files("benchmarks").joinpath("configs").iterdir()
+    shipped = ", ".join(sorted(p.name[:-5] for p in configs if p.name.endswith(".toml")))
+    bm.add_argument(
+        "config",
+        help=f"a TOML grid (docs/benchmark-files.md), or a shipped one: {shipped}",
+    )
     bm.add_argument("--out", help="results folder (default results/NAME)")
-    bm.add_argument("--quiet", action="store_true")
+    bm.add_argument("--quiet", action="store_true", help="no progress bars")
     _add_compute_options(bm)
     bm.set_defaults(func=_cmd_benchmark)
 
     rp = sub.add_parser("report", help="per-group placement report of a benchmark")
     rp.add_argument("results", help="a benchmark's results folder")
-    rp.add_argument("--by", default="activity", choices=["activity", "dataset", "subset"])
+    rp.add_argument(
+        "--by",
+        default="activity",
+        choices=["activity", "dataset", "subset"],
+        help="one section per activity group (default), dataset entry or subject group; "
+        "writes report-BY.html and report-BY.md into the results folder",
+    )
     rp.set_defaults(func=_cmd_report)
 
     st = sub.add_parser("strategies", help="list registered strategies and their cost")

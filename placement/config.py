@@ -21,6 +21,7 @@ from __future__ import annotations
 import difflib
 import inspect
 import math
+import os
 from collections.abc import Mapping, Sequence
 from dataclasses import MISSING, asdict, dataclass, field, fields, is_dataclass, replace
 from pathlib import Path
@@ -238,6 +239,7 @@ class DataConfig:
         from placement.core import registry
 
         kind, _, path = self.body.partition(":")
+        path = os.path.expanduser(path) if path else path
         if kind not in registry.names("body"):
             raise ConfigError(
                 "data.body",
@@ -512,9 +514,15 @@ class SearchProblem:
             constraints = constraints.to_dict()
         constraints = _mapping("problem.constraints", constraints)
         try:
-            Constraints.from_dict(constraints)
+            required = Constraints.from_dict(constraints).required
         except InputError as exc:
             _reraise("problem.constraints", exc)
+        if len(required) > self.k:
+            raise ConfigError(
+                "problem.constraints.required",
+                f"{len(required)} required sites do not fit in k={self.k}; raise k or drop some "
+                f"of {sorted(required)}",
+            )
         _set(self, "constraints", constraints)
         self._check_zones()
         budget = self.budget

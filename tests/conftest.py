@@ -95,3 +95,20 @@ def nested_workbench():
         {"network": SIGNAL_NET, "train": SIGNAL_TRAIN},
         compute=NO_CACHE,
     )
+
+
+@pytest.fixture
+def count_loads(monkeypatch):
+    """How often a dataset is loaded or synthesised (the real loader, counted)."""
+    calls = []
+    import placement.api as api
+
+    real = api.load_dataset
+
+    def counted(*args, **kwargs):
+        calls.append(args)
+        return real(*args, **kwargs)
+
+    # the harness loads through api.load_data too, so one patch counts both
+    monkeypatch.setattr(api, "load_dataset", counted)
+    return calls

@@ -17,6 +17,7 @@ from benchmarks.harness import run_benchmark
 from benchmarks.report import placement_table, write_report, write_results
 from benchmarks.stats import mean_ci, rank_correlations
 from benchmarks.store import ResultStore
+from placement.core.errors import ConfigError
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = ROOT / "tests" / "configs" / "tiny.toml"
@@ -56,8 +57,12 @@ def test_shipped_configs_load():
     with pytest.raises(FileNotFoundError, match="quick"):
         load_config("nonexistent")
     s2r = load_config("sim_to_real")
-    assert all(d.real_test == "deepmimic" and d.real_params["part"] == "test" for d in s2r.datasets)
-    assert any(d.train_extra == "deepmimic" for d in s2r.datasets)
+    assert all(
+        d.real_test.source == "deepmimic" and d.real_test.params["part"] == "test"
+        for d in s2r.datasets
+    )
+    assert any(d.train_extra is not None and d.train_extra.source == "deepmimic"
+               for d in s2r.datasets)  # fmt: skip
     from benchmarks.config import CONFIG_DIR
     from experiments.common import CONFIG_DIR as EXPERIMENTS
 
@@ -68,10 +73,11 @@ def test_shipped_configs_load():
     # an entry's features are computed one way for its training and its test data alike
     for config in [*shipped.values(), *studies.values()]:
         for d in config.datasets:
-            n = d.params.get("smoothing", 1)
-            assert d.real_test is None or d.real_params.get("smoothing", 1) == n
-            assert d.train_extra is None or d.train_extra_params.get("smoothing", 1) == n
-    varied = {d.name: d.train_extra_params for d in studies["sim_to_real_clips"].datasets}
+            n = d.data.params.get("smoothing", 1)
+            for extra in (d.real_test, d.train_extra):
+                assert extra is None or extra.params.get("smoothing", 1) == n
+                assert extra is None or extra.normalization == d.data.normalization
+    varied = {d.name: d.train_extra.params for d in studies["sim_to_real_clips"].datasets}
     assert (
         varied["clips_varied"]["perturb"] == 4 and "perturb" not in varied["extended_clips_n4_root"]
     )
@@ -80,17 +86,21 @@ def test_shipped_configs_load():
 def test_config_refuses_a_real_test_set_synthesised_differently(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text(
-        '[[datasets]]\nname = "s"\nparams = { smoothing = 4 }\nreal_test = "deepmimic"\n'
-        'real_params = { part = "test" }\n'
+        '[[datasets]]\nname = "s"\nparams = { smoothing = 4 }\n'
+        'real_test = { source = "deepmimic", params = { part = "test" } }\n'
     )
-    with pytest.raises(ValueError, match="smoothing = 4 but real_params with smoothing = 1"):
+    with pytest.raises(
+        ConfigError,
+        match=r"datasets\[0\]\.real_test\.params\.smoothing: is 1 but the entry's params "
+        "synthesise with smoothing = 4",
+    ):
         load_config(bad)
 
 
 def test_bad_config_keys(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text('strategy = ["ablation"]\n[[datasets]]\nname = "s"\n')
-    with pytest.raises(ValueError, match="unknown keys"):
+    with pytest.raises(ConfigError, match="strategy: unknown field; did you mean strategies"):
         load_config(bad)
 
 
@@ -296,7 +306,7 @@ def test_sim_to_real_entries_test_on_held_out_clips(tmp_path):
 def test_sim_to_real_refuses_a_real_test_set_seen_in_training(tmp_path):
     pytest.importorskip("pybullet_data", reason="needs the mocap extra")
     text = (ROOT / "tests" / "configs" / "tiny-sim-to-real.toml").read_text()
-    leaky = text.replace('real_params = { part = "test" }', 'real_params = { part = "train" }')
+    leaky = text.replace('params = { part = "test" }', 'params = { part = "train" }')
     path = tmp_path / "leaky.toml"
     path.write_text(leaky)
     with pytest.raises(ValueError, match="shares subjects"):
@@ -482,6 +492,20 @@ def test_config_digest_ignores_later_fields_at_their_defaults():
     assert quick.digest() == "ecb6be1e2858"
     real = replace(quick, datasets=[replace(quick.datasets[0], real_test="deepmimic")])
     assert real.digest() != quick.digest()
+    # the grid built in Python from the run configuration's sections has the TOML's digest
+    from benchmarks.config import BenchmarkConfig, DatasetEntry
+    from placement.config import DataConfig, StrategyConfig
+
+    entry = quick.datasets[0]
+    built = BenchmarkConfig(
+        "mine",
+        datasets=[DatasetEntry("synthetic", DataConfig(params=entry.data.params),
+                               groups=entry.groups)],
+        strategies=["ablation", {"name": "backward"}, StrategyConfig("optuna", {"n_trials": 40})],
+        k=[3, 6], validation_seeds=[0, 1, 2], fidelity_candidates=12, train={"epochs": 8},
+        retrain={"epochs": 3}, surrogate_params=quick.surrogate_params,
+    )  # fmt: skip
+    assert built.digest() == quick.digest()
 
 
 def test_sim_to_real_training_table_pairs_epoch_counts():

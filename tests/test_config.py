@@ -5,12 +5,13 @@ from __future__ import annotations
 import inspect
 import json
 from dataclasses import fields
+from pathlib import Path
 
 import pytest
 
 import placement.api as api
 from placement.cli import main
-from placement.config import SECTIONS, RunConfig
+from placement.config import SECTIONS, DataConfig, RunConfig, StrategyConfig
 from placement.core.errors import ConfigError, InputError
 from placement.runfile import apply_override, parse_value
 from placement.verify import VerifyConfig
@@ -51,6 +52,12 @@ BAD_FIELDS = [
         "problem.pool: pool 'vertices:50' takes vertices of an SMPL",
     ),
     ("problem.constraints", "{bogus = 1}", [], "problem.constraints: unknown constraint keys"),
+    (
+        "problem.constraints",
+        None,
+        ["--k", "2", "--required", "pelvis", "neck", "head"],
+        "problem.constraints.required: 3 required sites do not fit in k=2",
+    ),
     ("problem.zones", '""', [], "problem.zones: names no zone"),
     ("problem.zones", "ankle_bracelet", [], "problem.zones: unknown zone 'ankle_bracelet'"),
     ("problem.budget", "{evaluations = 0}", [], "problem.budget"),
@@ -91,23 +98,6 @@ def _every_field() -> set[str]:
 
 def test_the_table_covers_every_field_of_every_section():
     assert {row[0] for row in BAD_FIELDS} == _every_field()
-
-
-@pytest.fixture
-def count_loads(monkeypatch):
-    """How often a dataset is loaded or synthesised (the real loader, counted)."""
-    calls = []
-    real = api.load_dataset
-
-    def counted(*args, **kwargs):
-        calls.append(args)
-        return real(*args, **kwargs)
-
-    import benchmarks.harness
-
-    monkeypatch.setattr(api, "load_dataset", counted)
-    monkeypatch.setattr(benchmarks.harness, "load_dataset", counted)
-    return calls
 
 
 @pytest.mark.parametrize(
@@ -228,9 +218,18 @@ def test_flags_override_the_run_file(tmp_path, capsys):
 
 
 BAD_GRIDS = [
-    ('spek = "synthetic"', "datasets[0].spek: unknown field; did you mean spec?"),
+    ('sourse = "synthetic"', "datasets[0].sourse: unknown field; did you mean source?"),
     ("params = { n_subjectz = 4 }", "datasets[0].params.n_subjectz: unknown field"),
-    ('real_test = "deepmimic"\nreal_params = { prt = "test" }', "datasets[0].real_params.prt"),
+    (
+        'real_test = { source = "deepmimic", params = { prt = "test" } }',
+        "datasets[0].real_test.params.prt: unknown field; did you mean part?",
+    ),
+    (
+        'real_test = { source = "deepmimic", normalization = "root_relative" }',
+        "datasets[0].real_test.normalization: is the entry's; real_test takes source, params",
+    ),
+    ('train_extra = "deepmimic"', "datasets[0].train_extra: must be a table"),
+    ("window = 32", "datasets[0].window: is shared by every entry: set window at the top"),
     ('sensors = "fitbit"', "datasets[0].sensors: unknown sensor profile"),
 ]
 
@@ -248,9 +247,11 @@ def test_a_bad_benchmark_entry_is_refused_by_name(entry, fragment, tmp_path, cap
 @pytest.mark.parametrize(
     "top, fragment",
     [
-        ('strategies = ["ablation", "anealing"]', "strategies: unknown strategy 'anealing'"),
-        ('strategies = ["optuna"]\n[strategy_params]\noptuna = { n_trails = 3 }',
-         "strategy_params.optuna.n_trails: unknown field; did you mean n_trials?"),
+        ('strategies = ["ablation", "anealing"]', "strategies[1]: unknown strategy 'anealing'"),
+        ('strategies = [{ name = "optuna", params = { n_trails = 3 } }]',
+         "strategies[0].params.n_trails: unknown field; did you mean n_trials?"),
+        ('strategies = ["ablation", "ablation"]', "strategies: strategy names must differ"),
+        ("window = 0", "window: must be a positive integer"),
         ('architectures = ["gru"]', "architectures: unknown surrogate 'gru'"),
         ("[surrogate_params]\ntransformer = { layers = -1 }",
          "surrogate_params.transformer.layers"),
@@ -291,6 +292,36 @@ def test_the_plugin_howto_strategy_passes_the_shipped_checks_and_runs(signal_wor
         api.select_sensors(2, swap, workbench=signal_workbench)
     with pytest.raises(InputError, match="max_rounds must be a positive integer"):
         api.select_sensors(2, swap(max_rounds=0), workbench=signal_workbench)
+
+
+def test_the_harness_takes_the_run_configurations_sections_and_an_instance(tmp_path):
+    """A grid built in Python from DataConfig, StrategyConfig and an unregistered strategy
+    instance runs; its records carry the instance's name and parameters."""
+    from dataclasses import replace
+
+    from benchmarks.config import BenchmarkConfig, DatasetEntry, from_dict, load_config
+    from benchmarks.harness import run_benchmark
+    from benchmarks.store import ResultStore
+
+    ns: dict = {}
+    exec(_doc_blocks("howto/strategy-plugin.md")[0], ns)
+    tiny = load_config(Path(__file__).parent / "configs" / "tiny.toml")
+    assert from_dict(tiny.to_dict()).digest() == tiny.digest()  # config.json reads back
+    data = DataConfig(params={"n_subjects": 4, "trials": 1, "duration": 2.0,
+                              "activities": ["walk", "waving"]}, window=32, stride=32)  # fmt: skip
+    grid = replace(
+        tiny, datasets=[DatasetEntry("mine", data)], k=[2], references=[], validation_seeds=[0],
+        fidelity_candidates=0, strategies=[StrategyConfig("forward"), ns["SwapSearch"](1)],
+    )  # fmt: skip
+    assert isinstance(grid, BenchmarkConfig)
+    run_benchmark(grid, tmp_path, progress=False, log=lambda s: None)
+    search = {r["strategy"]: r for r in ResultStore(tmp_path).records("search")}
+    assert set(search) == {"forward", "swap"} and search["swap"]["params"] == {"max_rounds": 1}
+    assert all(len(r["sites"]) == 2 for r in search.values())
+    with pytest.raises(ConfigError, match=r"strategies\[1\]: unknown strategy 'swop'"):
+        replace(grid, strategies=["forward", "swop"])
+    with pytest.raises(ConfigError, match=r"datasets\[0\]\.data\.params\.n_subjectz"):
+        replace(grid, datasets=[{"name": "x", "data": {"params": {"n_subjectz": 4}}}])
 
 
 @pytest.mark.parametrize(

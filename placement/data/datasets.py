@@ -6,6 +6,8 @@ Splits are by subject, never by window, so no person is seen in training and val
 
 from __future__ import annotations
 
+import hashlib
+import json
 import warnings
 from collections import Counter
 from collections.abc import Iterable, Sequence
@@ -94,6 +96,18 @@ class PoseDataset:
     @property
     def n_frames(self) -> int:
         return sum(r.n_frames for r in self.recordings)
+
+    def fingerprint(self) -> str:
+        """A hash of every recording's signals, pose and labels and of the pool's sites: two
+        datasets with the same fingerprint give the same windows."""
+        h = hashlib.sha1(json.dumps(self.pool.names).encode())
+        for r in self.recordings:
+            h.update(json.dumps([r.subject, r.activity, r.source, r.imu.fps]).encode())
+            arrays = (r.imu.orientation, r.imu.acceleration, r.pose)
+            for a in arrays:
+                if a is not None:
+                    h.update(np.ascontiguousarray(a).tobytes())
+        return h.hexdigest()[:16]
 
     def subset(
         self, subjects: Iterable[str] | None = None, activities: Iterable[str] | None = None

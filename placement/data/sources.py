@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import inspect
+import os
 from typing import Any
 
 from placement.core import registry
@@ -47,4 +48,5 @@ def dataset_source(spec: str) -> tuple[Any, str]:
         raise InputError(f"dataset {kind!r} needs a path: use '{kind}:PATH'")
     if path and not needs_path:
         raise InputError(f"dataset {kind!r} takes no path; use '{kind}'")
-    return loader, path
+    # a shell leaves "~" after "amass:" unexpanded
+    return loader, os.path.expanduser(path) if path else path
