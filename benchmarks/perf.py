@@ -157,7 +157,8 @@ def scoring(table: Table, wb, device, quick: bool) -> None:
     cands = [Candidate.from_sites(pool, rng.choice(pool.names, 8, replace=False)) for _ in range(8)]
     x = sc.windows.flat.to(device)
     secs = 1.0 if quick else 3.0
-    raw = rate(lambda: predict_batched(sc.model, x, sc.batch_size), 1, secs)
+    # a GPU computes asynchronously: the clock stops when its work is done, not queued
+    raw = rate(lambda: _sync(device, predict_batched(sc.model, x, sc.batch_size)), 1, secs)
     table.add("scoring", "raw inference, full pool (passes/s)", raw, "/s")
 
     def scorer(cls=MaskedScorer, **kw):
@@ -529,9 +530,11 @@ def train_rate(arch: str, size: str, device, precision: str, steps: int, **kw) -
     return train_rates([trainer(arch, size, device, precision, **kw)], steps)[0]
 
 
-def _sync(device) -> None:
+def _sync(device, result: Any = None) -> Any:
+    """``result``, once the device has finished the work queued for it."""
     if device.type == "cuda":
         torch.cuda.synchronize(device)
+    return result
 
 
 def training(table: Table, device, quick: bool) -> None:
@@ -542,7 +545,8 @@ def training(table: Table, device, quick: bool) -> None:
     for size, steps in (("small", small_steps), ("paper", paper_steps)):
         # every configuration of a size takes turns, step by step (train_rates)
         configs = [(a, p, False) for a in ("transformer", "birnn") for p in precisions]
-        configs.append(("transformer", "fp32", True))  # with torch's own layers
+        if device.type == "cpu":  # elsewhere the fast layers are torch's own: nothing to compare
+            configs.append(("transformer", "fp32", True))
         measured = train_rates(
             [trainer(a, size, device, p, torch_layers=t) for a, p, t in configs], steps
         )
@@ -558,14 +562,15 @@ def training(table: Table, device, quick: bool) -> None:
                     "fp32" if base else "",
                     base,
                 )
-        table.add(
-            "training",
-            f"transformer {size} fp32: fast CPU dropout and attention (surrogates.layers)",
-            rates["transformer", size, "fp32", False],
-            "/s",
-            "torch's layers",
-            rates["transformer", size, "fp32", True],
-        )
+        if device.type == "cpu":
+            table.add(
+                "training",
+                f"transformer {size} fp32: fast CPU dropout and attention (surrogates.layers)",
+                rates["transformer", size, "fp32", False],
+                "/s",
+                "torch's layers",
+                rates["transformer", size, "fp32", True],
+            )
     table.add(
         "training",
         "paper sizes: Transformer against BiRNN (the paper: about 5x)",
@@ -635,7 +640,7 @@ def _anon_bytes() -> int:
     return mem.rss - mem.shared
 
 
-def _store_child(stored: bool, data_params: dict, folder: str, queue) -> None:
+def _store_child(stored: bool, data_params: dict, folder: str, device: str, queue) -> None:
     import gc
     import threading
 
@@ -661,7 +666,7 @@ def _store_child(stored: bool, data_params: dict, folder: str, queue) -> None:
     val_w = val_part.windows(64, 32, store=store / "val" if store else None)
     del data, train_part, val_part
     model = build_surrogate("transformer", 24, size="small")
-    cfg = TrainConfig(epochs=1, batch_size=32, threads=compute.usable_cores())
+    cfg = TrainConfig(epochs=1, batch_size=32, threads=compute.usable_cores(), device=device)
     start = time.perf_counter()
     fit(model, train_w, val_w, cfg, progress=False)
     seconds = time.perf_counter() - start
@@ -677,7 +682,7 @@ def _store_child(stored: bool, data_params: dict, folder: str, queue) -> None:
     )
 
 
-def window_store(table: Table, quick: bool) -> None:
+def window_store(table: Table, quick: bool, device: torch.device) -> None:
     import tempfile
 
     params = {"n_subjects": 6, "trials": 1, "duration": 8.0 if quick else 30.0}
@@ -686,7 +691,9 @@ def window_store(table: Table, quick: bool) -> None:
     with tempfile.TemporaryDirectory() as folder:
         for stored in (False, True):
             queue = ctx.Queue()
-            child = ctx.Process(target=_store_child, args=(stored, params, folder, queue))
+            child = ctx.Process(
+                target=_store_child, args=(stored, params, folder, str(device), queue)
+            )
             child.start()
             results[stored] = queue.get()
             child.join()
@@ -749,7 +756,7 @@ def main(argv=None) -> int:
     if "load" in args.sections and device.type == "cpu":
         under_load(table, args.quick)
     if "store" in args.sections:
-        window_store(table, args.quick)
+        window_store(table, args.quick, device)
     seconds = time.perf_counter() - start
     print(f"\n{seconds:.0f} s in all")
     out = Path(args.out)

@@ -56,7 +56,7 @@ def run(
                     predict_batched(model, w.flat), w.y, fps=w.fps, metrics=METRICS
                 )
                 for m in METRICS:
-                    errors[n_epochs][g][m].append(per[m].numpy())
+                    errors[n_epochs][g][m].append(per[m].cpu().numpy())
             log(f"{n_epochs} epochs, seed {seed}: {time.perf_counter() - start:.0f} s")
     seqs = {g: w.sequences for g, w in groups.items()}
     return {"errors": errors, "sequences": seqs}

@@ -28,6 +28,7 @@ import numpy as np
 import torch
 
 from placement.body.base import BodyModel
+from placement.compute import metric_dtype
 from placement.core.errors import InputError
 from placement.metrics import IGNORED_JOINTS, SIP_JOINTS, per_window_errors
 
@@ -138,10 +139,11 @@ def convention_errors(
         )
     _, inverse = np.unique(seqs, return_inverse=True)
     index = torch.as_tensor(inverse, device=pred.device)
-    counts = torch.bincount(index).double()
+    dtype = metric_dtype(pred.device)  # float64 but on MPS
+    counts = torch.bincount(index).to(dtype)
     out = {}
     for k, v in per.items():
-        sums = torch.zeros(len(counts), dtype=torch.float64, device=v.device)
-        sums.index_add_(0, index, v.double())
+        sums = torch.zeros(len(counts), dtype=dtype, device=v.device)
+        sums.index_add_(0, index, v.to(dtype))
         out[k] = float((sums / counts).mean())
     return out

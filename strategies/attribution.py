@@ -91,7 +91,8 @@ def site_attributions(
             )
         per_group = torch.zeros(n_groups, dtype=torch.float64)
         # every feature of a group holds the group's attribution: read one per site
-        per_group.index_add_(0, group, attr[:, 0, ::FEATURES_PER_SITE].double().sum(0).cpu())
+        # summed in float64 on the host: MPS has no float64
+        per_group.index_add_(0, group, attr[:, 0, ::FEATURES_PER_SITE].cpu().double().sum(0))
         total -= per_group  # attribution is in loss units: presence lowers the loss
         passes += passes_per_batch(n_groups) if passes_per_batch else 0
         bar.update(per_batch)

@@ -19,6 +19,7 @@ from placement.body.sensor_profiles import check_sensor_spec, sensor_models
 from placement.compute import (
     autocast,
     check_precision,
+    metric_dtype,
     resolve_device,
     resolve_threads,
     torch_threads,
@@ -70,8 +71,10 @@ class TrainConfig:
         ``None`` leaves torch's setting; the caller's setting is restored afterwards.
     device : str
         ``"auto"`` (CUDA, then MPS, else CPU) or a torch device name.  The windows are copied
-        to it once and stay there across epochs.  Not part of the cache key: a model trained
-        on one device is the same recipe on another, and loads anywhere.
+        to it once and stay there across epochs.  Its type joins the cache key when it is not
+        the CPU: a GPU's kernels (CUDA's non-deterministic backward passes among them) give
+        other weights than the CPU's, so a CPU run never takes a GPU-trained model for its
+        own (and CPU keys stay what they were).  A cached model loads on any device.
     precision : {"fp32", "bf16", "fp16"}
         Autocast precision of the forward pass (``fp16`` with gradient scaling, GPU only).
         Part of the cache key.
@@ -108,12 +111,14 @@ class TrainConfig:
             check_sensor_spec(self.sensors)  # refused here, not mid-training
 
     def key_fields(self) -> dict[str, Any]:
-        """The fields that change what is trained (for cache keys): not ``threads`` or
-        ``device``, and ``precision`` and ``sensors`` only when they are not the default (so
-        keys made before they existed still match)."""
+        """The fields that change what is trained (for cache keys): not ``threads``, the
+        device's type only when it is not the CPU, and ``precision`` and ``sensors`` only when
+        they are not the default (so keys made before they existed still match)."""
         d = asdict(self)
         d["threads"] = None
-        del d["device"]
+        kind = resolve_device(d.pop("device")).type
+        if kind != "cpu":
+            d["device_type"] = kind
         if d["precision"] == "fp32":
             del d["precision"]
         if d["sensors"] is None:
@@ -147,6 +152,16 @@ def _random_site_mask(
     return mask
 
 
+def _epoch_masks(
+    n: int, s: int, batch_size: int, gen: torch.Generator, always: Sequence[int]
+) -> torch.Tensor:
+    """An epoch's any-subset masks (n, s), drawn batch by batch (the draws a per-batch loop
+    makes, in its order)."""
+    return torch.cat(
+        [_random_site_mask(min(batch_size, n - i), s, gen, always) for i in range(0, n, batch_size)]
+    )
+
+
 @torch.no_grad()
 def evaluate_loss(
     model: PoseSurrogate,
@@ -167,7 +182,7 @@ def evaluate_loss(
         parts = (
             (x[i : i + batch_size], y[i : i + batch_size]) for i in range(0, len(x), batch_size)
         )
-    total = torch.zeros((), dtype=torch.float64, device=dev)
+    total = torch.zeros((), dtype=metric_dtype(dev), device=dev)
     with autocast(dev, precision):
         for xb, yb in parts:
             total += model.loss_per_example(xb, yb).sum()
@@ -255,16 +270,23 @@ def _fit(model, train, val, config, progress, checkpoint, callbacks, dev) -> dic
             break
         model.train()
         order = torch.randperm(n, generator=gen)
-        running = torch.zeros((), dtype=torch.float64, device=dev)
+        # the epoch's order and masks go to the device once, not batch by batch (each copy
+        # would stall a GPU); the masks are drawn batch by batch as before, so the generator
+        # gives the same ones
+        masks = _epoch_masks(n, s, config.batch_size, gen, always) if config.any_subset else None
+        if not train.lazy:  # frame-backed windows gather on the host
+            order = order.to(dev)
+        if masks is not None:
+            masks = masks.to(dev)
+        running = torch.zeros((), dtype=metric_dtype(dev), device=dev)
         for i in range(0, n, config.batch_size):
             idx = order[i : i + config.batch_size]
             x, y = fetch(idx)
             if models is not None:  # augmentation: a fresh, seeded draw of real sensors
                 draw = np.random.default_rng([config.seed, epoch, i])
                 x = train.corrupt(x.cpu(), models, draw).to(dev)
-            if config.any_subset:
-                mask = _random_site_mask(len(idx), s, gen, always)
-                mask = mask.to(device=dev, dtype=x.dtype)
+            if masks is not None:
+                mask = masks[i : i + config.batch_size].to(dtype=x.dtype)
                 x = x * mask[:, None, :, None]
             with autocast(dev, config.precision):
                 loss = model.loss_per_example(x.flatten(-2), y).mean()

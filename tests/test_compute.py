@@ -290,3 +290,28 @@ def test_precision_reaches_every_scorer_or_is_refused(transformer_workbench):
     assert RetrainScorer.from_setup(setup, epochs=1).train_config.precision == "fp32"
     anys = dataclasses.replace(bf16, any_subset=True, train_config={"epochs": 1})
     assert FinetuneScorer.from_setup(anys, epochs=1).train_config.precision == "bf16"
+
+
+def test_the_device_type_joins_training_cache_keys_only_off_the_cpu(monkeypatch):
+    """A GPU-trained model is not the CPU's (other kernels, other last bits): the device type
+    is in the cache key off the CPU, and CPU keys are those made before it was."""
+    from surrogates.training import TrainConfig
+
+    cpu = TrainConfig(device="cpu").key_fields()
+    assert "device_type" not in cpu and TrainConfig().key_fields() == cpu  # auto here: the CPU
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
+    monkeypatch.setattr(torch.cuda, "device_count", lambda: 1)
+    gpu = TrainConfig(device="cuda").key_fields()
+    assert gpu.pop("device_type") == "cuda" and gpu == cpu
+    assert TrainConfig(device="auto").key_fields()["device_type"] == "cuda"
+
+
+def test_windows_move_to_a_device_once_and_mask_there(tiny_dataset):
+    """The fine-tune scorer uploads its training windows once and masks them on the device
+    (the meta device stands in for a GPU: a host mask there would be a device mismatch)."""
+    w = tiny_dataset.windows(32, 32)
+    assert w.to("cpu") is w
+    meta = w.to("meta")
+    assert meta.x.device.type == "meta" and meta.fingerprint() == w.fingerprint()
+    masked = meta.masked(w.pool.names[:3])
+    assert masked.x.device.type == "meta" and masked.x.shape == w.x.shape

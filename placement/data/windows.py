@@ -281,7 +281,19 @@ class Windows:
         if self._frames is not None:
             old = self._frames.keep
             return self._replace(keep=keep if old is None else old * keep)
-        return self._like(self._x * torch.from_numpy(keep)[:, None], self._y)
+        return self._like(self._x * torch.from_numpy(keep).to(self._x.device)[:, None], self._y)
+
+    def to(self, device: torch.device | str) -> Windows:
+        """Stacked windows with their tensors on ``device`` (the same object where they are
+        there already); frame-backed windows stay on the host, gathered per batch.  The
+        fingerprint is the host copy's (computed before the move)."""
+        dev = torch.device(device)
+        if self._frames is not None or self._x.device == dev:
+            return self
+        fingerprint = self.fingerprint()
+        moved = self._like(self._x.to(dev), self._y.to(dev))
+        moved._fingerprint = fingerprint
+        return moved
 
     @classmethod
     def concat(cls, parts: Sequence[Windows]) -> Windows:

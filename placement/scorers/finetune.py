@@ -18,6 +18,7 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
+from placement.compute import resolve_device
 from placement.core.cache import resolve_cache_dir
 from placement.core.candidates import Candidate
 from placement.core.errors import InputError
@@ -93,6 +94,7 @@ class FinetuneScorer(Scorer):
             }
         )
         self.training: dict[str, Any] = {}
+        self._train_dev: Windows | None = None
 
     @classmethod
     def from_setup(cls, setup: ScorerSetup, **train_options: Any) -> FinetuneScorer:
@@ -124,6 +126,13 @@ class FinetuneScorer(Scorer):
     def describe(self) -> dict:
         return {**super().describe(), "train": asdict(self.train_config), "base": self._key}
 
+    def _train_on_device(self) -> Windows:
+        """The training windows on the fine-tuning device, uploaded once for every candidate
+        (masking a host copy per candidate would upload the whole set each time)."""
+        if self._train_dev is None:
+            self._train_dev = self.train.to(resolve_device(self.train_config.device))
+        return self._train_dev
+
     def _path(self, candidate: Candidate) -> Path | None:
         if self.cache_root is None:
             return None
@@ -140,7 +149,8 @@ class FinetuneScorer(Scorer):
                 continue
             model = copy.deepcopy(self.base)
             val = self.val.masked(c.sites)
-            fit(model, self.train.masked(c.sites), val, self.train_config, progress=False)
+            fit(model, self._train_on_device().masked(c.sites), val, self.train_config,
+                progress=False)  # fmt: skip
             # on the device fit trained it on; every window weighs the same, as in masking
             metrics = evaluate(
                 model, val, convention="per_window", precision=self.train_config.precision
