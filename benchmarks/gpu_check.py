@@ -8,8 +8,9 @@ why (``skipped: ...``) and a check that breaks records the error and the run goe
 run finds every defect.  Checks:
 
 1. training, both architectures, every precision the device runs (fp32, bf16, fp16), with
-   any-subset masks and sensor errors, and a training interrupted after its first epoch and
+   any-subset masks and sensor errors; a training interrupted after its first epoch and
    resumed from its checkpoint (the largest weight difference from the uninterrupted one);
+   a training streamed from a window store (against the stacked windows);
 2. masked scoring at several batch sizes, against the same model's scores on the CPU;
 3. the ablation and Shapley strategies: the sites they choose, against the CPU's choice;
 4. the retrain scorer with two worker processes, and the fine-tune scorer;
@@ -97,10 +98,28 @@ class Checks:
         return "\n".join(lines)
 
 
-def windows(setup: dict):
+def windows(setup: dict, store: str | None = None):
+    """Training and validation windows (frame-backed, under ``store``, when given)."""
     data = synthetic_dataset(**setup["data"], seed=0)
-    train, val, _, _ = data.split_windows(setup["window"], setup["window"], split=(0.25, 0.25))
+    w = setup["window"]
+    train, val, _, _ = data.split_windows(w, w, split=(0.25, 0.25), store=store)
     return train, val
+
+
+def _from_store(setup, train, val, dev) -> str:
+    """The frame-backed path (batches gathered on the host, page-locked on a GPU) trains to
+    the weights the stacked windows give."""
+    cfg = TrainConfig(epochs=1, patience=1, device=str(dev))
+    net = setup["net"]["transformer"]
+    stacked = build_surrogate("transformer", len(train.pool), seed=0, **net)
+    fit(stacked, train, val, cfg, progress=False)
+    with tempfile.TemporaryDirectory() as folder:
+        s_train, s_val = windows(setup, store=folder)
+        streamed = build_surrogate("transformer", len(train.pool), seed=0, **net)
+        fit(streamed, s_train, s_val, cfg, progress=False)
+    pairs = zip(stacked.parameters(), streamed.parameters())
+    diff = max(float((a - b).detach().abs().max()) for a, b in pairs)
+    return f"ok, max |weight difference from stacked windows| {diff:.2g}"
 
 
 def precisions(dev: torch.device) -> dict[str, str | None]:
@@ -138,6 +157,8 @@ def check_training(t: Checks, setup, train, val, dev) -> dict[str, Any]:
             t.run("train (any-subset, watch errors)", f"{arch} {p}", train_one)
         resume = lambda a=arch, n=net: _resumed(a, n, train, val, dev, epochs)  # noqa: E731
         t.run("train, interrupted and resumed", f"{arch} fp32", resume)
+    t.run("train from a window store", "transformer fp32",
+          lambda: _from_store(setup, train, val, dev))  # fmt: skip
     return models
 
 

@@ -338,6 +338,10 @@ def _batch_reader(
     per batch); frame-backed ones are gathered per batch from their (memory-mapped) frames,
     so training a set larger than memory streams it."""
     if windows.lazy:
+        if dev.type == "cuda":  # page-locked, so the copy runs beside the GPU's work
+            return lambda idx: tuple(
+                t.pin_memory().to(dev, non_blocking=True) for t in windows.batch(idx.numpy())
+            )
         return lambda idx: tuple(t.to(dev) for t in windows.batch(idx.numpy()))
     x_all, y_all = windows.x.to(dev), windows.y.to(dev)
 

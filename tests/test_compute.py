@@ -315,3 +315,14 @@ def test_windows_move_to_a_device_once_and_mask_there(tiny_dataset):
     assert meta.x.device.type == "meta" and meta.fingerprint() == w.fingerprint()
     masked = meta.masked(w.pool.names[:3])
     assert masked.x.device.type == "meta" and masked.x.shape == w.x.shape
+
+
+def test_each_gpu_gets_one_worker_lane_of_its_own_trainings():
+    """Trainings dealt to several GPUs run one worker per GPU, each on its own lane (a shared
+    pool could put two on one GPU while another idles); one device: the plain pool."""
+    from placement.scorers.retrain import gpu_lanes
+
+    devices = ["cuda:0", "cuda:1", "cuda:2", "cuda:0", "cuda:1"]
+    assert gpu_lanes(devices) == {"cuda:0": [0, 3], "cuda:1": [1, 4], "cuda:2": [2]}
+    assert gpu_lanes(["cpu", "cpu"]) is None and gpu_lanes(["cuda:0", "cuda:0"]) is None
+    assert gpu_lanes(["cuda:0", "cpu"]) is None  # a CPU training among them: the plain pool

@@ -20,6 +20,7 @@ def test_the_gpu_check_runs_on_the_cpu_and_skips_what_needs_a_gpu(tmp_path, caps
         assert rows["train", f"{arch} fp16"] == "skipped: precision 'fp16' needs a GPU"
         # a resumed training ends where an uninterrupted one does, on the CPU bit for bit
         assert rows["train, interrupted and resumed", f"{arch} fp32"].endswith("difference| 0")
+    assert rows["train from a window store", "transformer fp32"].endswith("windows| 0")
     assert rows["masked scoring", "batch 64"] == "ok, max |score - CPU score| 0°"
     assert rows["strategy", "ablation"].endswith("(the CPU's)")
     assert rows["retrain scorer", "2 workers"].startswith("ok")

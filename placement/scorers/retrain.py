@@ -83,6 +83,28 @@ def _spread_over_gpus(
     return out
 
 
+def gpu_lanes(devices: Sequence[str]) -> dict[str, list[int]] | None:
+    """The trainings of each GPU (indices into ``devices``, in order) when they are spread
+    over several, else ``None``: one worker per GPU then runs its lane, so no two trainings
+    share a GPU while another idles (a shared pool would hand tasks to whichever worker is
+    free)."""
+    if len(set(devices)) < 2 or not all(str(d).startswith("cuda:") for d in devices):
+        return None
+    lanes: dict[str, list[int]] = {}
+    for i, d in enumerate(devices):
+        lanes.setdefault(str(d), []).append(i)
+    return lanes
+
+
+def _train_lane(device: str, jobs: Sequence[tuple]) -> list[tuple]:
+    """A worker's trainings on its own GPU, made current so that every allocation and
+    library handle lands there."""
+    import torch
+
+    torch.cuda.set_device(torch.device(device))
+    return [_train_and_score(*job) for job in jobs]
+
+
 class RetrainScorer(Scorer):
     """Score a candidate by training a fresh surrogate on only its sites.
 
@@ -316,7 +338,18 @@ class RetrainScorer(Scorer):
             )
             for c, config, holdout in specs
         ]
-        if parallel:
+        lanes = gpu_lanes([config.device for _, config, _ in specs]) if parallel else None
+        if lanes is not None:
+            from joblib import Parallel, delayed
+
+            ran = Parallel(n_jobs=len(lanes), backend="loky")(
+                delayed(_train_lane)(dev, [args[i] for i in idx]) for dev, idx in lanes.items()
+            )
+            outs = [None] * len(args)
+            for idx, results in zip(lanes.values(), ran):
+                for i, out in zip(idx, results):
+                    outs[i] = out
+        elif parallel:
             from joblib import Parallel, delayed
 
             outs = Parallel(n_jobs=n_jobs, backend="loky")(
