@@ -48,6 +48,7 @@ nav:
       - Real sensors, robustly: howto/real-sensors.md
       - Verify a placement: howto/verify.md
       - Run a benchmark: howto/benchmarks.md
+      - Train and export the pose model: howto/deploy.md
       - Write a strategy plug-in: howto/strategy-plugin.md
   - Reference:
       - Run files: run-files.md

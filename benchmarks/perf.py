@@ -28,6 +28,10 @@ Sections (each row: the figure, its baseline, the ratio):
    windows memory-mapped from a store (``PoseDataset.windows(store=...)``), each in a fresh
    process: the process's peak anonymous memory above the loaded dataset (file-backed pages of
    the store are the kernel's to drop, so they are not counted), and the epoch's frames/s.
+7. **Export**: a deployment model exported to ONNX (:mod:`placement.deploy.export`) run by
+   ONNX Runtime against PyTorch eager on the CPU, frames/s over 8 windows and the latency of
+   one 64-frame window, with one thread and every usable core, both architectures (small
+   and, in the full form, paper sizes).
 
 ``--quick`` (under 3 minutes on 2 cores) uses the quick benchmark's data and network, a
 12-site pool for the strategy timings and fewer repetitions; the full form uses the main job's
@@ -719,6 +723,48 @@ def window_store(table: Table, quick: bool, device: torch.device) -> None:
     )
 
 
+# -- 7. export ---------------------------------------------------------------------------------
+
+
+def export(table: Table, quick: bool) -> None:
+    """ONNX Runtime against PyTorch eager on the CPU: frames/s over a batch of 8 windows and
+    the latency of one window, one thread and every usable core, both architectures."""
+    import tempfile
+
+    from placement.deploy.export import onnx_session, write_onnx
+
+    sizes = ("small",) if quick else ("small", "paper")
+    secs = 0.5 if quick else 2.0
+    n_sites, window = 6, 64
+    threads = sorted({1, compute.usable_cores()})
+    with tempfile.TemporaryDirectory() as folder:
+        for arch in ("transformer", "birnn"):
+            for size in sizes:
+                from surrogates.model import build_surrogate
+
+                model = build_surrogate(arch, n_sites, size=size).eval()
+                batch = torch.randn(8, window, n_sites * 12)
+                path = Path(folder) / f"{arch}-{size}.onnx"
+                write_onnx(model, batch[:1], path)
+                for n in threads:
+                    _export_rows(table, model, path, onnx_session, f"{arch} {size}", n, secs)
+
+
+def _export_rows(table, model, path, session_of, label, n, secs) -> None:
+    session = session_of(path, threads=n)
+    one, batch = torch.randn(1, 64, model.n_sites * 12), torch.randn(8, 64, model.n_sites * 12)
+    with compute.torch_threads(n):
+        eager = rate(lambda: model.predict(batch), batch.shape[0] * 64, secs)
+        ort = rate(lambda: session.run(None, {"imu_features": batch.numpy()}), 8 * 64, secs)
+        eager_1 = 1000.0 / rate(lambda: model.predict(one), 1, secs)
+        ort_1 = 1000.0 / rate(lambda: session.run(None, {"imu_features": one.numpy()}), 1, secs)
+    cores = f"{n} thread{'s' if n > 1 else ''}"
+    table.add("export", f"{label}, {cores}: ONNX Runtime (frames/s)", ort, "/s",
+              "PyTorch eager", eager)  # fmt: skip
+    table.add("export", f"{label}, {cores}: ONNX Runtime latency per 64-frame window", ort_1,
+              "ms", "PyTorch eager", eager_1, higher=False)  # fmt: skip
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--quick", action="store_true", help="the under-3-minute form")
@@ -727,8 +773,8 @@ def main(argv=None) -> int:
     p.add_argument(
         "--sections",
         nargs="+",
-        default=["scoring", "strategies", "synthesis", "training", "load", "store"],
-        choices=["scoring", "strategies", "synthesis", "training", "load", "store"],
+        default=["scoring", "strategies", "synthesis", "training", "load", "store", "export"],
+        choices=["scoring", "strategies", "synthesis", "training", "load", "store", "export"],
     )
     p.add_argument("--cache-dir", default=None, help="trained-model cache ('' disables)")
     args = p.parse_args(argv)
@@ -757,6 +803,8 @@ def main(argv=None) -> int:
         under_load(table, args.quick)
     if "store" in args.sections:
         window_store(table, args.quick, device)
+    if "export" in args.sections:
+        export(table, args.quick)
     seconds = time.perf_counter() - start
     print(f"\n{seconds:.0f} s in all")
     out = Path(args.out)

@@ -2,7 +2,7 @@
 
 imuopt select --k 6 --strategy ablation [--config run.toml] [--set PATH=VALUE ...] [--out DIR]
 imuopt config [same options]            # the resolved run as a commented TOML run file
-imuopt stability | benchmark | report | show | convert-smpl | strategies
+imuopt stability | benchmark | report | train | export | show | convert-smpl | strategies
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import traceback
 from pathlib import Path
 
 from placement.core import registry
-from placement.core.errors import ImuoptError, InputError
+from placement.core.errors import ConfigError, ImuoptError, InputError
 from placement.core.io import atomic_write_text
 
 
@@ -285,6 +285,58 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_train(args: argparse.Namespace) -> int:
+    from placement.config import RunConfig
+    from placement.deploy import train_bundle
+
+    run, sites = {}, args.sites
+    if args.source is not None:
+        from placement.runfile import read_run_file
+
+        try:
+            run = read_run_file(args.source)
+        except ConfigError as exc:
+            raise ConfigError("--from", exc.problem) from None
+        if sites is None and Path(args.source).suffix == ".json":
+            sites = json.loads(Path(args.source).read_text()).get("sites")
+    if not sites:
+        raise InputError("name the placement: --from selection.json, or --sites SITE ...")
+    compute = dict(run.get("compute", {}), progress=not args.quiet)
+    if args.device is not None:
+        compute["device"] = args.device
+    config = RunConfig.from_dict({**run, "compute": compute})
+    pairs = (("epochs", args.epochs), ("sensors", args.train_sensors))
+    train = {k: v for k, v in pairs if v is not None}
+    out = _writable_folder(args.out)
+    bundle = train_bundle(sites, config, architecture=args.surrogate, size=args.size,
+                          train=train, progress=not args.quiet)  # fmt: skip
+    bundle.save(out)
+    t = bundle.test
+    e = t["loc_rot_err"]
+    print(f"sites: {', '.join(bundle.sites)}")
+    print(
+        f"held-out test ({t['windows']} windows, {len(t['subjects'])} subjects): loc_rot_err "
+        f"{e['mean']:.2f}° [{e['low']:.2f}, {e['high']:.2f}] (95 % CI over sequences)"
+    )
+    print(f"wrote {out} (imuopt export {out} --format onnx exports it)")
+    return 0
+
+
+def _cmd_export(args: argparse.Namespace) -> int:
+    from placement.deploy import load_bundle
+    from placement.deploy.export import export
+
+    bundle = load_bundle(args.bundle)
+    suffix = {"onnx": ".onnx", "torchscript": ".pt"}[args.format]
+    out = Path(args.out) if args.out else Path(args.bundle) / f"model{suffix}"
+    done = export(bundle, args.format, out)
+    print(
+        f"wrote {done['path']} ({args.format}); largest difference from PyTorch on "
+        f"{done['windows']} test windows: {done['max_abs_diff']:.2g}"
+    )
+    return 0
+
+
 def _cmd_report(args: argparse.Namespace) -> int:
     from benchmarks.report import write_report
 
@@ -500,6 +552,33 @@ def _add_other_commands(sub) -> None:
         "writes report-BY.html and report-BY.md into the results folder",
     )
     rp.set_defaults(func=_cmd_report)
+
+    tr = sub.add_parser(
+        "train", help="train, test and bundle the deployment pose model of a placement"
+    )
+    tr.add_argument(
+        "--from",
+        dest="source",
+        metavar="FILE",
+        help="a selection JSON (its sites and run) or a run file (then give --sites)",
+    )
+    tr.add_argument("--sites", nargs="+", help="the placement (default: the selection's)")
+    tr.add_argument("--surrogate", help="architecture (default: the run's)")
+    tr.add_argument("--size", choices=["small", "paper"], help="network size (default: the run's)")
+    tr.add_argument("--epochs", type=int, help="training epochs (default 40, patience 5)")
+    tr.add_argument(
+        "--train-sensors", metavar="SPEC", help="train on a sensor profile's errors, e.g. xsens"
+    )
+    tr.add_argument("--out", default="bundle", help="the bundle folder to write (default bundle)")
+    tr.add_argument("--quiet", action="store_true", help="no progress bars")
+    _add_compute_options(tr)
+    tr.set_defaults(func=_cmd_train)
+
+    ex = sub.add_parser("export", help="export a bundle's model to ONNX or TorchScript")
+    ex.add_argument("bundle", help="a bundle folder (`imuopt train` writes one)")
+    ex.add_argument("--format", choices=["onnx", "torchscript"], default="onnx")
+    ex.add_argument("--out", help="the file to write (default: model.onnx or model.pt in it)")
+    ex.set_defaults(func=_cmd_export)
 
     st = sub.add_parser("strategies", help="list registered strategies and their cost")
     st.set_defaults(func=_cmd_strategies)

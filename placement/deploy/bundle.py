@@ -1,0 +1,264 @@
+"""The pose model a placement is deployed with, and its bundle on disk.
+
+A search's surrogate scores placements; it is not the model a product runs.  For the sites a
+selection chose, :func:`train_bundle` trains that model on only those sites (longer than a
+search surrogate, optionally on a sensor profile's errors), tests it on the held-out subjects,
+and returns a :class:`Bundle`: the weights and everything needed to feed them and to trust
+them (sites with their mounting, input features, frame rate and window, metric convention,
+data fingerprint, test errors with intervals, the run configuration).  ``Bundle.save`` writes
+a folder; :func:`load_bundle` reads it back safely (``torch.load(weights_only=True)``, JSON,
+``np.load(allow_pickle=False)``) and refuses a bundle of a newer format by name.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from placement.core.errors import InputError
+from placement.core.io import atomic_write, atomic_write_text
+from placement.core.sites import JOINT_NAMES, SitePool
+
+#: the bundle layout this version writes; a larger one on disk is refused
+FORMAT_VERSION = 1
+META, WEIGHTS, CHECK = "bundle.json", "weights.pt", "check.npz"
+#: test windows kept in the bundle, to check an export against PyTorch
+CHECK_WINDOWS = 8
+#: the deployment model's training, unless given: longer than a search surrogate's
+DEPLOY_TRAIN = {"epochs": 40, "patience": 5}
+METRICS = ("loc_rot_err", "global_rot_err", "sip_err", "ang_err", "pos_err")
+
+
+def mounting(pool: SitePool, sites: Sequence[str]) -> list[dict[str, Any]]:
+    """Where each sensor goes and how it is oriented, per site in feature order."""
+    out = []
+    for name in sites:
+        site = pool[pool.index(name)]
+        entry = {
+            "site": name,
+            "joint": site.joint,
+            "segment": JOINT_NAMES[site.joint],
+            "vertex": site.vertex,
+            "surface": list(site.surface) if site.surface is not None else None,
+        }
+        # the sensor frame the model was trained with
+        entry["frame"] = (
+            "tangent to the skin: z out of the skin, x along the bone"
+            if site.surface is not None
+            else f"aligned with the {JOINT_NAMES[site.joint]} segment's frame (T-pose: SMPL axes)"
+        )
+        out.append(entry)
+    return out
+
+
+@dataclass
+class Bundle:
+    """A trained deployment model and what it needs to run and be trusted.
+
+    Parameters
+    ----------
+    model : PoseSurrogate
+        Features (B, T, S*12) to local joint rotations (B, T, 24, 3, 3).
+    sites : tuple of str
+        The S sensor sites, in feature order.
+    mounting : list of dict
+        Per site: SMPL joint and segment, mesh vertex or surface point, sensor frame.
+    normalization : {"global", "root_relative"}
+        Input features (:func:`placement.body.imu.imu_features`).
+    fps : float
+        Frame rate the model was trained at, Hz.
+    window : int
+        Training window length, frames.
+    convention : str
+        Metric convention of ``test`` (:mod:`placement.conventions`).
+    test : dict
+        Held-out test errors: per metric ``mean``, ``low``, ``high`` (95 % bootstrap over
+        sequences), and the number of windows and subjects.
+    run : dict
+        The resolved run configuration the data and network came from.
+    train : dict
+        The deployment training's :class:`~surrogates.training.TrainConfig` fields.
+    history : list of dict
+        Per-epoch training and validation loss.
+    data_fingerprint : str
+        Hash of the training windows (another dataset gives another fingerprint).
+    check : ndarray, shape (N, T, S*12)
+        A few test windows' features, to check an export against this model.
+    """
+
+    model: Any
+    sites: tuple[str, ...]
+    mounting: list[dict[str, Any]]
+    normalization: str
+    fps: float
+    window: int
+    convention: str
+    test: dict[str, Any]
+    run: dict[str, Any]
+    train: dict[str, Any]
+    history: list[dict[str, float]] = field(default_factory=list)
+    data_fingerprint: str = ""
+    check: np.ndarray | None = None
+    format_version: int = FORMAT_VERSION
+
+    def metadata(self) -> dict[str, Any]:
+        """Everything but the weights and check windows, as plain JSON values."""
+        import placement
+
+        d = {k: v for k, v in asdict(self).items() if k not in ("model", "check")}
+        d["model"] = self.model.config
+        d["imuoptimize"] = placement.__version__
+        return json.loads(json.dumps(d, default=str))
+
+    def save(self, folder: str | Path) -> Path:
+        """Write ``bundle.json``, ``weights.pt`` and ``check.npz`` into ``folder``."""
+        folder = Path(folder)
+        folder.mkdir(parents=True, exist_ok=True)
+        state = {k: v.cpu() for k, v in self.model.state_dict().items()}
+        atomic_write(folder / WEIGHTS, lambda tmp: torch.save(state, tmp))
+        if self.check is not None:
+            atomic_write(folder / CHECK, lambda tmp: _savez(tmp, x=self.check))
+        atomic_write_text(folder / META, json.dumps(self.metadata(), indent=1))
+        return folder
+
+    def predict(self, features: torch.Tensor | np.ndarray) -> torch.Tensor:
+        """Local joint rotations (B, T, 24, 3, 3) for features (B, T, S*12)."""
+        x = torch.as_tensor(np.asarray(features, dtype=np.float32))
+        return self.model.predict(x)
+
+
+def _savez(path: Path, **arrays: np.ndarray) -> None:
+    with open(path, "wb") as f:  # a file object: np.savez would add ".npz" to a name
+        np.savez(f, **arrays)
+
+
+def load_bundle(path: str | Path, device: str = "cpu") -> Bundle:
+    """A bundle written by :meth:`Bundle.save`.
+
+    Raises
+    ------
+    InputError
+        For a folder that holds no bundle, a damaged one, or a bundle of a newer format
+        than this version of imuoptimize reads.
+    """
+    from placement.compute import resolve_device
+    from placement.core import registry
+
+    folder = Path(path)
+    meta_path = folder / META if folder.is_dir() else folder
+    folder = meta_path.parent
+    if not meta_path.is_file():
+        raise InputError(f"no bundle at {str(path)!r}: `imuopt train` writes one (a folder)")
+    try:
+        meta = json.loads(meta_path.read_text())
+    except json.JSONDecodeError as exc:
+        raise InputError(f"{meta_path} is damaged: {exc}") from None
+    version = meta.get("format_version")
+    if not isinstance(version, int) or version > FORMAT_VERSION:
+        raise InputError(
+            f"{folder} is a bundle of format {version!r}, newer than the {FORMAT_VERSION} this "
+            f"imuoptimize reads (it was written by imuoptimize {meta.get('imuoptimize')}): "
+            f"upgrade imuoptimize to load it"
+        )
+    config = dict(meta.pop("model"))
+    model = registry.load("surrogate", config.pop("arch"))(**config)
+    try:
+        model.load_state_dict(torch.load(folder / WEIGHTS, weights_only=True, map_location="cpu"))
+    except (FileNotFoundError, RuntimeError, EOFError) as exc:
+        raise InputError(f"{folder / WEIGHTS} is missing or damaged ({exc})") from None
+    model.to(resolve_device(device)).eval()
+    check = None
+    if (folder / CHECK).is_file():
+        with np.load(folder / CHECK, allow_pickle=False) as f:
+            check = f["x"]
+    meta.pop("imuoptimize", None)
+    meta["sites"] = tuple(meta["sites"])
+    return Bundle(model=model, check=check, **meta)
+
+
+def train_bundle(
+    sites: Sequence[str],
+    run: Any = None,
+    *,
+    architecture: str | None = None,
+    size: str | None = None,
+    train: Mapping[str, Any] | None = None,
+    progress: bool = True,
+) -> Bundle:
+    """Train, test and bundle the deployment model of a placement.
+
+    Parameters
+    ----------
+    sites : sequence of str
+        The placement (a selection's ``sites``).
+    run : RunConfig or mapping, optional
+        Where the data, features and network come from (a selection's ``config["run"]``);
+        defaults: the built-in data and the Transformer.
+    architecture, size : str, optional
+        Another registered architecture or size than the run's.
+    train : mapping, optional
+        TrainConfig fields of the deployment training (``epochs``, ``sensors`` to train on a
+        profile's errors, ...); unset fields: the run's surrogate training with 40 epochs and
+        a patience of 5.
+    progress : bool
+
+    Raises
+    ------
+    InputError
+        For a site the data does not have, or a bad setting (named).
+    """
+    from placement.api import load_data, split_data
+    from placement.config import RunConfig
+    from placement.metrics import per_window_errors
+    from placement.stats import mean_interval
+    from surrogates.evaluation import predict_batched
+    from surrogates.model import build_surrogate
+    from surrogates.training import TrainConfig, fit
+
+    config = run if isinstance(run, RunConfig) else RunConfig.from_dict(dict(run or {}))
+    arch = architecture or config.surrogate.architecture
+    seed, compute = config.problem.seed, config.compute
+    tcfg = TrainConfig.from_dict(
+        {**config.surrogate.train, **DEPLOY_TRAIN, **(train or {})},
+        seed=seed, device=compute.device, precision=compute.precision,
+    )  # fmt: skip
+    dataset = load_data(config.data, seed, progress, config.problem.synthesised_pool)
+    missing = [s for s in sites if s not in dataset.pool.names]
+    if missing or not sites:
+        raise InputError(f"sites {missing or list(sites)} are not sites of {dataset.name}")
+    train_w, val_w, test_w, subjects = split_data(dataset, config.data, seed)
+    if test_w is None or len(test_w) == 0:
+        raise InputError("the deployment model is tested on held-out subjects: give data.split "
+                         "a test share")  # fmt: skip
+    placed = [w.with_sites(sites) for w in (train_w, val_w, test_w)]
+    model = build_surrogate(arch, len(sites), seed=seed, size=size or config.surrogate.size,
+                            **config.surrogate.network)  # fmt: skip
+    info = fit(model, placed[0], placed[1], tcfg, progress=progress)
+    test = placed[2]
+    per = per_window_errors(predict_batched(model, test.flat), test.y, fps=test.fps)
+    seqs = test.sequences
+    summary: dict[str, Any] = {"windows": len(test), "subjects": sorted(subjects["test"])}
+    for m in METRICS:
+        mean, low, high = mean_interval(per[m].cpu().numpy()[None], seqs)
+        summary[m] = {"mean": mean, "low": low, "high": high}
+    return Bundle(
+        model=model.cpu().eval(),
+        sites=tuple(test.pool.names),
+        mounting=mounting(dataset.pool, test.pool.names),
+        normalization=config.data.normalization,
+        fps=float(test.fps),
+        window=config.data.window,
+        convention="per_window",
+        test=summary,
+        run=config.to_dict(),
+        train={k: v for k, v in asdict(tcfg).items() if k != "threads"},
+        history=info["history"],
+        data_fingerprint=placed[0].fingerprint(),
+        check=test.flat[:CHECK_WINDOWS].cpu().numpy(),
+    )

@@ -1,0 +1,146 @@
+"""A bundle's model as ONNX or TorchScript, checked against PyTorch on real windows.
+
+ONNX goes through torch's dynamo exporter (``torch.onnx.export(..., dynamo=True)``, which needs
+``onnxscript``) with dynamic batch and time axes, opset 18, and the bundle's metadata in the
+model's ``metadata_props``; ONNX Runtime then runs the bundle's check windows (test windows
+kept in it) and the largest difference from PyTorch's rotations is reported and bounded.
+TorchScript is traced (the same check, with TorchScript's own runtime).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import logging
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from placement.core.errors import InputError
+from placement.deploy.bundle import Bundle
+
+FORMATS = ("onnx", "torchscript")
+OPSET = 18
+#: the largest difference from PyTorch's rotation matrices an export may show
+TOLERANCE = 1e-4
+INPUT, OUTPUT = "imu_features", "joint_rotations"
+
+
+def export(bundle: Bundle, fmt: str, out: str | Path) -> dict[str, Any]:
+    """Write the bundle's model in ``fmt`` to ``out`` and check it.
+
+    Returns
+    -------
+    dict
+        ``path``, ``format``, ``max_abs_diff`` (against PyTorch on the check windows) and
+        ``windows`` (how many were compared).
+
+    Raises
+    ------
+    InputError
+        For an unknown format, a missing exporter package (named, with its install command),
+        a bundle without check windows, or an export that differs from PyTorch by more than
+        :data:`TOLERANCE`.
+    """
+    if fmt not in FORMATS:
+        raise InputError(f"unknown export format {fmt!r}; use one of {', '.join(FORMATS)}")
+    if bundle.check is None or len(bundle.check) == 0:
+        raise InputError("this bundle keeps no check windows; retrain it with `imuopt train`")
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    model = bundle.model.cpu().eval()
+    x = torch.as_tensor(bundle.check)
+    with torch.no_grad():
+        reference = model(x).numpy()
+    got = _onnx(bundle, model, x, out) if fmt == "onnx" else _torchscript(model, x, out)
+    diff = float(np.abs(got - reference).max())
+    if not diff <= TOLERANCE:
+        raise InputError(
+            f"the {fmt} export differs from PyTorch by {diff:.2g} (> {TOLERANCE:g}) on the "
+            f"bundle's check windows; it was written to {out} but should not be used"
+        )
+    return {"path": str(out), "format": fmt, "max_abs_diff": diff, "windows": len(x)}
+
+
+def _require(module: str):
+    import importlib
+
+    try:
+        return importlib.import_module(module)
+    except ImportError:
+        raise InputError(
+            f"ONNX export needs {module}: pip install 'imuoptimize[deploy]' (onnx, onnxruntime, "
+            f"onnxscript)"
+        ) from None
+
+
+def _onnx(bundle: Bundle, model, x: torch.Tensor, out: Path) -> np.ndarray:
+    props = {
+        "imuoptimize.bundle": json.dumps(bundle.metadata()),
+        "imuoptimize.sites": ",".join(bundle.sites),
+        "imuoptimize.fps": str(bundle.fps),
+        "imuoptimize.normalization": bundle.normalization,
+        "imuoptimize.format_version": str(bundle.format_version),
+    }
+    write_onnx(model, x, out, props)
+    return onnx_session(out).run(None, {INPUT: x.numpy()})[0]
+
+
+def write_onnx(model, x: torch.Tensor, out: str | Path, props: dict[str, str] | None = None):
+    """``model`` as ONNX (dynamic batch and time axes, opset :data:`OPSET`) at ``out``, with
+    ``props`` in its ``metadata_props``; ``x`` is an example input (B, T, S*12)."""
+    onnx = _require("onnx")
+    _require("onnxscript")
+    dims = {0: torch.export.Dim("batch"), 1: torch.export.Dim("time", min=2, max=1 << 16)}
+    if x.shape[0] < 2:  # an axis of size 1 would be exported as a constant
+        x = x.repeat(2, 1, 1)
+    chatter = logging.getLogger("torch.onnx")
+    level = chatter.level
+    chatter.setLevel(logging.ERROR)
+    try:  # the exporter's progress lines and warnings are not the user's business
+        with warnings.catch_warnings(), contextlib.redirect_stdout(io.StringIO()):
+            warnings.simplefilter("ignore")
+            program = torch.onnx.export(
+                model.eval(), (x,), dynamo=True, opset_version=OPSET, input_names=[INPUT],
+                output_names=[OUTPUT], dynamic_shapes={"x": dims}, verbose=False,
+            )  # fmt: skip
+    finally:
+        chatter.setLevel(level)
+    proto = program.model_proto
+    for key, value in (props or {}).items():
+        entry = proto.metadata_props.add()
+        entry.key, entry.value = key, value
+    onnx.checker.check_model(proto)
+    onnx.save(proto, str(out))
+
+
+def onnx_session(path: str | Path, threads: int | None = None):
+    """An ONNX Runtime CPU session of an exported model (``threads``: intra-op threads)."""
+    ort = _require("onnxruntime")
+    options = ort.SessionOptions()
+    if threads is not None:
+        options.intra_op_num_threads = threads
+        options.inter_op_num_threads = 1
+    return ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+
+
+def _torchscript(model, x: torch.Tensor, out: Path) -> np.ndarray:
+    # the tracer warns of the shape checks it records as constants; the check below decides
+    # (torch deprecates TorchScript in favour of torch.export; LibTorch still loads it)
+    with warnings.catch_warnings(), torch.no_grad():
+        warnings.simplefilter("ignore", torch.jit.TracerWarning)
+        warnings.simplefilter("ignore", DeprecationWarning)
+        traced = torch.jit.trace(model, x)
+        traced.save(str(out))
+        loaded = torch.jit.load(str(out))
+        return loaded(x).numpy()
+
+
+def onnx_metadata(path: str | Path) -> dict[str, str]:
+    """The ``metadata_props`` of an exported model."""
+    onnx = _require("onnx")
+    return {p.key: p.value for p in onnx.load(str(path), load_external_data=False).metadata_props}

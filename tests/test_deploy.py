@@ -1,0 +1,141 @@
+"""The deployment model of a placement: trained, tested, bundled, reloaded and exported."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+import placement.api as api
+from placement.cli import main
+from placement.core.errors import InputError
+from placement.deploy import load_bundle, train_bundle
+from placement.deploy.export import TOLERANCE, export, onnx_metadata
+
+from .conftest import NO_CACHE
+
+SITES = ["pelvis", "head", "left_wrist", "right_wrist"]
+DATA = {"n_subjects": 5, "trials": 1, "duration": 3.0, "activities": ["walk", "waving"]}
+NETS = {
+    "transformer": {"d_model": 16, "layers": 1, "heads": 2, "ff": 32},
+    "birnn": {"hidden": 16, "layers": 1},
+}
+
+
+def tiny_run(arch: str = "transformer") -> dict:
+    return {
+        "data": {"params": DATA, "window": 32, "stride": 16},
+        "surrogate": {"architecture": arch, "network": NETS[arch]},
+        "compute": NO_CACHE,
+    }
+
+
+@pytest.fixture(scope="module", params=["transformer", "birnn"])
+def bundle_dir(request, tmp_path_factory):
+    bundle = train_bundle(SITES, tiny_run(request.param), train={"epochs": 2}, progress=False)
+    return bundle.save(tmp_path_factory.mktemp(request.param))
+
+
+def test_a_bundle_records_what_running_and_trusting_the_model_need(bundle_dir):
+    meta = json.loads((bundle_dir / "bundle.json").read_text())
+    assert meta["format_version"] == 1 and meta["sites"] == SITES  # pool order
+    assert [m["segment"] for m in meta["mounting"]] == SITES  # joint sites: their own segment
+    assert meta["fps"] == 60.0 and meta["window"] == 32 and meta["normalization"] == "global"
+    assert meta["train"]["epochs"] == 2 and meta["train"]["patience"] == 5
+    e = meta["test"]["loc_rot_err"]
+    assert e["low"] <= e["mean"] <= e["high"] and meta["test"]["windows"] > 0
+    assert meta["run"]["data"]["params"] == DATA and len(meta["data_fingerprint"]) == 16
+
+
+def test_a_reloaded_bundle_predicts_what_was_saved(bundle_dir):
+    bundle = load_bundle(bundle_dir)
+    again = load_bundle(bundle_dir / "bundle.json")
+    x = torch.as_tensor(bundle.check)
+    assert x.shape[1:] == (32, len(SITES) * 12)
+    assert torch.equal(bundle.predict(x), again.predict(x))
+
+
+def test_a_bundle_of_a_newer_format_or_none_is_refused(bundle_dir, tmp_path):
+    with pytest.raises(InputError, match="no bundle at"):
+        load_bundle(tmp_path)
+    newer = tmp_path / "newer"
+    newer.mkdir()
+    meta = json.loads((bundle_dir / "bundle.json").read_text())
+    (newer / "bundle.json").write_text(json.dumps({**meta, "format_version": 99}))
+    with pytest.raises(InputError, match="format 99, newer than the 1 this imuoptimize reads"):
+        load_bundle(newer)
+
+
+@pytest.mark.parametrize("fmt", ["onnx", "torchscript"])
+def test_an_export_matches_pytorch_on_real_windows_and_any_length(bundle_dir, fmt, tmp_path):
+    bundle = load_bundle(bundle_dir)
+    done = export(bundle, fmt, tmp_path / f"model.{fmt}")
+    assert done["max_abs_diff"] <= TOLERANCE and done["windows"] == len(bundle.check)
+    # other batch and time sizes than the export's example (dynamic axes)
+    x = np.concatenate([bundle.check[:3, :20]] * 2, axis=1)  # (3, 40, S*12)
+    with torch.no_grad():
+        ref = bundle.model(torch.as_tensor(x)).numpy()
+    if fmt == "onnx":
+        import onnxruntime as ort
+
+        session = ort.InferenceSession(done["path"], providers=["CPUExecutionProvider"])
+        got = session.run(None, {"imu_features": x})[0]
+        meta = onnx_metadata(done["path"])
+        assert meta["imuoptimize.sites"] == ",".join(SITES)
+        assert json.loads(meta["imuoptimize.bundle"])["fps"] == 60.0
+    else:
+        with torch.no_grad(), pytest.warns(DeprecationWarning):  # torch's, of TorchScript
+            got = torch.jit.load(done["path"])(torch.as_tensor(x)).numpy()
+    assert got.shape == (3, 40, 24, 3, 3) and np.abs(got - ref).max() <= TOLERANCE
+
+
+def test_train_and_export_from_the_command_line(tmp_path, capsys):
+    sel = api.select_sensors(
+        3, "ablation", data=tiny_run()["data"], surrogate={"network": NETS["transformer"],
+        "train": {"epochs": 1}}, compute=NO_CACHE, problem={"references": []},
+    )  # fmt: skip
+    path = sel.save(tmp_path / "selection.json")
+    out = tmp_path / "bundle"
+    argv = ["train", "--from", str(path), "--epochs", "1", "--out", str(out), "--quiet"]
+    assert main(argv) == 0, capsys.readouterr().err
+    printed = capsys.readouterr().out
+    assert "held-out test" in printed and "loc_rot_err" in printed
+    assert load_bundle(out).sites == tuple(sel.sites)
+    assert main(["export", str(out), "--format", "torchscript"]) == 0
+    assert (out / "model.pt").is_file() and "largest difference" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    "argv, fragment",
+    [
+        (["train"], "name the placement: --from selection.json, or --sites"),
+        (["train", "--from", "{tmp}/nowhere.json"], "--from: no run file at"),
+        (["train", "--sites", "left_wrist", "--epochs", "0"], "epochs must be a positive"),
+        (["export", "{tmp}"], "no bundle at"),
+    ],
+)
+def test_deployment_commands_refuse_bad_input_in_one_line(argv, fragment, tmp_path, capsys,
+                                                         count_loads):  # fmt: skip
+    argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
+    out = ["--out", str(tmp_path / "b")] if argv[0] == "train" else []
+    assert main(argv + out) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("imuopt: error: ") and fragment in err and "\n" not in err, err
+    assert count_loads == []
+
+
+def test_the_deploy_howto_runs_an_exported_model(bundle_dir, tmp_path, monkeypatch):
+    import shutil
+    from pathlib import Path
+
+    page = Path(__file__).resolve().parents[1] / "docs" / "howto" / "deploy.md"
+    block = [b.split("\n", 1)[1] for b in page.read_text().split("```")[1::2]
+             if b.startswith("python\n")][0]  # fmt: skip
+    shutil.copytree(bundle_dir, tmp_path / "bundle")
+    monkeypatch.chdir(tmp_path)
+    export(load_bundle("bundle"), "onnx", "bundle/model.onnx")
+    ns: dict = {}
+    exec(block, ns)
+    assert ns["sites"] == SITES and ns["rotations"].shape == (8, 32, 24, 3, 3)
