@@ -2,7 +2,8 @@
 
 imuopt select --k 6 --strategy ablation [--config run.toml] [--set PATH=VALUE ...] [--out DIR]
 imuopt config [same options]            # the resolved run as a commented TOML run file
-imuopt stability | benchmark | report | train | export | show | convert-smpl | strategies
+imuopt stability | benchmark | report | train | export | calibrate | predict | show |
+       convert-smpl | strategies
 """
 
 from __future__ import annotations
@@ -337,6 +338,89 @@ def _cmd_export(args: argparse.Namespace) -> int:
     return 0
 
 
+def _conventions(args: argparse.Namespace):
+    from placement.deploy.recording import Conventions
+
+    return Conventions(args.quat_order, args.acc_units, args.acc_frame, args.gravity, args.up)
+
+
+def _cmd_calibrate(args: argparse.Namespace) -> int:
+    from placement.deploy import load_bundle
+    from placement.deploy.calibration import calibrate
+    from placement.deploy.predict import rest_orientations
+    from placement.deploy.recording import read_recording, read_samples
+
+    bundle, conv = load_bundle(args.bundle), _conventions(args)
+    if Path(args.out).is_dir():
+        raise InputError(f"--out {args.out!r} is a folder; name the calibration file")
+    tpose = read_recording(args.tpose, bundle.sites, bundle.fps, conv)
+    reference = None
+    if args.reference is not None:
+        names = tuple(read_samples(args.reference))
+        if len(names) != 1:
+            raise InputError(f"{args.reference}: a reference recording holds one sensor; "
+                             f"it holds {list(names)}")  # fmt: skip
+        reference = read_recording(args.reference, names, bundle.fps, conv)
+    cal = calibrate(tpose, rest_orientations(bundle), reference, up=conv.up_vector)
+    for note in tpose.notes:
+        print(f"note: {note}")
+    print(f"wrote {cal.save(args.out)} ({len(cal.sites)} sensors, from a held {cal.pose})")
+    return 0
+
+
+def _cmd_predict(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from placement.deploy import load_bundle
+    from placement.deploy.calibration import Calibration
+    from placement.deploy.predict import features, onnx_runner, predict_frames, to_amass
+    from placement.deploy.recording import read_recording
+
+    bundle, conv = load_bundle(args.bundle), _conventions(args)
+    cal = Calibration.load(args.calibration)
+    rec = read_recording(args.recording, bundle.sites, bundle.fps, conv)
+    out = _writable_folder(args.out)  # after the checks: a refused recording writes nothing
+    x = features(bundle, *cal.apply(rec))
+    run = onnx_runner(args.onnx) if args.onnx else None
+    rotations = predict_frames(bundle, x, run)
+    for note in rec.notes:
+        print(f"note: {note}")
+    path = out / "poses.npz"
+    np.savez(path, **to_amass(rotations, bundle.fps))
+    print(f"wrote {path} ({len(rotations)} frames at {bundle.fps:g} Hz, AMASS layout)")
+    return 0
+
+
+def _add_recording_options(p: argparse.ArgumentParser) -> None:
+    """What a recording's numbers mean (docs/howto/deploy.md): said, never guessed."""
+    p.add_argument(
+        "--quat-order",
+        choices=["wxyz", "xyzw"],
+        default="wxyz",
+        help="quaternion component order (default wxyz: scalar first)",
+    )
+    p.add_argument(
+        "--acc-units",
+        choices=["m/s2", "g"],
+        default="m/s2",
+        help="acceleration units (default m/s2)",
+    )
+    p.add_argument(
+        "--acc-frame",
+        choices=["sensor", "global"],
+        default="sensor",
+        help="acceleration in the sensor's frame (default) or the global one",
+    )
+    p.add_argument(
+        "--gravity",
+        choices=["included", "removed"],
+        default="included",
+        help="gravity in the acceleration, as an accelerometer reads it (default)",
+    )
+    p.add_argument("--up", choices=["z", "y"], default="z",
+                   help="the recording's vertical axis (default z)")  # fmt: skip
+
+
 def _cmd_report(args: argparse.Namespace) -> int:
     from benchmarks.report import write_report
 
@@ -500,6 +584,54 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _add_deploy_commands(sub) -> None:
+    """train, export, calibrate, predict: from a placement to a worn system."""
+    tr = sub.add_parser(
+        "train", help="train, test and bundle the deployment pose model of a placement"
+    )
+    tr.add_argument(
+        "--from",
+        dest="source",
+        metavar="FILE",
+        help="a selection JSON (its sites and run) or a run file (then give --sites)",
+    )
+    tr.add_argument("--sites", nargs="+", help="the placement (default: the selection's)")
+    tr.add_argument("--surrogate", help="architecture (default: the run's)")
+    tr.add_argument("--size", choices=["small", "paper"], help="network size (default: the run's)")
+    tr.add_argument("--epochs", type=int, help="training epochs (default 40, patience 5)")
+    tr.add_argument(
+        "--train-sensors", metavar="SPEC", help="train on a sensor profile's errors, e.g. xsens"
+    )
+    tr.add_argument("--out", default="bundle", help="the bundle folder to write (default bundle)")
+    tr.add_argument("--quiet", action="store_true", help="no progress bars")
+    _add_compute_options(tr)
+    tr.set_defaults(func=_cmd_train)
+
+    ex = sub.add_parser("export", help="export a bundle's model to ONNX or TorchScript")
+    ex.add_argument("bundle", help="a bundle folder (`imuopt train` writes one)")
+    ex.add_argument("--format", choices=["onnx", "torchscript"], default="onnx")
+    ex.add_argument("--out", help="the file to write (default: model.onnx or model.pt in it)")
+    ex.set_defaults(func=_cmd_export)
+
+    ca = sub.add_parser("calibrate", help="calibrate real sensors from a held T-pose")
+    ca.add_argument("bundle", help="the bundle the sensors feed")
+    ca.add_argument("tpose", help="a recording of every sensor in a T-pose, held still")
+    ca.add_argument("--reference", help="one sensor held along the body's axes (x left, y up, "
+                    "z forward): the heading")  # fmt: skip
+    ca.add_argument("--out", default="calibration.json", help="default calibration.json")
+    _add_recording_options(ca)
+    ca.set_defaults(func=_cmd_calibrate)
+
+    pr = sub.add_parser("predict", help="poses from a calibrated recording")
+    pr.add_argument("bundle")
+    pr.add_argument("recording", help="CSV or npz (docs/howto/deploy.md: the format)")
+    pr.add_argument("--calibration", required=True, help="from `imuopt calibrate`")
+    pr.add_argument("--onnx", help="run this exported model (ONNX Runtime) instead of PyTorch")
+    pr.add_argument("--out", default="prediction", help="folder for poses.npz")
+    _add_recording_options(pr)
+    pr.set_defaults(func=_cmd_predict)
+
+
 def _add_other_commands(sub) -> None:
     from placement.data.generator import ALL_ACTIVITIES
 
@@ -553,32 +685,7 @@ def _add_other_commands(sub) -> None:
     )
     rp.set_defaults(func=_cmd_report)
 
-    tr = sub.add_parser(
-        "train", help="train, test and bundle the deployment pose model of a placement"
-    )
-    tr.add_argument(
-        "--from",
-        dest="source",
-        metavar="FILE",
-        help="a selection JSON (its sites and run) or a run file (then give --sites)",
-    )
-    tr.add_argument("--sites", nargs="+", help="the placement (default: the selection's)")
-    tr.add_argument("--surrogate", help="architecture (default: the run's)")
-    tr.add_argument("--size", choices=["small", "paper"], help="network size (default: the run's)")
-    tr.add_argument("--epochs", type=int, help="training epochs (default 40, patience 5)")
-    tr.add_argument(
-        "--train-sensors", metavar="SPEC", help="train on a sensor profile's errors, e.g. xsens"
-    )
-    tr.add_argument("--out", default="bundle", help="the bundle folder to write (default bundle)")
-    tr.add_argument("--quiet", action="store_true", help="no progress bars")
-    _add_compute_options(tr)
-    tr.set_defaults(func=_cmd_train)
-
-    ex = sub.add_parser("export", help="export a bundle's model to ONNX or TorchScript")
-    ex.add_argument("bundle", help="a bundle folder (`imuopt train` writes one)")
-    ex.add_argument("--format", choices=["onnx", "torchscript"], default="onnx")
-    ex.add_argument("--out", help="the file to write (default: model.onnx or model.pt in it)")
-    ex.set_defaults(func=_cmd_export)
+    _add_deploy_commands(sub)
 
     st = sub.add_parser("strategies", help="list registered strategies and their cost")
     st.set_defaults(func=_cmd_strategies)

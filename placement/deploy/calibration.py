@@ -1,0 +1,140 @@
+"""Calibration of real sensors to the model's body frame, the way sparse-IMU systems do it.
+
+Two rotations separate a sensor's reading from what the model was trained on:
+
+- **global to model** (``R_MG``): the recording's global frame (a vendor's, z up, any
+  heading) against the model's (y up, the body facing +z).  A *reference* sensor held for a
+  few seconds with its axes along the body's (x to the body's left, y up, z forward) gives
+  it: ``R_MG = R_GR^T``.  Without one, the recording's ``up`` axis is turned to y and its
+  heading is kept: the subject must then face the recording frame's +z (after that turn).
+- **sensor to segment**: how each sensor sits on its segment.  In a T-pose held for a few
+  seconds every segment's rotation is known (the rest pose), so each sensor's mounting is
+  ``R_S = (R_MG R_GS)^T M``, with ``M`` the orientation the model's sensor has at rest (the
+  identity at a joint site, the skin's frame at a surface site).
+
+Afterwards a reading ``(R_GS, a_G)`` becomes the model's ``(R_MG R_GS R_S, R_MG a_G - b)``,
+``b`` the acceleration the sensor still showed in the T-pose (its offset).  A calibration
+recording in which the subject moved is refused, naming the sensor and how much it moved.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from placement.core.errors import InputError
+from placement.core.io import atomic_write_text
+from placement.deploy.recording import Recording
+
+#: largest rotation (deg, rms about the mean) and acceleration (m/s^2, rms) of a held pose
+STILL_DEG, STILL_ACC = 3.0, 0.6
+POSES = ("tpose",)
+
+
+@dataclass
+class Calibration:
+    """Per-sensor mounting and offsets, and the global-to-model rotation.
+
+    Parameters
+    ----------
+    sites : list of str
+    global_to_model : list (3, 3)
+    sensor_to_segment : list (S, 3, 3)
+        ``R_S`` of each sensor, in ``sites`` order.
+    acc_offset : list (S, 3)
+        Model-frame acceleration each sensor read while held still, m/s^2.
+    pose : str
+    """
+
+    sites: list[str]
+    global_to_model: list
+    sensor_to_segment: list
+    acc_offset: list
+    pose: str = "tpose"
+
+    def apply(self, rec: Recording) -> tuple[np.ndarray, np.ndarray]:
+        """The model's orientation (T, S, 3, 3) and acceleration (T, S, 3) of a recording."""
+        if tuple(rec.sensors) != tuple(self.sites):
+            raise InputError(
+                f"the calibration is for sites {self.sites}; the recording has {list(rec.sensors)}"
+            )
+        r_mg = np.asarray(self.global_to_model)
+        r_s = np.asarray(self.sensor_to_segment)
+        ori = np.einsum("ij,tsjk,skl->tsil", r_mg, rec.orientation, r_s)
+        acc = np.einsum("ij,tsj->tsi", r_mg, rec.acceleration) - np.asarray(self.acc_offset)
+        return ori, acc
+
+    def save(self, path: str | Path) -> Path:
+        return atomic_write_text(path, json.dumps(asdict(self), indent=1))
+
+    @classmethod
+    def load(cls, path: str | Path) -> Calibration:
+        p = Path(path)
+        if not p.is_file():
+            raise InputError(f"no calibration at {str(p)!r}: `imuopt calibrate` writes one")
+        try:
+            return cls(**json.loads(p.read_text()))
+        except (json.JSONDecodeError, TypeError) as exc:
+            raise InputError(f"{p} is not a calibration ({exc})") from None
+
+
+def held_still(rec: Recording, what: str) -> None:
+    """Refuse a held pose during which a sensor moved."""
+    for j, name in enumerate(rec.sensors):
+        rot = Rotation.from_matrix(rec.orientation[:, j])
+        turned = (rot.mean().inv() * rot).magnitude()
+        deg = float(np.degrees(np.sqrt(np.mean(turned**2))))
+        a = rec.acceleration[:, j]
+        acc = float(np.sqrt(np.mean(np.sum((a - a.mean(0)) ** 2, -1))))
+        if deg > STILL_DEG or acc > STILL_ACC:
+            raise InputError(
+                f"sensor {name} moved during the {what} (turned {deg:.1f} deg rms, accelerated "
+                f"{acc:.2f} m/s^2 rms; at most {STILL_DEG} deg and {STILL_ACC} m/s^2): hold "
+                f"still for the whole recording and record it again"
+            )
+
+
+def global_to_model(reference: Recording | None, up: np.ndarray) -> np.ndarray:
+    """``R_MG`` from a reference sensor held along the body's axes, else the rotation that
+    takes the recording's ``up`` to the model's y (heading as recorded)."""
+    if reference is not None:
+        held_still(reference, "reference pose")
+        return Rotation.from_matrix(reference.orientation[:, 0]).mean().as_matrix().T
+    y = np.array([0.0, 1.0, 0.0])
+    if np.allclose(up, y):
+        return np.eye(3)
+    return Rotation.align_vectors([y], [up])[0].as_matrix()
+
+
+def calibrate(
+    rec: Recording, rest: np.ndarray, reference: Recording | None = None, up=(0.0, 0.0, 1.0)
+) -> Calibration:
+    """A calibration from a held T-pose.
+
+    Parameters
+    ----------
+    rec : Recording
+        The T-pose, held still, every site's sensor (the first few seconds of a session).
+    rest : ndarray, shape (S, 3, 3)
+        Each site's sensor orientation in the model's rest pose (``M``).
+    reference : Recording, optional
+        One sensor held along the body's axes (x left, y up, z forward).
+    up : vector
+        The recording's vertical axis (used without a reference).
+    """
+    held_still(rec, "T-pose")
+    r_mg = global_to_model(reference, np.asarray(up, dtype=float))
+    mean = np.stack([Rotation.from_matrix(rec.orientation[:, j]).mean().as_matrix()
+                     for j in range(len(rec.sensors))])  # fmt: skip
+    r_s = np.einsum("sji,kj,skl->sil", mean, r_mg, rest)  # R_GS^T R_MG^T M
+    offset = np.einsum("ij,tsj->tsi", r_mg, rec.acceleration).mean(0)
+    return Calibration(list(rec.sensors), r_mg.tolist(), r_s.tolist(), offset.tolist())
+
+
+def mounting_error_deg(found: np.ndarray, truth: np.ndarray) -> np.ndarray:
+    """Angle between found and true sensor-to-segment rotations (S, 3, 3), degrees."""
+    return np.degrees(Rotation.from_matrix(np.einsum("sji,sjk->sik", found, truth)).magnitude())

@@ -1,0 +1,226 @@
+"""Real sensors end to end: a held-out DeepMimic clip recorded as a vendor would (xsens-grade
+errors, an arbitrary yaw per sensor, g units, xyzw quaternions, sensor-frame acceleration with
+gravity, z up, any heading), calibrated from a held T-pose, predicted through ONNX; and every
+common recording mistake refused with the flag that fixes it."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from placement.body.imu import synthesize
+from placement.body.motion import Motion
+from placement.body.sensor_errors import GRAVITY, apply_errors
+from placement.body.sensor_profiles import profile
+from placement.body.skeleton import Skeleton
+from placement.cli import main
+from placement.deploy import load_bundle, train_bundle
+from placement.deploy.calibration import Calibration, mounting_error_deg
+from placement.deploy.export import export
+from placement.deploy.predict import features, predict_frames, site_pool
+from placement.deploy.recording import write_csv
+from placement.metrics import per_window_errors
+from placement.stats import paired_difference
+
+from .conftest import NO_CACHE
+
+#: in pool order (the bundle keeps its sites in the order of the dataset's pool)
+SITES = ["pelvis", "left_knee", "right_knee", "head", "left_wrist", "right_wrist"]
+#: the recording's global frame: z up, turned 40 degrees about it (model: y up)
+EARTH = Rotation.from_euler("z", 40, degrees=True) * Rotation.from_euler("x", 90, degrees=True)
+CONV = ["--quat-order", "xyzw", "--acc-units", "g", "--acc-frame", "sensor",
+        "--gravity", "included", "--up", "z"]  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def bundle_dir(tmp_path_factory):
+    run = {
+        "data": {"params": {"n_subjects": 5, "trials": 1, "duration": 4.0,
+                            "activities": ["walk", "jog", "waving"]}, "window": 32, "stride": 16},
+        "surrogate": {"network": {"d_model": 32, "layers": 1, "heads": 2, "ff": 64}},
+        "compute": NO_CACHE,
+    }  # fmt: skip
+    bundle = train_bundle(SITES, run, train={"epochs": 6}, progress=False)
+    assert list(bundle.sites) == SITES
+    return bundle.save(tmp_path_factory.mktemp("bundle"))
+
+
+def yaws(n: int, seed: int = 3) -> np.ndarray:
+    """Each sensor's true sensor-to-segment rotation (its strap turned any way)."""
+    rng = np.random.default_rng(seed)
+    return Rotation.from_euler("xyz", rng.uniform(-180, 180, (n, 3)), degrees=True).as_matrix()
+
+
+def record(model_ori, model_acc, mount, fps, path, sites=SITES, start=0.0):
+    """Write what real sensors mounted by ``mount`` would read, in the vendor's conventions."""
+    earth = EARTH.as_matrix()
+    r_es = np.einsum("ij,tsjk,skl->tsil", earth, model_ori, mount)
+    up = earth @ np.array([0.0, 1.0, 0.0])
+    force_e = np.einsum("ij,tsj->tsi", earth, model_acc) + GRAVITY * up
+    f_sensor = np.einsum("tsji,tsj->tsi", r_es, force_e) / GRAVITY  # in g
+    quat = Rotation.from_matrix(r_es.reshape(-1, 3, 3)).as_quat().reshape(*r_es.shape[:2], 4)
+    time = start + np.arange(len(model_ori)) / fps
+    return write_csv(path, sites, time, quat, f_sensor)
+
+
+def imu_of(motion, bundle, errors=None, seed=0):
+    imu = synthesize(motion, Skeleton(), site_pool(bundle))
+    if errors is not None:
+        imu = apply_errors(imu, profile(errors).model, seed)
+    return imu
+
+
+@pytest.fixture(scope="module")
+def session(bundle_dir, tmp_path_factory):
+    """A T-pose, a reference held along the body, and the five held-out clips, recorded;
+    calibrated from the T-pose and predicted through ONNX by the commands."""
+    pytest.importorskip("pybullet_data", reason="needs the mocap extra")
+    from placement.data.deepmimic import HELD_OUT_CLIPS, deepmimic_motions
+
+    tmp = tmp_path_factory.mktemp("session")
+    bundle = load_bundle(bundle_dir)
+    mount = yaws(len(SITES))
+    tpose = Motion(np.tile(np.eye(3), (120, 24, 1, 1)), np.zeros((120, 3)) + [0, 0.9, 0], 60.0)
+    ideal_t = imu_of(tpose, bundle)
+    record(ideal_t.orientation, ideal_t.acceleration, mount, 60.0, tmp / "tpose.csv")
+    ref = np.tile(np.eye(3), (120, 1, 1, 1))
+    record(ref, np.zeros((120, 1, 3)), np.eye(3)[None], 60.0, tmp / "ref.csv", ["reference"])
+    clips = deepmimic_motions(HELD_OUT_CLIPS)  # never trained on, never tuned on
+    real = {m.activity: imu_of(m, bundle, errors="xsens", seed=1) for m in clips}
+    export(bundle, "onnx", tmp / "model.onnx")
+    argv = ["calibrate", str(bundle_dir), str(tmp / "tpose.csv"), "--reference",
+            str(tmp / "ref.csv"), "--out", str(tmp / "calibration.json"), *CONV]  # fmt: skip
+    assert main(argv) == 0
+    for name, imu in real.items():
+        record(imu.orientation, imu.acceleration, mount, 60.0, tmp / f"{name}.csv")
+        argv = ["predict", str(bundle_dir), str(tmp / f"{name}.csv"), "--calibration",
+                str(tmp / "calibration.json"), "--onnx", str(tmp / "model.onnx"),
+                "--out", str(tmp / name), *CONV]  # fmt: skip
+        assert main(argv) == 0
+    return {"tmp": tmp, "bundle": bundle, "dir": bundle_dir, "mount": mount, "clips": clips,
+            "real": real}  # fmt: skip
+
+
+def test_calibration_recovers_each_sensors_mounting_within_a_degree(session):
+    cal = Calibration.load(session["tmp"] / "calibration.json")
+    # R_S maps a sensor's frame to its site's model frame: the inverse of the strap's turn
+    truth = np.transpose(session["mount"], (0, 2, 1))
+    err = mounting_error_deg(np.asarray(cal.sensor_to_segment), truth)
+    assert err.max() < 1.0, err
+
+
+def _window_errors(bundle, pred: np.ndarray, truth: np.ndarray) -> np.ndarray:
+    """loc_rot_err of each whole window of the bundle's length, degrees."""
+    import torch
+
+    w = bundle.window
+    cut = (min(len(pred), len(truth)) // w) * w
+    p = torch.as_tensor(np.asarray(pred[:cut], dtype=np.float32).reshape(-1, w, 24, 3, 3))
+    y = torch.as_tensor(np.asarray(truth[:cut], dtype=np.float32).reshape(-1, w, 24, 3, 3))
+    return per_window_errors(p, y)["loc_rot_err"].numpy()
+
+
+def test_poses_through_calibration_and_onnx_are_as_good_as_the_model_on_ideal_inputs(session):
+    """On the five held-out clips: the poses predicted from the vendor-style recordings
+    through calibration and ONNX, against the PyTorch model given the same sensors' errors
+    directly (calibration and export add nothing) and given ideal inputs (the difference is
+    the error model's own effect)."""
+    bundle = session["bundle"]
+    errors = {"pipeline": [], "same_errors": [], "ideal": []}
+    sequences = []
+    for m in session["clips"]:
+        with np.load(session["tmp"] / m.activity / "poses.npz", allow_pickle=False) as f:
+            poses = f["poses"]
+            assert float(f["mocap_framerate"]) == 60.0 and poses.shape[1] == 72
+        got = Rotation.from_rotvec(poses.reshape(-1, 3)).as_matrix().reshape(-1, 24, 3, 3)
+        truth = m.resample(60.0).rotations
+        real, ideal = session["real"][m.activity], imu_of(m, bundle)
+        runs = {
+            "pipeline": got,
+            "same_errors": predict_frames(bundle, features(bundle, real.orientation,
+                                                           real.acceleration)),
+            "ideal": predict_frames(bundle, features(bundle, ideal.orientation,
+                                                     ideal.acceleration)),
+        }  # fmt: skip
+        for key, pred in runs.items():
+            errors[key].append(_window_errors(bundle, pred, truth))
+        sequences += [m.activity] * len(errors["pipeline"][-1])
+    e = {k: np.concatenate(v)[None] for k, v in errors.items()}
+    own = paired_difference(e["pipeline"], e["same_errors"], sequences=sequences)
+    # calibration and ONNX add nothing of their own: a hundredth of a degree at most
+    assert max(abs(own.low), abs(own.high)) < 0.01, own
+    effect = paired_difference(e["same_errors"], e["ideal"], sequences=sequences)
+    total = paired_difference(e["pipeline"], e["ideal"], sequences=sequences)
+    # the pipeline's cost over ideal inputs is the error model's, within its interval
+    assert effect.low - 0.01 <= total.mean <= effect.high + 0.01, (total, effect)
+
+
+def _refused(argv, out, fragment, capsys) -> None:
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("imuopt: error: ") and fragment in err and "\n" not in err, err
+    assert not out.exists()  # nothing written
+
+
+@pytest.mark.parametrize(
+    "change, fragment",
+    [
+        (["--acc-units", "m/s2"], "in g, not m/s^2: pass --acc-units g"),
+        (["--quat-order", "wxyz"], "pass --quat-order xyzw"),
+        (["--gravity", "removed"], "gravity is included (pass --gravity included)"),
+        (["--acc-frame", "global"], "pass --acc-frame sensor"),
+    ],
+)
+def test_a_misdeclared_recording_is_refused_with_its_fix(session, change, fragment, capsys):
+    conv = list(CONV)
+    conv[conv.index(change[0]) + 1] = change[1]
+    out = session["tmp"] / "refused.json"
+    argv = ["calibrate", str(session["dir"]), str(session["tmp"] / "tpose.csv"), "--out",
+            str(out), *conv]  # fmt: skip
+    _refused(argv, out, fragment, capsys)
+
+
+def _edit(rows: list[list[str]], mistake: str) -> list[list[str]]:
+    if mistake == "clock":
+        rows[40][0] = rows[10][0]  # a sample stamped back in time
+    elif mistake == "gap":
+        rows = [r for r in rows if not (r[1] == "head" and 1.0 < float(r[0]) < 1.5)]
+    elif mistake == "quaternion":
+        rows[30][2] = str(float(rows[30][2]) * 1.2)
+    elif mistake == "sensors":
+        rows = [r for r in rows if r[1] != "right_knee"]
+    return rows
+
+
+@pytest.mark.parametrize(
+    "mistake, fragment",
+    [
+        ("clock", "clock does not increase"),
+        ("gap", "has a 0.5"),
+        ("quaternion", "quaternions are not unit length"),
+        ("sensors", "do not match the bundle's sites: missing ['right_knee']"),
+    ],
+)
+def test_a_damaged_recording_is_refused_naming_what_is_wrong(session, mistake, fragment,
+                                                            tmp_path, capsys):  # fmt: skip
+    import csv
+
+    with open(session["tmp"] / "tpose.csv") as f:
+        head, *rows = list(csv.reader(f))
+    path = tmp_path / "bad.csv"
+    with open(path, "w", newline="") as f:
+        csv.writer(f).writerows([head, *_edit(rows, mistake)])
+    out = tmp_path / "refused.json"
+    _refused(["calibrate", str(session["dir"]), str(path), "--out", str(out), *CONV], out,
+             fragment, capsys)  # fmt: skip
+
+
+def test_a_calibration_in_which_the_subject_moved_is_refused(session, tmp_path, capsys):
+    bundle = session["bundle"]
+    moving = imu_of(session["clips"][0], bundle)  # getting up: nothing like a held pose
+    path = record(moving.orientation[:120], moving.acceleration[:120], session["mount"], 60.0,
+                  tmp_path / "moving.csv")  # fmt: skip
+    out = tmp_path / "refused.json"
+    _refused(["calibrate", str(session["dir"]), str(path), "--out", str(out), *CONV], out,
+             "moved during the T-pose", capsys)  # fmt: skip
