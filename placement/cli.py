@@ -388,6 +388,10 @@ def _cmd_predict(args: argparse.Namespace) -> int:
     path = out / "poses.npz"
     np.savez(path, **to_amass(rotations, bundle.fps))
     print(f"wrote {path} ({len(rotations)} frames at {bundle.fps:g} Hz, AMASS layout)")
+    if args.animation:
+        from placement.plotting import pose_animation
+
+        print(f"wrote {pose_animation(rotations, bundle.fps, out / 'poses.gif')}")
     return 0
 
 
@@ -628,6 +632,9 @@ def _add_deploy_commands(sub) -> None:
     pr.add_argument("--calibration", required=True, help="from `imuopt calibrate`")
     pr.add_argument("--onnx", help="run this exported model (ONNX Runtime) instead of PyTorch")
     pr.add_argument("--out", default="prediction", help="folder for poses.npz")
+    pr.add_argument(
+        "--animation", action="store_true", help="also a stick-figure animation (poses.gif)"
+    )
     _add_recording_options(pr)
     pr.set_defaults(func=_cmd_predict)
 

@@ -87,6 +87,55 @@ def stick_figure_strip(
     return fig
 
 
+def pose_animation(
+    rotations: np.ndarray,
+    fps: float,
+    path: str | Path,
+    *,
+    body: Skeleton | None = None,
+    truth: np.ndarray | None = None,
+    every: int = 4,
+) -> Path:
+    """An animated GIF of local joint rotations (T, 24, 3, 3) as a front-view stick figure,
+    the root held in place (``truth``, same shape: drawn in grey behind it).
+
+    ``every``: draw every n-th frame (the GIF runs at ``fps / every`` frames per second, in
+    real time)."""
+    from matplotlib.animation import FuncAnimation, PillowWriter
+
+    body = body or Skeleton()
+    poses = [rotations] + ([truth[: len(rotations)]] if truth is not None else [])
+    joints = [
+        body.forward_kinematics(torch.from_numpy(np.asarray(r, dtype=np.float64)),
+                                torch.zeros(len(r), 3, dtype=torch.float64))[1].numpy()
+        for r in poses
+    ]  # fmt: skip
+    frames = range(0, len(rotations), every)
+    fig = new_figure(figsize=(2.6, 3.6))
+    ax = fig.add_subplot()
+
+    def draw(f: int):
+        ax.clear()
+        for k, js in enumerate(reversed(joints)):
+            p = js[f] - js[f, 0] + [0, 1.0, 0]  # the pelvis at 1 m, facing the viewer
+            for j in range(1, len(PARENTS)):
+                side = _side(j)
+                colour = "0.75" if k < len(joints) - 1 else (
+                    "tab:blue" if side == "left" else "tab:red" if side else "k")  # fmt: skip
+                ax.plot(p[[PARENTS[j], j], 0], p[[PARENTS[j], j], 1], color=colour, lw=2)
+        ax.set_xlim(-1.0, 1.0)
+        ax.set_ylim(-0.05, 2.1)
+        ax.set_aspect("equal")
+        ax.set_xticks([])
+        ax.set_yticks([])
+        ax.set_title(f"{f / fps:.2f} s", fontsize=8)
+
+    anim = FuncAnimation(fig, draw, frames=frames)
+    path = Path(path)
+    anim.save(path, writer=PillowWriter(fps=max(1, round(fps / every))))
+    return path
+
+
 def _side(j: int) -> str:
     name = JOINT_NAMES[j]
     return "left" if name.startswith("left") else "right" if name.startswith("right") else ""

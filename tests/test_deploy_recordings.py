@@ -15,6 +15,7 @@ from placement.body.sensor_errors import GRAVITY, apply_errors
 from placement.body.sensor_profiles import profile
 from placement.body.skeleton import Skeleton
 from placement.cli import main
+from placement.core.errors import InputError
 from placement.deploy import load_bundle, train_bundle
 from placement.deploy.calibration import Calibration, mounting_error_deg
 from placement.deploy.export import export
@@ -97,7 +98,7 @@ def session(bundle_dir, tmp_path_factory):
         argv = ["predict", str(bundle_dir), str(tmp / f"{name}.csv"), "--calibration",
                 str(tmp / "calibration.json"), "--onnx", str(tmp / "model.onnx"),
                 "--out", str(tmp / name), *CONV]  # fmt: skip
-        assert main(argv) == 0
+        assert main(argv + (["--animation"] if name == "walk" else [])) == 0
     return {"tmp": tmp, "bundle": bundle, "dir": bundle_dir, "mount": mount, "clips": clips,
             "real": real}  # fmt: skip
 
@@ -224,3 +225,86 @@ def test_a_calibration_in_which_the_subject_moved_is_refused(session, tmp_path, 
     out = tmp_path / "refused.json"
     _refused(["calibrate", str(session["dir"]), str(path), "--out", str(out), *CONV], out,
              "moved during the T-pose", capsys)  # fmt: skip
+
+
+def _samples(path):
+    from placement.deploy.recording import read_samples
+
+    return read_samples(path)
+
+
+def test_a_stream_poses_each_frame_once_its_latency_has_arrived(session):
+    """Pushed sample by sample, the stream gives the pose of frame t when frame t + L has
+    come, from the window ending there: the offline model's on the same window."""
+    from placement.deploy.predict import torch_runner
+    from placement.deploy.recording import Conventions, read_recording
+    from placement.deploy.stream import PoseStream
+
+    bundle, tmp = session["bundle"], session["tmp"]
+    conv = Conventions("xyzw", "g", "sensor", "included", "z")
+    cal = Calibration.load(tmp / "calibration.json")
+    stream = PoseStream(bundle, cal, latency=4, conventions=conv)
+    assert stream.latency_s == pytest.approx(4 / 60)
+    samples = _samples(tmp / "punch.csv")
+    times = samples["pelvis"]["time"]
+    poses = []
+    for i, t in enumerate(times):
+        readings = {n: (s["quat"][i], s["acc"][i]) for n, s in samples.items()}
+        poses += stream.push(float(t), readings)
+    assert len(poses) == len(times) - 4
+    x = features(bundle, *cal.apply(read_recording(tmp / "punch.csv", bundle.sites, 60.0, conv)))
+    run, w = torch_runner(bundle), bundle.window
+    for k in (0, 10, len(poses) - 1):
+        t_pose, rot = poses[k]
+        assert t_pose == pytest.approx(times[k], abs=1e-5)
+        end = k + 4 + 1
+        ref = run(x[max(0, end - w) : end][None])[0][-1 - 4]
+        assert np.abs(rot - ref).max() < 1e-4
+
+
+def test_a_stream_resamples_irregular_pushes_and_reads_a_silent_sensor_as_absent(session):
+    from placement.deploy.recording import Conventions
+    from placement.deploy.stream import PoseStream
+
+    bundle, tmp = session["bundle"], session["tmp"]
+    conv = Conventions("xyzw", "g", "sensor", "included", "z")
+    stream = PoseStream(bundle, Calibration.load(tmp / "calibration.json"), latency=0,
+                        conventions=conv)  # fmt: skip
+    samples = _samples(tmp / "getup_faceup.csv")
+    rng = np.random.default_rng(0)
+    poses, clock = [], 0.0
+    for i in range(len(samples["pelvis"]["time"])):
+        clock += rng.uniform(0.5, 1.5) / 60  # a jittery sender
+        names = [n for n in samples if not (n == "head" and clock > 1.0)]  # the head goes quiet
+        poses += stream.push(clock, {n: (samples[n]["quat"][i], samples[n]["acc"][i])
+                                     for n in names})  # fmt: skip
+    assert len(poses) == pytest.approx(clock * 60, abs=2)  # one pose per model frame
+    head = bundle.sites.index("head")
+    last = np.asarray(stream._frames[-1]).reshape(len(bundle.sites), 12)
+    assert not last[head].any() and last[0].any()  # absent reads zeros
+    with pytest.raises(InputError, match="not after its previous one"):
+        stream.push(clock - 1.0, {"pelvis": (samples["pelvis"]["quat"][0], [0, 0, 1.0])})
+
+
+def test_the_live_replay_example_streams_a_recording(session, capsys):
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "examples" / "live_replay.py"
+    spec = importlib.util.spec_from_file_location("live_replay", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    tmp = session["tmp"]
+    argv = [str(session["dir"]), str(tmp / "walk.csv"), "--calibration",
+            str(tmp / "calibration.json"), "--onnx", str(tmp / "model.onnx"), "--speed", "0",
+            "--latency", "8", *CONV]  # fmt: skip
+    assert module.main(argv) == 0
+    out = capsys.readouterr().out
+    assert "poses/s" in out and "stated latency 133 ms" in out
+
+
+def test_a_prediction_can_be_looked_at_as_an_animation(session):
+    from PIL import Image
+
+    with Image.open(session["tmp"] / "walk" / "poses.gif") as gif:
+        assert gif.n_frames == -(-76 // 4) and gif.size[0] > 100  # every 4th of 76 frames

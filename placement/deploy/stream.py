@@ -1,0 +1,159 @@
+"""Poses as readings arrive: resampled to the model's rate, buffered, with a stated latency.
+
+``PoseStream(bundle, calibration)`` takes ``push(timestamp, readings)`` calls, one per sample
+of any sensor or of all at once, at whatever times they come.  The model's clock ticks every
+``1 / bundle.fps`` seconds from the first push; a tick's frame is made once every sensor has
+a sample at or after it, of every sensor's reading interpolated to that instant (slerp,
+linear), and a sensor that has sent nothing for ``stale_s`` reads zeros, the absent-site
+convention the models are trained with.  The
+bidirectional models need frames after the one they pose: the pose of frame ``t`` comes once
+frame ``t + latency`` has, from the window of the bundle's length ending there.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+from scipy.spatial.transform import Rotation, Slerp
+
+from placement.body.sensor_errors import GRAVITY
+from placement.core.errors import InputError
+from placement.deploy.bundle import Bundle
+from placement.deploy.calibration import Calibration
+from placement.deploy.predict import Runner, features, torch_runner
+from placement.deploy.recording import Conventions, Recording, _rotations
+
+
+class PoseStream:
+    """Streaming inference of a bundle's model.
+
+    Parameters
+    ----------
+    bundle : Bundle
+    calibration : Calibration
+    latency : int, optional
+        Frames after a frame before it is posed (default: half the window).  0 poses each
+        frame at once, from past frames only (the bidirectional models then see no future).
+    conventions : Conventions
+        What the pushed numbers mean (as for recordings).
+    runner : callable, optional
+        Features (B, T, S*12) to rotations; PyTorch by default (``predict.onnx_runner`` for
+        ONNX Runtime).
+    stale_s : float
+        A sensor silent this long reads as absent (zeros).
+    """
+
+    def __init__(
+        self,
+        bundle: Bundle,
+        calibration: Calibration,
+        *,
+        latency: int | None = None,
+        conventions: Conventions = Conventions(),
+        runner: Runner | None = None,
+        stale_s: float = 0.25,
+    ):
+        if tuple(calibration.sites) != tuple(bundle.sites):
+            raise InputError(f"the calibration is for {calibration.sites}, not {bundle.sites}")
+        w = bundle.window
+        self.latency = w // 2 if latency is None else int(latency)
+        if not 0 <= self.latency < w:
+            raise InputError(f"latency must be 0 .. {w - 1} frames (the window); got {latency}")
+        self.bundle, self.calibration, self.conv = bundle, calibration, conventions
+        self.run = runner or torch_runner(bundle)
+        self.stale_s = stale_s
+        self.dt = 1.0 / bundle.fps
+        self._last: dict[str, tuple[float, Rotation, np.ndarray]] = {}
+        self._prev: dict[str, tuple[float, Rotation, np.ndarray]] = {}
+        self._frames: deque[np.ndarray] = deque(maxlen=w)
+        self._t0: float | None = None
+        self._ticks = 0
+        self.frames_made = 0
+
+    @property
+    def latency_s(self) -> float:
+        """The stated latency in seconds (frames after the posed one, at the model's rate)."""
+        return self.latency * self.dt
+
+    def push(self, timestamp: float, readings: Mapping[str, Any]) -> list[tuple[float, np.ndarray]]:
+        """Add samples: ``readings`` maps a site to ``(quaternion, acceleration)`` in the
+        stream's conventions.  Returns ``(time, rotations (24, 3, 3))`` for every frame that
+        became ready, oldest first."""
+        unknown = sorted(set(readings) - set(self.bundle.sites))
+        if unknown:
+            raise InputError(f"readings for {unknown}: the bundle's sites are {self.bundle.sites}")
+        out = []
+        if self._t0 is None:
+            self._t0 = float(timestamp)
+        for name, (quat, acc) in readings.items():
+            self._store(name, float(timestamp), np.asarray(quat, float), np.asarray(acc, float))
+        now = float(timestamp)
+        while self._ready(self._t0 + self._ticks * self.dt, now):
+            out += self._tick(self._t0 + self._ticks * self.dt)
+            self._ticks += 1  # ticks counted, not summed: no drift over a long session
+        return out
+
+    def _ready(self, tick: float, now: float) -> bool:
+        """Whether frame ``tick`` can be made: every sensor has a sample at or after it, or
+        has been silent long enough to count as absent."""
+        if tick > now + 1e-9:
+            return False
+        for name in self.bundle.sites:
+            last = self._last.get(name)
+            if last is not None and last[0] >= tick - 1e-9:
+                continue
+            if last is not None and now - last[0] <= self.stale_s:
+                return False  # it is late, not gone: wait for it
+            if last is None and now - self._t0 <= self.stale_s:
+                return False
+        return True
+
+    def _store(self, name: str, t: float, quat: np.ndarray, acc: np.ndarray) -> None:
+        if name in self._last and t <= self._last[name][0]:
+            raise InputError(f"sensor {name}: timestamp {t} is not after its previous one")
+        acc = acc * (GRAVITY if self.conv.acc_units == "g" else 1.0)
+        rot = _rotations(quat / np.linalg.norm(quat), self.conv.quat_order)
+        if self.conv.acc_frame == "sensor":
+            acc = rot.apply(acc)
+        if self.conv.gravity == "included":
+            acc = acc - GRAVITY * self.conv.up_vector
+        if name in self._last:
+            self._prev[name] = self._last[name]
+        self._last[name] = (t, rot, acc)
+
+    def _reading(self, name: str, t: float) -> tuple[np.ndarray, np.ndarray] | None:
+        last = self._last.get(name)
+        if last is None or t - last[0] > self.stale_s:
+            return None
+        prev = self._prev.get(name)
+        if prev is None or t >= last[0] or t <= prev[0]:
+            ref = last if prev is None or t >= last[0] else prev
+            return ref[1].as_matrix(), ref[2]
+        f = (t - prev[0]) / (last[0] - prev[0])
+        rots = Rotation.concatenate([prev[1], last[1]])
+        rot = Slerp([prev[0], last[0]], rots)([t])[0]
+        return rot.as_matrix(), (1 - f) * prev[2] + f * last[2]
+
+    def _tick(self, t: float) -> list[tuple[float, np.ndarray]]:
+        sites = self.bundle.sites
+        ori = np.zeros((1, len(sites), 3, 3))
+        acc = np.zeros((1, len(sites), 3))
+        present = np.zeros(len(sites), dtype=bool)
+        for j, name in enumerate(sites):
+            got = self._reading(name, t)
+            if got is not None:
+                ori[0, j], acc[0, j], present[j] = got[0], got[1], True
+        rec = Recording(tuple(sites), self.bundle.fps, ori, acc, [])
+        o, a = self.calibration.apply(rec)
+        x = features(self.bundle, o, a)[0]
+        x = x.reshape(len(sites), -1) * present[:, None]  # absent sites read zeros
+        self._frames.append(x.reshape(-1))
+        self.frames_made += 1
+        if self.frames_made <= self.latency:
+            return []
+        window = np.stack(self._frames)[None]
+        rotations = self.run(window)[0][-1 - self.latency]
+        return [(t - self.latency * self.dt, rotations)]
