@@ -338,6 +338,19 @@ def _cmd_export(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_sheet(args: argparse.Namespace) -> int:
+    from placement.deploy.sheet import print_pdf, write_sheet
+
+    page = write_sheet(args.source, args.out)
+    print(f"wrote {page}")
+    if args.pdf:
+        shown = print_pdf(page, args.pdf)
+        for error in shown["console_errors"]:
+            print(f"browser console: {error}", file=sys.stderr)
+        print(f"wrote {args.pdf} (printed by headless Chromium)")
+    return 0
+
+
 def _conventions(args: argparse.Namespace):
     from placement.deploy.recording import Conventions
 
@@ -639,6 +652,14 @@ def _add_deploy_commands(sub) -> None:
     pr.set_defaults(func=_cmd_predict)
 
 
+def _add_sheet_command(sub) -> None:
+    sh = sub.add_parser("sheet", help="the mounting sheet of a bundle or selection (HTML, PDF)")
+    sh.add_argument("source", help="a bundle folder or a selection JSON")
+    sh.add_argument("--out", default="sheet.html", help="the HTML page (default sheet.html)")
+    sh.add_argument("--pdf", metavar="FILE", help="also print it to FILE (headless Chromium)")
+    sh.set_defaults(func=_cmd_sheet)
+
+
 def _add_other_commands(sub) -> None:
     from placement.data.generator import ALL_ACTIVITIES
 
@@ -693,6 +714,7 @@ def _add_other_commands(sub) -> None:
     rp.set_defaults(func=_cmd_report)
 
     _add_deploy_commands(sub)
+    _add_sheet_command(sub)
 
     st = sub.add_parser("strategies", help="list registered strategies and their cost")
     st.set_defaults(func=_cmd_strategies)

@@ -139,3 +139,36 @@ def test_the_deploy_howto_runs_an_exported_model(bundle_dir, tmp_path, monkeypat
     ns: dict = {}
     exec(block, ns)
     assert ns["sites"] == SITES and ns["rotations"].shape == (8, 32, 24, 3, 3)
+
+
+def test_the_mounting_sheet_renders_in_a_real_browser_and_prints(bundle_dir, tmp_path):
+    from placement.deploy.sheet import print_pdf, write_sheet
+
+    page = write_sheet(bundle_dir, tmp_path / "sheet.html")
+    text = page.read_text()
+    assert all(f"<td>{s}</td>" in text for s in SITES) and "T-pose" in text
+    try:
+        shown = print_pdf(page, tmp_path / "sheet.pdf")
+    except InputError as exc:  # no Chromium here: .ci/run installs it
+        pytest.skip(str(exc))
+    assert shown == {"console_errors": [], "images_loaded": True}
+    assert (tmp_path / "sheet.pdf").read_bytes()[:5] == b"%PDF-"
+
+
+def test_a_selections_sheet_names_each_sites_zone_and_device(tmp_path):
+    from placement.deploy.sheet import sheet_sites, write_sheet
+
+    four = ["left_thigh:proximal:lateral", "right_thigh:proximal:lateral",
+            "left_forearm:distal:dorsal", "right_forearm:distal:dorsal"]  # fmt: skip
+    sensors = "watch,left_thigh:proximal:lateral=phone_pocket"
+    run = {"problem": {"pool": "surface:100"}, "data": {"sensors": sensors}}
+    selection = {"sites": four, "config": {"run": run}}
+    path = tmp_path / "selection.json"
+    path.write_text(json.dumps(selection))
+    pool, sites, _, profiles = sheet_sites(path)
+    assert sites == four and profiles[four[0]] == "phone_pocket" and profiles[four[2]] == "watch"
+    text = write_sheet(path, tmp_path / "sheet.html").read_text()
+    assert "<td>left_wrist</td>" in text and "<td>left_pocket</td>" in text
+    assert "skin: z out of it" in text
+    with pytest.raises(InputError, match="neither a bundle folder nor a selection JSON"):
+        write_sheet(tmp_path / "nothing", tmp_path / "x.html")
