@@ -136,6 +136,22 @@ def pose_animation(
     return path
 
 
+def body_outline(ax, body, rest: np.ndarray, sign: float = 1.0) -> None:
+    """The body at rest as its segment capsules (:mod:`placement.body.surface`): each bone a
+    light line as wide as its capsule, with the bone itself on top.  Call it once the axes'
+    size and limits are fixed (the width is converted from metres to points).  ``sign``
+    -1 mirrors it (a view from behind)."""
+    from placement.body.surface import SEGMENT_OF_JOINT
+
+    (_, y0), (_, y1) = ax.transData.transform([(0, 0), (0, 1)])
+    pt_per_m = abs(y1 - y0) * 72 / ax.figure.dpi
+    for k in range(1, 24):
+        radius = SEGMENT_OF_JOINT[PARENTS[k]].radius * body.height
+        xs, ys = sign * rest[[PARENTS[k], k], 0], rest[[PARENTS[k], k], 1]
+        ax.plot(xs, ys, color="0.88", lw=2 * radius * pt_per_m, solid_capstyle="round", zorder=1)
+        ax.plot(xs, ys, color="0.6", lw=1, zorder=1.5)
+
+
 def _side(j: int) -> str:
     name = JOINT_NAMES[j]
     return "left" if name.startswith("left") else "right" if name.startswith("right") else ""
@@ -212,7 +228,6 @@ def body_heat_map(
     import numpy as np
 
     from placement.body.skeleton import Skeleton
-    from placement.core.sites import PARENTS
 
     body = Skeleton()
     rest = body.rest_joints()
@@ -224,11 +239,15 @@ def body_heat_map(
     fig = new_figure(figsize=(7.5, 4.6))
     axes = fig.subplots(1, 2)
     chosen = set(selected)
+    low, high = rest[:, 1].min() - 0.12, rest[:, 1].max() + 0.2
+    for ax in axes:
+        ax.set_aspect("equal")
+        ax.set_xlim(-1.05, 1.05)
+        ax.set_ylim(low, high)
+    fig.tight_layout(rect=(0, 0, 0.86, 0.94))
     for ax, view, keep in ((axes[0], "front", facing >= 0), (axes[1], "back", facing <= 0)):
         # the front view looks at the subject (their left on the right); the back from behind
-        u = rest[:, 0] if view == "front" else -rest[:, 0]
-        for k in range(1, 24):
-            ax.plot(u[[PARENTS[k], k]], rest[[PARENTS[k], k], 1], color="0.75", lw=2, zorder=1)
+        body_outline(ax, body, rest, 1.0 if view == "front" else -1.0)
         pu = points[:, 0] if view == "front" else -points[:, 0]
         idx = np.flatnonzero(keep)
         sc = ax.scatter(
@@ -239,10 +258,17 @@ def body_heat_map(
         if ring:
             ax.scatter(pu[ring], points[ring, 1], s=90, facecolor="none", edgecolor="tab:red",
                        lw=1.5, zorder=3)  # fmt: skip
+            for i in ring:  # the chosen sites named: above an arm, else away from the body
+                if abs(pu[i]) > 0.45:
+                    offset, ha = (0, 9), "center"
+                else:
+                    offset, ha = ((7, 5), "left") if pu[i] >= 0 else ((-7, 5), "right")
+                ax.annotate(pool[i].name, (pu[i], points[i, 1]), xytext=offset, ha=ha,
+                            textcoords="offset points", fontsize=6, zorder=4)  # fmt: skip
         ax.set_title(view, fontsize=9)
-        ax.set_aspect("equal")
         ax.axis("off")
-    fig.colorbar(sc, ax=axes, shrink=0.7, label=label)
+    # its own axes: taking space from the panels would change the outline's scale
+    fig.colorbar(sc, cax=fig.add_axes((0.88, 0.2, 0.02, 0.6)), label=label)
     fig.suptitle(title + (" (red rings: selected)" if chosen else ""), fontsize=10)
     if path is not None:
         fig.savefig(path, dpi=110)

@@ -74,7 +74,7 @@ def mounting_figure(pool: SitePool, sites: list[str]) -> bytes:
     import torch
 
     from placement.body.skeleton import Skeleton
-    from placement.plotting import new_figure
+    from placement.plotting import body_outline, new_figure
 
     body = Skeleton()
     rest = body.rest_joints()
@@ -95,7 +95,7 @@ def mounting_figure(pool: SitePool, sites: list[str]) -> bytes:
     fig.tight_layout()
     for ax, view in zip(panels, ("front", "back")):
         sign = 1.0 if view == "front" else -1.0
-        _outline(ax, body, rest, sign)
+        body_outline(ax, body, rest, sign)
         for i, site in enumerate(chosen):
             if (view == "front" and facing[i] < 0) or (view == "back" and facing[i] > 0):
                 continue
@@ -103,21 +103,6 @@ def mounting_figure(pool: SitePool, sites: list[str]) -> bytes:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=120)
     return buf.getvalue()
-
-
-def _outline(ax, body, rest: np.ndarray, sign: float) -> None:
-    """The body as its segment capsules: each bone a line as wide as its capsule."""
-    from placement.body.surface import SEGMENT_OF_JOINT
-    from placement.core.sites import PARENTS
-
-    # points per metre of this axes, now that its size and limits are fixed
-    (x0, y0), (x1, y1) = ax.transData.transform([(0, 0), (0, 1)])
-    pt_per_m = abs(y1 - y0) * 72 / ax.figure.dpi
-    for k in range(1, 24):
-        radius = SEGMENT_OF_JOINT[PARENTS[k]].radius * body.height
-        xs, ys = sign * rest[[PARENTS[k], k], 0], rest[[PARENTS[k], k], 1]
-        ax.plot(xs, ys, color="0.88", lw=2 * radius * pt_per_m, solid_capstyle="round", zorder=1)
-        ax.plot(xs, ys, color="0.6", lw=1, zorder=2)
 
 
 def _sensor(ax, p: np.ndarray, frame: np.ndarray, name: str) -> None:
