@@ -401,6 +401,10 @@ def _cmd_predict(args: argparse.Namespace) -> int:
     path = out / "poses.npz"
     np.savez(path, **to_amass(rotations, bundle.fps))
     print(f"wrote {path} ({len(rotations)} frames at {bundle.fps:g} Hz, AMASS layout)")
+    if args.bvh:
+        from placement.deploy.bvh import write_bvh
+
+        print(f"wrote {write_bvh(out / 'poses.bvh', rotations, bundle.fps)}")
     if args.animation:
         from placement.plotting import pose_animation
 
@@ -648,6 +652,7 @@ def _add_deploy_commands(sub) -> None:
     pr.add_argument(
         "--animation", action="store_true", help="also a stick-figure animation (poses.gif)"
     )
+    pr.add_argument("--bvh", action="store_true", help="also a BVH file (poses.bvh)")
     _add_recording_options(pr)
     pr.set_defaults(func=_cmd_predict)
 

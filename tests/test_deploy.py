@@ -172,3 +172,32 @@ def test_a_selections_sheet_names_each_sites_zone_and_device(tmp_path):
     assert "skin: z out of it" in text
     with pytest.raises(InputError, match="neither a bundle folder nor a selection JSON"):
         write_sheet(tmp_path / "nothing", tmp_path / "x.html")
+
+
+def test_a_bvh_file_reads_back_to_the_skeletons_joint_positions(tmp_path):
+    """bvhio, a maintained BVH reader, finds every joint where the skeleton's forward
+    kinematics puts it, frame by frame."""
+    bvhio = pytest.importorskip("bvhio")
+    from scipy.spatial.transform import Rotation
+
+    from placement.body.skeleton import Skeleton
+    from placement.core.sites import JOINT_NAMES
+    from placement.deploy.bvh import write_bvh
+
+    rng = np.random.default_rng(0)
+    rot = Rotation.from_rotvec(rng.normal(scale=0.5, size=(4 * 24, 3))).as_matrix()
+    rot = rot.reshape(4, 24, 3, 3)
+    trans = rng.normal(size=(4, 3)) * 0.1 + [0, 0.9, 0]
+    path = write_bvh(tmp_path / "poses.bvh", rot, 60.0, trans)
+    _, joints = Skeleton().forward_kinematics(torch.from_numpy(rot), torch.from_numpy(trans))
+    root, nodes = bvhio.readAsHierarchy(str(path)), {}
+    stack = [root]
+    while stack:
+        j = stack.pop()
+        nodes[j.Name] = j
+        stack.extend(j.Children)
+    assert set(nodes) == set(JOINT_NAMES)
+    for f in range(4):
+        root.loadPose(f)
+        got = np.array([list(nodes[n].PositionWorld) for n in JOINT_NAMES]) / 100.0
+        assert np.abs(got - joints[f].numpy()).max() < 1e-5

@@ -98,7 +98,7 @@ def session(bundle_dir, tmp_path_factory):
         argv = ["predict", str(bundle_dir), str(tmp / f"{name}.csv"), "--calibration",
                 str(tmp / "calibration.json"), "--onnx", str(tmp / "model.onnx"),
                 "--out", str(tmp / name), *CONV]  # fmt: skip
-        assert main(argv + (["--animation"] if name == "walk" else [])) == 0
+        assert main(argv + (["--animation", "--bvh"] if name == "walk" else [])) == 0
     return {"tmp": tmp, "bundle": bundle, "dir": bundle_dir, "mount": mount, "clips": clips,
             "real": real}  # fmt: skip
 
@@ -305,6 +305,9 @@ def test_the_live_replay_example_streams_a_recording(session, capsys):
 
 def test_a_prediction_can_be_looked_at_as_an_animation(session):
     from PIL import Image
+
+    bvh = (session["tmp"] / "walk" / "poses.bvh").read_text()
+    assert bvh.startswith("HIERARCHY\nROOT pelvis") and "Frames: 76" in bvh
 
     with Image.open(session["tmp"] / "walk" / "poses.gif") as gif:
         assert gif.n_frames == -(-76 // 4) and gif.size[0] > 100  # every 4th of 76 frames
