@@ -374,7 +374,8 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
             raise InputError(f"{args.reference}: a reference recording holds one sensor; "
                              f"it holds {list(names)}")  # fmt: skip
         reference = read_recording(args.reference, names, bundle.fps, conv)
-    cal = calibrate(tpose, rest_orientations(bundle), reference, up=conv.up_vector)
+    rest = rest_orientations(bundle, args.pose)
+    cal = calibrate(tpose, rest, reference, up=conv.up_vector, pose=args.pose)
     for note in tpose.notes:
         print(f"note: {note}")
     print(f"wrote {cal.save(args.out)} ({len(cal.sites)} sensors, from a held {cal.pose})")
@@ -634,12 +635,18 @@ def _add_deploy_commands(sub) -> None:
     ex.add_argument("--out", help="the file to write (default: model.onnx or model.pt in it)")
     ex.set_defaults(func=_cmd_export)
 
-    ca = sub.add_parser("calibrate", help="calibrate real sensors from a held T-pose")
+    ca = sub.add_parser("calibrate", help="calibrate real sensors from a held T- or N-pose")
     ca.add_argument("bundle", help="the bundle the sensors feed")
-    ca.add_argument("tpose", help="a recording of every sensor in a T-pose, held still")
+    ca.add_argument("tpose", help="a recording of every sensor in the pose, held still")
     ca.add_argument("--reference", help="one sensor held along the body's axes (x left, y up, "
                     "z forward): the heading")  # fmt: skip
     ca.add_argument("--out", default="calibration.json", help="default calibration.json")
+    ca.add_argument(
+        "--pose",
+        choices=["tpose", "npose"],
+        default="tpose",
+        help="the held pose: T-pose (default) or N-pose (arms at the sides)",
+    )
     _add_recording_options(ca)
     ca.set_defaults(func=_cmd_calibrate)
 

@@ -311,3 +311,26 @@ def test_a_prediction_can_be_looked_at_as_an_animation(session):
 
     with Image.open(session["tmp"] / "walk" / "poses.gif") as gif:
         assert gif.n_frames == -(-76 // 4) and gif.size[0] > 100  # every 4th of 76 frames
+
+
+def test_an_n_pose_calibrates_as_well_as_a_t_pose_when_named(session, tmp_path):
+    from placement.deploy.calibration import pose_rotations
+
+    bundle, mount = session["bundle"], session["mount"]
+    npose = Motion(np.tile(pose_rotations("npose"), (120, 1, 1, 1)),
+                   np.zeros((120, 3)) + [0, 0.9, 0], 60.0)  # fmt: skip
+    held = imu_of(npose, bundle)
+    path = record(held.orientation, held.acceleration, mount, 60.0, tmp_path / "npose.csv")
+    truth = np.transpose(mount, (0, 2, 1))
+    found = {}
+    for pose in ("npose", "tpose"):
+        out = tmp_path / f"{pose}.json"
+        ref = str(session["tmp"] / "ref.csv")
+        argv = ["calibrate", str(session["dir"]), str(path), "--reference", ref, "--pose",
+                pose, "--out", str(out), *CONV]  # fmt: skip
+        assert main(argv) == 0
+        r_s = np.asarray(Calibration.load(out).sensor_to_segment)
+        found[pose] = mounting_error_deg(r_s, truth)
+    assert found["npose"].max() < 1.0, found
+    wrists = [bundle.sites.index(s) for s in ("left_wrist", "right_wrist")]
+    assert found["tpose"][wrists].min() > 45.0  # the wrong pose named: the arms' sensors off

@@ -7,10 +7,11 @@ Two rotations separate a sensor's reading from what the model was trained on:
   few seconds with its axes along the body's (x to the body's left, y up, z forward) gives
   it: ``R_MG = R_GR^T``.  Without one, the recording's ``up`` axis is turned to y and its
   heading is kept: the subject must then face the recording frame's +z (after that turn).
-- **sensor to segment**: how each sensor sits on its segment.  In a T-pose held for a few
-  seconds every segment's rotation is known (the rest pose), so each sensor's mounting is
-  ``R_S = (R_MG R_GS)^T M``, with ``M`` the orientation the model's sensor has at rest (the
-  identity at a joint site, the skin's frame at a surface site).
+- **sensor to segment**: how each sensor sits on its segment.  In a T-pose (or N-pose: arms
+  at the sides) held for a few seconds every segment's rotation is known, so each sensor's
+  mounting is
+  ``R_S = (R_MG R_GS)^T M``, with ``M`` the orientation the model's sensor has in that pose
+  (in the T-pose: the identity at a joint site, the skin's frame at a surface site).
 
 Afterwards a reading ``(R_GS, a_G)`` becomes the model's ``(R_MG R_GS R_S, R_MG a_G - b)``,
 ``b`` the acceleration the sensor still showed in the T-pose (its offset).  A calibration
@@ -32,7 +33,25 @@ from placement.deploy.recording import Recording
 
 #: largest rotation (deg, rms about the mean) and acceleration (m/s^2, rms) of a held pose
 STILL_DEG, STILL_ACC = 3.0, 0.6
-POSES = ("tpose",)
+#: the calibration poses: local joint rotations (axis, degrees) away from the rest T-pose.
+#: N-pose: arms hanging at the sides, palms towards the thighs (each upper arm turned
+#: 90 degrees down about the body's front-back axis).
+POSES: dict[str, dict[str, tuple[str, float]]] = {
+    "tpose": {},
+    "npose": {"left_shoulder": ("z", -90.0), "right_shoulder": ("z", 90.0)},
+}
+
+
+def pose_rotations(pose: str) -> np.ndarray:
+    """Local joint rotations (24, 3, 3) of a calibration pose."""
+    from placement.core.sites import JOINT_NAMES
+
+    if pose not in POSES:
+        raise InputError(f"unknown calibration pose {pose!r}; use one of {', '.join(POSES)}")
+    out = np.tile(np.eye(3), (24, 1, 1))
+    for joint, (axis, degrees) in POSES[pose].items():
+        out[JOINT_NAMES.index(joint)] = Rotation.from_euler(axis, degrees, degrees=True).as_matrix()
+    return out
 
 
 @dataclass
@@ -111,28 +130,33 @@ def global_to_model(reference: Recording | None, up: np.ndarray) -> np.ndarray:
 
 
 def calibrate(
-    rec: Recording, rest: np.ndarray, reference: Recording | None = None, up=(0.0, 0.0, 1.0)
+    rec: Recording,
+    rest: np.ndarray,
+    reference: Recording | None = None,
+    up=(0.0, 0.0, 1.0),
+    pose: str = "tpose",
 ) -> Calibration:
-    """A calibration from a held T-pose.
+    """A calibration from a held T-pose (or N-pose, ``pose``).
 
     Parameters
     ----------
     rec : Recording
         The T-pose, held still, every site's sensor (the first few seconds of a session).
     rest : ndarray, shape (S, 3, 3)
-        Each site's sensor orientation in the model's rest pose (``M``).
+        Each site's sensor orientation in the held pose (``M``;
+        :func:`placement.deploy.predict.rest_orientations`).
     reference : Recording, optional
         One sensor held along the body's axes (x left, y up, z forward).
     up : vector
         The recording's vertical axis (used without a reference).
     """
-    held_still(rec, "T-pose")
+    held_still(rec, {"tpose": "T-pose", "npose": "N-pose"}.get(pose, pose))
     r_mg = global_to_model(reference, np.asarray(up, dtype=float))
     mean = np.stack([Rotation.from_matrix(rec.orientation[:, j]).mean().as_matrix()
                      for j in range(len(rec.sensors))])  # fmt: skip
     r_s = np.einsum("sji,kj,skl->sil", mean, r_mg, rest)  # R_GS^T R_MG^T M
     offset = np.einsum("ij,tsj->tsi", r_mg, rec.acceleration).mean(0)
-    return Calibration(list(rec.sensors), r_mg.tolist(), r_s.tolist(), offset.tolist())
+    return Calibration(list(rec.sensors), r_mg.tolist(), r_s.tolist(), offset.tolist(), pose)
 
 
 def mounting_error_deg(found: np.ndarray, truth: np.ndarray) -> np.ndarray:

@@ -28,14 +28,15 @@ def site_pool(bundle: Bundle) -> SitePool:
     )
 
 
-def rest_orientations(bundle: Bundle) -> np.ndarray:
-    """Each site's sensor orientation in the model's rest pose (T-pose), (S, 3, 3): what a
-    calibration aligns the real sensors to."""
+def rest_orientations(bundle: Bundle, pose: str = "tpose") -> np.ndarray:
+    """Each site's sensor orientation in a calibration pose (the rest T-pose, or ``"npose"``),
+    (S, 3, 3): what a calibration aligns the real sensors to."""
     from placement.body.imu import synthesize
     from placement.body.motion import Motion
     from placement.body.skeleton import Skeleton
+    from placement.deploy.calibration import pose_rotations
 
-    rest = Motion(np.tile(np.eye(3), (3, 24, 1, 1)), np.zeros((3, 3)), bundle.fps)
+    rest = Motion(np.tile(pose_rotations(pose), (3, 1, 1, 1)), np.zeros((3, 3)), bundle.fps)
     return synthesize(rest, Skeleton(), site_pool(bundle)).orientation[0].astype(np.float64)
 
 
