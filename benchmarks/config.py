@@ -16,10 +16,9 @@ own (``name``, ``group_by``, ``groups``, ``train_sensors``, ``train_extra``, ``r
 
 from __future__ import annotations
 
-import difflib
 import json
 import sys
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
@@ -31,6 +30,7 @@ from placement.config import (
     StrategyConfig,
     SurrogateConfig,
     section,
+    unknown_field,
 )
 from placement.core.errors import ConfigError
 from placement.core.io import content_hash
@@ -143,7 +143,7 @@ class DatasetEntry:
             if key in ("window", "stride"):
                 raise ConfigError(key, f"is shared by every entry: set {key} at the top")
             if key not in known:
-                raise _unknown(key, known)
+                raise unknown_field("", key, known)
         if "name" not in table:
             raise ConfigError("", "has no name; give every entry a name")
         data = {k: table[k] for k in ENTRY_DATA_FIELDS if k in table}
@@ -163,7 +163,7 @@ class DatasetEntry:
                     raise ConfigError(
                         f"{name}.{key}", f"is the entry's; {name} takes {', '.join(allowed)}"
                     )
-                raise _unknown(key, allowed, f"{name}.")
+                raise unknown_field(name, key, allowed)
             inherited = {"window": window, "normalization": norm}
             if name == "train_extra":
                 inherited["stride"] = stride
@@ -425,7 +425,7 @@ def from_dict(raw: Mapping[str, Any]) -> BenchmarkConfig:
     known = [f.name for f in fields(BenchmarkConfig)] + ["window", "stride"]
     for key in raw:
         if key not in known:
-            raise _unknown(key, known, "")
+            raise unknown_field("", key, known)
     window, stride = raw.pop("window", 64), raw.pop("stride", 32)
     tables = raw.pop("datasets", None)
     if not tables:
@@ -451,7 +451,7 @@ def _entry(value: Any) -> DatasetEntry:
     known = [f.name for f in fields(DatasetEntry)]
     for key in value:
         if key not in known:
-            raise _unknown(key, known)
+            raise unknown_field("", key, known)
     return DatasetEntry(**value)
 
 
@@ -485,12 +485,6 @@ def _under(prefix: str, make, *args: Any, flat: bool = False) -> Any:
     except ConfigError as exc:
         field_ = exc.field.removeprefix("data.") if flat else exc.field
         raise ConfigError(f"{prefix}{field_}".rstrip("."), exc.problem) from None
-
-
-def _unknown(key: str, known: Sequence[str], prefix: str = "") -> ConfigError:
-    close = difflib.get_close_matches(key, list(known), n=1)
-    hint = f"did you mean {close[0]}?" if close else f"known: {', '.join(known)}"
-    return ConfigError(f"{prefix}{key}", f"unknown field; {hint}")
 
 
 def _plain(obj: Any) -> Any:

@@ -83,6 +83,18 @@ def _default(f) -> str:
     return f"`{value!r}`".replace("'", '"') if not isinstance(value, bool) else f"`{value}`".lower()
 
 
+TABLE_HEAD = "| field | default | meaning |\n|---|---|---|\n"
+
+
+def _field_rows(cls, prefix: str = "") -> list[str]:
+    """One reference-table row per dataclass field: name, default, its documented meaning."""
+    docs = field_docs(cls)
+    return [
+        f"| `{prefix}{f.name}` | {_default(f)} | {_cell(_plain_text(docs.get(f.name, '')))} |\n"
+        for f in fields(cls)
+    ]
+
+
 def run_files_page() -> str:
     out = [HEADER, "# Run-file reference\n\n"]
     out.append(
@@ -106,11 +118,8 @@ def run_files_page() -> str:
                 "The table turns verification on (`--verify N` sets `n`); leave it out for "
                 "none.\n\n"
             )
-        out.append("| field | default | meaning |\n|---|---|---|\n")
-        docs = field_docs(cls)
-        for f in fields(cls):
-            meaning = _cell(_plain_text(docs.get(f.name, "")))
-            out.append(f"| `{name}.{f.name}` | {_default(f)} | {meaning} |\n")
+        out.append(TABLE_HEAD)
+        out.extend(_field_rows(cls, f"{name}."))
         out.append("\n")
     return "".join(out).rstrip() + "\n"
 
@@ -129,16 +138,14 @@ def benchmark_files_page() -> str:
         "name), and each architecture trains as a `[surrogate]` section with `size`, its "
         "`surrogate_params` entry and `train`. Unknown fields are refused with the nearest "
         "known name, before the first run. How-to: [Run a benchmark](howto/benchmarks.md).\n\n"
-        "## Top-level fields\n\n| field | default | meaning |\n|---|---|---|\n"
+        "## Top-level fields\n\n" + TABLE_HEAD
     )
-    docs = field_docs(BenchmarkConfig)
-    for f in fields(BenchmarkConfig):
-        out.append(f"| `{f.name}` | {_default(f)} | {_cell(_plain_text(docs.get(f.name, '')))} |\n")
+    out.extend(_field_rows(BenchmarkConfig))
     out.append(
         "| `window` | `64` | Window length in frames, shared by every entry (`data.window`). |\n"
         "| `stride` | `32` | Window stride in frames, shared by every entry (`data.stride`). |\n"
     )
-    out.append("\n## `[[datasets]]` entries\n\n| field | default | meaning |\n|---|---|---|\n")
+    out.append("\n## `[[datasets]]` entries\n\n" + TABLE_HEAD)
     docs = field_docs(DatasetEntry)
     for f in fields(DatasetEntry):
         if f.name == "data":

@@ -19,13 +19,13 @@ import time
 from placement.deploy import load_bundle
 from placement.deploy.calibration import Calibration
 from placement.deploy.predict import onnx_runner
-from placement.deploy.recording import Conventions, read_samples
+from placement.deploy.recording import Conventions, add_convention_options, read_samples
 from placement.deploy.stream import PoseStream
 
 
 def replay(args: argparse.Namespace) -> dict[str, float]:
     bundle = load_bundle(args.bundle)
-    conv = Conventions(args.quat_order, args.acc_units, args.acc_frame, args.gravity, args.up)
+    conv = Conventions.from_args(args)
     runner = onnx_runner(args.onnx) if args.onnx else None
     stream = PoseStream(bundle, Calibration.load(args.calibration), latency=args.latency,
                         conventions=conv, runner=runner)  # fmt: skip
@@ -56,11 +56,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--onnx", help="run this exported model with ONNX Runtime")
     p.add_argument("--latency", type=int, help="frames after a frame before it is posed")
     p.add_argument("--speed", type=float, default=1.0, help="times real time (0: unthrottled)")
-    p.add_argument("--quat-order", default="wxyz")
-    p.add_argument("--acc-units", default="m/s2")
-    p.add_argument("--acc-frame", default="sensor")
-    p.add_argument("--gravity", default="included")
-    p.add_argument("--up", default="z")
+    add_convention_options(p)
     r = replay(p.parse_args(argv))
     print(
         f"{r['poses']} poses, {r['poses_per_s']:.1f} poses/s, stated latency "

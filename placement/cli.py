@@ -351,19 +351,13 @@ def _cmd_sheet(args: argparse.Namespace) -> int:
     return 0
 
 
-def _conventions(args: argparse.Namespace):
-    from placement.deploy.recording import Conventions
-
-    return Conventions(args.quat_order, args.acc_units, args.acc_frame, args.gravity, args.up)
-
-
 def _cmd_calibrate(args: argparse.Namespace) -> int:
     from placement.deploy import load_bundle
     from placement.deploy.calibration import calibrate
     from placement.deploy.predict import rest_orientations
-    from placement.deploy.recording import read_recording, read_samples
+    from placement.deploy.recording import Conventions, read_recording, read_samples
 
-    bundle, conv = load_bundle(args.bundle), _conventions(args)
+    bundle, conv = load_bundle(args.bundle), Conventions.from_args(args)
     if Path(args.out).is_dir():
         raise InputError(f"--out {args.out!r} is a folder; name the calibration file")
     tpose = read_recording(args.tpose, bundle.sites, bundle.fps, conv)
@@ -388,9 +382,9 @@ def _cmd_predict(args: argparse.Namespace) -> int:
     from placement.deploy import load_bundle
     from placement.deploy.calibration import Calibration
     from placement.deploy.predict import features, onnx_runner, predict_frames, to_amass
-    from placement.deploy.recording import read_recording
+    from placement.deploy.recording import Conventions, read_recording
 
-    bundle, conv = load_bundle(args.bundle), _conventions(args)
+    bundle, conv = load_bundle(args.bundle), Conventions.from_args(args)
     cal = Calibration.load(args.calibration)
     rec = read_recording(args.recording, bundle.sites, bundle.fps, conv)
     out = _writable_folder(args.out)  # after the checks: a refused recording writes nothing
@@ -411,36 +405,6 @@ def _cmd_predict(args: argparse.Namespace) -> int:
 
         print(f"wrote {pose_animation(rotations, bundle.fps, out / 'poses.gif')}")
     return 0
-
-
-def _add_recording_options(p: argparse.ArgumentParser) -> None:
-    """What a recording's numbers mean (docs/howto/deploy.md): said, never guessed."""
-    p.add_argument(
-        "--quat-order",
-        choices=["wxyz", "xyzw"],
-        default="wxyz",
-        help="quaternion component order (default wxyz: scalar first)",
-    )
-    p.add_argument(
-        "--acc-units",
-        choices=["m/s2", "g"],
-        default="m/s2",
-        help="acceleration units (default m/s2)",
-    )
-    p.add_argument(
-        "--acc-frame",
-        choices=["sensor", "global"],
-        default="sensor",
-        help="acceleration in the sensor's frame (default) or the global one",
-    )
-    p.add_argument(
-        "--gravity",
-        choices=["included", "removed"],
-        default="included",
-        help="gravity in the acceleration, as an accelerometer reads it (default)",
-    )
-    p.add_argument("--up", choices=["z", "y"], default="z",
-                   help="the recording's vertical axis (default z)")  # fmt: skip
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
@@ -608,6 +572,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _add_deploy_commands(sub) -> None:
     """train, export, calibrate, predict: from a placement to a worn system."""
+    from placement.deploy.recording import add_convention_options
+
     tr = sub.add_parser(
         "train", help="train, test and bundle the deployment pose model of a placement"
     )
@@ -647,7 +613,7 @@ def _add_deploy_commands(sub) -> None:
         default="tpose",
         help="the held pose: T-pose (default) or N-pose (arms at the sides)",
     )
-    _add_recording_options(ca)
+    add_convention_options(ca)
     ca.set_defaults(func=_cmd_calibrate)
 
     pr = sub.add_parser("predict", help="poses from a calibrated recording")
@@ -660,7 +626,7 @@ def _add_deploy_commands(sub) -> None:
         "--animation", action="store_true", help="also a stick-figure animation (poses.gif)"
     )
     pr.add_argument("--bvh", action="store_true", help="also a BVH file (poses.bvh)")
-    _add_recording_options(pr)
+    add_convention_options(pr)
     pr.set_defaults(func=_cmd_predict)
 
 

@@ -38,7 +38,7 @@ _TRAIN_OWNED = {
 }
 
 
-def _unknown(path: str, key: str, known: Sequence[str]) -> ConfigError:
+def unknown_field(path: str, key: str, known: Sequence[str]) -> ConfigError:
     close = difflib.get_close_matches(key, list(known), n=1)
     hint = f"did you mean {close[0]}?" if close else f"known: {', '.join(known) or 'none'}"
     return ConfigError(f"{path}.{key}" if path else key, f"unknown field; {hint}")
@@ -102,7 +102,7 @@ def _check_against_signature(path: str, params: Mapping[str, Any], func, skip=()
     ]
     for key, value in params.items():
         if key not in known:
-            raise _unknown(path, key, known)
+            raise unknown_field(path, key, known)
         default = sig.parameters[key].default
         _like_default(f"{path}.{key}", value, default)
 
@@ -350,7 +350,7 @@ class SurrogateConfig:
         preset = cls.PRESETS[self.size]
         for key, value in self.network.items():
             if key not in preset:
-                raise _unknown("surrogate.network", key, sorted(preset))
+                raise unknown_field("surrogate.network", key, sorted(preset))
             default = preset[key]
             path = f"surrogate.network.{key}"
             if isinstance(default, int) and not isinstance(default, bool):
@@ -375,7 +375,7 @@ class SurrogateConfig:
             if key in _TRAIN_OWNED:
                 raise ConfigError(f"surrogate.train.{key}", f"set it as {_TRAIN_OWNED[key]}")
             if key not in known:
-                raise _unknown("surrogate.train", key, known)
+                raise unknown_field("surrogate.train", key, known)
         _check_train_values("surrogate.train", train)
 
 
@@ -461,7 +461,7 @@ class ScorerConfig:
                     raise ConfigError(f"scorer.options.{key}", f"set it as {_TRAIN_OWNED[key]}")
                 train[key] = value
             else:
-                raise _unknown("scorer.options", key, known)
+                raise unknown_field("scorer.options", key, known)
         _check_train_values("scorer.options", train)
 
 
@@ -531,7 +531,7 @@ class SearchProblem:
         budget = _mapping("problem.budget", budget)
         for key in budget:
             if key not in Budget.__dataclass_fields__:
-                raise _unknown("problem.budget", key, list(Budget.__dataclass_fields__))
+                raise unknown_field("problem.budget", key, list(Budget.__dataclass_fields__))
         try:
             Budget(**budget)
         except InputError as exc:
@@ -656,7 +656,7 @@ class StrategyConfig:
         known = cls._get_param_names()
         for key in self.params:
             if key not in known:
-                raise _unknown("strategy.params", key, known)
+                raise unknown_field("strategy.params", key, known)
         try:
             return cls.from_params(self.params)
         except (InputError, TypeError) as exc:
@@ -733,7 +733,7 @@ def _verify_section(value: Any, references: Sequence[str]):
     value = _mapping("verify", value)
     for key in value:
         if key not in VerifyConfig.__dataclass_fields__:
-            raise _unknown("verify", key, list(VerifyConfig.__dataclass_fields__))
+            raise unknown_field("verify", key, list(VerifyConfig.__dataclass_fields__))
     value.setdefault("references", tuple(references))
     for key in ("seeds", "references"):
         if isinstance(value.get(key), list):
@@ -772,7 +772,7 @@ def section(cls: type, value: Any, shorthand: str | None = None):
     known = [f.name for f in fields(cls)]
     for key in value:
         if key not in known:
-            raise _unknown(path, key, known)
+            raise unknown_field(path, key, known)
     return cls(**dict(value))
 
 
@@ -876,7 +876,7 @@ class RunConfig:
         known = [f.name for f in fields(cls)]
         for key in d:
             if key not in known:
-                raise _unknown("", key, known)
+                raise unknown_field("", key, known)
         return cls(**d)
 
     def to_dict(self) -> dict[str, Any]:

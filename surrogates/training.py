@@ -260,44 +260,12 @@ def _fit(model, train, val, config, progress, checkpoint, callbacks, dev) -> dic
     fetch = _batch_reader(train, dev)
     models = sensor_models(config.sensors, train.pool.names) if config.sensors else None
     val_data = None if val.lazy else (val.flat.to(dev), val.y.to(dev))
-    n, s = len(train), len(train.pool)
-    # sites every placement holds (root-relative features: the pelvis) stay in every mask
-    always = sorted(train.pool.index(name) for name in train.required_sites)
     epochs = range(state["epoch"] + 1, config.epochs)
     bar = tqdm(epochs, desc=f"train {model.arch}", disable=not progress, leave=False)
     for epoch in bar:
         if state["stale"] >= config.patience:
             break
-        model.train()
-        order = torch.randperm(n, generator=gen)
-        # the epoch's order and masks go to the device once, not batch by batch (each copy
-        # would stall a GPU); the masks are drawn batch by batch as before, so the generator
-        # gives the same ones
-        masks = _epoch_masks(n, s, config.batch_size, gen, always) if config.any_subset else None
-        if not train.lazy:  # frame-backed windows gather on the host
-            order = order.to(dev)
-        if masks is not None:
-            masks = masks.to(dev)
-        running = torch.zeros((), dtype=metric_dtype(dev), device=dev)
-        for i in range(0, n, config.batch_size):
-            idx = order[i : i + config.batch_size]
-            x, y = fetch(idx)
-            if models is not None:  # augmentation: a fresh, seeded draw of real sensors
-                draw = np.random.default_rng([config.seed, epoch, i])
-                x = train.corrupt(x.cpu(), models, draw).to(dev)
-            if masks is not None:
-                mask = masks[i : i + config.batch_size].to(dtype=x.dtype)
-                x = x * mask[:, None, :, None]
-            with autocast(dev, config.precision):
-                loss = model.loss_per_example(x.flatten(-2), y).mean()
-            opt.zero_grad(set_to_none=True)
-            scaler.scale(loss).backward()
-            scaler.unscale_(opt)
-            torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
-            scaler.step(opt)
-            scaler.update()
-            running += loss.detach() * len(idx)
-        train_loss = float(running) / n
+        train_loss = _train_epoch(model, train, config, epoch, gen, opt, scaler, fetch, models, dev)
         val_loss = evaluate_loss(model, val, precision=config.precision, data=val_data)
         losses = {"train_loss": train_loss, "val_loss": val_loss}
         state["history"].append({"epoch": epoch, **losses})
@@ -329,6 +297,46 @@ def _fit(model, train, val, config, progress, checkpoint, callbacks, dev) -> dic
         "device": str(dev),
         "threads": torch.get_num_threads(),
     }
+
+
+def _train_epoch(model, train: Windows, config: TrainConfig, epoch: int, gen, opt, scaler,
+                 fetch, models, dev: torch.device) -> float:  # fmt: skip
+    """One pass over the training windows in a seeded order; the mean training loss.
+    ``fetch`` reads a batch (:func:`_batch_reader`, made once: it holds the windows on the
+    device), ``models`` are the sensor error models to train on (or ``None``)."""
+    n, s = len(train), len(train.pool)
+    # sites every placement holds (root-relative features: the pelvis) stay in every mask
+    always = sorted(train.pool.index(name) for name in train.required_sites)
+    model.train()
+    order = torch.randperm(n, generator=gen)
+    # the epoch's order and masks go to the device once, not batch by batch (each copy
+    # would stall a GPU); the masks are drawn batch by batch as before, so the generator
+    # gives the same ones
+    masks = _epoch_masks(n, s, config.batch_size, gen, always) if config.any_subset else None
+    if not train.lazy:  # frame-backed windows gather on the host
+        order = order.to(dev)
+    if masks is not None:
+        masks = masks.to(dev)
+    running = torch.zeros((), dtype=metric_dtype(dev), device=dev)
+    for i in range(0, n, config.batch_size):
+        idx = order[i : i + config.batch_size]
+        x, y = fetch(idx)
+        if models is not None:  # augmentation: a fresh, seeded draw of real sensors
+            draw = np.random.default_rng([config.seed, epoch, i])
+            x = train.corrupt(x.cpu(), models, draw).to(dev)
+        if masks is not None:
+            mask = masks[i : i + config.batch_size].to(dtype=x.dtype)
+            x = x * mask[:, None, :, None]
+        with autocast(dev, config.precision):
+            loss = model.loss_per_example(x.flatten(-2), y).mean()
+        opt.zero_grad(set_to_none=True)
+        scaler.scale(loss).backward()
+        scaler.unscale_(opt)
+        torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
+        scaler.step(opt)
+        scaler.update()
+        running += loss.detach() * len(idx)
+    return float(running) / n
 
 
 def _batch_reader(

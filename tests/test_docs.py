@@ -4,7 +4,6 @@ machine that wrote it, or caught by a .gitignore pattern, is a dead link for eve
 from __future__ import annotations
 
 import re
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -105,13 +104,6 @@ def test_the_docs_build_strictly_with_the_generated_reference(site):
     assert "imuopt select" in (site / "cli.html").read_text()
 
 
-def _chromedriver() -> str | None:
-    for path in ("/usr/bin/chromedriver", shutil.which("chromedriver")):
-        if path and Path(path).exists():
-            return path
-    return None
-
-
 @pytest.fixture(scope="module")
 def served(site):
     """The built site on a loopback HTTP server of the test's own."""
@@ -137,21 +129,16 @@ PAGES = ["index.html", "getting-started.html", "results/sim_to_real.html"]
 
 
 def test_the_site_loads_in_a_real_browser(served):
-    driver_path = _chromedriver()
-    if driver_path is None or shutil.which("chromium") is None:
-        pytest.skip("needs Debian's chromium and chromium-driver (.ci/run installs them)")
     from urllib.error import HTTPError
     from urllib.request import urlopen
 
-    from selenium import webdriver
-    from selenium.webdriver.chrome.service import Service
+    from placement.core.errors import InputError
+    from placement.deploy.sheet import headless_chromium
 
-    options = webdriver.ChromeOptions()
-    options.binary_location = shutil.which("chromium")
-    for arg in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage"):
-        options.add_argument(arg)
-    options.set_capability("goog:loggingPrefs", {"browser": "ALL"})
-    driver = webdriver.Chrome(service=Service(driver_path), options=options)
+    try:
+        driver = headless_chromium()
+    except InputError as exc:
+        pytest.skip(f"{exc} (.ci/run installs them)")
     problems, checked = [], set()
     try:
         for page in PAGES:

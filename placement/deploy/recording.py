@@ -32,6 +32,26 @@ from placement.core.errors import InputError
 MAX_GAP_S = 0.25
 
 
+#: each convention's choices (the first is the default) and its command-line help
+CONVENTION_CHOICES: dict[str, tuple[tuple[str, ...], str]] = {
+    "quat_order": (("wxyz", "xyzw"), "quaternion component order (default wxyz: scalar first)"),
+    "acc_units": (("m/s2", "g"), "acceleration units (default m/s2)"),
+    "acc_frame": (("sensor", "global"),
+                  "acceleration in the sensor's frame (default) or the global one"),
+    "gravity": (("included", "removed"),
+                "gravity in the acceleration, as an accelerometer reads it (default)"),
+    "up": (("z", "y"), "the recording's vertical axis (default z)"),
+}  # fmt: skip
+
+
+def add_convention_options(parser) -> None:
+    """``--quat-order``, ``--acc-units``, ``--acc-frame``, ``--gravity``, ``--up`` on an
+    argparse parser; :meth:`Conventions.from_args` reads them back."""
+    for name, (allowed, help_) in CONVENTION_CHOICES.items():
+        parser.add_argument(f"--{name.replace('_', '-')}", choices=list(allowed),
+                            default=allowed[0], help=help_)  # fmt: skip
+
+
 @dataclass(frozen=True)
 class Conventions:
     """What a recording's numbers mean.
@@ -58,12 +78,14 @@ class Conventions:
     up: str = "z"
 
     def __post_init__(self) -> None:
-        choices = {"quat_order": ("wxyz", "xyzw"), "acc_units": ("m/s2", "g"),
-                   "acc_frame": ("sensor", "global"), "gravity": ("included", "removed"),
-                   "up": ("z", "y")}  # fmt: skip
-        for name, allowed in choices.items():
+        for name, (allowed, _) in CONVENTION_CHOICES.items():
             if getattr(self, name) not in allowed:
                 raise InputError(f"--{name.replace('_', '-')} must be one of {', '.join(allowed)}")
+
+    @classmethod
+    def from_args(cls, args: Any) -> Conventions:
+        """From the options :func:`add_convention_options` added."""
+        return cls(**{name: getattr(args, name) for name in CONVENTION_CHOICES})
 
     @property
     def up_vector(self) -> np.ndarray:
@@ -124,7 +146,7 @@ def read_samples(path: str | Path) -> dict[str, dict[str, np.ndarray]]:
     return out
 
 
-def _rotations(quat: np.ndarray, order: str) -> Rotation:
+def quat_rotations(quat: np.ndarray, order: str) -> Rotation:
     q = quat if order == "xyzw" else quat[..., [1, 2, 3, 0]]  # scipy: scalar last
     return Rotation.from_quat(q)
 
@@ -204,7 +226,7 @@ def _check_up(name, quat, acc, conv: Conventions, path) -> None:
         return
     other = "xyzw" if conv.quat_order == "wxyz" else "wxyz"
     off = {
-        o: _angle_from_up(_rotations(quat, o).apply(acc), conv.up_vector)
+        o: _angle_from_up(quat_rotations(quat, o).apply(acc), conv.up_vector)
         for o in (conv.quat_order, other)
     }
     if off[conv.quat_order] <= 20.0:
@@ -247,7 +269,7 @@ def read_recording(path, sites: tuple[str, ...], fps: float, conv: Conventions) 
     ori, acc, notes = [], [], []
     for name in sites:
         s = samples[name]
-        rot = Slerp(s["time"], _rotations(s["quat"] / np.linalg.norm(s["quat"], axis=-1,
+        rot = Slerp(s["time"], quat_rotations(s["quat"] / np.linalg.norm(s["quat"], axis=-1,
                                                                     keepdims=True),
                                           conv.quat_order))(grid)  # fmt: skip
         a = np.stack([np.interp(grid, s["time"], s["acc"][:, k]) for k in range(3)], -1)

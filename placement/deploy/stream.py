@@ -24,7 +24,7 @@ from placement.core.errors import InputError
 from placement.deploy.bundle import Bundle
 from placement.deploy.calibration import Calibration
 from placement.deploy.predict import Runner, features, torch_runner
-from placement.deploy.recording import Conventions, Recording, _rotations
+from placement.deploy.recording import Conventions, Recording, quat_rotations
 
 
 class PoseStream:
@@ -115,7 +115,7 @@ class PoseStream:
         if name in self._last and t <= self._last[name][0]:
             raise InputError(f"sensor {name}: timestamp {t} is not after its previous one")
         acc = acc * (GRAVITY if self.conv.acc_units == "g" else 1.0)
-        rot = _rotations(quat / np.linalg.norm(quat), self.conv.quat_order)
+        rot = quat_rotations(quat / np.linalg.norm(quat), self.conv.quat_order)
         if self.conv.acc_frame == "sensor":
             acc = rot.apply(acc)
         if self.conv.gravity == "included":
