@@ -49,6 +49,7 @@ nav:
       - Verify a placement: howto/verify.md
       - Run a benchmark: howto/benchmarks.md
       - Train and export the pose model: howto/deploy.md
+      - Run it on a cluster: howto/cluster.md
       - Write a strategy plug-in: howto/strategy-plugin.md
   - Reference:
       - Run files: run-files.md

@@ -251,6 +251,11 @@ class BenchmarkConfig:
         Sites every search and random reference holds (the pelvis for root-relative entries).
     device : str
         Where it trains and scores (``"auto"``, ``"cpu"``, ``"cuda"``); not part of the digest.
+    executor : str
+        Where the validation retrainings run (:mod:`placement.executors`: ``"local"``,
+        ``"dask://HOST:PORT"``, ``"submitit:FOLDER"``); not part of the digest.
+    jobs : int
+        Local worker processes for the validation retrainings (1: one after another, here).
     """
 
     name: str
@@ -271,6 +276,8 @@ class BenchmarkConfig:
     site_cost: dict[str, float] = field(default_factory=dict)
     required: list[str] = field(default_factory=list)
     device: str = "auto"
+    executor: str = "local"
+    jobs: int = 1
 
     def __post_init__(self) -> None:
         if not self.datasets:
@@ -297,10 +304,12 @@ class BenchmarkConfig:
             )
         try:
             ScorerConfig("retrain", options=self.retrain)
-            ComputeConfig(device=self.device)
+            ComputeConfig(device=self.device, executor=self.executor)
         except ConfigError as exc:
             field_ = exc.field.replace("scorer.options", "retrain").replace("compute.", "")
             raise ConfigError(field_, exc.problem) from None
+        if isinstance(self.jobs, bool) or not isinstance(self.jobs, int) or self.jobs < 1:
+            raise ConfigError("jobs", f"must be a positive integer; got {self.jobs!r}")
         self._check_required()
 
     def _check_required(self) -> None:
@@ -370,7 +379,8 @@ class BenchmarkConfig:
         finished run still resumes)."""
         d = {f.name: getattr(self, f.name) for f in fields(self)}
         d.pop("name")
-        d.pop("device")
+        for where in ("device", "executor", "jobs"):  # where it runs, not what it computes
+            d.pop(where)
         d["datasets"] = [e._legacy() for e in self.datasets]
         d["strategies"] = [strategy_name(s) for s in self.strategies]
         d["strategy_params"] = {

@@ -26,10 +26,12 @@ from tqdm.auto import tqdm
 
 import placement
 from placement.api import load_data, split_data
+from placement.compute import usable_cores
 from placement.core.candidates import Candidate
 from placement.core.constraints import Constraints
 from placement.core.io import atomic_write_text, json_default
 from placement.data.windows import Windows
+from placement.executors import is_local, run_jobs
 from placement.metrics import per_window_errors
 from placement.scorers import MaskedScorer
 from placement.scorers.retrain import RetrainScorer
@@ -305,58 +307,66 @@ def _validate(
     for label, sites in refs.items():
         placements.setdefault(tuple(sites), set()).add(label)
     params = config.surrogate_params.get(arch, {})
-    jobs = [(p, s) for p in sorted(placements) for s in config.validation_seeds]
-    for sites, vseed in tqdm(
-        jobs, desc=f"validate {ds.name}/{arch}", disable=not progress, leave=False
-    ):
-        rid = run_id(
-            "validate",
-            {
-                **common,
-                "sites": list(sites),
-                "seed": vseed,
-                "retrain": config.retrain,
-                "params": params,
-            },
-        )
-        if store.has(rid):
-            counts["skipped"] += 1
-            continue
-        fields = {"device": config.device, **config.retrain, "seed": vseed}
-        if ds.train_sensors is not None:
-            fields["sensors"] = ds.train_sensors
-        tcfg = TrainConfig(**fields)
-        model = build_surrogate(arch, len(sites), seed=vseed, size=config.size, **params)
-        info = fit(model, train_w.with_sites(sites), val_w.with_sites(sites), tcfg, progress=False)
-        test = test_w.with_sites(sites)
-        groups = {g: group_windows(test, ds, m) for g, m in ds.groups.items()}
-        if real_w is not None:
-            groups["real"] = real_w.with_sites(sites)
-        metrics, errors = {}, {}
-        for g, w in groups.items():
-            per = per_window_errors(predict_batched(model, w.flat), w.y, fps=w.fps)
-            metrics[g] = {m: float(v.mean()) for m, v in per.items()}
-            # per-window errors and their sequences make paired comparisons possible
-            errors[g] = {m: [round(float(x), 5) for x in per[m]] for m in PAIRED_METRICS}
-            errors[g]["sequence"] = w.sequences.tolist()
-        store.put(
-            rid,
-            {
-                **_base("validate", common),
-                "sites": list(sites),
-                "seed": vseed,
-                "labels": sorted(placements[sites]),
-                "metrics": metrics,
-                "errors": errors,
-                "history": info["history"],
-                "n_sensors": len(sites),
-                "site_cost": Constraints(site_cost=config.site_cost).cost(sites),
-                "n_params": model.n_parameters,
-                "latency_ms_per_frame": latency_ms_per_frame(model, len(sites), config.window),
-                "train_seconds": info["seconds"],
-            },
-        )
+    pending = []
+    for sites in sorted(placements):
+        for vseed in config.validation_seeds:
+            rid = run_id("validate", {**common, "sites": list(sites), "seed": vseed,
+                                      "retrain": config.retrain, "params": params})  # fmt: skip
+            if store.has(rid):
+                counts["skipped"] += 1
+            else:
+                pending.append((rid, sites, vseed))
+    # independent retrainings: on the grid's executor, each stored as it comes back
+    local = is_local(config.executor)
+    threads = 1 if not local else max(1, usable_cores() // config.jobs) if config.jobs > 1 else None
+    jobs = [
+        (config, ds, arch, sites, vseed, threads, train_w, val_w, test_w, real_w)
+        for _, sites, vseed in pending
+    ]
+    done = run_jobs(_validate_job, jobs, executor=config.executor, n_jobs=config.jobs)
+    bar = tqdm(total=len(jobs), desc=f"validate {ds.name}/{arch}", disable=not progress,
+               leave=False)  # fmt: skip
+    for (rid, sites, vseed), record in zip(pending, done):
+        store.put(rid, {**_base("validate", common), "sites": list(sites), "seed": vseed,
+                        "labels": sorted(placements[sites]), **record})  # fmt: skip
         counts["done"] += 1
+        bar.update()
+    bar.close()
+
+
+def _validate_job(config, ds, arch, sites, vseed, threads, train_w, val_w, test_w, real_w):
+    """One validation retraining: the placement ``sites`` trained with seed ``vseed`` and
+    tested per group; the fields of its record (run by :func:`placement.executors.run_jobs`)."""
+    params = config.surrogate_params.get(arch, {})
+    fields = {"device": config.device, **config.retrain, "seed": vseed}
+    if threads is not None:
+        fields["threads"] = threads
+    if ds.train_sensors is not None:
+        fields["sensors"] = ds.train_sensors
+    tcfg = TrainConfig(**fields)
+    model = build_surrogate(arch, len(sites), seed=vseed, size=config.size, **params)
+    info = fit(model, train_w.with_sites(sites), val_w.with_sites(sites), tcfg, progress=False)
+    test = test_w.with_sites(sites)
+    groups = {g: group_windows(test, ds, m) for g, m in ds.groups.items()}
+    if real_w is not None:
+        groups["real"] = real_w.with_sites(sites)
+    metrics, errors = {}, {}
+    for g, w in groups.items():
+        per = per_window_errors(predict_batched(model, w.flat), w.y, fps=w.fps)
+        metrics[g] = {m: float(v.mean()) for m, v in per.items()}
+        # per-window errors and their sequences make paired comparisons possible
+        errors[g] = {m: [round(float(x), 5) for x in per[m]] for m in PAIRED_METRICS}
+        errors[g]["sequence"] = w.sequences.tolist()
+    return {
+        "metrics": metrics,
+        "errors": errors,
+        "history": info["history"],
+        "n_sensors": len(sites),
+        "site_cost": Constraints(site_cost=config.site_cost).cost(sites),
+        "n_params": model.n_parameters,
+        "latency_ms_per_frame": latency_ms_per_frame(model, len(sites), config.window),
+        "train_seconds": info["seconds"],
+    }
 
 
 def _fidelity(config, store, pool, train_w, val_w, arch, model, common, cache, counts, progress):

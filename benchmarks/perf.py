@@ -32,6 +32,12 @@ Sections (each row: the figure, its baseline, the ratio):
    ONNX Runtime against PyTorch eager on the CPU, frames/s over 8 windows and the latency of
    one 64-frame window, with one thread and every usable core, both architectures (small
    and, in the full form, paper sizes).
+8. **Streaming**: :class:`placement.deploy.stream.PoseStream` end to end on one core (each
+   frame's readings calibrated, featurised and posed through ONNX Runtime), poses/s at hops
+   1, 2, 4 and 8 against hop 1, the longest wait held at half the window.
+9. **Executors** (:mod:`placement.executors`): the per-job overhead of a Dask cluster against
+   local worker processes, and a verification's retrain rung (four trainings) in two local
+   workers and on two Dask workers against one after another.
 
 ``--quick`` (under 3 minutes on 2 cores) uses the quick benchmark's data and network, a
 12-site pool for the strategy timings and fewer repetitions; the full form uses the main job's
@@ -46,6 +52,7 @@ import multiprocessing as mp
 import platform
 import time
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -765,6 +772,113 @@ def _export_rows(table, model, path, session_of, label, n, secs) -> None:
               "ms", "PyTorch eager", eager_1, higher=False)  # fmt: skip
 
 
+# -- 8. streaming ------------------------------------------------------------------------------
+
+#: the main job's six sites, a 64-frame window at 60 Hz
+STREAM_SITES = ("left_hip", "right_hip", "left_shoulder", "right_shoulder", "left_wrist",
+                "left_hand")  # fmt: skip
+
+
+def streaming(table: Table, quick: bool) -> None:
+    """``PoseStream`` end to end on one core (readings pushed one frame at a time, calibrated,
+    featurised, posed by ONNX Runtime with one thread): poses/s at hops 1 to 8 against hop 1,
+    each with its longest wait held at half the window (latency + hop - 1 = 32 frames)."""
+    import tempfile
+
+    from placement.core.sites import SMPL_SITES
+    from placement.deploy.bundle import Bundle, mounting
+    from placement.deploy.calibration import Calibration
+    from placement.deploy.export import write_onnx
+    from placement.deploy.predict import onnx_runner
+    from placement.deploy.stream import PoseStream
+    from surrogates.model import build_surrogate
+
+    sites, window = STREAM_SITES, 64
+    frames = 120 if quick else 480
+    rng = np.random.default_rng(0)
+    quats = Rotation.random(frames * len(sites), random_state=0).as_quat()
+    quats = quats.reshape(frames, len(sites), 4)
+    accs = rng.normal(0.0, 2.0, (frames, len(sites), 3))
+    eye = np.eye(3).tolist()
+    cal = Calibration(list(sites), eye, [eye] * len(sites), [[0.0] * 3] * len(sites))
+    with tempfile.TemporaryDirectory() as folder, compute.torch_threads(1):
+        for size in ("small",) if quick else ("small", "paper"):
+            model = build_surrogate("transformer", len(sites), size=size).eval()
+            bundle = Bundle(model, sites, mounting(SMPL_SITES, sites), "global", 60.0, window,
+                            "per_window", {}, {}, {})  # fmt: skip
+            path = Path(folder) / f"{size}.onnx"
+            write_onnx(model, torch.randn(2, window, len(sites) * 12), path)
+            per_s = {}
+            for hop in (1, 2, 4, 8):
+                run = onnx_runner(path, threads=1)
+                stream = PoseStream(bundle, cal, latency=window // 2 - hop + 1, hop=hop,
+                                    runner=run)  # fmt: skip
+                for i in range(window):  # fill the window first: the steady state is timed
+                    stream.push(i / 60, dict(zip(sites, zip(quats[i], accs[i]))))
+                made, start = 0, time.perf_counter()
+                for i in range(window, frames):
+                    made += len(stream.push(i / 60, dict(zip(sites, zip(quats[i], accs[i])))))
+                per_s[hop] = made / (time.perf_counter() - start)
+                lat, wait = stream.latency, stream.latency_s * 1000
+                label = (f"Transformer {size}, 1 core, hop {hop} (latency {lat}..{lat + hop - 1}"
+                         f" frames, at most {wait:.0f} ms): poses/s")  # fmt: skip
+                table.add("streaming", label, per_s[hop], "/s", "hop 1", per_s[1])
+
+
+# -- 9. executors ------------------------------------------------------------------------------
+
+
+def _noop(i: int) -> int:
+    return i
+
+
+def executors(table: Table, quick: bool) -> None:
+    """Per-job overhead of the local and Dask executors (jobs that return at once), and a
+    verification's retrain rung (four 6-site trainings) one after another, in two local
+    worker processes and on two Dask workers (one thread each, TCP on loopback)."""
+    from distributed import LocalCluster
+
+    from placement.executors import run_jobs
+    from placement.scorers.retrain import RetrainScorer
+
+    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                           dashboard_address=None)  # fmt: skip
+    dask = "dask://" + cluster.scheduler_address.removeprefix("tcp://")
+    try:
+        n = 40
+        for executor in ("local", dask):  # start the workers: the overhead is per job
+            list(run_jobs(_noop, [(i,) for i in range(4)], executor=executor, n_jobs=2))
+        _, local_s = timed(lambda: list(run_jobs(_noop, [(i,) for i in range(n)], n_jobs=2)))
+        _, dask_s = timed(lambda: list(run_jobs(_noop, [(i,) for i in range(n)], executor=dask)))
+        table.add("executors", "per-job overhead, Dask (2 workers)", dask_s / n * 1000, "ms",
+                  "local worker processes (2)", local_s / n * 1000, higher=False)  # fmt: skip
+        data = {"params": DATA} if quick else None
+        wb = prepare(data, {"network": NET, "train": {"epochs": 1}},
+                     compute={"progress": False, "cache_dir": ""})  # fmt: skip
+        rng = np.random.default_rng(0)
+        pool = wb.scorer.pool
+        cands = [Candidate.from_sites(pool, rng.choice(pool.names, 6, replace=False).tolist())
+                 for _ in range(4)]  # fmt: skip
+        epochs = 1 if quick else 3
+        secs = {}
+        for label, kw in (("one after another", {"n_jobs": 1}), ("2 local", {"n_jobs": 2}),
+                          ("2 Dask", {"executor": dask})):  # fmt: skip
+            setup = replace(wb.setup, cache_dir="", **({"executor": kw.pop("executor")}
+                                                        if "executor" in kw else {}))  # fmt: skip
+            scorer = RetrainScorer.from_setup(setup, epochs=epochs, **kw)
+            _, secs[label] = timed(lambda scorer=scorer: scorer.score(cands))
+        for label in ("2 local", "2 Dask"):
+            table.add("executors", f"retrain rung, 4 trainings of {epochs} epochs: {label} "
+                      "workers", secs[label], "s", "one after another", secs["one after another"],
+                      higher=False)  # fmt: skip
+    finally:
+        cluster.close()
+
+
+SECTIONS = ["scoring", "strategies", "synthesis", "training", "load", "store", "export",
+            "streaming", "executors"]  # fmt: skip
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--quick", action="store_true", help="the under-3-minute form")
@@ -773,8 +887,8 @@ def main(argv=None) -> int:
     p.add_argument(
         "--sections",
         nargs="+",
-        default=["scoring", "strategies", "synthesis", "training", "load", "store", "export"],
-        choices=["scoring", "strategies", "synthesis", "training", "load", "store", "export"],
+        default=SECTIONS,
+        choices=SECTIONS,
     )
     p.add_argument("--cache-dir", default=None, help="trained-model cache ('' disables)")
     args = p.parse_args(argv)
@@ -805,6 +919,10 @@ def main(argv=None) -> int:
         window_store(table, args.quick, device)
     if "export" in args.sections:
         export(table, args.quick)
+    if "streaming" in args.sections:
+        streaming(table, args.quick)
+    if "executors" in args.sections:
+        executors(table, args.quick)
     seconds = time.perf_counter() - start
     print(f"\n{seconds:.0f} s in all")
     out = Path(args.out)

@@ -2,7 +2,7 @@
 and latency.
 
     python examples/live_replay.py BUNDLE RECORDING.csv --calibration calibration.json \
-        [--onnx model.onnx] [--latency FRAMES] [--speed 1.0] [conventions as for imuopt]
+        [--onnx model.onnx] [--latency FRAMES] [--hop N] [--speed 1.0] [conventions as for imuopt]
 
 Samples are pushed in time order, one timestamp at a time, waiting between them so that the
 replay runs at ``--speed`` times real time (0: as fast as it can, to measure throughput).
@@ -28,7 +28,7 @@ def replay(args: argparse.Namespace) -> dict[str, float]:
     conv = Conventions.from_args(args)
     runner = onnx_runner(args.onnx) if args.onnx else None
     stream = PoseStream(bundle, Calibration.load(args.calibration), latency=args.latency,
-                        conventions=conv, runner=runner)  # fmt: skip
+                        hop=args.hop, conventions=conv, runner=runner)  # fmt: skip
     samples = read_samples(args.recording)
     events = sorted((float(t), name, i) for name, s in samples.items()
                     for i, t in enumerate(s["time"]))  # fmt: skip
@@ -55,6 +55,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--calibration", required=True)
     p.add_argument("--onnx", help="run this exported model with ONNX Runtime")
     p.add_argument("--latency", type=int, help="frames after a frame before it is posed")
+    p.add_argument("--hop", type=int, default=1, help="frames posed per model run (default 1)")
     p.add_argument("--speed", type=float, default=1.0, help="times real time (0: unthrottled)")
     add_convention_options(p)
     r = replay(p.parse_args(argv))

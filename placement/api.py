@@ -268,6 +268,7 @@ def _prepare_loaded(
         precision=compute.precision,
         sensors=data.sensors,
         draws=data.draws,
+        executor=compute.executor,
     )
     the_scorer = registry.load("scorer", scorer.kind).from_setup(setup, **scorer.options)
     model = getattr(the_scorer, "model", None)

@@ -55,6 +55,8 @@ FLAG_FIELDS = {
     "precision": "compute.precision",
     "threads": "compute.threads",
     "cache_dir": "compute.cache_dir",
+    "executor": "compute.executor",
+    "storage": "strategy.params.storage",
     "verify": "verify.n",
 }
 
@@ -267,18 +269,20 @@ def _cmd_convert(args: argparse.Namespace) -> int:
 
 
 def _cmd_benchmark(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
     from benchmarks.config import load_config
     from benchmarks.harness import run_benchmark
     from benchmarks.report import write_results
 
     config = load_config(args.config)
     if args.device not in (None, "auto"):
-        from dataclasses import replace
-
         from placement.compute import resolve_device
 
         resolve_device(args.device)  # refused before the grid starts
         config = replace(config, device=args.device)
+    if args.executor is not None:
+        config = replace(config, executor=args.executor)
     out = str(_writable_folder(args.out or f"results/{config.name}"))
     run_benchmark(config, out, progress=not args.quiet)
     paths = write_results(out)
@@ -310,11 +314,11 @@ def _cmd_train(args: argparse.Namespace) -> int:
     train = {k: v for k, v in pairs if v is not None}
     out = _writable_folder(args.out)
     bundle = train_bundle(sites, config, architecture=args.surrogate, size=args.size,
-                          train=train, progress=not args.quiet)  # fmt: skip
+                          train=train, causal=args.causal, progress=not args.quiet)  # fmt: skip
     bundle.save(out)
     t = bundle.test
     e = t["loc_rot_err"]
-    print(f"sites: {', '.join(bundle.sites)}")
+    print(f"sites: {', '.join(bundle.sites)}" + (" (causal model)" if bundle.causal else ""))
     print(
         f"held-out test ({t['windows']} windows, {len(t['subjects'])} subjects): loc_rot_err "
         f"{e['mean']:.2f}° [{e['low']:.2f}, {e['high']:.2f}] (95 % CI over sequences)"
@@ -361,6 +365,8 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     if Path(args.out).is_dir():
         raise InputError(f"--out {args.out!r} is a folder; name the calibration file")
     tpose = read_recording(args.tpose, bundle.sites, bundle.fps, conv)
+    if args.reset_heading is not None:
+        return _heading_reset(args, bundle, tpose)
     reference = None
     if args.reference is not None:
         names = tuple(read_samples(args.reference))
@@ -373,6 +379,18 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     for note in tpose.notes:
         print(f"note: {note}")
     print(f"wrote {cal.save(args.out)} ({len(cal.sites)} sensors, from a held {cal.pose})")
+    return 0
+
+
+def _heading_reset(args: argparse.Namespace, bundle, standing) -> int:
+    from placement.deploy.calibration import Calibration, reset_heading
+    from placement.deploy.predict import rest_orientations
+
+    joints = [m["joint"] for m in bundle.mounting]
+    cal = Calibration.load(args.reset_heading)
+    cal, turned = reset_heading(cal, standing, rest_orientations(bundle), joints)
+    print(f"wrote {cal.save(args.out)}: the heading of {args.reset_heading} turned by "
+          f"{turned:+.1f}° (mountings kept)")  # fmt: skip
     return 0
 
 
@@ -454,6 +472,15 @@ def _int(text: str) -> int:
         return int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"must be an integer; got {text!r}") from None
+
+
+def _add_executor_option(p: argparse.ArgumentParser) -> None:
+    from placement.executors import HELP
+
+    p.add_argument(
+        "--executor",
+        help=f"where batches of trainings run: {HELP} (default local; docs/howto/cluster.md)",
+    )
 
 
 def _add_compute_options(p: argparse.ArgumentParser) -> None:
@@ -538,6 +565,13 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--cache-dir", help="trained-model cache ('' disables)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     _add_compute_options(p)
+    _add_executor_option(p)
+    p.add_argument(
+        "--storage",
+        metavar="URL",
+        help="the Optuna strategy's shared study: postgresql://USER@HOST/DB (workers on many "
+        "machines; a dead worker's trial is retried) or journal:PATH (one filesystem)",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -586,9 +620,15 @@ def _add_deploy_commands(sub) -> None:
     tr.add_argument("--sites", nargs="+", help="the placement (default: the selection's)")
     tr.add_argument("--surrogate", help="architecture (default: the run's)")
     tr.add_argument("--size", choices=["small", "paper"], help="network size (default: the run's)")
-    tr.add_argument("--epochs", type=int, help="training epochs (default 40, patience 5)")
+    tr.add_argument("--epochs", type=int, help="training epochs (default 60, patience 10)")
     tr.add_argument(
         "--train-sensors", metavar="SPEC", help="train on a sensor profile's errors, e.g. xsens"
+    )
+    tr.add_argument(
+        "--causal",
+        action="store_true",
+        help="a causal model: each pose from its frame and earlier ones only, for live use "
+        "with no latency (docs/howto/deploy.md: its accuracy cost)",
     )
     tr.add_argument("--out", default="bundle", help="the bundle folder to write (default bundle)")
     tr.add_argument("--quiet", action="store_true", help="no progress bars")
@@ -603,10 +643,20 @@ def _add_deploy_commands(sub) -> None:
 
     ca = sub.add_parser("calibrate", help="calibrate real sensors from a held T- or N-pose")
     ca.add_argument("bundle", help="the bundle the sensors feed")
-    ca.add_argument("tpose", help="a recording of every sensor in the pose, held still")
+    ca.add_argument(
+        "tpose",
+        help="a recording of every sensor in the pose (with --reset-heading: standing, "
+        "facing forward), held still",
+    )
     ca.add_argument("--reference", help="one sensor held along the body's axes (x left, y up, "
                     "z forward): the heading")  # fmt: skip
     ca.add_argument("--out", default="calibration.json", help="default calibration.json")
+    ca.add_argument(
+        "--reset-heading",
+        metavar="CALIBRATION",
+        help="instead of calibrating anew: keep CALIBRATION's mountings and turn its heading "
+        "so that the subject of the recording (standing still, facing forward) faces forward",
+    )
     ca.add_argument(
         "--pose",
         choices=["tpose", "npose"],
@@ -678,6 +728,7 @@ def _add_other_commands(sub) -> None:
     bm.add_argument("--out", help="results folder (default results/NAME)")
     bm.add_argument("--quiet", action="store_true", help="no progress bars")
     _add_compute_options(bm)
+    _add_executor_option(bm)
     bm.set_defaults(func=_cmd_benchmark)
 
     rp = sub.add_parser("report", help="per-group placement report of a benchmark")

@@ -682,6 +682,10 @@ class ComputeConfig:
         none).
     progress : bool
         Progress bars.
+    executor : str
+        Where batches of independent trainings run (a verification's retrains, the retrain
+        scorer's candidates): ``"local"`` (worker processes here), ``"dask://HOST:PORT"`` (a
+        Dask scheduler) or ``"submitit:FOLDER"`` (Slurm; docs/howto/cluster.md).
     """
 
     SECTION: ClassVar[str] = "compute"
@@ -691,6 +695,7 @@ class ComputeConfig:
     threads: Any = None
     cache_dir: str | None = None
     progress: bool = True
+    executor: str = "local"
 
     def __post_init__(self) -> None:
         from placement.compute import check_precision, resolve_device, resolve_threads
@@ -718,6 +723,12 @@ class ComputeConfig:
             _reraise("compute.cache_dir", exc)
         if not isinstance(self.progress, bool):
             raise ConfigError("compute.progress", f"must be true or false; got {self.progress!r}")
+        from placement.executors import check_executor
+
+        try:
+            check_executor(self.executor)
+        except InputError as exc:
+            _reraise("compute.executor", exc)
 
 
 def _verify_section(value: Any, references: Sequence[str]):

@@ -12,6 +12,7 @@ trial is a new placement.
 from __future__ import annotations
 
 import os
+import warnings
 from collections.abc import Callable, Sequence
 from math import comb
 from pathlib import Path
@@ -27,10 +28,17 @@ from .base import SearchContext, SearchResult, Strategy, check_positive_int
 SAMPLERS = ("tpe", "random", "qmc", "gp", "nsgaii")
 
 
-def make_storage(storage: str | None):
+#: seconds between a running trial's heartbeats in an RDB storage; a trial silent for
+#: GRACE_BEATS of them belongs to a dead worker and is failed, then retried
+HEARTBEAT_S, GRACE_BEATS = 10.0, 3
+
+
+def make_storage(storage: str | None, heartbeat: float = HEARTBEAT_S):
     """``None``: in memory; ``journal:PATH`` or a ``.log``/``.journal`` path: a journal file
-    (safe for several processes); anything else: an RDB URL (``sqlite:///f.db``,
-    ``postgresql://...``)."""
+    (safe for several processes on one filesystem); anything else: an RDB URL
+    (``postgresql://user@host/db``, ``sqlite:///f.db``) with heartbeats, so that a trial whose
+    worker died is failed after ``GRACE_BEATS`` missed beats and run again
+    (:class:`optuna.storages.RetryHeartbeatStaleTrialCallback`, up to 3 retries)."""
     if storage is None:
         return None
     if storage.startswith("journal:") or storage.endswith((".log", ".journal")):
@@ -40,7 +48,28 @@ def make_storage(storage: str | None):
         path = storage.removeprefix("journal:")
         Path(path).parent.mkdir(parents=True, exist_ok=True)
         return JournalStorage(JournalFileBackend(path))
-    return storage
+    from optuna.storages import RDBStorage
+
+    beats = {"heartbeat_interval": max(1, round(heartbeat)),
+             "grace_period": max(2, round(GRACE_BEATS * heartbeat))}  # fmt: skip
+    try:
+        with warnings.catch_warnings():  # heartbeats are marked experimental by Optuna
+            warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+            try:  # Optuna >= 4.9 names the retry after stale heartbeats
+                from optuna.storages import RetryHeartbeatStaleTrialCallback
+
+                retry = {"heartbeat_stale_trial_callback": RetryHeartbeatStaleTrialCallback(3)}
+            except ImportError:
+                from optuna.storages import RetryFailedTrialCallback
+
+                retry = {"failed_trial_callback": RetryFailedTrialCallback(3)}
+            return RDBStorage(storage, **beats, **retry)
+    except ImportError as exc:  # the URL's database driver
+        raise InputError(f"storage {storage.split(':')[0]}: {exc} (PostgreSQL: pip install "
+                         f"'imuoptimize[cluster]')") from None  # fmt: skip
+    except Exception as exc:  # SQLAlchemy's many kinds: a bad URL, no server there
+        raise InputError(f"cannot open the Optuna storage {storage!r}: "
+                         f"{type(exc).__name__}: {str(exc).splitlines()[0]}") from None  # fmt: skip
 
 
 def make_sampler(name: str, seed: int):
@@ -105,6 +134,9 @@ class OptunaStrategy(Strategy):
     worker : int
         Index of this process among several sharing one study: it offsets the sampler's seed
         so the workers do not propose the same placements in lock-step.
+    heartbeat : float
+        Seconds between a running trial's heartbeats in an RDB storage (a trial that misses
+        three is a dead worker's and is retried).
     """
 
     name = "optuna"
@@ -122,6 +154,7 @@ class OptunaStrategy(Strategy):
         multi_objective: str | None = None,
         callbacks: Sequence[Callable] = (),
         worker: int = 0,
+        heartbeat: float = HEARTBEAT_S,
     ):
         self.n_trials = n_trials
         self.max_trials = max_trials
@@ -132,6 +165,7 @@ class OptunaStrategy(Strategy):
         self.multi_objective = multi_objective
         self.callbacks = callbacks
         self.worker = worker
+        self.heartbeat = heartbeat
 
     def check_params(self) -> None:
         check_positive_int(self.n_trials, "n_trials")
@@ -147,6 +181,13 @@ class OptunaStrategy(Strategy):
             raise InputError(f"worker must be a non-negative integer; got {self.worker!r}")
         if not all(callable(cb) for cb in self.callbacks):
             raise InputError("callbacks must be callables (cb(study, trial))")
+        if (
+            isinstance(self.heartbeat, bool)
+            or not isinstance(self.heartbeat, (int, float))
+            or not (self.heartbeat >= 1)
+        ):
+            raise InputError(f"heartbeat must be a number of seconds, 1 or more; got "
+                             f"{self.heartbeat!r}")  # fmt: skip
 
     @property
     def sampler_name(self) -> str:
@@ -183,7 +224,7 @@ class OptunaStrategy(Strategy):
         k_min = max(1, len(c.required))
         study = optuna.create_study(
             study_name=self.study_name or self._default_study_name(ctx),
-            storage=make_storage(self.storage),
+            storage=make_storage(self.storage, self.heartbeat),
             sampler=make_sampler(self.sampler_name, ctx.seed + 7919 * self.worker),
             directions=["minimize", "minimize"] if multi else ["minimize"],
             load_if_exists=True,

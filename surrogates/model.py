@@ -46,6 +46,10 @@ class PoseSurrogate(nn.Module):
     any_subset : bool
         Whether the model is given the site-presence indicator (train it with random site
         masks: :class:`surrogates.training.TrainConfig` ``any_subset=True``).
+    causal : bool
+        Whether a frame's pose may depend only on it and earlier frames (live use; the
+        search's surrogates are bidirectional).  An architecture that cannot be causal
+        refuses it.
     **overrides
         Any network hyper-parameter of the preset.
     """
@@ -53,10 +57,20 @@ class PoseSurrogate(nn.Module):
     arch: ClassVar[str] = ""
     PRESETS: ClassVar[dict[str, dict[str, Any]]] = {}
 
+    #: whether :meth:`build` takes ``causal=True``
+    CAUSAL: ClassVar[bool] = False
+
     def __init__(
-        self, n_sites: int, size: str = "small", any_subset: bool = False, **overrides: Any
+        self,
+        n_sites: int,
+        size: str = "small",
+        any_subset: bool = False,
+        causal: bool = False,
+        **overrides: Any,
     ):
         super().__init__()
+        if causal and not self.CAUSAL:
+            raise IncompatibleError(f"the {self.arch} surrogate has no causal form")
         if size not in self.PRESETS:
             raise InputError(f"unknown size {size!r} for {self.arch}; sizes: {list(self.PRESETS)}")
         unknown = set(overrides) - set(self.PRESETS[size])
@@ -68,9 +82,10 @@ class PoseSurrogate(nn.Module):
         self.n_sites = int(n_sites)
         self.any_subset = bool(any_subset)
         self.size = size
+        self.causal = bool(causal)
         self.hparams = {**self.PRESETS[size], **overrides}
         n_in = self.n_sites * FEATURES_PER_SITE + (self.n_sites if any_subset else 0)
-        self.net = self.build(n_in, **self.hparams)
+        self.net = self.build(n_in, **self.hparams, **({"causal": True} if causal else {}))
 
     def build(self, n_in: int, **hparams: Any) -> nn.Module:
         raise NotImplementedError
@@ -78,11 +93,13 @@ class PoseSurrogate(nn.Module):
     @property
     def config(self) -> dict[str, Any]:
         """Everything needed to rebuild the model (stored in checkpoints and cache keys)."""
+        # ``causal`` only when set, so the bidirectional models' cache keys stay as they were
         return {
             "arch": self.arch,
             "n_sites": self.n_sites,
             "size": self.size,
             "any_subset": self.any_subset,
+            **({"causal": True} if self.causal else {}),
             **self.hparams,
         }
 
@@ -174,23 +191,27 @@ class BiRNNSurrogate(PoseSurrogate):
     """The paper's BiRNN (LSTM).  ``small``: hidden 128; ``paper``: hidden 1024."""
 
     arch = "birnn"
+    CAUSAL = True
     PRESETS = {
         "small": {"hidden": 128, "layers": 2, "dropout": 0.1},
         "paper": {"hidden": 1024, "layers": 2, "dropout": 0.1},
     }
 
-    def build(self, n_in, **h):
-        return BiRNN(n_in, h["hidden"], h["layers"], h["dropout"])
+    def build(self, n_in, causal=False, **h):
+        return BiRNN(n_in, h["hidden"], h["layers"], h["dropout"], causal=causal)
 
 
 class TransformerSurrogate(PoseSurrogate):
     """The paper's Transformer encoder.  ``small``: d 128, 3 layers; ``paper``: d 512, 6."""
 
     arch = "transformer"
+    CAUSAL = True
     PRESETS = {
         "small": {"d_model": 128, "layers": 3, "heads": 4, "ff": 512, "dropout": 0.1},
         "paper": {"d_model": 512, "layers": 6, "heads": 4, "ff": 2048, "dropout": 0.1},
     }
 
-    def build(self, n_in, **h):
-        return Transformer(n_in, h["d_model"], h["layers"], h["heads"], h["ff"], h["dropout"])
+    def build(self, n_in, causal=False, **h):
+        return Transformer(
+            n_in, h["d_model"], h["layers"], h["heads"], h["ff"], h["dropout"], causal=causal
+        )

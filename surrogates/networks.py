@@ -28,9 +28,18 @@ class BiRNN(nn.Module):
     """Linear(in -> hidden) -> bidirectional LSTM -> Linear(2*hidden -> 24*6).
 
     The paper's model is hidden=1024, layers=2 (42.7 M parameters with a 3x3 head).
+    ``causal=True`` makes the LSTM unidirectional (forward in time only): a frame's output
+    then depends on it and the frames before it, as live use needs.
     """
 
-    def __init__(self, n_in: int, hidden: int = 128, layers: int = 2, dropout: float = 0.1):
+    def __init__(
+        self,
+        n_in: int,
+        hidden: int = 128,
+        layers: int = 2,
+        dropout: float = 0.1,
+        causal: bool = False,
+    ):
         super().__init__()
         self.embed = nn.Linear(n_in, hidden)
         self.rnn = nn.LSTM(
@@ -38,10 +47,10 @@ class BiRNN(nn.Module):
             hidden,
             num_layers=layers,
             batch_first=True,
-            bidirectional=True,
+            bidirectional=not causal,
             dropout=dropout if layers > 1 else 0.0,
         )
-        self.head = _identity_head(nn.Linear(2 * hidden, N_OUT))
+        self.head = _identity_head(nn.Linear(hidden if causal else 2 * hidden, N_OUT))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """(B, T, n_in) -> (B, T, 144)."""
@@ -68,7 +77,8 @@ class SinusoidalPositionalEncoding(nn.Module):
 class Transformer(nn.Module):
     """Linear(in -> d) -> sinusoidal positions -> encoder layers -> Linear(d -> 24*6).
 
-    The paper's model is d=512, 6 layers, 4 heads.
+    The paper's model is d=512, 6 layers, 4 heads.  ``causal=True`` masks the attention so
+    that a frame attends to itself and earlier frames only.
     """
 
     def __init__(
@@ -79,8 +89,10 @@ class Transformer(nn.Module):
         heads: int = 4,
         ff: int = 512,
         dropout: float = 0.1,
+        causal: bool = False,
     ):
         super().__init__()
+        self.causal = causal
         self.embed = nn.Linear(n_in, d_model)
         self.pos = SinusoidalPositionalEncoding(d_model)
         layer = nn.TransformerEncoderLayer(
@@ -97,4 +109,10 @@ class Transformer(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """(B, T, n_in) -> (B, T, 144)."""
-        return self.head(self.encoder(self.pos(self.embed(x))))
+        h = self.pos(self.embed(x))
+        if self.causal:
+            t = x.shape[1]
+            # True above the diagonal: frame i may not attend to a later frame j > i
+            future = torch.ones(t, t, dtype=torch.bool, device=x.device).triu(1)
+            return self.head(self.encoder(h, mask=future, is_causal=True))
+        return self.head(self.encoder(h))

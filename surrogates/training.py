@@ -3,7 +3,9 @@ and a disk cache keyed by data and configuration so the same model is never trai
 
 from __future__ import annotations
 
+import contextlib
 import copy
+import sys
 import time
 import warnings
 from collections.abc import Callable, Mapping, Sequence
@@ -444,21 +446,46 @@ def train_cached(
         return model, {**info, "cached": False, "key": None}
     key = cache_key(model, train, val, config)
     path = root / "surrogates" / f"{model.arch}-{key}.pt"
-    loaded = load_checkpoint(path, device=config.device) if path.exists() else None
-    if loaded is not None:
-        model, extra = loaded
-        return model, {**extra.get("info", {}), "cached": True, "key": key, "path": str(path)}
-    # an interrupted training resumes from its per-epoch checkpoint
-    info = fit(
-        model,
-        train,
-        val,
-        config,
-        progress=progress,
-        checkpoint=path.with_name(path.stem + ".partial.pt"),
-    )
-    atomic_write(path, lambda tmp: model.save(tmp, info=_plain(info)))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    # one training per entry: a run, thread or machine sharing the folder that finds the lock
+    # held waits and then loads what the holder stored; the lock is the operating system's
+    # (flock), so a holder that dies releases it and the next one takes over
+    with entry_lock(path, progress):
+        loaded = load_checkpoint(path, device=config.device) if path.exists() else None
+        if loaded is not None:
+            model, extra = loaded
+            return model, {**extra.get("info", {}), "cached": True, "key": key, "path": str(path)}
+        # an interrupted training resumes from its per-epoch checkpoint
+        info = fit(
+            model,
+            train,
+            val,
+            config,
+            progress=progress,
+            checkpoint=path.with_name(path.stem + ".partial.pt"),
+        )
+        atomic_write(path, lambda tmp: model.save(tmp, info=_plain(info)))
     return model, {**info, "cached": False, "key": key, "path": str(path)}
+
+
+@contextlib.contextmanager
+def entry_lock(path: Path, progress: bool = True):
+    """Hold the lock of the cache entry ``path`` (``path.lock``, :mod:`filelock`), saying so
+    when another holder makes this one wait."""
+    from filelock import FileLock, Timeout
+
+    lock = FileLock(f"{path}.lock")
+    try:
+        lock.acquire(timeout=0)
+    except Timeout:
+        if progress:
+            print(f"waiting for another run that is training {path.name} (lock {lock.lock_file})",
+                  file=sys.stderr)  # fmt: skip
+        lock.acquire()
+    try:
+        yield
+    finally:
+        lock.release()
 
 
 def train_surrogate(

@@ -78,6 +78,7 @@ BAD_FIELDS = [
     ("compute.threads", "many", [], "compute.threads"),
     ("compute.cache_dir", None, ["--cache-dir", "{tmp}/afile"], "compute.cache_dir"),
     ("compute.progress", "loud", [], "compute.progress"),
+    ("compute.executor", "spark://x", [], "compute.executor: unknown executor 'spark://x'"),
     ("nested", "yes", [], "nested"),
     # the common flags go the same way
     ("problem.k", None, ["--k", "0"], "problem.k"),

@@ -43,7 +43,7 @@ def test_a_bundle_records_what_running_and_trusting_the_model_need(bundle_dir):
     assert meta["format_version"] == 1 and meta["sites"] == SITES  # pool order
     assert [m["segment"] for m in meta["mounting"]] == SITES  # joint sites: their own segment
     assert meta["fps"] == 60.0 and meta["window"] == 32 and meta["normalization"] == "global"
-    assert meta["train"]["epochs"] == 2 and meta["train"]["patience"] == 5
+    assert meta["train"]["epochs"] == 2 and meta["train"]["patience"] == 10
     e = meta["test"]["loc_rot_err"]
     assert e["low"] <= e["mean"] <= e["high"] and meta["test"]["windows"] > 0
     assert meta["run"]["data"]["params"] == DATA and len(meta["data_fingerprint"]) == 16
@@ -98,13 +98,26 @@ def test_train_and_export_from_the_command_line(tmp_path, capsys):
     )  # fmt: skip
     path = sel.save(tmp_path / "selection.json")
     out = tmp_path / "bundle"
-    argv = ["train", "--from", str(path), "--epochs", "1", "--out", str(out), "--quiet"]
+    argv = ["train", "--from", str(path), "--epochs", "1", "--out", str(out), "--quiet",
+            "--causal"]  # fmt: skip
     assert main(argv) == 0, capsys.readouterr().err
     printed = capsys.readouterr().out
-    assert "held-out test" in printed and "loc_rot_err" in printed
-    assert load_bundle(out).sites == tuple(sel.sites)
+    assert "held-out test" in printed and "loc_rot_err" in printed and "causal" in printed
+    bundle = load_bundle(out)
+    assert bundle.sites == tuple(sel.sites) and bundle.causal
     assert main(["export", str(out), "--format", "torchscript"]) == 0
     assert (out / "model.pt").is_file() and "largest difference" in capsys.readouterr().out
+    # the causal mask exports to ONNX at any length, and a frame's pose ignores later frames
+    import onnxruntime as ort
+
+    done = export(bundle, "onnx", tmp_path / "causal.onnx")
+    session = ort.InferenceSession(done["path"], providers=["CPUExecutionProvider"])
+    x = np.concatenate([bundle.check[:2]] * 2, axis=1)  # (2, 64, S*12)
+    later = x.copy()
+    later[:, 40:] = bundle.check[2:4, :24]
+    got, changed = (session.run(None, {"imu_features": v})[0] for v in (x, later))
+    assert np.abs(got - bundle.predict(x).numpy()).max() <= TOLERANCE
+    assert np.abs(got[:, :40] - changed[:, :40]).max() <= 1e-6 < np.abs(got - changed).max()
 
 
 @pytest.mark.parametrize(

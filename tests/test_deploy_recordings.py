@@ -53,9 +53,10 @@ def yaws(n: int, seed: int = 3) -> np.ndarray:
     return Rotation.from_euler("xyz", rng.uniform(-180, 180, (n, 3)), degrees=True).as_matrix()
 
 
-def record(model_ori, model_acc, mount, fps, path, sites=SITES, start=0.0):
-    """Write what real sensors mounted by ``mount`` would read, in the vendor's conventions."""
-    earth = EARTH.as_matrix()
+def record(model_ori, model_acc, mount, fps, path, sites=SITES, start=0.0, earth=EARTH):
+    """Write what real sensors mounted by ``mount`` would read, in the vendor's conventions
+    (``earth``: the recording's global frame, model to global)."""
+    earth = earth.as_matrix()
     r_es = np.einsum("ij,tsjk,skl->tsil", earth, model_ori, mount)
     up = earth @ np.array([0.0, 1.0, 0.0])
     force_e = np.einsum("ij,tsj->tsi", earth, model_acc) + GRAVITY * up
@@ -260,6 +261,78 @@ def test_a_stream_poses_each_frame_once_its_latency_has_arrived(session):
         end = k + 4 + 1
         ref = run(x[max(0, end - w) : end][None])[0][-1 - 4]
         assert np.abs(rot - ref).max() < 1e-4
+
+
+def test_a_stream_with_a_hop_poses_hop_frames_per_run_each_from_its_window(session):
+    """hop 3, latency 2: the model runs every third frame and poses the three frames whose
+    latency has passed, each from the window ending at that run's newest frame."""
+    from placement.deploy.predict import torch_runner
+    from placement.deploy.recording import Conventions, read_recording
+    from placement.deploy.stream import PoseStream
+
+    bundle, tmp = session["bundle"], session["tmp"]
+    conv = Conventions("xyzw", "g", "sensor", "included", "z")
+    cal = Calibration.load(tmp / "calibration.json")
+    calls = []
+    run = torch_runner(bundle)
+    stream = PoseStream(bundle, cal, latency=2, hop=3, conventions=conv,
+                        runner=lambda x: calls.append(len(x[0])) or run(x))  # fmt: skip
+    assert stream.latency_s == pytest.approx(4 / 60)  # the longest wait: 2 + 3 - 1 frames
+    samples = _samples(tmp / "walk.csv")
+    times = samples["pelvis"]["time"]
+    poses = []
+    for i, t in enumerate(times):
+        poses += stream.push(float(t), {n: (s["quat"][i], s["acc"][i]) for n, s in samples.items()})
+    n = len(times)
+    assert len(poses) == (n - 2) // 3 * 3 and len(calls) == (n - 2) // 3
+    assert [p[0] for p in poses] == pytest.approx(list(times[: len(poses)]), abs=1e-5)
+    x = features(bundle, *cal.apply(read_recording(tmp / "walk.csv", bundle.sites, 60.0, conv)))
+    w = bundle.window
+    for k in (0, 1, 2, 30, len(poses) - 1):
+        end = (k // 3) * 3 + 3 + 2  # frames seen at the run that posed frame k
+        ref = run(x[max(0, end - w) : end][None])[0][k - end]
+        assert np.abs(poses[k][1] - ref).max() < 1e-4
+    with pytest.raises(InputError, match="do not fit the 32-frame window"):
+        PoseStream(bundle, cal, latency=30, hop=3)
+
+
+def test_a_heading_reset_undoes_a_drift_about_the_vertical(session, tmp_path, capsys):
+    """The sensors' global frame drifts 25 degrees about the vertical; standing still facing
+    forward, `imuopt calibrate --reset-heading` turns the heading back, keeping the
+    mountings, and the stream's reset does the same from its latest readings."""
+    from placement.deploy.recording import Conventions, read_recording
+    from placement.deploy.stream import PoseStream
+
+    bundle, tmp, mount = session["bundle"], session["tmp"], session["mount"]
+    drifted = Rotation.from_euler("z", 25, degrees=True) * EARTH  # about the recording's up
+    still = imu_of(Motion(np.tile(np.eye(3), (60, 24, 1, 1)), np.zeros((60, 3)), 60.0), bundle)
+    record(still.orientation, still.acceleration, mount, 60.0, tmp_path / "stand.csv",
+           earth=drifted)  # fmt: skip
+    walk = session["real"]["walk"]
+    record(walk.orientation, walk.acceleration, mount, 60.0, tmp_path / "walk.csv", earth=drifted)
+    out = tmp_path / "reset.json"
+    argv = ["calibrate", str(session["dir"]), str(tmp_path / "stand.csv"), "--reset-heading",
+            str(tmp / "calibration.json"), "--out", str(out), *CONV]  # fmt: skip
+    assert main(argv) == 0
+    assert "turned by +25.0°" in capsys.readouterr().out
+    old, new = Calibration.load(tmp / "calibration.json"), Calibration.load(out)
+    assert np.allclose(old.sensor_to_segment, new.sensor_to_segment)
+    conv = Conventions("xyzw", "g", "sensor", "included", "z")
+    model = {}
+    for name, cal, path in (
+        ("truth", old, tmp / "walk.csv"),
+        ("drifted", old, tmp_path / "walk.csv"),
+        ("reset", new, tmp_path / "walk.csv"),
+    ):
+        model[name] = cal.apply(read_recording(path, bundle.sites, 60.0, conv))[0]
+    every = {k: v.reshape(-1, 3, 3) for k, v in model.items()}  # every frame and sensor
+    assert mounting_error_deg(every["drifted"], every["truth"]).min() > 20.0
+    assert mounting_error_deg(every["reset"], every["truth"]).max() < 0.01
+    stream = PoseStream(bundle, old, conventions=conv)
+    stand = _samples(tmp_path / "stand.csv")
+    stream.push(0.0, {n: (s["quat"][0], s["acc"][0]) for n, s in stand.items()})
+    assert stream.reset_heading() == pytest.approx(25.0, abs=0.01)
+    assert np.allclose(stream.calibration.global_to_model, new.global_to_model, atol=1e-6)
 
 
 def test_a_stream_resamples_irregular_pushes_and_reads_a_silent_sensor_as_absent(session):

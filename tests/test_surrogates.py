@@ -2,6 +2,7 @@ import pytest
 import torch
 
 from placement.core import registry
+from placement.core.errors import IncompatibleError
 from surrogates.model import BiRNNSurrogate, PoseSurrogate, TransformerSurrogate
 from surrogates.training import TrainConfig, cache_key, evaluate_loss, fit, train_cached
 
@@ -15,6 +16,26 @@ def test_output_is_rotations_of_right_shape(cls):
     assert out.shape == (2, 10, 24, 3, 3)
     eye = torch.eye(3).expand_as(out)
     assert torch.allclose(out.transpose(-1, -2) @ out, eye, atol=1e-5)
+
+
+@pytest.mark.parametrize("cls", [TransformerSurrogate, BiRNNSurrogate])
+def test_a_causal_models_pose_never_depends_on_later_frames(cls):
+    """Training mode too (dropout off), where the Transformer's attention takes torch's own
+    masked path; the bidirectional form does depend on them, so the check can fail."""
+    x = torch.randn(2, 24, 36)
+    later = x.clone()
+    later[:, 12:] = torch.randn(2, 12, 36)
+    for causal, same in ((True, True), (False, False)):
+        m = cls(3, causal=causal, **{**TINY_NET[cls.arch], "dropout": 0.0})
+        assert m.config.get("causal", False) is causal
+        for mode in (True, False):
+            m.train(mode)
+            with torch.no_grad():
+                a, b = m(x), m(later)
+            assert torch.equal(a[:, :12], b[:, :12]) is same
+            assert not torch.equal(a[:, 12:], b[:, 12:])
+    with pytest.raises(IncompatibleError, match="no causal form"):
+        type("Plain", (TransformerSurrogate,), {"arch": "plain", "CAUSAL": False})(3, causal=True)
 
 
 def test_registered_by_entry_points():

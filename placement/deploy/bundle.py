@@ -30,8 +30,10 @@ FORMAT_VERSION = 1
 META, WEIGHTS, CHECK = "bundle.json", "weights.pt", "check.npz"
 #: test windows kept in the bundle, to check an export against PyTorch
 CHECK_WINDOWS = 8
-#: the deployment model's training, unless given: longer than a search surrogate's
-DEPLOY_TRAIN = {"epochs": 40, "patience": 5}
+#: the deployment model's training, unless given: longer than a search surrogate's.  From
+#: the measured learning curve (benchmarks.deploy_accuracy, docs/howto/deploy.md): on the
+#: main job's six sites the validation loss was lowest at epoch 44, 6 % lower than at 40
+DEPLOY_TRAIN = {"epochs": 60, "patience": 10}
 METRICS = ("loc_rot_err", "global_rot_err", "sip_err", "ang_err", "pos_err")
 
 
@@ -127,6 +129,11 @@ class Bundle:
         atomic_write_text(folder / META, json.dumps(self.metadata(), indent=1))
         return folder
 
+    @property
+    def causal(self) -> bool:
+        """Whether a frame's pose depends only on it and earlier frames (live use)."""
+        return bool(getattr(self.model, "causal", False))
+
     def predict(self, features: torch.Tensor | np.ndarray) -> torch.Tensor:
         """Local joint rotations (B, T, 24, 3, 3) for features (B, T, S*12)."""
         x = torch.as_tensor(np.asarray(features, dtype=np.float32))
@@ -189,6 +196,7 @@ def train_bundle(
     architecture: str | None = None,
     size: str | None = None,
     train: Mapping[str, Any] | None = None,
+    causal: bool = False,
     progress: bool = True,
 ) -> Bundle:
     """Train, test and bundle the deployment model of a placement.
@@ -204,8 +212,11 @@ def train_bundle(
         Another registered architecture or size than the run's.
     train : mapping, optional
         TrainConfig fields of the deployment training (``epochs``, ``sensors`` to train on a
-        profile's errors, ...); unset fields: the run's surrogate training with 40 epochs and
-        a patience of 5.
+        profile's errors, ...); unset fields: the run's surrogate training with 60 epochs and
+        a patience of 10 (:data:`DEPLOY_TRAIN`).
+    causal : bool
+        Train the architecture's causal form (a frame's pose from it and earlier frames:
+        live use without waiting for future frames; docs/howto/deploy.md measures its cost).
     progress : bool
 
     Raises
@@ -238,7 +249,7 @@ def train_bundle(
                          "a test share")  # fmt: skip
     placed = [w.with_sites(sites) for w in (train_w, val_w, test_w)]
     model = build_surrogate(arch, len(sites), seed=seed, size=size or config.surrogate.size,
-                            **config.surrogate.network)  # fmt: skip
+                            causal=causal, **config.surrogate.network)  # fmt: skip
     info = fit(model, placed[0], placed[1], tcfg, progress=progress)
     test = placed[2]
     per = per_window_errors(predict_batched(model, test.flat), test.y, fps=test.fps)

@@ -16,12 +16,19 @@ Two rotations separate a sensor's reading from what the model was trained on:
 Afterwards a reading ``(R_GS, a_G)`` becomes the model's ``(R_MG R_GS R_S, R_MG a_G - b)``,
 ``b`` the acceleration the sensor still showed in the T-pose (its offset).  A calibration
 recording in which the subject moved is refused, naming the sensor and how much it moved.
+
+**Heading reset.**  Sensors without a magnetometer (or near steel) drift about the vertical
+over a session, and a subject may start facing another way.  Standing still and facing
+forward for a second, :func:`reset_heading` turns ``R_MG`` about the model's vertical so that
+the trunk's sensor (the one nearest the root that is not on an arm) faces as it does at rest,
+keeping every sensor's mounting.
 """
 
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, dataclass
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -157,6 +164,45 @@ def calibrate(
     r_s = np.einsum("sji,kj,skl->sil", mean, r_mg, rest)  # R_GS^T R_MG^T M
     offset = np.einsum("ij,tsj->tsi", r_mg, rec.acceleration).mean(0)
     return Calibration(list(rec.sensors), r_mg.tolist(), r_s.tolist(), offset.tolist(), pose)
+
+
+#: SMPL joints of the arms (collars to hands): they need not hang the same way at each reset
+ARM_JOINTS = frozenset((13, 14, *range(16, 24)))
+
+
+def reset_heading(
+    cal: Calibration, rec: Recording, rest: np.ndarray, joints: Sequence[int]
+) -> tuple[Calibration, float]:
+    """``cal`` with its heading turned so that the subject of ``rec`` faces forward.
+
+    Parameters
+    ----------
+    cal : Calibration
+    rec : Recording
+        The subject standing upright, facing forward, held still (a second is enough).
+    rest : ndarray, shape (S, 3, 3)
+        Each site's sensor orientation standing at rest (``rest_orientations(bundle)``).
+    joints : sequence of int
+        Each site's SMPL joint (the bundle's mounting), to find the trunk's sensor.
+
+    Returns
+    -------
+    Calibration, float
+        The turned calibration, and the turn: the heading drift it removed, degrees.
+    """
+    held_still(rec, "heading reset")
+    body = [j for j, joint in enumerate(joints) if joint not in ARM_JOINTS]
+    if not body:
+        raise InputError("a heading reset reads a sensor on the trunk, legs or head; this "
+                         "placement has arm sensors only")  # fmt: skip
+    s = min(body, key=lambda j: joints[j])
+    ori, _ = cal.apply(rec)
+    facing = Rotation.from_matrix(ori[:, s]).mean() * Rotation.from_matrix(rest[s]).inv()
+    forward = facing.apply([0.0, 0.0, 1.0])  # the body's front, model frame (y up)
+    yaw = float(np.arctan2(forward[0], forward[2]))
+    turn = Rotation.from_euler("y", -yaw).as_matrix()
+    r_mg = turn @ np.asarray(cal.global_to_model)
+    return replace(cal, global_to_model=r_mg.tolist()), float(np.degrees(yaw))
 
 
 def mounting_error_deg(found: np.ndarray, truth: np.ndarray) -> np.ndarray:

@@ -54,17 +54,19 @@ def torch_runner(bundle: Bundle) -> Runner:
     return lambda x: bundle.predict(x).numpy()
 
 
-def onnx_runner(path: str | Path) -> Runner:
+def onnx_runner(path: str | Path, threads: int | None = None) -> Runner:
+    """ONNX Runtime on an exported model (``threads``: its intra-op threads; default all)."""
     from placement.deploy.export import INPUT, onnx_session
 
-    session = onnx_session(path)
+    session = onnx_session(path, threads=threads)
     return lambda x: session.run(None, {INPUT: np.ascontiguousarray(x, dtype=np.float32)})[0]
 
 
 def predict_frames(bundle: Bundle, x: np.ndarray, run: Runner | None = None) -> np.ndarray:
     """Local joint rotations (T, 24, 3, 3) for features (T, S*12): windows of the bundle's
     length every half window, each frame taken from the window it is most central in (the
-    bidirectional models see context on both sides there)."""
+    bidirectional models see context on both sides there), or, for a causal bundle, the one
+    it is latest in (the most past context)."""
     run = run or torch_runner(bundle)
     t, w = len(x), bundle.window
     if t <= w:
@@ -79,7 +81,7 @@ def predict_frames(bundle: Bundle, x: np.ndarray, run: Runner | None = None) -> 
     pred = np.concatenate([run(windows[i : i + 64]) for i in range(0, len(windows), 64)])
     for s, p in zip(starts, pred):
         frames = np.arange(s, s + w)
-        off = np.abs(frames - (s + (w - 1) / 2))
+        off = (s + w - 1) - frames if bundle.causal else np.abs(frames - (s + (w - 1) / 2))
         take = off < best[frames]
         out[frames[take]] = p[take]
         best[frames[take]] = off[take]

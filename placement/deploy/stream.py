@@ -7,7 +7,12 @@ a sample at or after it, of every sensor's reading interpolated to that instant 
 linear), and a sensor that has sent nothing for ``stale_s`` reads zeros, the absent-site
 convention the models are trained with.  The
 bidirectional models need frames after the one they pose: the pose of frame ``t`` comes once
-frame ``t + latency`` has, from the window of the bundle's length ending there.
+frame ``t + latency`` has, from the window of the bundle's length ending there.  A causal
+bundle (``imuopt train --causal``) needs none, so its default latency is 0.
+
+``hop`` trades latency for throughput: the model runs once every ``hop`` frames and poses the
+``hop`` frames that became ready, so a pose waits ``latency`` to ``latency + hop - 1`` frames
+and the poses per second a core can make grow about ``hop``-fold (docs/performance.md).
 """
 
 from __future__ import annotations
@@ -35,8 +40,12 @@ class PoseStream:
     bundle : Bundle
     calibration : Calibration
     latency : int, optional
-        Frames after a frame before it is posed (default: half the window).  0 poses each
-        frame at once, from past frames only (the bidirectional models then see no future).
+        Frames after a frame before it is posed (default: half the window, 0 for a causal
+        bundle).  0 poses each frame at once, from past frames only (the bidirectional models
+        then see no future).
+    hop : int
+        Frames posed per model run (1: every frame as soon as its latency has passed).
+        ``latency + hop`` must fit in the window.
     conventions : Conventions
         What the pushed numbers mean (as for recordings).
     runner : callable, optional
@@ -52,6 +61,7 @@ class PoseStream:
         calibration: Calibration,
         *,
         latency: int | None = None,
+        hop: int = 1,
         conventions: Conventions = Conventions(),
         runner: Runner | None = None,
         stale_s: float = 0.25,
@@ -59,9 +69,14 @@ class PoseStream:
         if tuple(calibration.sites) != tuple(bundle.sites):
             raise InputError(f"the calibration is for {calibration.sites}, not {bundle.sites}")
         w = bundle.window
-        self.latency = w // 2 if latency is None else int(latency)
-        if not 0 <= self.latency < w:
-            raise InputError(f"latency must be 0 .. {w - 1} frames (the window); got {latency}")
+        if latency is None:
+            latency = 0 if bundle.causal else w // 2
+        self.latency, self.hop = int(latency), int(hop)
+        if self.hop < 1 or not 0 <= self.latency <= w - self.hop:
+            raise InputError(
+                f"latency {latency} and hop {hop} do not fit the {w}-frame window: give a hop "
+                f"of 1 or more and a latency of 0 .. {w} - hop"
+            )
         self.bundle, self.calibration, self.conv = bundle, calibration, conventions
         self.run = runner or torch_runner(bundle)
         self.stale_s = stale_s
@@ -75,8 +90,9 @@ class PoseStream:
 
     @property
     def latency_s(self) -> float:
-        """The stated latency in seconds (frames after the posed one, at the model's rate)."""
-        return self.latency * self.dt
+        """The longest a pose waits, in seconds: ``latency + hop - 1`` frames after the posed
+        one, at the model's rate."""
+        return (self.latency + self.hop - 1) * self.dt
 
     def push(self, timestamp: float, readings: Mapping[str, Any]) -> list[tuple[float, np.ndarray]]:
         """Add samples: ``readings`` maps a site to ``(quaternion, acceleration)`` in the
@@ -95,6 +111,25 @@ class PoseStream:
             out += self._tick(self._t0 + self._ticks * self.dt)
             self._ticks += 1  # ticks counted, not summed: no drift over a long session
         return out
+
+    def reset_heading(self) -> float:
+        """Turn the calibration's heading so that the subject, standing still and facing
+        forward now, faces forward (:func:`~placement.deploy.calibration.reset_heading` on
+        each sensor's latest reading); the mountings are kept.  Returns the turn, degrees."""
+        from placement.deploy.calibration import reset_heading
+        from placement.deploy.predict import rest_orientations
+
+        sites = self.bundle.sites
+        missing = [n for n in sites if n not in self._last]
+        if missing:
+            raise InputError(f"no reading yet from {missing}: push one before a heading reset")
+        ori = np.stack([self._last[n][1].as_matrix() for n in sites])[None]
+        acc = np.stack([self._last[n][2] for n in sites])[None]
+        rec = Recording(tuple(sites), self.bundle.fps, ori, acc, [])
+        joints = [m["joint"] for m in self.bundle.mounting]
+        rest = rest_orientations(self.bundle)
+        self.calibration, turned = reset_heading(self.calibration, rec, rest, joints)
+        return turned
 
     def _ready(self, tick: float, now: float) -> bool:
         """Whether frame ``tick`` can be made: every sensor has a sample at or after it, or
@@ -152,8 +187,10 @@ class PoseStream:
         x = x.reshape(len(sites), -1) * present[:, None]  # absent sites read zeros
         self._frames.append(x.reshape(-1))
         self.frames_made += 1
-        if self.frames_made <= self.latency:
+        ready = self.frames_made - self.latency  # frames whose latency has passed
+        if ready <= 0 or ready % self.hop:
             return []
-        window = np.stack(self._frames)[None]
-        rotations = self.run(window)[0][-1 - self.latency]
-        return [(t - self.latency * self.dt, rotations)]
+        window = self.run(np.stack(self._frames)[None])[0]
+        # the hop newest ready frames, oldest first: each ``latency`` or more from the end
+        back = range(self.latency + self.hop - 1, self.latency - 1, -1)
+        return [(t - b * self.dt, window[-1 - b]) for b in back]

@@ -125,6 +125,9 @@ class RetrainScorer(Scorer):
         Where metrics are cached (``$IMUOPT_CACHE/retrain`` by default); ``""`` disables it.
     n_jobs : int
         Candidates trained in parallel processes.
+    executor : str
+        Where the trainings run (:mod:`placement.executors`: ``"local"``,
+        ``"dask://HOST:PORT"``, ``"submitit:FOLDER"``).
     holdout : Windows, optional
         Held-out windows each trained model is also scored on, window by window, and cached
         as :meth:`per_window` would for the training seed (never used to rank: the
@@ -147,7 +150,10 @@ class RetrainScorer(Scorer):
         cache_dir: str | Path | None = None,
         n_jobs: int = 1,
         holdout: Windows | None = None,
+        executor: str = "local",
     ):
+        from placement.executors import check_executor
+
         super().__init__(val.pool, objective, required_sites=val.required_sites)
         if train.pool != val.pool:
             raise InputError("train and validation windows must cover the same pool")
@@ -158,6 +164,7 @@ class RetrainScorer(Scorer):
         self.surrogate_params = dict(surrogate_params or {})
         self.train_config = train_config
         self.n_jobs = n_jobs
+        self.executor = check_executor(executor)
         self.holdout = holdout
         #: torch threads each training of this scorer used, in order
         self.threads_used: list[int] = []
@@ -195,6 +202,7 @@ class RetrainScorer(Scorer):
             cache_dir=setup.cache_dir,
             n_jobs=n_jobs,
             holdout=holdout,
+            executor=setup.executor,
         )
 
     def describe(self) -> dict:
@@ -320,10 +328,14 @@ class RetrainScorer(Scorer):
         processes (threads split between them) or, for one job or ``n_jobs=1``, here."""
         from tqdm.auto import tqdm
 
+        from placement.executors import is_local, run_jobs
+
         specs = _spread_over_gpus(specs)
         n_jobs = max(self.n_jobs, len({config.device for _, config, _ in specs}))
+        local = is_local(self.executor)
         parallel = n_jobs > 1 and len(specs) > 1
-        threads = max(1, usable_cores() // n_jobs) if parallel else None
+        # a cluster's jobs train with one thread each (a worker per core)
+        threads = 1 if not local else max(1, usable_cores() // n_jobs) if parallel else None
         args = [
             (
                 self.arch,
@@ -339,7 +351,9 @@ class RetrainScorer(Scorer):
             for c, config, holdout in specs
         ]
         lanes = gpu_lanes([config.device for _, config, _ in specs]) if parallel else None
-        if lanes is not None:
+        if not local:
+            outs = list(run_jobs(_train_and_score, args, executor=self.executor))
+        elif lanes is not None:
             from joblib import Parallel, delayed
 
             ran = Parallel(n_jobs=len(lanes), backend="loky")(
@@ -350,11 +364,7 @@ class RetrainScorer(Scorer):
                 for i, out in zip(idx, results):
                     outs[i] = out
         elif parallel:
-            from joblib import Parallel, delayed
-
-            outs = Parallel(n_jobs=n_jobs, backend="loky")(
-                delayed(_train_and_score)(*a) for a in args
-            )
+            outs = list(run_jobs(_train_and_score, args, n_jobs=n_jobs))
         else:
             bar = tqdm(args, desc="retrain", disable=not progress, leave=False)
             outs = [_train_and_score(*a) for a in bar]

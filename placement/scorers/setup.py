@@ -43,6 +43,8 @@ class ScorerSetup:
         ``train_config["sensors"]`` says otherwise ("trained ideal / tested real").
     draws : int
         Error-model draws of the validation windows.
+    executor : str
+        Where batches of trainings run (:mod:`placement.executors`).
     """
 
     train: Windows
@@ -60,6 +62,7 @@ class ScorerSetup:
     precision: str = "fp32"
     sensors: Any = None
     draws: int = 1
+    executor: str = "local"
 
     def scoring_windows(self) -> Windows:
         """The validation windows as the scorer sees them: with ``draws`` error-model draws

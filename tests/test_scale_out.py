@@ -1,0 +1,348 @@
+"""Scale-out on real engines: one training per cache entry across processes, a stale lock
+taken over, the Dask executor against a LocalCluster over TCP on loopback, and Optuna on a
+real PostgreSQL server."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+TINY_RUN = """
+[data]
+params = { n_subjects = 4, trials = 1, duration = 2.0, activities = ["walk", "waving"] }
+window = 32
+stride = 32
+
+[surrogate]
+network = { d_model = 16, layers = 1, heads = 2, ff = 32 }
+train = { epochs = 2, batch_size = 16 }
+
+[problem]
+k = 2
+references = []
+
+[strategy]
+name = "ablation"
+
+[compute]
+threads = 1
+progress = false
+"""
+
+
+def _imuopt(*argv: str, **kw) -> subprocess.Popen:
+    code = "import sys; from placement.cli import main; sys.exit(main(sys.argv[1:]))"
+    return subprocess.Popen([sys.executable, "-c", code, *argv], cwd=ROOT, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, **kw)  # fmt: skip
+
+
+def test_two_runs_on_one_empty_cache_train_the_surrogate_once(tmp_path):
+    """Started together: one trains, the other waits on the entry's lock and loads what the
+    first stored; both choose the same sites."""
+    run = tmp_path / "run.toml"
+    run.write_text(TINY_RUN)
+    cache = str(tmp_path / "cache")
+    procs = [
+        _imuopt(
+            "select",
+            "--config",
+            str(run),
+            "--set",
+            f"compute.cache_dir={cache!r}",
+            "--out",
+            str(tmp_path / f"out{i}"),
+        )  # fmt: skip
+        for i in range(2)
+    ]
+    outs = [p.communicate(timeout=600) for p in procs]
+    assert [p.returncode for p in procs] == [0, 0], [o[1][-2000:] for o in outs]
+    how = sorted("loaded from cache" in o[0] for o in outs)
+    assert how == [False, True], [o[0] for o in outs]
+    chosen = [
+        json.loads(next((tmp_path / f"out{i}").glob("selection-*.json")).read_text())["sites"]
+        for i in range(2)
+    ]
+    assert chosen[0] == chosen[1]
+
+
+def test_a_lock_whose_holder_was_killed_is_taken_over(tmp_path):
+    """A holder SIGKILLed while it holds the entry's lock leaves no lock behind (the
+    operating system's flock dies with it): the next training takes the entry."""
+    from placement.api import prepare
+    from surrogates.training import entry_lock
+
+    entry = tmp_path / "surrogates" / "entry.pt"
+    entry.parent.mkdir(parents=True)
+    hold = (
+        "import sys; from pathlib import Path; from surrogates.training import entry_lock\n"
+        f"with entry_lock(Path({str(entry)!r})):\n"
+        "    print('held', flush=True); sys.stdin.read()\n"
+    )
+    holder = subprocess.Popen([sys.executable, "-c", hold], cwd=ROOT, text=True,
+                              stdin=subprocess.PIPE, stdout=subprocess.PIPE)  # fmt: skip
+    assert holder.stdout.readline().strip() == "held"
+    from filelock import FileLock, Timeout
+
+    with pytest.raises(Timeout):  # held: a second holder would wait
+        FileLock(f"{entry}.lock").acquire(timeout=0)
+    os.kill(holder.pid, signal.SIGKILL)
+    holder.wait()
+    with entry_lock(entry, progress=False):  # taken over at once, no wait
+        pass
+    # and a real training into that cache folder goes through
+    wb = prepare({"params": {"n_subjects": 3, "trials": 1, "duration": 2.0,
+                             "activities": ["walk"]}, "window": 32, "stride": 32},
+                 {"network": {"d_model": 16, "layers": 1, "heads": 2, "ff": 32},
+                  "train": {"epochs": 1}},
+                 compute={"cache_dir": str(tmp_path), "progress": False})  # fmt: skip
+    assert wb.training["cached"] is False and Path(wb.training["path"]).is_file()
+
+
+# -- Dask ------------------------------------------------------------------------------------
+
+GRID = """
+name = "tiny-dask"
+architectures = ["transformer"]
+strategies = [{ name = "random", params = { n_candidates = 2 } }]
+k = [2]
+seeds = [0]
+references = ["dip6"]
+validation_seeds = [0, 1]
+window = 32
+stride = 32
+train = { epochs = 1, batch_size = 16 }
+retrain = { epochs = 1, batch_size = 16 }
+
+[surrogate_params]
+transformer = { d_model = 16, layers = 1, heads = 2, ff = 32 }
+
+[[datasets]]
+name = "synthetic"
+source = "synthetic"
+params = { n_subjects = 4, trials = 1, duration = 2.0, activities = ["walk", "waving"] }
+"""
+#: fields that time the run, not what it computed
+TIMINGS = ("train_seconds", "latency_ms_per_frame", "seconds")
+
+
+@pytest.fixture(scope="module")
+def scheduler():
+    """A real Dask cluster: a scheduler and two one-thread worker processes, TCP on
+    loopback."""
+    distributed = pytest.importorskip("distributed", reason="needs the cluster extra")
+    cluster = distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+        protocol="tcp", dashboard_address=None,
+    )  # fmt: skip
+    yield cluster.scheduler_address.removeprefix("tcp://")
+    cluster.close()
+
+
+def _untimed(value):
+    if isinstance(value, dict):
+        return {k: _untimed(v) for k, v in value.items() if k not in TIMINGS}
+    if isinstance(value, list):
+        return [_untimed(v) for v in value]
+    return value
+
+
+def test_a_benchmark_on_a_dask_cluster_records_what_the_local_executor_does(
+    scheduler, tmp_path, monkeypatch
+):
+    from benchmarks.store import ResultStore
+    from placement.cli import main
+
+    monkeypatch.setenv("IMUOPT_THREADS", "1")  # the cluster's jobs train on one thread
+    grid = tmp_path / "grid.toml"
+    grid.write_text(GRID)
+    records = {}
+    for name, extra in (("local", []), ("dask", ["--executor", f"dask://{scheduler}"])):
+        out = tmp_path / name
+        assert main(["benchmark", str(grid), "--out", str(out), "--quiet", *extra]) == 0
+        records[name] = {r["sites"].__str__() + str(r["seed"]): _untimed(r)
+                         for r in ResultStore(out).records("validate")}  # fmt: skip
+    assert len(records["local"]) == 4  # two placements (random, dip6) x two seeds
+    assert records["dask"] == records["local"]
+
+
+def _die_once(flag: str, x: int) -> int:
+    """Kill the worker running it the first time (a lost machine), then answer."""
+    if not os.path.exists(flag):
+        Path(flag).touch()
+        os.kill(os.getpid(), signal.SIGKILL)
+    return 2 * x
+
+
+def test_a_job_whose_dask_worker_died_is_run_again(scheduler, tmp_path):
+    from placement.executors import run_jobs
+
+    flag = str(tmp_path / "died")
+    got = list(run_jobs(_die_once, [(flag, i) for i in range(4)],
+                        executor=f"dask://{scheduler}"))  # fmt: skip
+    assert got == [0, 2, 4, 6] and os.path.exists(flag)
+
+
+def test_a_verification_on_a_dask_cluster_is_the_local_one(scheduler, tmp_path, monkeypatch):
+    from placement.cli import main
+
+    monkeypatch.setenv("IMUOPT_THREADS", "1")
+    run = tmp_path / "run.toml"
+    run.write_text(TINY_RUN)
+    found = {}
+    for name, extra in (("local", []), ("dask", ["--executor", f"dask://{scheduler}"])):
+        out = tmp_path / name
+        argv = ["select", "--config", str(run), "--verify", "3",
+                "--set", f"compute.cache_dir={str(tmp_path / ('cache-' + name))!r}",
+                "--out", str(out), *extra]  # fmt: skip
+        assert main(argv) == 0
+        sel = json.loads(next(out.glob("selection-*.json")).read_text())
+        found[name] = (sel["sites"], _untimed(sel["verification"]))
+    assert found["dask"] == found["local"]
+
+
+def test_an_unknown_or_unreachable_executor_is_refused_with_its_forms(capsys):
+    from placement.cli import main
+
+    assert main(["select", "--executor", "spark://x", "--k", "2"]) == 2
+    assert "unknown executor 'spark://x'; use local" in capsys.readouterr().err
+    from placement.core.errors import InputError
+    from placement.executors import run_jobs
+
+    with pytest.raises(InputError, match="no Dask scheduler answers at 127.0.0.1:9"):
+        list(run_jobs(int, [("1",)], executor="dask://127.0.0.1:9"))
+
+
+# -- Optuna on PostgreSQL ----------------------------------------------------------------------
+
+
+def _pg_program(name: str) -> str | None:
+    import glob
+    import shutil
+
+    found = shutil.which(name) or sorted(glob.glob(f"/usr/lib/postgresql/*/bin/{name}"))
+    return found if isinstance(found, str) else (found[-1] if found else None)
+
+
+@pytest.fixture(scope="module")
+def postgres():
+    """A throw-away PostgreSQL cluster listening on loopback only, for this module."""
+    import shutil
+    import socket
+    import tempfile
+
+    initdb, pg_ctl = _pg_program("initdb"), _pg_program("pg_ctl")
+    if initdb is None or pg_ctl is None:
+        pytest.skip("PostgreSQL is not installed (Debian's postgresql; .ci/run installs it)")
+    pytest.importorskip("psycopg", reason="needs the cluster extra (psycopg)")
+    folder = Path(tempfile.mkdtemp(prefix="imuopt-pg-"))
+    as_user: list[str] = []
+    if os.geteuid() == 0:  # PostgreSQL refuses to run as root: its own user runs it
+        import pwd
+
+        try:
+            owner = pwd.getpwnam("postgres")
+        except KeyError:
+            pytest.skip("running as root and there is no postgres user to run PostgreSQL")
+        os.chown(folder, owner.pw_uid, owner.pw_gid)
+        as_user = ["runuser", "-u", "postgres", "--"]
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    data = folder / "data"
+    options = f"-c listen_addresses=127.0.0.1 -p {port} -k {folder} -c fsync=off"
+    steps = [
+        [initdb, "-D", str(data), "-A", "trust", "-U", "imuopt", "-E", "UTF8"],
+        [pg_ctl, "-D", str(data), "-o", options, "-l", str(folder / "log"), "-w", "start"],
+    ]
+    for step in steps:
+        done = subprocess.run(as_user + step, capture_output=True, text=True)
+        if done.returncode != 0:
+            shutil.rmtree(folder, ignore_errors=True)
+            pytest.skip(f"could not start PostgreSQL: {done.stderr.strip()[-300:]}")
+    yield f"postgresql://imuopt@127.0.0.1:{port}/postgres"
+    subprocess.run(as_user + [pg_ctl, "-D", str(data), "-m", "immediate", "stop"],
+                   capture_output=True)  # fmt: skip
+    shutil.rmtree(folder, ignore_errors=True)
+
+
+OPTUNA_WORKER = """
+import sys
+from placement.testing import oracle_scorer
+from strategies.optuna_search import OptunaStrategy
+
+url, worker, victim = sys.argv[1], int(sys.argv[2]), sys.argv[3] == "victim"
+scorer = oracle_scorer()
+if victim:  # stops inside its first trial's evaluation, and is killed there
+    def stuck(candidates, **kw):
+        print("in trial", flush=True)
+        sys.stdin.read()
+    scorer.score = stuck
+strategy = OptunaStrategy(n_trials=%(target)d, storage=url, study_name="shared",
+                          worker=worker, heartbeat=1, warm_start=())
+print("chose", list(strategy.select(scorer, 3, seed=0).sites), flush=True)
+"""
+
+
+@pytest.mark.filterwarnings("ignore::optuna.exceptions.ExperimentalWarning")
+def test_optuna_workers_on_postgresql_survive_one_killed_mid_trial(postgres):
+    """Three workers on one study: the first is SIGKILLed inside a trial; once its
+    heartbeat is stale the others fail that trial and run it again; the study reaches its
+    target of complete trials with no placement evaluated twice."""
+    import time
+
+    import optuna
+    from optuna.storages import RetryHeartbeatStaleTrialCallback
+
+    target = 12
+    script = OPTUNA_WORKER % {"target": target}
+
+    def worker(i, role):
+        return subprocess.Popen([sys.executable, "-c", script, postgres, str(i), role], cwd=ROOT,
+                                text=True, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE)  # fmt: skip
+
+    victim = worker(0, "victim")
+    assert victim.stdout.readline().strip() == "in trial", victim.stderr.read()[-2000:]
+    os.kill(victim.pid, signal.SIGKILL)
+    victim.wait()
+    # the heartbeat must go stale before the others look (3 missed beats of 1 s): this
+    # waits for that timeout, it orders nothing between the processes
+    time.sleep(4.0)
+    others = [worker(i, "worker") for i in (1, 2)]
+    outs = [p.communicate(timeout=300) for p in others]
+    assert [p.returncode for p in others] == [0, 0], [o[1][-2000:] for o in outs]
+    study = optuna.load_study(study_name="shared", storage=postgres)
+    dead = study.trials[0]
+    assert dead.state == optuna.trial.TrialState.FAIL
+    complete = study.get_trials(states=(optuna.trial.TrialState.COMPLETE,))
+    retried = [
+        t
+        for t in complete
+        if RetryHeartbeatStaleTrialCallback.retried_trial_number(t) == dead.number
+    ]
+    assert len(retried) == 1 and retried[0].params == dead.params
+    placements = [frozenset(t.user_attrs["sites"]) for t in complete]
+    assert len(placements) == len(set(placements)) >= target
+
+
+def _square(x: int) -> int:
+    return x * x
+
+
+def test_submitit_runs_jobs_in_its_local_processes_where_there_is_no_slurm(tmp_path):
+    pytest.importorskip("submitit", reason="needs the cluster extra")
+    import shutil
+
+    from placement.executors import run_jobs
+
+    if shutil.which("srun"):
+        pytest.skip("Slurm is here: the jobs would go to its queue")
+    got = list(run_jobs(_square, [(i,) for i in range(3)], executor=f"submitit:{tmp_path}"))
+    assert got == [0, 1, 4] and any(tmp_path.iterdir())  # its jobs' files are in FOLDER
