@@ -24,8 +24,8 @@ posed each way, and the frames are scored in blocks of 32 consecutive frames:
 - ``causal``: the causal model posing each frame at once (L = 0), its window ending there;
 - ``offline, 40 epochs``: the old default's model.
 
-Each comparison is paired on the same blocks (bootstrap interval and sign-flip p-value over
-sequences, :func:`placement.stats.paired_difference`).  Results go to ``--out`` as JSON with
+Each comparison is paired on the same blocks (the sign-flip test over sequences and its
+inverted interval, :func:`placement.stats.paired_difference`).  Results go to ``--out`` as JSON with
 the learning curves (validation loss per epoch).
 """
 

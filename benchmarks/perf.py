@@ -208,6 +208,7 @@ def scoring(table: Table, wb, device, quick: bool) -> None:
         raw,
     )
     table.add("scoring", "objective only", r_lean, "/s", "every metric", r_stacked)
+    _angle_rows(table, device, secs)
     if device.type == "cuda" or _has_bf16_cpu():
         b16 = scorer(precision="bf16")
         r_b16 = best(b16, objective)
@@ -225,6 +226,27 @@ def scoring(table: Table, wb, device, quick: bool) -> None:
         )
         raw16 = rate(lambda: predict_batched(b16.inference_model, x, sc.batch_size), 1, secs)
         table.add("scoring", "raw inference, bf16 network (passes/s)", raw16, "/s", "fp32", raw)
+
+
+def _angle_rows(table: Table, device, secs: float) -> None:
+    """The metrics' stable angle (atan2 of the relative rotation's skew part and trace)
+    against the acos of the trace it replaced, on 64 windows x 64 frames x 24 joints of
+    float64 component-major rotations (the metric pass's layout)."""
+    from placement.metrics import _angle_deg
+
+    n = 64 * 64
+    r = torch.as_tensor(Rotation.random(2 * 24 * n, random_state=0).as_matrix(), device=device)
+    p, t = (r[i * 24 * n : (i + 1) * 24 * n].reshape(24, n, 3, 3).permute(0, 2, 3, 1).contiguous()
+            for i in range(2))  # fmt: skip
+
+    def acos_deg():
+        trace = (p * t).sum(dim=(1, 2))
+        return torch.acos(((trace - 1.0) / 2.0).clamp(-1.0, 1.0)) * (180.0 / np.pi)
+
+    old = rate(lambda: _sync(device, acos_deg()), n, secs)
+    new = rate(lambda: _sync(device, _angle_deg(p, t)), n, secs)
+    table.add("scoring", "rotation angles, atan2 of skew and trace (frames/s)", new, "/s",
+              "acos of the trace", old)  # fmt: skip
 
 
 def _has_bf16_cpu() -> bool:

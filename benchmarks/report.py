@@ -318,10 +318,10 @@ def write_results(out: str | Path) -> dict[str, Path]:
         f"Config digest `{cfg.get('digest', '?')}`. Retrained test errors: mean ± 95 % CI "
         f"over {len(cfg.get('validation_seeds', []))} training seeds, on held-out test "
         "subjects the search never saw. `vs dip6` and `vs best`: the paired difference of "
-        "loc_rot_err on the same test windows and seeds, mean [95 % bootstrap CI over test "
-        "sequences and seeds] and sign-flip p-value; `(n.s.)` marks an interval that holds 0, "
-        "which is not a result (see docs/verification.md); `(indicative)` an interval that "
-        "excludes 0 where the p-value does not fall below 0.05 (too few test sequences). "
+        "loc_rot_err on the same test windows and seeds, mean [95 % CI] and p-value of one "
+        "sign-flip test over test sequences (the interval is the test inverted, so it "
+        "excludes 0 exactly when p <= 0.05); `(n.s.)` marks an interval that holds 0, which "
+        "is not a result (see docs/verification.md). "
         + CONVENTIONS["per_window"].describe().replace("metric", "Metric", 1)
         + " (windows are the unit of the paired statistics).",
         "",

@@ -18,7 +18,7 @@ data beats the habit on real motion.
 Targets (issue 11): gap ratio <= 1.5 for all sites, placement rank agreement >= 0.7.
 
 With few real test sequences the sign-flip p-values of paired comparisons have a floor (five
-held-out clips: 2 / 2^5 = 0.0625): an interval that excludes 0 there is indicative, not shown.
+held-out clips: 2 / 2^5 = 0.0625): the paired interval, that test inverted, then holds 0.
 """
 
 from __future__ import annotations

@@ -60,5 +60,7 @@ def fmt_paired(c) -> str:
         return "–"
     if c.low == c.high == 0:
         return "0 (itself)"
-    mark = " (n.s.)" if not c.significant else " (indicative)" if c.indicative else ""
+    mark = "" if c.significant else " (n.s.)"
+    if not c.bounded:  # too few sequences for the interval's level
+        return f"{c.mean:+.2f} [unbounded: {c.n_sequences} sequences] p={c.p_value:.2g}{mark}"
     return f"{c.mean:+.2f} [{c.low:+.2f}, {c.high:+.2f}] p={c.p_value:.2g}{mark}"

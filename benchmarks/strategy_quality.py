@@ -6,7 +6,7 @@ On the quick benchmark's built-in data (8 subjects):
 
 1. **Optuna against random at equal evaluations** (full pool, k sites, masked scorer): the best
    objective each finds with ``--optuna-budget`` evaluations (Optuna's default, 60), per
-   seed, and the paired difference across seeds (bootstrap interval, sign-flip p-value).
+   seed, and the paired difference across seeds (the sign-flip test and its inverted interval).
 2. **Every strategy at equal budget** (full pool, k sites, masked scorer), each result then
    scored by the fine-tune scorer (the high-fidelity middle rung; docs/verification.md): its
    error relative to the best placement any strategy found, mean over seeds.

@@ -479,7 +479,8 @@ def _add_executor_option(p: argparse.ArgumentParser) -> None:
 
     p.add_argument(
         "--executor",
-        help=f"where batches of trainings run: {HELP} (default local; docs/howto/cluster.md)",
+        help=f"where the retrain scorer's, a verification's and a benchmark grid's trainings "
+        f"run: {HELP} (default local; docs/howto/cluster.md)",
     )
 
 

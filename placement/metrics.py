@@ -13,12 +13,18 @@ name                  unit    definition
                               ignored-joint convention (below)
 ``ang_err``           deg     global angle over all 24 joints, ignored-joint convention
 ``pos_err``           cm      root-aligned joint position distance, ignored-joint convention
-``jitter``            10² m/s³  mean ‖third difference · fps³‖ of predicted joint positions
+``jitter``            10² m/s³  mean ‖third difference · fps³‖ of predicted joint positions,
+                              ignored-joint convention (TransPose's and PIP's evaluators)
 ====================  ======  ==========================================================
 
 Ignored-joint convention: the local rotations of the root, ankles, feet, wrists and hands
 (:data:`IGNORED_JOINTS`) are set to identity in prediction and truth before global rotations
 are computed, so the errors are root-relative and ignore the hard-to-see extremities.
+
+Angles are ``atan2(|v|, tr(M) - 1)`` of the relative rotation ``M = P^T T``, ``v`` its
+skew part (``2 sin θ``) and ``tr(M) - 1`` its ``2 cos θ``, in float64: identical rotations
+score exactly 0 and small angles keep their digits, where ``acos((tr - 1) / 2)`` loses half
+of them near 0 (about 0.007° for identical float32 rotations).
 """
 
 from __future__ import annotations
@@ -50,8 +56,8 @@ _DEG = 180.0 / math.pi
 _BLOCK_FRAMES = 8192
 #: which metrics need the prediction's kinematics as is, and which under the convention
 _KINEMATIC_METRICS = {
-    "plain": frozenset({"global_rot_err", "jitter"}),
-    "ignored": frozenset({"sip_err", "ang_err", "pos_err"}),
+    "plain": frozenset({"global_rot_err"}),
+    "ignored": frozenset({"sip_err", "ang_err", "pos_err", "jitter"}),
 }
 
 
@@ -76,10 +82,17 @@ def _set_ignored_identity(cm: torch.Tensor, joints=IGNORED_JOINTS) -> torch.Tens
     return cm
 
 
-def _angle_deg(r1: torch.Tensor, r2: torch.Tensor) -> torch.Tensor:
-    """Geodesic angle in degrees of component-major rotations: reduces dims 1 and 2."""
-    trace = (r1 * r2).sum(dim=(1, 2))
-    return torch.acos(((trace - 1.0) / 2.0).clamp(-1.0, 1.0)) * _DEG
+def _angle_deg(r1: torch.Tensor, r2: torch.Tensor, trace: torch.Tensor | None = None):
+    """Geodesic angle in degrees of component-major rotations ``(J, 3, 3, ...)``: reduces
+    dims 1 and 2.  ``trace``: ``tr(r1^T r2)`` when the caller has it."""
+    if trace is None:
+        trace = (r1 * r2).sum(dim=(1, 2))
+
+    def m(i: int, j: int) -> torch.Tensor:  # (r1^T r2)[i, j], summed over the rows
+        return (r1[:, :, i] * r2[:, :, j]).sum(dim=1)
+
+    skew = torch.stack((m(2, 1) - m(1, 2), m(0, 2) - m(2, 0), m(1, 0) - m(0, 1)))
+    return torch.atan2(skew.square().sum(dim=0).sqrt(), trace - 1.0) * _DEG
 
 
 def truth_kinematics(
@@ -249,8 +262,7 @@ def _errors(
             sq = (p * p).sum(dim=(1, 2)) + truth["sq"][:, None, :] - 2.0 * trace
             out["mse"] = per_window(sq / 9.0)
         if "loc_rot_err" in want:
-            angle = torch.acos(((trace - 1.0) / 2.0).clamp(-1.0, 1.0)) * _DEG
-            out["loc_rot_err"] = per_window(angle)
+            out["loc_rot_err"] = per_window(_angle_deg(p, true, trace))
     if "global_rot_err" in want:
         g = glob[..., slot["plain"], :, :]
         out["global_rot_err"] = per_window(_angle_deg(g, truth["glob"][..., None, :]))
@@ -266,7 +278,8 @@ def _errors(
         d = joints[:, :, slot["ignored"]] - truth["joints_i"][:, :, None, :]
         out["pos_err"] = per_window((d * d).sum(dim=1).sqrt() * 100.0)
     if "jitter" in want and t >= 4:
-        jp = joints[:, :, slot["plain"]].reshape(24, 3, c, b, t)
+        # on the filled prediction, as TransPose's and PIP's evaluators measure it
+        jp = joints[:, :, slot["ignored"]].reshape(24, 3, c, b, t)
         f = [jp.narrow(-1, i, t - 3) for i in range(4)]
         third = (f[3] - 3 * f[2] + 3 * f[1] - f[0]) * fps**3
         speed = (third * third).sum(dim=1).sqrt()

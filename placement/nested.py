@@ -86,7 +86,8 @@ def nested_path(
         if callable(per_window) and nested.members != best_c.members:
             a, b = (row[objective] for row in per_window([nested, best_c]))
             diff = paired_difference(a, b, scorer.windows.sequences)
-            step["loss"].update(low=diff.low, high=diff.high, p_value=diff.p_value)
+            d = diff.to_dict()  # an unbounded end (too few sequences) is None
+            step["loss"].update(low=d["low"], high=d["high"], p_value=diff.p_value)
         steps.append(step)
     return steps
 

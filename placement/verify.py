@@ -354,6 +354,12 @@ def verification_table(verification: dict[str, Any], metric: str | None = None) 
     for label, comp in verification["comparisons"].items():
         c = PairedComparison.from_dict(comp[metric])
         lines.append("  " + c.verdict("winner", label, unit))
+        if label == "runner_up" and c.low > 0:
+            # the test subjects judge the choice, they do not make it
+            lines.append(
+                "    the runner-up did better on the test subjects; the winner stays the one "
+                "the validation subjects chose (the test set is not used to pick)"
+            )
     # paired statistics need a unit per window: the means weigh every window the same
     lines.append("  " + CONVENTIONS["per_window"].describe())
     return "\n".join(lines)

@@ -459,13 +459,13 @@ def test_sim_to_real_pairs_each_placement_with_dip6_on_the_real_clips():
     assert row["dip6"].endswith("| 0 (itself) |")
     chosen = row["chosen"].split("|")[-2]
     assert float(chosen.split()[0]) == pytest.approx(-2.0, abs=0.3) and "n.s." not in chosen
-    assert "(indicative)" not in chosen  # six clips let the sign-flip test reach 0.031
+    assert "(n.s.)" not in chosen  # six clips let the sign-flip test reach 0.031
     assert "(n.s.)" in row["tie"].split("|")[-2]
 
 
-def test_paired_cells_say_when_only_the_interval_excludes_zero():
-    """Five clips: the bootstrap interval can exclude 0 while the sign-flip test cannot reach
-    0.05; the cell must not read like a shown result."""
+def test_paired_cells_mark_what_is_not_shown_and_never_contradict_their_p_value():
+    """Five clips: the sign-flip test cannot reach 0.05, so the interval holds 0 and the cell
+    says n.s.; twenty clips show the same difference."""
     import numpy as np
 
     from benchmarks.stats import fmt_paired
@@ -479,7 +479,7 @@ def test_paired_cells_say_when_only_the_interval_excludes_zero():
         return fmt_paired(paired_difference(b + delta + rng.normal(0, 0.1, b.shape), b, seqs))
 
     few, many, none = cell(5, -2.0), cell(20, -2.0), cell(20, 0.0)
-    assert few.endswith("(indicative)") and "p=0.062" in few
+    assert few.endswith("(n.s.)") and "p=0.062" in few
     assert "(" not in many.split("p=")[1]  # shown: no mark
     assert none.endswith("(n.s.)")
 

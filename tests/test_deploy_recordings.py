@@ -149,13 +149,16 @@ def test_poses_through_calibration_and_onnx_are_as_good_as_the_model_on_ideal_in
             errors[key].append(_window_errors(bundle, pred, truth))
         sequences += [m.activity] * len(errors["pipeline"][-1])
     e = {k: np.concatenate(v)[None] for k, v in errors.items()}
-    own = paired_difference(e["pipeline"], e["same_errors"], sequences=sequences)
-    # calibration and ONNX add nothing of their own: a hundredth of a degree at most
-    assert max(abs(own.low), abs(own.high)) < 0.01, own
-    effect = paired_difference(e["same_errors"], e["ideal"], sequences=sequences)
-    total = paired_difference(e["pipeline"], e["ideal"], sequences=sequences)
+    # calibration and ONNX add nothing of their own: a hundredth of a degree at most, in
+    # every window
+    assert np.abs(e["pipeline"] - e["same_errors"]).max() < 0.01
+    # five clips are too few sequences for a 95 % sign-flip interval (it needs six): the
+    # windows are the unit here, an optimistic one, which only makes the check stricter
+    effect = paired_difference(e["same_errors"], e["ideal"])
+    total = paired_difference(e["pipeline"], e["ideal"])
+    assert paired_difference(e["pipeline"], e["ideal"], sequences=sequences).bounded is False
     # the pipeline's cost over ideal inputs is the error model's, within its interval
-    assert effect.low - 0.01 <= total.mean <= effect.high + 0.01, (total, effect)
+    assert effect.bounded and effect.low - 0.01 <= total.mean <= effect.high + 0.01, (total, effect)
 
 
 def _refused(argv, out, fragment, capsys) -> None:

@@ -104,4 +104,8 @@ def test_the_loss_has_a_paired_interval_on_a_real_scorer(transformer_workbench):
     loss = last["loss"]
     objective = scorer.objective
     assert loss["mean"] == pytest.approx(last["score"][objective] - last["best_score"][objective])
-    assert loss["low"] <= loss["mean"] <= loss["high"] and 0 <= loss["p_value"] <= 1
+    assert 0 <= loss["p_value"] <= 1
+    if loss["low"] is None:  # too few validation sequences for a bounded interval
+        assert loss["high"] is None and loss["p_value"] > 0.05
+    else:
+        assert loss["low"] <= loss["mean"] <= loss["high"]

@@ -15,7 +15,7 @@ from placement.core.errors import InputError
 from placement.core.scoring import Scorer
 from placement.core.sites import SMPL_SITES
 from placement.scorers.finetune import FinetuneScorer
-from placement.stats import mean_interval, paired_difference
+from placement.stats import mean_interval, min_sequences, paired_difference
 from placement.testing import check_scorer, signal_dataset
 from placement.verify import Rung, successive_halving
 from surrogates.training import TrainConfig, train_surrogate
@@ -51,6 +51,39 @@ def test_paired_difference_shows_no_difference_where_there_is_none():
     c = paired_difference(a, b, seqs)
     assert c.low < 0 < c.high and not c.significant and c.p_value > 0.05
     assert "no difference shown" in c.verdict("winner", "dip6")
+
+
+def test_the_interval_p_value_and_verdict_of_a_comparison_always_agree():
+    """On 300 random paired data sets (3 to 30 sequences, exact and random sign flips, one to
+    three seeds, differences from none to clear): the interval excludes 0 exactly when
+    p <= 0.05, it holds the mean, and the verdict follows the interval."""
+    rng = np.random.default_rng(11)
+    shown = 0
+    for _ in range(300):
+        n_seq, per, n_seeds = (
+            int(rng.integers(3, 31)),
+            int(rng.integers(1, 5)),
+            int(rng.integers(1, 4)),
+        )
+        seqs = np.repeat([f"s{i}" for i in range(n_seq)], per)
+        b = rng.normal(10, 2, (n_seeds, len(seqs)))
+        offset = rng.normal(0, 1, n_seq).repeat(per) * rng.uniform(0, 1)
+        a = b + offset + rng.normal(rng.normal(0, 0.3), 0.5, b.shape)
+        c = paired_difference(a, b, seqs, n_flips=2000)
+        assert c.low <= c.mean <= c.high
+        assert c.significant == (c.p_value <= 0.05), c
+        assert ("no difference shown" in c.verdict("a", "b")) == (not c.significant)
+        shown += c.significant
+    assert 30 < shown < 270  # both kinds occurred
+
+
+def test_five_sequences_can_show_no_difference_at_95_percent():
+    """The smallest two-sided sign-flip p-value on five sequences is 2/32: a large, consistent
+    difference is still not shown, by the interval as by the p-value."""
+    a, b, seqs = _paired(-2.0, n_seq=5)
+    c = paired_difference(a, b, seqs)
+    assert c.p_value == pytest.approx(2 / 32) and not c.significant and c.high >= 0
+    assert paired_difference(a, b, seqs, level=0.9).significant  # 0.0625 <= 0.1
 
 
 def test_paired_difference_resamples_sequences_not_windows():
@@ -158,8 +191,11 @@ def test_verified_selection_records_statistics_and_resumes(tmp_path):
     assert set(v["placements"]) == {"winner", "runner_up", "dip6", "all24"}
     for label, comp in v["comparisons"].items():
         c = comp["loc_rot_err"]
-        assert c["low"] <= c["mean"] <= c["high"] and 0 < c["p_value"] <= 1
-        assert c["n_seeds"] == 2, label
+        if c["n_sequences"] < min_sequences():  # too few for a bounded 95 % interval
+            assert c["low"] is None and c["high"] is None and not c["significant"]
+        else:
+            assert c["low"] <= c["mean"] <= c["high"]
+        assert 0 < c["p_value"] <= 1 and c["n_seeds"] == 2, label
     # supernet 1 + fine-tune 4 + retrain rung 2 + final: the rung's seed-0 models are reused,
     # so winner and runner-up train once more (seed 1) and each reference twice
     assert v["cost"]["trainings"] == 1 + 4 + 2 + (2 + 2 * 2)
@@ -291,3 +327,23 @@ def test_verification_on_real_sensors_with_a_robust_objective(tmp_path):
     assert v["test"]["sensors"] == "watch" and v["test"]["draws"] == 1
     assert all("drop_mean:loc_rot_err" in r["score"] for rung in v["rungs"] for r in rung["ranked"])
     assert v["comparisons"]["dip6"]["loc_rot_err"]["n_seeds"] == 2
+
+
+def test_a_runner_up_better_on_the_test_subjects_is_said_plainly():
+    from placement.verify import verification_table
+
+    a, b, seqs = _paired(0.5)  # the winner 0.5 worse than the runner-up on the test subjects
+    comp = paired_difference(a, b, seqs)
+    m = {"mean": 10.0, "low": 9.0, "high": 11.0}
+    verification = {
+        "objective": "loc_rot_err",
+        "config": {"seeds": [0, 1, 2], "retrain_epochs": 3},
+        "test": {"subjects": ["s1", "s2"], "sequences": 12, "windows": 96},
+        "placements": {"winner": {"metrics": {"loc_rot_err": m}, "sites": ["head"]},
+                       "runner_up": {"metrics": {"loc_rot_err": m}, "sites": ["pelvis"]}},
+        "comparisons": {"runner_up": {"loc_rot_err": comp.to_dict()}},
+    }  # fmt: skip
+    text = verification_table(verification)
+    assert "winner is worse than runner_up by 0.47" in text
+    assert "the runner-up did better on the test subjects" in text
+    assert "test set is not used to pick" in text

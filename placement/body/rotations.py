@@ -42,16 +42,20 @@ def rotation_6d_to_matrix(d6: torch.Tensor) -> torch.Tensor:
 
 
 def rotation_angle(r: torch.Tensor) -> torch.Tensor:
-    """Rotation angle in radians of rotation matrices ``(..., 3, 3)`` -> ``(...)``."""
+    """Rotation angle in radians of rotation matrices ``(..., 3, 3)`` -> ``(...)``, as
+    ``atan2(|v|, tr - 1)`` with ``v`` the skew part (``2 sin θ``): exact at 0, where
+    ``acos((tr - 1) / 2)`` loses half its digits."""
     trace = r.diagonal(dim1=-2, dim2=-1).sum(-1)
-    return torch.acos(((trace - 1.0) / 2.0).clamp(-1.0, 1.0))
+    skew = torch.stack(
+        (r[..., 2, 1] - r[..., 1, 2], r[..., 0, 2] - r[..., 2, 0], r[..., 1, 0] - r[..., 0, 1]),
+        dim=-1,
+    )
+    return torch.atan2(torch.linalg.vector_norm(skew, dim=-1), trace - 1.0)
 
 
 def angle_between(r1: torch.Tensor, r2: torch.Tensor) -> torch.Tensor:
     """Geodesic angle in radians between two batches of rotation matrices."""
-    # trace(R1^T R2) = sum of elementwise products: no matrix product needed
-    trace = (r1 * r2).sum(dim=(-1, -2))
-    return torch.acos(((trace - 1.0) / 2.0).clamp(-1.0, 1.0))
+    return rotation_angle(r1.transpose(-1, -2) @ r2)
 
 
 def orthonormality_error(r: torch.Tensor) -> torch.Tensor:
