@@ -15,7 +15,7 @@ from placement.core.errors import InputError
 from placement.core.scoring import Scorer
 from placement.core.sites import SMPL_SITES
 from placement.scorers.finetune import FinetuneScorer
-from placement.stats import mean_interval, min_sequences, paired_difference
+from placement.stats import PairedComparison, mean_interval, min_sequences, paired_difference
 from placement.testing import check_scorer, signal_dataset
 from placement.verify import Rung, successive_halving
 from surrogates.training import TrainConfig, train_surrogate
@@ -82,7 +82,9 @@ def test_five_sequences_can_show_no_difference_at_95_percent():
     difference is still not shown, by the interval as by the p-value."""
     a, b, seqs = _paired(-2.0, n_seq=5)
     c = paired_difference(a, b, seqs)
-    assert c.p_value == pytest.approx(2 / 32) and not c.significant and c.high >= 0
+    assert c.p_value == pytest.approx(2 / 32) and not c.significant and not c.bounded
+    assert "5 test sequences are too few for a 95% CI: it needs 6" in c.verdict("a", "b")
+    assert c.to_dict()["low"] is None and PairedComparison.from_dict(c.to_dict()) == c
     assert paired_difference(a, b, seqs, level=0.9).significant  # 0.0625 <= 0.1
 
 
