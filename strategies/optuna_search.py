@@ -72,6 +72,20 @@ def make_storage(storage: str | None, heartbeat: float = HEARTBEAT_S):
                          f"{type(exc).__name__}: {str(exc).splitlines()[0]}") from None  # fmt: skip
 
 
+def _claimed_elsewhere(trial, members: frozenset) -> bool:
+    """Whether another trial of the study, running or complete, holds this placement.
+
+    Workers sharing a study refresh what was evaluated when a trial starts, so two of them
+    can propose one placement at once.  Each trial records its placement before it looks,
+    so of two such trials at least the later looker sees the other and stands down (both,
+    when they look together): a placement is never evaluated twice."""
+    states = (optuna.trial.TrialState.RUNNING, optuna.trial.TrialState.COMPLETE)
+    return any(
+        t.number != trial.number and frozenset(t.user_attrs.get("sites", ())) == members
+        for t in trial.study.get_trials(deepcopy=False, states=states)
+    )
+
+
 def make_sampler(name: str, seed: int):
     if name == "tpe":
         return optuna.samplers.TPESampler(seed=seed, multivariate=True)
@@ -262,7 +276,7 @@ class OptunaStrategy(Strategy):
                 raise optuna.TrialPruned("no feasible placement for these weights")
             trial.set_user_attr("sites", list(cand.sites))
             trial.set_user_attr("repaired", repaired)
-            if cand.members in seen:
+            if cand.members in seen or _claimed_elsewhere(trial, cand.members):
                 # a repeat teaches nothing; pruned, it steers the sampler to unseen placements
                 raise optuna.TrialPruned("placement already evaluated")
             if not ctx.scorer.cached(cand) and not ctx.can_evaluate(1):

@@ -48,6 +48,37 @@ def test_retrain_scores_the_signal_sites_best_and_caches_on_disk(windows, tmp_pa
     assert other.key(good) != scorer.key(good)
 
 
+def test_a_batch_stopped_part_way_keeps_the_trainings_that_finished(windows, tmp_path, monkeypatch):
+    """The second of three trainings fails (a lost job): the first was stored as it came,
+    so the rerun trains only the two that did not finish."""
+    import placement.scorers.retrain as retrain
+
+    train, val = windows
+    real, calls = retrain._train_and_score, []
+
+    def fails_second(*args):
+        calls.append(args[4].pool.names)
+        if len(calls) == 2:
+            raise RuntimeError("the worker was lost")
+        return real(*args)
+
+    monkeypatch.setattr(retrain, "_train_and_score", fails_second)
+    cfg = TrainConfig(epochs=1, batch_size=8)
+    cands = [["left_wrist", "right_knee"], ["pelvis", "head"], ["left_wrist", "head"]]
+
+    def scorer():
+        return RetrainScorer(train, val, "transformer", surrogate_params=SIGNAL_NET,
+                             train_config=cfg, cache_dir=tmp_path)  # fmt: skip
+
+    first = scorer()
+    with pytest.raises(RuntimeError, match="the worker was lost"):
+        first.score([Candidate.from_sites(first.pool, c) for c in cands])
+    assert len(list((tmp_path / "retrain").glob("*.json"))) == 1  # the finished one
+    again = scorer()
+    again.score([Candidate.from_sites(again.pool, c) for c in cands])
+    assert again.cost.trainings == 2 and len(calls) == 4  # the first one was not retrained
+
+
 def test_retrain_in_parallel_processes_matches_serial(windows, tmp_path):
     train, val = windows
     cands = [["left_wrist", "right_knee"], ["pelvis", "head"], ["left_wrist", "head"]]

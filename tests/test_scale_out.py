@@ -324,12 +324,18 @@ def test_optuna_workers_on_postgresql_survive_one_killed_mid_trial(postgres):
     complete = study.get_trials(states=(optuna.trial.TrialState.COMPLETE,))
     retried = [
         t
-        for t in complete
+        for t in study.trials
         if RetryHeartbeatStaleTrialCallback.retried_trial_number(t) == dead.number
     ]
-    assert len(retried) == 1 and retried[0].params == dead.params
+    # run again once with the dead trial's parameters: completed, or pruned as a repeat where
+    # a survivor had meanwhile evaluated that placement itself
+    (again,) = retried
+    done = (optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.PRUNED)
+    assert again.params == dead.params and again.state in done
     placements = [frozenset(t.user_attrs["sites"]) for t in complete]
-    assert len(placements) == len(set(placements)) >= target
+    assert len(placements) == len(set(placements)) >= target  # none evaluated twice
+    if again.state == optuna.trial.TrialState.PRUNED:
+        assert frozenset(again.user_attrs["sites"]) in placements
 
 
 def _square(x: int) -> int:

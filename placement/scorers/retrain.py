@@ -8,7 +8,7 @@ nothing and a repeated one costs nothing; candidates train in parallel processes
 from __future__ import annotations
 
 import json
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
@@ -323,9 +323,11 @@ class RetrainScorer(Scorer):
         specs: Sequence[tuple[Candidate, TrainConfig, Windows | None]],
         *,
         progress: bool = False,
-    ) -> list[tuple[dict[str, float], dict[str, list[float]] | None]]:
-        """Train one surrogate per (candidate, config, holdout): in ``n_jobs`` worker
-        processes (threads split between them) or, for one job or ``n_jobs=1``, here."""
+    ) -> Iterator[tuple[dict[str, float], dict[str, list[float]] | None]]:
+        """Train one surrogate per (candidate, config, holdout): on the scorer's executor,
+        in ``n_jobs`` local worker processes (threads split between them) or, for one job or
+        ``n_jobs=1``, here.  Yields each result in the specs' order as it comes, so the
+        callers store it at once: a run stopped part way keeps the trainings that finished."""
         from tqdm.auto import tqdm
 
         from placement.executors import is_local, run_jobs
@@ -352,7 +354,7 @@ class RetrainScorer(Scorer):
         ]
         lanes = gpu_lanes([config.device for _, config, _ in specs]) if parallel else None
         if not local:
-            outs = list(run_jobs(_train_and_score, args, executor=self.executor))
+            outs = run_jobs(_train_and_score, args, executor=self.executor)
         elif lanes is not None:
             from joblib import Parallel, delayed
 
@@ -364,12 +366,13 @@ class RetrainScorer(Scorer):
                 for i, out in zip(idx, results):
                     outs[i] = out
         elif parallel:
-            outs = list(run_jobs(_train_and_score, args, n_jobs=n_jobs))
+            outs = run_jobs(_train_and_score, args, n_jobs=n_jobs)
         else:
             bar = tqdm(args, desc="retrain", disable=not progress, leave=False)
-            outs = [_train_and_score(*a) for a in bar]
-        self.threads_used.extend(t for _, _, t in outs)
-        return [(metrics, errors) for metrics, errors, _ in outs]
+            outs = (_train_and_score(*a) for a in bar)
+        for metrics, errors, used in outs:
+            self.threads_used.append(used)
+            yield metrics, errors
 
     def _save_errors(self, candidate: Candidate, seed: int, windows: Windows, errors) -> None:
         path = self._path_for(candidate, seed, windows)
