@@ -27,6 +27,7 @@ from functools import lru_cache
 from typing import Any
 
 from placement.core.errors import InputError
+from placement.core.optional import require
 
 __all__ = ["check_executor", "is_local", "run_jobs"]
 
@@ -91,23 +92,12 @@ def run_jobs(
     return (fn(*job) for job in jobs)
 
 
-def _require(module: str):
-    import importlib
-
-    try:
-        return importlib.import_module(module)
-    except ImportError:
-        raise InputError(
-            f"this executor needs {module}: pip install 'imuoptimize[cluster]'"
-        ) from None
-
-
 @lru_cache(maxsize=4)
 def dask_client(address: str):
     """A client of the scheduler at ``address`` (one per address and process)."""
     import socket
 
-    distributed = _require("distributed")
+    distributed = require("distributed", "cluster", "the Dask executor")
     host, _, port = address.rpartition(":")
     try:  # a refused or unroutable address fails here at once, not after the client's wait
         socket.create_connection((host, int(port)), timeout=10).close()
@@ -128,7 +118,7 @@ def _dask(fn, jobs, address) -> Iterator[Any]:
 
 
 def _submitit(fn, jobs, folder) -> Iterator[Any]:
-    submitit = _require("submitit")
+    submitit = require("submitit", "cluster", "the submitit executor")
     ex = submitit.AutoExecutor(folder=folder)
     ex.update_parameters(timeout_min=24 * 60)
     columns = [list(c) for c in zip(*jobs)]

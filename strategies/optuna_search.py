@@ -303,6 +303,10 @@ class OptunaStrategy(Strategy):
                 n_trials=max_trials - len(study.trials),
                 callbacks=[_StopAtDistinct(target), *self.callbacks],
             )
+        return self._result(study, ctx, multi)
+
+    def _result(self, study, ctx: SearchContext, multi: bool) -> SearchResult:
+        """The best complete k-site trial, with the study's record (and its Pareto front)."""
         complete = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
         if not complete:
             raise InputError("no Optuna trial completed: raise the budget or n_trials")

@@ -295,8 +295,6 @@ def test_optuna_workers_on_postgresql_survive_one_killed_mid_trial(postgres):
     """Three workers on one study: the first is SIGKILLed inside a trial; once its
     heartbeat is stale the others fail that trial and run it again; the study reaches its
     target of complete trials with no placement evaluated twice."""
-    import time
-
     import optuna
     from optuna.storages import RetryHeartbeatStaleTrialCallback
 
@@ -312,9 +310,13 @@ def test_optuna_workers_on_postgresql_survive_one_killed_mid_trial(postgres):
     assert victim.stdout.readline().strip() == "in trial", victim.stderr.read()[-2000:]
     os.kill(victim.pid, signal.SIGKILL)
     victim.wait()
-    # the heartbeat must go stale before the others look (3 missed beats of 1 s): this
-    # waits for that timeout, it orders nothing between the processes
-    time.sleep(4.0)
+    # its silence made to last an hour in the storage's own table: the heartbeat is stale
+    # now, with no wait on the clock
+    import psycopg
+
+    with psycopg.connect(postgres) as db:
+        aged = db.execute("UPDATE trial_heartbeats SET heartbeat = heartbeat - interval '1 hour'")
+        assert aged.rowcount == 1  # the dead trial's, the only one that ran
     others = [worker(i, "worker") for i in (1, 2)]
     outs = [p.communicate(timeout=300) for p in others]
     assert [p.returncode for p in others] == [0, 0], [o[1][-2000:] for o in outs]

@@ -21,6 +21,7 @@ import numpy as np
 import torch
 
 from placement.core.errors import InputError
+from placement.core.optional import require
 from placement.deploy.bundle import Bundle
 
 FORMATS = ("onnx", "torchscript")
@@ -67,15 +68,7 @@ def export(bundle: Bundle, fmt: str, out: str | Path) -> dict[str, Any]:
 
 
 def _require(module: str):
-    import importlib
-
-    try:
-        return importlib.import_module(module)
-    except ImportError:
-        raise InputError(
-            f"ONNX export needs {module}: pip install 'imuoptimize[deploy]' (onnx, onnxruntime, "
-            f"onnxscript)"
-        ) from None
+    return require(module, "deploy", "ONNX export")
 
 
 def _onnx(bundle: Bundle, model, x: torch.Tensor, out: Path) -> np.ndarray:
