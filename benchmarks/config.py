@@ -469,7 +469,7 @@ def _strategy(value: Any) -> Any:
     from strategies.base import Strategy
 
     if isinstance(value, Strategy):
-        value.check_params()
+        value.validate()
         return value
     try:
         return section(StrategyConfig, value, "name")

@@ -1,22 +1,26 @@
-"""Strategy quality at equal budget, over several seeds.
+"""Strategy quality: every strategy with and without the swap refinement, over seeds, on a
+planted problem and on the built-in data, then the placements retrained.
 
-    python -m benchmarks.strategy_quality [--seeds 5] [--budget 40] [--k 6]
+    python -m benchmarks.strategy_quality [--seeds 6] [--budget 450] [--k 6] [--json F]
 
-On the quick benchmark's built-in data (8 subjects):
+1. **Interacting planted problem** (:func:`placement.testing.interacting_dataset`, its exact
+   oracle): per strategy at its defaults, plain and ``refine="swap"``, every run capped at
+   ``--budget`` evaluations: the planted sites it recovered, its gap to the planted six,
+   evaluations and seconds.
+2. **Built-in data** (the quick benchmark's, 8 subjects; the full-pool surrogate's masked
+   scorer): the same table, the gap taken to the best placement any run found.
+3. **Equal evaluations**: Optuna at forward selection's evaluation count, and at its own
+   default, against forward, paired across seeds (the sign-flip test and its inverted
+   interval; forward is the same every seed).
+4. **Retrained**: the distinct placements of the paper's ablation, of Optuna (seed 0), of
+   forward and backward, each with and without the refinement, and DIP-IMU's six, each
+   retrained ``--verify-seeds`` times on the training subjects and scored on the test
+   subjects; the refinement's effect paired per test sequence.
 
-1. **Optuna against random at equal evaluations** (full pool, k sites, masked scorer): the best
-   objective each finds with ``--optuna-budget`` evaluations (Optuna's default, 60), per
-   seed, and the paired difference across seeds (the sign-flip test and its inverted interval).
-2. **Every strategy at equal budget** (full pool, k sites, masked scorer), each result then
-   scored by the fine-tune scorer (the high-fidelity middle rung; docs/verification.md): its
-   error relative to the best placement any strategy found, mean over seeds.
-3. **Gap to the optimum on a reduced pool** (10 sites, k = 3) where exhaustive search is
-   affordable, every strategy driven by the fine-tune scorer itself at ``--budget``
-   evaluations: the gap between what it returns and the exhaustive optimum.
-
-Every number comes from this one process.  Fine-tuned placements are cached on disk, so a
-placement several runs ask for is fine-tuned once; each run still has a fresh scorer, so its
-evaluations are counted against its own budget.
+Strategies that draw no random numbers (ablation, backward, forward, fixed; the shipped
+determinism check holds them to it) run once and stand for every seed.  Intervals over seeds
+are bootstrap intervals of the mean (:func:`placement.stats.mean_interval`).  Every number
+comes from this one process.
 """
 
 from __future__ import annotations
@@ -24,137 +28,156 @@ from __future__ import annotations
 import argparse
 import json
 import tempfile
+import time
+from collections.abc import Callable
 
 import numpy as np
 
 from placement.core import registry
 from placement.core.candidates import Candidate
-from placement.scorers import MaskedScorer
-from placement.stats import paired_difference
+from placement.core.scoring import Scorer
+from placement.scorers import MaskedScorer, RetrainScorer
+from placement.stats import mean_interval, paired_difference
+from placement.testing import INTERACTING_SIGNAL, interacting_scorer
 from strategies.base import Budget
+from surrogates.training import TrainConfig
 
-from .setups import DATA, finetune_scorer, workbenches
+from .setups import DATA, NET, workbenches
 
-REDUCED = (
-    "pelvis",
-    "spine3",
-    "head",
-    "left_elbow",
-    "right_elbow",
-    "left_wrist",
-    "right_wrist",
-    "left_knee",
-    "right_knee",
-    "left_ankle",
-)
-SEARCHES = ("backward", "forward", "optuna", "random")
+STRATEGIES = ("ablation", "shapley", "backward", "forward", "optuna", "random", "fixed")
+#: strategies that use no random numbers: one run is every seed's
+DETERMINISTIC = {"ablation", "backward", "forward", "fixed"}
 
 
-def _params(name: str, budget: int) -> dict:
-    return {"optuna": {"n_trials": budget}, "random": {"n_candidates": budget}}.get(name, {})
+def run_table(
+    factory: Callable[[], Scorer], k: int, seeds: range, budget: int, label: str
+) -> dict[str, dict]:
+    """Every strategy, plain and refined, per seed: sites, objective, evaluations, seconds."""
+    runs: dict[str, dict] = {}
+    for name in STRATEGIES:
+        for refine in (None, "swap"):
+            key = name + (" + swap" if refine else "")
+            rows = []
+            for seed in [seeds[0]] if name in DETERMINISTIC else seeds:
+                scorer = factory()
+                start = time.perf_counter()
+                sel = registry.load("strategy", name)(refine=refine).select(
+                    scorer, k, seed=seed, budget=Budget(evaluations=budget)
+                )
+                rows.append({
+                    "seed": seed, "sites": list(sel.sites), "score": sel.score[sel.objective],
+                    "evaluations": sel.cost["evaluations"],
+                    "seconds": time.perf_counter() - start,
+                })  # fmt: skip
+            runs[key] = {"runs": rows * (len(seeds) if name in DETERMINISTIC else 1)}
+            print(f"   [{label}] {key}: {np.mean([r['score'] for r in rows]):.3f}", flush=True)
+    return runs
 
 
-def across_seeds(a, b):
-    """Paired difference a - b over seeds (each seed one unit)."""
-    a, b = np.asarray(a, float)[None], np.asarray(b, float)[None]
-    return paired_difference(a, b)
+def _interval(values) -> str:
+    mean, low, high = mean_interval(np.asarray(values, float)[None])
+    return f"{mean:.2f} [{low:.2f}, {high:.2f}]"
+
+
+def print_table(runs: dict[str, dict], best: float, planted: set[str] | None) -> None:
+    head = "| strategy | " + ("planted sites found | exact |" if planted else "")
+    print(head + " gap to best ° | evaluations | seconds |")
+    print("|---" * (6 if planted else 4) + "|")
+    for key, r in runs.items():
+        rows = r["runs"]
+        cells = []
+        if planted:
+            found = [len(set(x["sites"]) & planted) for x in rows]
+            cells += [_interval(found), f"{sum(f == len(planted) for f in found)}/{len(rows)}"]
+        gaps = [x["score"] - best for x in rows]
+        cells += [_interval(gaps), f"{np.mean([x['evaluations'] for x in rows]):.0f}",
+                  f"{np.mean([x['seconds'] for x in rows]):.1f}"]  # fmt: skip
+        r["gap"] = gaps
+        print(f"| {key} | " + " | ".join(cells) + " |")
+
+
+def equal_evaluations(wb, k: int, seeds: range) -> dict:
+    """Optuna at forward's evaluations and at its default, against forward, across seeds."""
+    forward = registry.load("strategy", "forward")().select(MaskedScorer(wb.surrogate, wb.val), k)
+    n = int(forward.cost["evaluations"])
+    out = {"forward": {"sites": list(forward.sites), "score": forward.score[forward.objective],
+                       "evaluations": n}}  # fmt: skip
+    for trials in (n, 60):
+        best = []
+        for seed in seeds:
+            sel = registry.load("strategy", "optuna")(n_trials=trials).select(
+                MaskedScorer(wb.surrogate, wb.val), k, seed=seed
+            )
+            best.append(sel.score[sel.objective])
+        ref = np.full((1, len(best)), out["forward"]["score"])
+        c = paired_difference(np.array(best)[None], ref)
+        out[f"optuna_{trials}"] = {"scores": best, "comparison": c.to_dict()}
+        per_seed = " ".join(f"{v:.3f}" for v in best)
+        verdict = c.verdict("optuna", "forward", "°")
+        print(f"   optuna at {trials} evaluations, per seed: {per_seed}; forward ({n}): "
+              f"{out['forward']['score']:.3f}\n   {verdict}")  # fmt: skip
+    return out
+
+
+def retrained(wb, runs: dict, k: int, epochs: int, n_seeds: int, cache_dir) -> dict:
+    """Retrain each strategy's seed-0 placement (plain and refined) and dip6; pair each
+    refinement with its start per test sequence."""
+    pool = wb.scorer.pool
+    named = {key: runs[key]["runs"][0]["sites"] for key in runs
+             if key.split(" ")[0] in ("ablation", "optuna", "forward", "backward")}  # fmt: skip
+    named["dip6"] = list(pool.named_presets()["dip6"])
+    cands = {key: Candidate.from_sites(pool, sites) for key, sites in named.items()}
+    unique = list(dict.fromkeys(cands.values()))
+    config = TrainConfig(epochs=epochs)
+    retrain = RetrainScorer(wb.train, wb.val, surrogate_params=NET, train_config=config,
+                            cache_dir=cache_dir)  # fmt: skip
+    errors = dict(zip(unique, retrain.per_window(unique, wb.test, list(range(n_seeds)))))
+    obj, seqs = wb.scorer.objective, wb.test.sequences
+    out: dict = {"placements": {}, "comparisons": {}}
+    for key, c in cands.items():
+        out["placements"][key] = {"sites": list(c.sites), "mean": float(errors[c][obj].mean())}
+        print(f"   {key}: {errors[c][obj].mean():.3f}° retrained ({', '.join(c.sites)})")
+    pairs = [(f"{n} + swap", n) for n in ("ablation", "optuna", "forward", "backward")]
+    pairs += [(key, "dip6") for key in cands if key != "dip6"]
+    for a, b in pairs:
+        if cands[a] == cands[b]:
+            continue  # the same placement: a difference of zero by construction
+        d = paired_difference(errors[cands[a]][obj], errors[cands[b]][obj], seqs)
+        out["comparisons"][f"{a} - {b}"] = d.to_dict()
+        print("   " + d.verdict(a, b, "°"))
+    return out
 
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--seeds", type=int, default=5)
-    p.add_argument("--budget", type=int, default=40, help="evaluations in parts 2 and 3")
-    p.add_argument(
-        "--optuna-budget", type=int, default=60, help="part 1: Optuna's default n_trials"
-    )
+    p.add_argument("--seeds", type=int, default=6, help="search seeds (6 bound a 95%% interval)")
+    p.add_argument("--budget", type=int, default=450, help="evaluations every run may spend")
     p.add_argument("--k", type=int, default=6)
-    p.add_argument(
-        "--cache-dir",
-        default=None,
-        help="disk cache (default: a temporary folder; fine-tuned placements are reused "
-        "across runs from it, yet counted as evaluations by each fresh scorer)",
-    )
+    p.add_argument("--retrain-epochs", type=int, default=8)
+    p.add_argument("--verify-seeds", type=int, default=2)
+    p.add_argument("--cache-dir", default=None, help="disk cache (default: a temporary folder)")
     p.add_argument("--json")
     args = p.parse_args(argv)
-    if args.cache_dir is None:
-        args.cache_dir = tempfile.mkdtemp(prefix="imuopt-quality-")
-    wb, anys = workbenches(DATA, args.cache_dir)
-    obj = wb.scorer.objective
-    ft = finetune_scorer(anys, 1, args.cache_dir)
+    cache = args.cache_dir or tempfile.mkdtemp(prefix="imuopt-quality-")
     seeds = range(args.seeds)
-    out: dict = {"budget": args.budget, "k": args.k, "seeds": list(seeds)}
-
-    # 1. Optuna against random at equal evaluations
-    best = {name: [] for name in ("optuna", "random")}
-    for seed in seeds:
-        for name in best:
-            cls = registry.load("strategy", name)
-            sel = cls(**_params(name, args.optuna_budget)).select(
-                MaskedScorer(wb.surrogate, wb.val), args.k, seed=seed
-            )
-            best[name].append(sel.score[obj])
-    c = across_seeds(best["optuna"], best["random"])
-    out["optuna_vs_random"] = {**best, "comparison": c.to_dict()}
-    print(f"1. best masked {obj} found with {args.optuna_budget} evaluations, k={args.k}, per seed")
-    for name, vals in best.items():
-        print(
-            f"   {name:<8} " + " ".join(f"{v:6.2f}" for v in vals) + f"   mean {np.mean(vals):.2f}"
-        )
-    print("   " + c.verdict("optuna", "random", "°"))
-
-    # 2. every strategy at equal budget, results judged by the fine-tune scorer
-    judged: dict[str, list[float]] = {}
-    chosen: dict[str, list[list[str]]] = {}
-    for name in ("ablation", "shapley", *SEARCHES):
-        cls = registry.load("strategy", name)
-        for seed in seeds:
-            params = {"n_samples": 5} if name == "shapley" else _params(name, args.budget)
-            sel = cls(**params).select(
-                MaskedScorer(wb.surrogate, wb.val),
-                args.k,
-                seed=seed,
-                budget=Budget(evaluations=args.budget),
-            )
-            cand = Candidate.from_sites(ft.pool, sel.sites)
-            judged.setdefault(name, []).append(ft.score_one(cand)[obj])
-            chosen.setdefault(name, []).append(list(sel.sites))
-    top = min(min(v) for v in judged.values())
-    print(
-        f"\n2. every strategy with at most {args.budget} masked evaluations (k={args.k}), "
-        f"result scored by fine-tuning (1 epoch from the any-subset supernet)"
-    )
-    print(f"   | strategy | fine-tuned {obj} ° (mean over seeds) | vs best found | distinct |")
-    print("   |---|---|---|---|")
-    for name, vals in judged.items():
-        distinct = len({tuple(x) for x in chosen[name]})
-        print(f"   | {name} | {np.mean(vals):.2f} | {np.mean(vals) - top:+.2f} | {distinct} |")
-    out["equal_budget"] = {"judged": judged, "chosen": chosen, "best": top}
-
-    # 3. gap to the exhaustive optimum on a reduced pool, driven by the fine-tune scorer
-    k3 = 3
-    exhaustive = registry.load("strategy", "exhaustive")().select(ft, k3, pool=REDUCED)
-    optimum = exhaustive.score[obj]
-    budget3 = max(10, args.budget // 2)
-    print(
-        f"\n3. pool of {len(REDUCED)} sites, k={k3}, fine-tune scorer; exhaustive optimum "
-        f"{optimum:.2f}° ({', '.join(exhaustive.sites)}) from {exhaustive.cost['evaluations']} "
-        f"evaluations; each strategy at most {budget3} evaluations"
-    )
-    print("   | strategy | gap to optimum ° (mean [min, max] over seeds) | found the optimum |")
-    print("   |---|---|---|")
-    gaps: dict[str, list[float]] = {}
-    for name in SEARCHES:
-        cls = registry.load("strategy", name)
-        for seed in seeds:
-            fresh = finetune_scorer(anys, 1, args.cache_dir)
-            sel = cls(**_params(name, budget3)).select(
-                fresh, k3, pool=REDUCED, seed=seed, budget=Budget(evaluations=budget3)
-            )
-            gaps.setdefault(name, []).append(sel.score[obj] - optimum)
-        g = np.array(gaps[name])
-        hits = int(np.sum(g <= 1e-9))
-        print(f"   | {name} | {g.mean():.2f} [{g.min():.2f}, {g.max():.2f}] | {hits}/{len(g)} |")
-    out["reduced_pool"] = {"optimum": optimum, "sites": list(exhaustive.sites), "gaps": gaps}
+    out: dict = {"args": vars(args)}
+    print(f"1. interacting planted problem: six of 24 sites, k=6, every run <= {args.budget} "
+          "evaluations")  # fmt: skip
+    planted = run_table(interacting_scorer, 6, seeds, args.budget, "planted")
+    six = Candidate.from_sites(interacting_scorer().pool, INTERACTING_SIGNAL)
+    print_table(planted, interacting_scorer().objective_of(six), set(INTERACTING_SIGNAL))
+    out["planted"] = planted
+    wb, _ = workbenches(DATA, cache)
+    print(f"\n2. built-in data (quick), masked scorer, k={args.k}, every run <= {args.budget}")
+    builtin = run_table(lambda: MaskedScorer(wb.surrogate, wb.val), args.k, seeds, args.budget,
+                        "built-in")  # fmt: skip
+    best = min(r["score"] for v in builtin.values() for r in v["runs"])
+    print_table(builtin, best, None)
+    out["builtin"] = {"best": best, "runs": builtin}
+    print("\n3. equal evaluations on the built-in data (masked)")
+    out["equal_evaluations"] = equal_evaluations(wb, args.k, seeds)
+    print(f"\n4. retrained {args.retrain_epochs} epochs x {args.verify_seeds} seeds, test subjects")
+    out["retrained"] = retrained(wb, builtin, args.k, args.retrain_epochs, args.verify_seeds, cache)
     if args.json:
         with open(args.json, "w") as f:
             json.dump(out, f, indent=1, default=str)

@@ -316,7 +316,7 @@ def check_seed_value(seed: Any) -> None:
 
 def select_sensors(
     k: int,
-    strategy: str | Any = "ablation",
+    strategy: str | Any = "forward",
     *,
     data: DataConfig | Mapping | str | PoseDataset | None = None,
     surrogate: SurrogateConfig | Mapping | str | None = None,
@@ -343,7 +343,10 @@ def select_sensors(
     strategy : str or Strategy
         A registered strategy (``imuopt strategies`` lists them), a
         :class:`~placement.config.StrategyConfig` (name and parameters) or a strategy
-        instance, registered or not (``MyStrategy(alpha=2)``).
+        instance, registered or not (``MyStrategy(alpha=2)``).  ``"forward"`` by default: it
+        found the best placement the searches found on the built-in data and on a planted
+        problem, the same one for every seed, with a ranking (docs/strategies.md);
+        ``"ablation"`` is the IMUOptimize paper's method.
     data : DataConfig, mapping, str or PoseDataset, optional
         The dataset and its windows; a string is the source (``"amass:PATH"``), a
         PoseDataset your own data (:func:`placement.data.datasets.from_arrays`).
@@ -437,7 +440,7 @@ def _strategy_section(strategy) -> Any:
     if isinstance(strategy, type) and issubclass(strategy, Strategy):
         raise ConfigError("strategy", f"pass an instance, {strategy.__name__}(), not the class")
     if isinstance(strategy, Strategy):
-        strategy.check_params()
+        strategy.validate()
         return strategy
     return section(StrategyConfig, strategy, "name")
 
@@ -576,7 +579,7 @@ def _nested_into(sel, wb, strat, the_pool, constraints, problem, progress) -> No
 
 def stability(
     k: int,
-    strategy: str | Mapping | StrategyConfig = "ablation",
+    strategy: str | Mapping | StrategyConfig = "forward",
     *,
     data: DataConfig | Mapping | str | PoseDataset | None = None,
     surrogate: SurrogateConfig | Mapping | str | None = None,
@@ -619,6 +622,7 @@ def stability(
         cache_dir=compute_cfg.cache_dir,
         progress=compute_cfg.progress,
         device=compute_cfg.device,
+        executor=compute_cfg.executor,
     )
 
 

@@ -1,6 +1,6 @@
 """``imuopt``: the command-line interface (every command and option: docs/cli.md).
 
-imuopt select --k 6 --strategy ablation [--config run.toml] [--set PATH=VALUE ...] [--out DIR]
+imuopt select --k 6 [--strategy forward] [--config run.toml] [--set PATH=VALUE ...] [--out DIR]
 imuopt config [same options]            # the resolved run as a commented TOML run file
 imuopt stability | benchmark | report | train | export | calibrate | predict | show |
        convert-smpl | strategies
@@ -514,7 +514,10 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
         "surrogate.train.epochs=2 (repeatable; see `imuopt config` for every field)",
     )
     p.add_argument("--k", type=_int, help="number of sensors (default 6)")
-    p.add_argument("--strategy", help="see `imuopt strategies` (default ablation)")
+    p.add_argument(
+        "--strategy",
+        help="see `imuopt strategies` (default forward; ablation is the paper's method)",
+    )
     p.add_argument(
         "--dataset", help="synthetic (default), amass:PATH, dip:PATH, totalcapture:PATH, deepmimic"
     )

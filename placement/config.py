@@ -631,7 +631,7 @@ class StrategyConfig:
 
     SECTION: ClassVar[str] = "strategy"
 
-    name: str = "ablation"
+    name: str = "forward"
     params: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:

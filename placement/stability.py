@@ -86,6 +86,25 @@ def bootstrap_subjects(windows: Windows, seed: int) -> Windows:
     return windows.select(idx)
 
 
+def _one_resample(b: int, k: int, strategy: str, train: Windows, val: Windows, options: dict):
+    """Resample ``b``'s placement: a surrogate trained on the b-th bootstrap of the training
+    subjects, searched with the masked scorer (a module-level function: executors pickle it)."""
+    from surrogates.training import train_surrogate
+
+    o, seed = options, options["seed"] + b
+    model, _ = train_surrogate(
+        o["surrogate"], bootstrap_subjects(train, seed), val, size=o["size"],
+        any_subset=o["any_subset"], surrogate_params=o["surrogate_params"],
+        train=o["train_config"], seed=seed, cache_dir=o["cache_dir"], device=o["device"],
+        progress=False,
+    )  # fmt: skip
+    sel = registry.load("strategy", strategy).from_params(o["strategy_params"]).select(
+        MaskedScorer(model, val, device=o["device"]), k, pool=o["pool"],
+        constraints=o["constraints"], seed=seed,
+    )  # fmt: skip
+    return list(sel.sites)
+
+
 def selection_stability(
     k: int,
     strategy: str,
@@ -106,6 +125,7 @@ def selection_stability(
     cache_dir: Any = None,
     progress: bool = False,
     device: str = "auto",
+    executor: str = "local",
 ) -> StabilityResult:
     """Re-run a selection on ``resamples`` bootstrap resamples of the training subjects.
 
@@ -126,43 +146,34 @@ def selection_stability(
     surrogate, size, any_subset, surrogate_params, train_config, cache_dir, progress, device
         How each resample's surrogate is trained (see :func:`surrogates.training.train_surrogate`)
         and where it scores.
+    executor : str
+        Where the resamples run (:mod:`placement.executors`: ``local``, ``dask://HOST:PORT``,
+        ``submitit:FOLDER``); each is one job, and the answer is the same wherever they run.
 
     Returns
     -------
     StabilityResult
     """
-    from surrogates.training import train_surrogate
+    from placement.executors import check_executor, run_jobs
 
     if isinstance(resamples, bool) or not isinstance(resamples, int) or resamples < 2:
         raise InputError(f"resamples must be an integer >= 2; got {resamples!r}")
     if not 0 < threshold <= 1:
         raise InputError(f"threshold must lie in (0, 1]; got {threshold}")
     resolve_device(device)  # refuse a missing device before the first training
+    check_executor(executor)
     cls = registry.load("strategy", strategy)
     cls.from_params(strategy_params)  # refuse bad parameters before the first training
-    chosen = []
-    for b in tqdm(range(resamples), desc="stability", disable=not progress, leave=False):
-        model, _ = train_surrogate(
-            surrogate,
-            bootstrap_subjects(train, seed + b),
-            val,
-            size=size,
-            any_subset=any_subset,
-            surrogate_params=surrogate_params,
-            train=train_config,
-            seed=seed + b,
-            cache_dir=cache_dir,
-            device=device,
-            progress=False,
-        )
-        sel = cls.from_params(strategy_params).select(
-            MaskedScorer(model, val, device=device),
-            k,
-            pool=pool,
-            constraints=constraints,
-            seed=seed + b,
-        )
-        chosen.append(list(sel.sites))
+    options = {
+        "seed": seed, "surrogate": surrogate, "size": size, "any_subset": any_subset,
+        "surrogate_params": surrogate_params, "train_config": train_config,
+        "cache_dir": cache_dir, "device": device, "strategy_params": strategy_params,
+        "pool": pool, "constraints": constraints,
+    }  # fmt: skip
+    jobs = [(b, k, strategy, train, val, options) for b in range(resamples)]
+    found = run_jobs(_one_resample, jobs, executor=executor)
+    chosen = list(tqdm(found, total=resamples, desc="stability", disable=not progress,
+                       leave=False))  # fmt: skip
     counts = Counter(s for placement in chosen for s in placement)
     names = val.pool.names if pool is None else tuple(pool)
     frequencies = {s: counts.get(s, 0) / resamples for s in names}

@@ -14,10 +14,12 @@ or, in a pytest suite, one test per (plug-in, check)::
     def test_contract(name, check):
         check(name, None)           # every kind's checks: check(name, params)
 
-Strategy checks run on a built-in problem whose answer is known: :func:`signal_dataset`
+Strategy checks run on built-in problems whose answer is known: :func:`signal_dataset`
 (only two sites carry the pose) scored through :class:`OracleModel`, an exact pose model
-that reads each joint's rotation from the sensor that carries it.  No training is needed, so
-the checks take seconds; pass ``scorer_factory`` to run them on your own scorer instead.
+that reads each joint's rotation from the sensor that carries it; and, for recovery at the
+strategy's defaults, :func:`interacting_dataset` (six of 24 sites act jointly, each with a
+look-alike neighbour) through :class:`InteractingOracle`.  No training is needed, so the
+checks take seconds; pass ``scorer_factory`` to run them on your own scorer instead.
 """
 
 from __future__ import annotations
@@ -55,6 +57,9 @@ __all__ = [
     "check_scorer",
     "check_strategy",
     "check_surrogate",
+    "interacting_dataset",
+    "interacting_scorer",
+    "InteractingOracle",
     "oracle_scorer",
     "parametrize_with_checks",
     "scorer_checks",
@@ -148,6 +153,128 @@ class OracleModel(torch.nn.Module):
 
     def loss_per_example(self, x: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
         return ((self(x) - y) ** 2).mean(dim=(1, 2, 3, 4))
+
+
+#: The six sites that carry the pose in :func:`interacting_dataset`, none of them a habit.
+INTERACTING_SIGNAL = ("spine2", "neck", "left_collar", "right_elbow", "right_hip", "left_ankle")
+#: Each signal site's distractor: its neighbour, reading the signal site's orientation turned
+#: by a random ~25° error, so it correlates with the signal but adds nothing of its own.
+DISTRACTORS = {
+    "spine2": "spine3",
+    "neck": "head",
+    "left_collar": "left_shoulder",
+    "right_elbow": "right_wrist",
+    "right_hip": "right_knee",
+    "left_ankle": "left_foot",
+}
+#: Signal sites per joint in :func:`interacting_dataset`.
+FACTORS_PER_JOINT = 3
+
+
+def _factors(n_signal: int) -> list[tuple[int, ...]]:
+    """Joint j's signal sites (indices into the signal): the j-th of the 3-subsets, in turn."""
+    subsets = list(combinations(range(n_signal), FACTORS_PER_JOINT))
+    return [subsets[j % len(subsets)] for j in range(N_JOINTS)]
+
+
+def interacting_dataset(
+    n: int = 40, t: int = 12, seed: int = 0, signal_deg: float = 45.0, distractor_deg: float = 25.0
+) -> PoseDataset:
+    """A 24-site dataset where the pose is a joint function of six sites, with decoys.
+
+    Joint j's local rotation is the product of the orientations of three of the six
+    :data:`INTERACTING_SIGNAL` sites (every 3-subset in turn, so each site moves ten joints
+    and no site explains a joint alone).  Each signal site's orientation is a random rotation
+    of about ``signal_deg`` per frame; its :data:`DISTRACTORS` neighbour reads it turned by a
+    random rotation of about ``distractor_deg``; the other twelve sites read uniform random
+    rotations.  The six are the unique optimum at k = 6, a distractor in place of its site
+    costs accuracy, and a search led by sites that look alike must still tell them apart.
+
+    Parameters
+    ----------
+    n, t : int
+        Sequences and frames per sequence (10 subjects).
+    seed : int
+    signal_deg, distractor_deg : float
+        RMS rotation angle, degrees, of a signal reading and of a distractor's error.
+    """
+    rng = np.random.default_rng(seed)
+    names = SMPL_SITES.names
+    s = len(names)
+    ori = Rotation.random(n * t * s, random_state=seed).as_matrix().reshape(n, t, s, 3, 3)
+
+    def turns(deg: float) -> np.ndarray:
+        rotvec = rng.normal(0, np.radians(deg) / math.sqrt(3), size=(n * t, 3))
+        return Rotation.from_rotvec(rotvec).as_matrix().reshape(n, t, 3, 3)
+
+    idx = [names.index(x) for x in INTERACTING_SIGNAL]
+    for site, i in zip(INTERACTING_SIGNAL, idx):
+        ori[:, :, i] = turns(signal_deg)
+        ori[:, :, names.index(DISTRACTORS[site])] = ori[:, :, i] @ turns(distractor_deg)
+    poses = np.empty((n, t, N_JOINTS, 3, 3))
+    for j, factors in enumerate(_factors(len(idx))):
+        rot = np.broadcast_to(np.eye(3), (n, t, 3, 3))
+        for f in factors:
+            rot = rot @ ori[:, :, idx[f]]
+        poses[:, :, j] = rot
+    acc = rng.normal(0, 5, size=(n, t, s, 3))
+    subjects = [f"p{i % 10}" for i in range(n)]
+    return from_arrays(
+        poses, names, orientation=ori, acceleration=acc, subjects=subjects, name="interacting"
+    )
+
+
+class InteractingOracle(torch.nn.Module):
+    """The exact pose model of :func:`interacting_dataset`: each joint the product of its
+    signal sites' orientations, a missing signal site read from its distractor when that is
+    present (the best guess it allows), else taken as the identity.
+
+    Keeps the :class:`~placement.core.scoring.PoseModel` protocol, as :class:`OracleModel`.
+    """
+
+    any_subset = True
+
+    def __init__(self) -> None:
+        super().__init__()
+        names = SMPL_SITES.names
+        self.n_sites = len(names)
+        signal = [names.index(x) for x in INTERACTING_SIGNAL]
+        self.register_buffer("signal", torch.tensor(signal))
+        self.register_buffer(
+            "distractor", torch.tensor([names.index(DISTRACTORS[x]) for x in INTERACTING_SIGNAL])
+        )
+        self.factors = _factors(len(signal))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, T, 24*12) -> (B, T, 24, 3, 3)."""
+        ori = x.unflatten(-1, (self.n_sites, 12))[..., :9].unflatten(-1, (3, 3))
+        eye = torch.eye(3, dtype=x.dtype, device=x.device)
+
+        def present(r: torch.Tensor) -> torch.Tensor:
+            return r.abs().sum(dim=(-1, -2), keepdim=True) > 0
+
+        sig, dis = ori[:, :, self.signal], ori[:, :, self.distractor]
+        read = torch.where(present(sig), sig, torch.where(present(dis), dis, eye))
+        joints = []
+        for factors in self.factors:
+            rot = read[:, :, factors[0]]
+            for f in factors[1:]:
+                rot = rot @ read[:, :, f]
+            joints.append(rot)
+        return torch.stack(joints, dim=2)
+
+    @torch.no_grad()
+    def predict(self, x: torch.Tensor) -> torch.Tensor:
+        return self(x)
+
+    def loss_per_example(self, x: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
+        return ((self(x) - y) ** 2).mean(dim=(1, 2, 3, 4))
+
+
+def interacting_scorer(**kwargs: Any) -> MaskedScorer:
+    """A fresh masked scorer of :class:`InteractingOracle` on :func:`interacting_dataset`
+    windows (``kwargs`` go to the dataset): the six signal sites score zero error."""
+    return MaskedScorer(InteractingOracle(), interacting_dataset(**kwargs).windows(12, 12))
 
 
 def _signal_windows(**kwargs: Any) -> Windows:
@@ -363,6 +490,71 @@ def check_strategy_k_range(strategy, params=None, scorer_factory=None) -> None:
             raise AssertionError(f"k={k} was accepted")
 
 
+def check_strategy_refine(strategy, params=None, scorer_factory=None) -> None:
+    """``refine="swap"`` is a parameter, never makes the search's placement worse, starts from
+    it, honours every constraint (zones included) and a small budget."""
+    name, cls = _strategy_class(strategy)
+    assert "refine" in cls._get_param_names(), (
+        f"{name}: declare refine: str | None = None in __init__ (the swap refinement every "
+        f"strategy can end with; Strategy.select runs it)"
+    )
+    factory = scorer_factory or oracle_scorer
+    refined = {**(params or {}), "refine": "swap"}
+    kinds = ("required", "cost", "zones")  # zones are groups: one of each constraint form
+    for kind, c in {"none": Constraints(), **{x: CONSTRAINTS[x] for x in kinds}}.items():
+        try:
+            plain = _make(strategy, params).select(factory(), K, constraints=c, seed=0)
+        except InputError:
+            assert not cls.searches, f"{name} refused {kind}"
+            continue
+        sel = _make(strategy, refined).select(factory(), K, constraints=c, seed=0)
+        report = sel.extra.get("refine")
+        assert report and report["method"] == "swap", f"{name}: no extra['refine'] report"
+        assert set(report["start"]) == set(plain.sites), f"{name}: refinement's start moved"
+        objective = sel.objective
+        assert sel.score[objective] <= plain.score[objective] + 1e-9, (name, kind)
+        cand = Candidate.from_sites(factory().pool, sel.sites)
+        assert c.satisfied(cand), (name, kind, sel.sites, c.violations(cand))
+    try:
+        sel = _make(strategy, refined).select(factory(), K, budget=Budget(evaluations=6), seed=0)
+    except InputError as exc:
+        assert "budget" in str(exc).lower(), f"{name}: refusal must name the budget: {exc}"
+    else:
+        assert sel.cost["evaluations"] <= 6, f"{name} with refine spent {sel.cost['evaluations']}"
+
+
+#: How close to the planted six's error a strategy must come on the interacting problem, in
+#: degrees (one distractor in place of its site costs about 10°).
+RECOVERY_TOLERANCE_DEG = 0.5
+
+
+def check_strategy_recovers(strategy, params=None, scorer_factory=None) -> None:
+    """At its default parameters, the strategy finds the planted six of 24 sites on the
+    interacting problem (:func:`interacting_dataset`, exact oracle): its placement's error is
+    within :data:`RECOVERY_TOLERANCE_DEG` of theirs.
+
+    Skipped for a strategy that returns a given placement or declares ``recovers = False``
+    (the random baseline), and when ``scorer_factory`` is given (the problem is its own).  A
+    strategy that refuses a problem this size up front (exhaustive: 134,596 placements) is
+    checked on the twelve signal and distractor sites instead."""
+    name, cls = _strategy_class(strategy)
+    if scorer_factory is not None or not cls.searches or not getattr(cls, "recovers", True):
+        return
+    scorer = interacting_scorer()
+    six = Candidate.from_sites(scorer.pool, INTERACTING_SIGNAL)
+    target = scorer.objective_of(six)
+    try:
+        sel = _make(strategy, None).select(scorer, len(INTERACTING_SIGNAL), seed=0)
+    except InputError:
+        pool = [*INTERACTING_SIGNAL, *DISTRACTORS.values()]
+        sel = _make(strategy, None).select(scorer, len(INTERACTING_SIGNAL), pool=pool, seed=0)
+    got = sel.score[sel.objective]
+    assert got <= target + RECOVERY_TOLERANCE_DEG, (
+        f"{name} at its defaults found {sorted(sel.sites)} ({got:.2f}° against {target:.2f}° "
+        f"for the planted {sorted(INTERACTING_SIGNAL)}) in {sel.cost['evaluations']} evaluations"
+    )
+
+
 def strategy_checks() -> list[Callable]:
     """Every strategy check, in the order :func:`check_strategy` runs them."""
     return [
@@ -376,6 +568,8 @@ def strategy_checks() -> list[Callable]:
         check_strategy_budget,
         check_strategy_exact_budget,
         check_strategy_k_range,
+        check_strategy_refine,
+        check_strategy_recovers,
     ]
 
 

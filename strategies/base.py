@@ -203,6 +203,9 @@ class Strategy(BaseEstimator, ABC):
     searches : bool
         ``False`` for a strategy that returns a given placement (``fixed``): it may refuse
         constraints its placement breaks, where a search must honour them.
+    recovers : bool
+        Whether the strategy, at its defaults, promises to find a planted optimum (the
+        shipped recovery check holds it to that); ``False`` only for a baseline (``random``).
     """
 
     name: ClassVar[str] = ""
@@ -211,10 +214,17 @@ class Strategy(BaseEstimator, ABC):
     requires: ClassVar[type] = Scorer
     returns_evaluated: ClassVar[bool] = False
     searches: ClassVar[bool] = True
+    recovers: ClassVar[bool] = True
 
     def check_params(self) -> None:
         """Raise :class:`InputError` for a parameter of the wrong type or range (called
         before any work; strategies override it for their own parameters)."""
+
+    def validate(self) -> None:
+        """:meth:`check_params`, and the ``refine`` every strategy may take: what callers run
+        before any training."""
+        self.check_params()
+        check_refine(getattr(self, "refine", None))
 
     @classmethod
     def from_params(cls, params: dict[str, Any] | None = None) -> Strategy:
@@ -228,12 +238,17 @@ class Strategy(BaseEstimator, ABC):
                 f"{', '.join(known) or 'none'}"
             )
         strategy = cls(**params)
-        strategy.check_params()
+        strategy.validate()
         return strategy
 
     def recorded_params(self) -> dict[str, Any]:
-        """:meth:`get_params` made JSON-friendly (callables by name), for results."""
-        return {k: _recordable(v) for k, v in self.get_params(deep=False).items()}
+        """:meth:`get_params` made JSON-friendly (callables by name), for results.  ``refine``
+        appears only when set, so the records (and digests) of unrefined runs are those from
+        before it existed."""
+        params = self.get_params(deep=False)
+        if params.get("refine", 0) is None:
+            del params["refine"]
+        return {k: _recordable(v) for k, v in params.items()}
 
     def select(
         self,
@@ -268,12 +283,15 @@ class Strategy(BaseEstimator, ABC):
         -------
         Selection
         """
+        from .refine import swap_refine  # refine builds on this module
+
         if not isinstance(scorer, self.requires):
             raise IncompatibleError(
                 f"the {self.name} strategy needs a {self.requires.__name__} (got "
                 f"{type(scorer).__name__}): use scorer='masked'"
             )
-        self.check_params()
+        self.validate()
+        refine = getattr(self, "refine", None)
         check_seed(seed)
         pool = search_pool(scorer.pool, pool)
         constraints = with_required_sites(constraints or Constraints(), scorer.required_sites)
@@ -285,6 +303,8 @@ class Strategy(BaseEstimator, ABC):
         ctx = SearchContext(scorer, k, pool, inner, budget, seed, progress, reserve=reserve)
         try:
             result = self.search(ctx)
+            if refine == "swap":
+                result = swap_refine(ctx, result)
         finally:
             ctx.close()
         cand = result.candidate
@@ -334,6 +354,18 @@ def check_k(k: int, n_pool: int) -> None:
         raise IncompatibleError(f"k must be an integer; got {k!r}")
     if not 1 <= k <= n_pool:
         raise InputError(f"k={k} is out of range: choose 1 <= k <= {n_pool} (the pool size)")
+
+
+#: the refinements a strategy's ``refine`` parameter may name (:mod:`strategies.refine`)
+REFINEMENTS = ("swap",)
+
+
+def check_refine(refine: object) -> None:
+    """Refuse a ``refine`` that is not ``None`` or a known refinement."""
+    if refine is not None and refine not in REFINEMENTS:
+        raise InputError(
+            f"refine must be None or one of {', '.join(map(repr, REFINEMENTS))}; got {refine!r}"
+        )
 
 
 def check_positive_int(value: Any, name: str) -> None:

@@ -32,6 +32,9 @@ class BackwardStrategy(Strategy):
         ``screen_keep`` best on all of them (:mod:`strategies.screening`; needs the masked
         scorer).  ``extra["screening"]`` reports the subset's standard error.
     screen_keep : int
+    refine : None or "swap"
+        End with the swap refinement (:mod:`strategies.refine`): best single swaps until
+        none improves, within the budget and the constraints.
     """
 
     name = "backward"
@@ -39,11 +42,16 @@ class BackwardStrategy(Strategy):
     cost_hint = "about (N^2 - k^2)/2 + k scorer evaluations for a pool of N"
 
     def __init__(
-        self, rank_survivors: bool = True, screen: int | None = None, screen_keep: int = 3
+        self,
+        rank_survivors: bool = True,
+        screen: int | None = None,
+        screen_keep: int = 3,
+        refine: str | None = None,
     ):
         self.rank_survivors = rank_survivors
         self.screen = screen
         self.screen_keep = screen_keep
+        self.refine = refine
 
     def check_params(self) -> None:
         check_screen_params(self.screen, self.screen_keep)
@@ -128,15 +136,19 @@ class ForwardStrategy(Strategy):
         As :class:`BackwardStrategy`'s: screen each step on a seeded subset of this many
         validation windows, score the ``screen_keep`` best on all of them.
     screen_keep : int
+    refine : None or "swap"
+        End with the swap refinement (:mod:`strategies.refine`): best single swaps until
+        none improves, within the budget and the constraints.
     """
 
     name = "forward"
     summary = "greedy forward selection from the required sites up to k"
     cost_hint = "about k*N - k^2/2 scorer evaluations for a pool of N"
 
-    def __init__(self, screen: int | None = None, screen_keep: int = 3):
+    def __init__(self, screen: int | None = None, screen_keep: int = 3, refine: str | None = None):
         self.screen = screen
         self.screen_keep = screen_keep
+        self.refine = refine
 
     def check_params(self) -> None:
         check_screen_params(self.screen, self.screen_keep)

@@ -7,6 +7,11 @@ categorical choices).  Samplers propose many weight vectors with the same top k;
 whose placement was already evaluated is repaired to its best unseen single-swap neighbour
 (weakest member out, strongest outsider in), and pruned when it has none, so every scored
 trial is a new placement.
+
+The default sampler is :class:`~strategies.subset_sampler.SubsetSampler` (Thompson sampling
+on a linear model of the sites, proposing swaps of the best placement): TPE, which models each
+weight on its own, found 3 to 5 of six jointly acting sites in 60 trials, where it finds all
+six in 10 of 10 seeds (docs/strategies.md).
 """
 
 from __future__ import annotations
@@ -24,8 +29,9 @@ from placement.core.errors import InputError
 from placement.core.io import content_hash
 
 from .base import SearchContext, SearchResult, Strategy, check_positive_int
+from .subset_sampler import SubsetSampler
 
-SAMPLERS = ("tpe", "random", "qmc", "gp", "nsgaii")
+SAMPLERS = ("subset", "tpe", "random", "qmc", "gp", "nsgaii")
 
 
 #: seconds between a running trial's heartbeats in an RDB storage; a trial silent for
@@ -130,8 +136,9 @@ class OptunaStrategy(Strategy):
     max_trials : int or None
         Upper bound on all trials, duplicates included (default ``10 * n_trials``).
     sampler : str
-        ``"tpe"`` (default), ``"random"``, ``"qmc"``, ``"gp"``; ``"nsgaii"`` for
-        multi-objective (the default there).
+        ``"subset"`` (default: :class:`~strategies.subset_sampler.SubsetSampler`), ``"tpe"``,
+        ``"random"``, ``"qmc"``, ``"gp"``; ``"nsgaii"`` for multi-objective (the default
+        there; ``"subset"`` is single-objective).
     warm_start : sequence of str
         Presets or site lists enqueued as the first trials (skipped when they do not fit).
     storage : str or None
@@ -151,10 +158,13 @@ class OptunaStrategy(Strategy):
     heartbeat : float
         Seconds between a running trial's heartbeats in an RDB storage (a trial that misses
         three is a dead worker's and is retried).
+    refine : None or "swap"
+        End with the swap refinement (:mod:`strategies.refine`): best single swaps until
+        none improves, within the budget and the constraints.
     """
 
     name = "optuna"
-    summary = "Optuna (TPE) over k-subsets; warm start, resumable/shared studies, Pareto mode"
+    summary = "Optuna over k-subsets (a subset sampler); resumable/shared studies, Pareto mode"
     cost_hint = "n_trials scorer evaluations (duplicate proposals are free)"
 
     def __init__(
@@ -169,6 +179,7 @@ class OptunaStrategy(Strategy):
         callbacks: Sequence[Callable] = (),
         worker: int = 0,
         heartbeat: float = HEARTBEAT_S,
+        refine: str | None = None,
     ):
         self.n_trials = n_trials
         self.max_trials = max_trials
@@ -180,6 +191,7 @@ class OptunaStrategy(Strategy):
         self.callbacks = callbacks
         self.worker = worker
         self.heartbeat = heartbeat
+        self.refine = refine
 
     def check_params(self) -> None:
         check_positive_int(self.n_trials, "n_trials")
@@ -191,6 +203,9 @@ class OptunaStrategy(Strategy):
             )
         if self.sampler is not None and self.sampler not in SAMPLERS:
             raise InputError(f"unknown sampler {self.sampler!r}; choose from {', '.join(SAMPLERS)}")
+        if self.sampler == "subset" and self.multi_objective:
+            raise InputError("the subset sampler is single-objective: for multi_objective use "
+                             "sampler='nsgaii' (the default there), 'tpe' or 'random'")  # fmt: skip
         if isinstance(self.worker, bool) or not isinstance(self.worker, int) or self.worker < 0:
             raise InputError(f"worker must be a non-negative integer; got {self.worker!r}")
         if not all(callable(cb) for cb in self.callbacks):
@@ -205,7 +220,12 @@ class OptunaStrategy(Strategy):
 
     @property
     def sampler_name(self) -> str:
-        return self.sampler or ("nsgaii" if self.multi_objective else "tpe")
+        return self.sampler or ("nsgaii" if self.multi_objective else "subset")
+
+    def _sampler(self, ctx: SearchContext, allowed: list[str], seed: int):
+        if self.sampler_name == "subset":
+            return SubsetSampler(ctx.scorer.pool, allowed, ctx.k, ctx.constraints, seed)
+        return make_sampler(self.sampler_name, seed)
 
     def _default_study_name(self, ctx: SearchContext) -> str:
         key = {
@@ -239,7 +259,7 @@ class OptunaStrategy(Strategy):
         study = optuna.create_study(
             study_name=self.study_name or self._default_study_name(ctx),
             storage=make_storage(self.storage, self.heartbeat),
-            sampler=make_sampler(self.sampler_name, ctx.seed + 7919 * self.worker),
+            sampler=self._sampler(ctx, allowed, ctx.seed + 7919 * self.worker),
             directions=["minimize", "minimize"] if multi else ["minimize"],
             load_if_exists=True,
         )

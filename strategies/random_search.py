@@ -18,14 +18,19 @@ class RandomStrategy(Strategy):
     ----------
     n_candidates : int
         How many to score (fewer if the budget or the number of feasible subsets is smaller).
+    refine : None or "swap"
+        End with the swap refinement (:mod:`strategies.refine`): best single swaps until
+        none improves, within the budget and the constraints.
     """
 
     name = "random"
     summary = "distinct random feasible k-subsets under the same budget: the baseline"
     cost_hint = "n_candidates scorer evaluations"
+    recovers = False  # a baseline: it promises nothing on a planted problem
 
-    def __init__(self, n_candidates: int = 50):
+    def __init__(self, n_candidates: int = 50, refine: str | None = None):
         self.n_candidates = n_candidates
+        self.refine = refine
 
     def check_params(self) -> None:
         check_positive_int(self.n_candidates, "n_candidates")

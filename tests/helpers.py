@@ -136,3 +136,15 @@ def shared_study_worker(journal: str, worker: int, barrier) -> None:
     OptunaStrategy(n_trials=20, storage=journal, study_name="shared", worker=worker).select(
         LockstepScorer(barrier), 3
     )
+
+
+def interrupt_after(n_complete: int):
+    """An Optuna callback that interrupts the study (as Ctrl-C would) once it holds
+    ``n_complete`` complete trials: the run decides when, not a clock."""
+    import optuna
+
+    def interrupt(study, trial) -> None:
+        if len(study.get_trials(states=(optuna.trial.TrialState.COMPLETE,))) >= n_complete:
+            raise KeyboardInterrupt
+
+    return interrupt

@@ -212,7 +212,7 @@ def test_benchmark_killed_midway_resumes_losing_nothing(tmp_path):
         "-m",
         "placement.cli",
         "benchmark",
-        str(TINY),
+        str(ROOT / "tests" / "configs" / "tiny-resume.toml"),  # the tiny grid, 11 records
         "--out",
         str(out),
         "--quiet",
@@ -244,7 +244,7 @@ def test_benchmark_killed_midway_resumes_losing_nothing(tmp_path):
     assert rc.returncode == 0, rc.stderr[-2000:]
     assert f"{len(first)} already finished" in rc.stdout
     after = {p.name: p.read_bytes() for p in records.glob("*.json")}
-    assert len(after) == 37
+    assert len(after) == 11
     for name, content in first.items():
         assert after[name] == content  # nothing finished was redone or lost
 

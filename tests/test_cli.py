@@ -113,7 +113,8 @@ STRATEGY_PARAMS = {
     ["ablation", "backward", "forward", "shapley", "optuna", "exhaustive", "random", "fixed"],
 )
 def test_every_strategy_from_the_command_line(strategy, tmp_path, capsys):
-    params = json.dumps(STRATEGY_PARAMS.get(strategy, {}))
+    """Every strategy runs from the command line, each ending with the swap refinement."""
+    params = json.dumps({**STRATEGY_PARAMS.get(strategy, {}), "refine": "swap"})
     rc = main(
         [
             "select",
@@ -135,6 +136,8 @@ def test_every_strategy_from_the_command_line(strategy, tmp_path, capsys):
     assert "chosen sites:" in out
     saved = json.loads(next(tmp_path.glob("selection-*.json")).read_text())
     assert saved["strategy"] == strategy and len(saved["sites"]) == 2
+    assert saved["config"]["params"]["refine"] == "swap"
+    assert saved["extra"]["refine"]["start"]  # the refinement ran and reported
 
 
 def test_constraints_from_the_command_line(tmp_path, capsys):
@@ -237,6 +240,12 @@ BAD_INPUT = [
         "unknown strategy parameter",
         ["--strategy", "random", "--set", "strategy.params=" + '{"n_cands": 3}'],
         "strategy.params.n_cands: unknown field; did you mean n_candidates?",
+        {},
+    ),
+    (
+        "unknown refinement",
+        ["--strategy", "forward", "--set", "strategy.params.refine=anneal"],
+        "refine must be None or one of 'swap'",
         {},
     ),
     (

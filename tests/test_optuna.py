@@ -11,7 +11,7 @@ import pytest
 from placement.scorers import MaskedScorer
 from strategies.optuna_search import OptunaStrategy
 
-from .helpers import SIGNAL_POOL, AdditiveScorer, shared_study_worker
+from .helpers import SIGNAL_POOL, AdditiveScorer, interrupt_after, shared_study_worker
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -35,16 +35,11 @@ def test_every_scored_trial_is_a_new_placement(signal_workbench):
 
 def test_interrupted_study_resumes_from_its_journal(tmp_path):
     journal = f"journal:{tmp_path / 'study.log'}"
-
-    def interrupt(study, trial):
-        if len(study.get_trials(states=(optuna.trial.TrialState.COMPLETE,))) >= 4:
-            raise KeyboardInterrupt
-
     first = AdditiveScorer()
     with pytest.raises(KeyboardInterrupt):
-        OptunaStrategy(n_trials=10, storage=journal, study_name="s", callbacks=[interrupt]).select(
-            first, 2
-        )
+        OptunaStrategy(
+            n_trials=10, storage=journal, study_name="s", callbacks=[interrupt_after(4)]
+        ).select(first, 2)
     assert first.cost.evaluations == 4
     before = optuna.load_study(study_name="s", storage=_storage(tmp_path)).trials
     done_before = [t for t in before if t.state == optuna.trial.TrialState.COMPLETE]

@@ -207,6 +207,23 @@ def test_a_verification_on_a_dask_cluster_is_the_local_one(scheduler, tmp_path, 
     assert found["dask"] == found["local"]
 
 
+def test_stability_resamples_on_a_dask_cluster_are_the_local_ones(scheduler, monkeypatch):
+    from placement.stability import selection_stability
+    from placement.testing import signal_dataset
+
+    from .conftest import SIGNAL_NET, SIGNAL_TRAIN
+
+    monkeypatch.setenv("IMUOPT_THREADS", "1")
+    train_w, val_w, _, _ = signal_dataset().split_windows(24, 24, seed=0)
+    found = {}
+    for executor in ("local", f"dask://{scheduler}"):
+        res = selection_stability(2, "forward", train_w, val_w, resamples=2,
+                                  surrogate_params=SIGNAL_NET, train_config=SIGNAL_TRAIN,
+                                  cache_dir="", executor=executor)  # fmt: skip
+        found[executor.split(":")[0]] = (res.placements, res.frequencies)
+    assert found["dask"] == found["local"]
+
+
 def test_an_unknown_or_unreachable_executor_is_refused_with_its_forms(capsys):
     from placement.cli import main
 
