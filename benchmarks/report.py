@@ -334,21 +334,8 @@ def write_results(out: str | Path) -> dict[str, Path]:
             p = paths.get(f"{key}-{dataset}-{arch}")
             if p is not None:
                 parts += [f"![{key}](figures/{p.name})", ""]
-    flags = budget_checks(table, errors)
-    parts += ["## Budget adequacy", ""]
-    parts += [f"- {f}" for f in flags] or [
-        "No violation within the intervals: no subset retrains significantly better than all "
-        "sites, and no larger k significantly worse than a smaller one.",
-    ]
-    parts.append("")
-    for (dataset, arch), _ in table.groupby(["dataset", "arch"]):
-        curves = _learning_curves(store, dataset, arch)
-        if curves:
-            path = learning_curves(
-                curves, figs / f"learning-{dataset}-{arch}.png", f"{dataset} / {arch}"
-            )
-            paths[f"learning-{dataset}-{arch}"] = path
-            parts += [f"![learning curves](figures/{path.name})", ""]
+    parts += _budget_section(table, errors)
+    parts += _learning_section(store, table, figs, paths)
     across = _placements_across_datasets(store, cfg, figs)
     if across is not None:
         paths["placements-across-datasets"] = across
@@ -363,19 +350,7 @@ def write_results(out: str | Path) -> dict[str, Path]:
             f"![placements](figures/{across.name})",
             "",
         ]
-    regimes = training_regimes(cfg, errors)
-    if regimes:
-        parts += [
-            "## Training on real sensors",
-            "",
-            "Dataset entries that differ only in `train_sensors`, tested on the same real "
-            "sensors' readings: each placement's retrained test error trained ideal minus "
-            "trained real (loc_rot_err; negative: training on ideal signals was better), paired "
-            "over the same windows and seeds.",
-            "",
-            *regimes,
-            "",
-        ]
+    parts += _regimes_section(cfg, errors)
     labels, all_sites = {}, {}
     for r in store.records("validate"):
         labels[(r["dataset"], r["arch"], tuple(r["sites"]))] = " / ".join(r["labels"])
@@ -395,6 +370,48 @@ def write_results(out: str | Path) -> dict[str, Path]:
     (out / "results.md").write_text("\n".join(parts))
     paths["md"] = out / "results.md"
     return paths
+
+
+def _regimes_section(cfg: dict, errors) -> list[str]:
+    """Training on ideal against real sensors, where the config has entries that differ so."""
+    regimes = training_regimes(cfg, errors)
+    if not regimes:
+        return []
+    return [
+        "## Training on real sensors",
+        "",
+        "Dataset entries that differ only in `train_sensors`, tested on the same real "
+        "sensors' readings: each placement's retrained test error trained ideal minus "
+        "trained real (loc_rot_err; negative: training on ideal signals was better), paired "
+        "over the same windows and seeds.",
+        "",
+        *regimes,
+        "",
+    ]
+
+
+def _budget_section(table, errors) -> list[str]:
+    """The budget-adequacy section: each flagged violation, or a line saying there is none."""
+    flags = budget_checks(table, errors)
+    lines = [f"- {f}" for f in flags] or [
+        "No violation within the intervals: no subset retrains significantly better than all "
+        "sites, and no larger k significantly worse than a smaller one.",
+    ]
+    return ["## Budget adequacy", "", *lines, ""]
+
+
+def _learning_section(store: ResultStore, table, figs: Path, paths: dict) -> list[str]:
+    """A learning-curve figure per (dataset, arch) with curves; records each in ``paths``."""
+    parts: list[str] = []
+    for (dataset, arch), _ in table.groupby(["dataset", "arch"]):
+        curves = _learning_curves(store, dataset, arch)
+        if curves:
+            path = learning_curves(
+                curves, figs / f"learning-{dataset}-{arch}.png", f"{dataset} / {arch}"
+            )
+            paths[f"learning-{dataset}-{arch}"] = path
+            parts += [f"![learning curves](figures/{path.name})", ""]
+    return parts
 
 
 def _learning_curves(store: ResultStore, dataset: str, arch: str) -> dict[str, list[float]]:
@@ -491,6 +508,41 @@ def _groups_for(cfg: dict, by: str) -> list[tuple[str, str]]:
     return pairs
 
 
+def _page(by: str, name: str, body: list[str]) -> str:
+    """The self-contained HTML page around the report's sections."""
+    return (
+        "<!doctype html><html><head><meta charset='utf-8'><title>Placement report</title>"
+        "<style>body{font-family:sans-serif;max-width:1200px;margin:auto}"
+        "table{border-collapse:collapse;font-size:12px}td,th{padding:2px 6px;"
+        "border-bottom:1px solid #ddd}img{max-width:100%}</style></head><body>"
+        f"<h1>Placement report by {html.escape(by)}: {html.escape(name)}</h1>"
+        + "\n".join(body)
+        + "</body></html>"
+    )
+
+
+def _shared_sites(chosen: dict[tuple, dict[str, set]]) -> pd.DataFrame:
+    """Per (arch, strategy, k) chosen in two groups or more: the sites every group shares and
+    each group's own."""
+    rows = []
+    for (arch, strategy, k), by_group in sorted(chosen.items()):
+        if len(by_group) < 2:
+            continue
+        common = set.intersection(*by_group.values())
+        for g, sites in by_group.items():
+            rows.append(
+                {
+                    "arch": arch,
+                    "strategy": strategy,
+                    "k": k,
+                    "group": g,
+                    "shared by all groups": ", ".join(sorted(common)) or "–",
+                    "specific to this group": ", ".join(sorted(sites - common)) or "–",
+                }
+            )
+    return pd.DataFrame(rows)
+
+
 def write_report(out: str | Path, by: str = "activity") -> dict[str, Path]:
     """A self-contained HTML page (figures embedded) and Markdown, one section per group."""
     if by not in ("activity", "dataset", "subset"):
@@ -559,23 +611,7 @@ def write_report(out: str | Path, by: str = "activity") -> dict[str, Path]:
                     data = base64.b64encode(p.read_bytes()).decode()
                     body.append(f'<img alt="{key} {arch}" src="data:image/png;base64,{data}">')
         md.append("")
-    shared_rows = []
-    for (arch, strategy, k), by_group in sorted(chosen.items()):
-        if len(by_group) < 2:
-            continue
-        common = set.intersection(*by_group.values())
-        for g, sites in by_group.items():
-            shared_rows.append(
-                {
-                    "arch": arch,
-                    "strategy": strategy,
-                    "k": k,
-                    "group": g,
-                    "shared by all groups": ", ".join(sorted(common)) or "–",
-                    "specific to this group": ", ".join(sorted(sites - common)) or "–",
-                }
-            )
-    shared = pd.DataFrame(shared_rows)
+    shared = _shared_sites(chosen)
     md += [
         "## Shared and group-specific sites",
         "",
@@ -583,15 +619,6 @@ def write_report(out: str | Path, by: str = "activity") -> dict[str, Path]:
         "",
     ]
     body += ["<h2>Shared and group-specific sites</h2>", shared.to_html(index=False, border=0)]
-    page = (
-        "<!doctype html><html><head><meta charset='utf-8'><title>Placement report</title>"
-        "<style>body{font-family:sans-serif;max-width:1200px;margin:auto}"
-        "table{border-collapse:collapse;font-size:12px}td,th{padding:2px 6px;"
-        "border-bottom:1px solid #ddd}img{max-width:100%}</style></head><body>"
-        f"<h1>Placement report by {html.escape(by)}: {html.escape(cfg.get('name', ''))}</h1>"
-        + "\n".join(body)
-        + "</body></html>"
-    )
-    (out / f"report-{by}.html").write_text(page)
+    (out / f"report-{by}.html").write_text(_page(by, cfg.get("name", ""), body))
     (out / f"report-{by}.md").write_text("\n".join(md))
     return {"html": out / f"report-{by}.html", "md": out / f"report-{by}.md"}

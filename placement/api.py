@@ -343,10 +343,7 @@ def select_sensors(
     strategy : str or Strategy
         A registered strategy (``imuopt strategies`` lists them), a
         :class:`~placement.config.StrategyConfig` (name and parameters) or a strategy
-        instance, registered or not (``MyStrategy(alpha=2)``).  ``"forward"`` by default: it
-        found the best placement the searches found on the built-in data and on a planted
-        problem, the same one for every seed, with a ranking (docs/strategies.md);
-        ``"ablation"`` is the IMUOptimize paper's method.
+        instance, registered or not (``MyStrategy(alpha=2)``); ``"ablation"`` is the paper's.
     data : DataConfig, mapping, str or PoseDataset, optional
         The dataset and its windows; a string is the source (``"amass:PATH"``), a
         PoseDataset your own data (:func:`placement.data.datasets.from_arrays`).
@@ -379,13 +376,12 @@ def select_sensors(
     Returns
     -------
     Selection
-        ``sites``, ``score``, ``importances``/``ranking`` where the strategy has them,
-        ``references``, ``cost``, ``seed``, the full ``config`` (``config["run"]`` reruns it:
-        :func:`run`) and, with ``verify``, ``verification``.
+        ``sites``, ``score``, ``importances``/``ranking``, ``references``, ``cost``, ``seed``,
+        ``config`` (``config["run"]`` reruns it: :func:`run`), with ``verify`` ``verification``.
 
     Examples
     --------
-    >>> sel = select_sensors(6, "ablation")                        # doctest: +SKIP
+    >>> sel = select_sensors(6)  # forward selection, docs/strategies.md  # doctest: +SKIP
     >>> sel = select_sensors(4, "forward", data={"params": {"n_subjects": 4}},
     ...                      problem={"zones": ["wrist", "pocket", "shoe"]})  # doctest: +SKIP
     """

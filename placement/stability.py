@@ -174,28 +174,25 @@ def selection_stability(
     found = run_jobs(_one_resample, jobs, executor=executor)
     chosen = list(tqdm(found, total=resamples, desc="stability", disable=not progress,
                        leave=False))  # fmt: skip
-    counts = Counter(s for placement in chosen for s in placement)
     names = val.pool.names if pool is None else tuple(pool)
-    frequencies = {s: counts.get(s, 0) / resamples for s in names}
+    config = {
+        "k": k, "strategy": strategy, "strategy_params": dict(strategy_params or {}),
+        "resamples": resamples, "seed": seed, "surrogate": surrogate, "size": size,
+        "train": dict(train_config or {}),
+    }  # fmt: skip
+    return _summarise(chosen, names, threshold, config)
+
+
+def _summarise(
+    chosen: list[list[str]], names: Sequence[str], threshold: float, config: dict
+) -> StabilityResult:
+    """Selection frequencies, core sites and the modal placement of the resamples' choices."""
+    counts = Counter(s for placement in chosen for s in placement)
+    frequencies = {s: counts.get(s, 0) / len(chosen) for s in names}
     core = sorted(
         (s for s, f in frequencies.items() if f >= threshold), key=lambda s: -frequencies[s]
     )
     modal, n_modal = Counter(tuple(p) for p in chosen).most_common(1)[0]
     return StabilityResult(
-        frequencies,
-        core,
-        chosen,
-        list(modal),
-        n_modal / resamples,
-        threshold,
-        {
-            "k": k,
-            "strategy": strategy,
-            "strategy_params": dict(strategy_params or {}),
-            "resamples": resamples,
-            "seed": seed,
-            "surrogate": surrogate,
-            "size": size,
-            "train": dict(train_config or {}),
-        },
+        frequencies, core, chosen, list(modal), n_modal / len(chosen), threshold, config
     )

@@ -283,15 +283,12 @@ class Strategy(BaseEstimator, ABC):
         -------
         Selection
         """
-        from .refine import swap_refine  # refine builds on this module
-
         if not isinstance(scorer, self.requires):
             raise IncompatibleError(
                 f"the {self.name} strategy needs a {self.requires.__name__} (got "
                 f"{type(scorer).__name__}): use scorer='masked'"
             )
         self.validate()
-        refine = getattr(self, "refine", None)
         check_seed(seed)
         pool = search_pool(scorer.pool, pool)
         constraints = with_required_sites(constraints or Constraints(), scorer.required_sites)
@@ -302,43 +299,58 @@ class Strategy(BaseEstimator, ABC):
         reserve = 0 if self.returns_evaluated else 1
         ctx = SearchContext(scorer, k, pool, inner, budget, seed, progress, reserve=reserve)
         try:
-            result = self.search(ctx)
-            if refine == "swap":
-                result = swap_refine(ctx, result)
+            result = self._search_and_refine(ctx)
         finally:
             ctx.close()
+        return self._selection(ctx, result, constraints)
+
+    def _search_and_refine(self, ctx: SearchContext) -> SearchResult:
+        """The search's result, refined when ``refine`` asks, checked to be a valid placement."""
+        from .refine import swap_refine  # refine builds on this module
+
+        result = self.search(ctx)
+        if getattr(self, "refine", None) == "swap":
+            result = swap_refine(ctx, result)
         cand = result.candidate
-        if len(cand) != k or not inner.satisfied(cand):
+        if len(cand) != ctx.k or not ctx.constraints.satisfied(cand):
             raise RuntimeError(
                 f"strategy {self.name!r} returned an invalid placement {list(cand.sites)}: "
-                f"{'; '.join(inner.violations(cand)) or f'{len(cand)} sites, k={k}'}"
+                f"{'; '.join(ctx.constraints.violations(cand)) or f'{len(cand)} sites, k={ctx.k}'}"
             )
+        return result
+
+    def _selection(
+        self, ctx: SearchContext, result: SearchResult, constraints: Constraints
+    ) -> Selection:
+        """The returned placement scored with every metric, with its cost, trace and the
+        config that reruns it (``constraints``: the user's, with the scorer's required sites)."""
+        cand, scorer = result.candidate, ctx.scorer
         score = ctx.evaluate_final(cand)
         cost = scorer.cost.since(ctx.start_cost)
         cost["seconds"] = round(ctx.seconds_used, 4)
         cost.update(result.extra_cost)
         return Selection(
             sites=cand.sites,
-            k=k,
+            k=ctx.k,
             strategy=self.name,
-            pool=pool.names,
+            pool=ctx.pool.names,
             score=score,
             objective=scorer.objective,
             importances=result.importances,
             ranking=result.ranking,
             trace=ctx.trace,
             cost=cost,
-            seed=seed,
+            seed=ctx.seed,
             config={
                 "strategy": self.name,
                 "params": self.recorded_params(),
-                "progress": progress,
-                "k": k,
-                "pool": list(pool.names),
+                "progress": ctx.progress,
+                "k": ctx.k,
+                "pool": list(ctx.pool.names),
                 "constraints": constraints.to_dict(),
-                "budget": asdict(budget),
+                "budget": asdict(ctx.budget),
                 "scorer": scorer.describe(),
-                "seed": seed,
+                "seed": ctx.seed,
             },
             extra=result.extra,
         )

@@ -274,13 +274,10 @@ class OptunaStrategy(Strategy):
                 return cand, False
             # repair: the best single swap (weakest member out, strongest outsider in) that
             # gives a feasible placement not yet evaluated
-            members = sorted((s for s in cand.members if s not in c.required), key=weights.get)
-            outsiders = [s for s in order if s not in cand.members]
-            for out in members:
-                for inn in outsiders:
-                    alt = cand.remove(out).add(inn)
-                    if alt.members not in seen and c.satisfied(alt):
-                        return alt, True
+            weakest_first = sorted(cand.members, key=weights.get)
+            for alt in c.swaps(cand, weakest_first, order):
+                if alt.members not in seen:
+                    return alt, True
             return cand, False
 
         def objective(trial):

@@ -23,12 +23,9 @@ _CHUNK = 64
 def _neighbours(ctx: SearchContext, current: Candidate, order: Sequence[str]) -> list[Candidate]:
     """Every feasible single swap of ``current``: weakest-ranked member out and best-ranked
     outsider in first, so a budget that ends mid-pass has tried the likeliest swaps."""
-    c = ctx.constraints
     rank = {s: i for i, s in enumerate(order)}
-    members = sorted((s for s in current.sites if s not in c.required), key=rank.get, reverse=True)
-    outsiders = [s for s in order if s not in current.members]
-    swaps = [current.remove(out).add(inn) for out in members for inn in outsiders]
-    return [s for s in swaps if c.satisfied(s)]
+    members = sorted(current.sites, key=rank.get, reverse=True)
+    return list(ctx.constraints.swaps(current, members, order))
 
 
 def _score_within_budget(ctx: SearchContext, cands: list[Candidate]) -> tuple[list[float], bool]:

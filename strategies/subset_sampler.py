@@ -123,14 +123,11 @@ class SubsetSampler(BaseSampler):
         if top is not None and top.members not in seen:
             options.append((sum(effect[s] for s in top.members), top.members))
         base = sum(effect.get(s, 0.0) for s in incumbent)
-        for out in incumbent - c.required:
-            for inn in self.allowed:
-                if inn in incumbent:
-                    continue
-                members = incumbent - {out} | {inn}
-                if members in seen or not c.satisfied(Candidate(self.pool, members)):
-                    continue
-                options.append((base - effect[out] + effect[inn], members))
+        current = Candidate(self.pool, incumbent)
+        for alt in c.swaps(current, sorted(incumbent), self.allowed):
+            if alt.members not in seen:
+                (out,), (inn,) = incumbent - alt.members, alt.members - incumbent
+                options.append((base - effect[out] + effect[inn], alt.members))
         if not options:
             return None
         return min(options, key=lambda o: (o[0], sorted(o[1])))[1]

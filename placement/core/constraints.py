@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from numbers import Real
 
@@ -162,6 +162,21 @@ class Constraints:
 
     def satisfied(self, candidate: Candidate) -> bool:
         return not self.violations(candidate)
+
+    def swaps(
+        self, candidate: Candidate, outs: Iterable[str], ins: Iterable[str]
+    ) -> Iterator[Candidate]:
+        """The feasible single swaps of ``candidate``: each non-required site of ``outs`` out,
+        each non-member of ``ins`` in, in that order (outs outer).  Exchange searches (the swap
+        refinement, the Optuna sampler and repair) all enumerate neighbours through this."""
+        ins = [s for s in ins if s not in candidate.members]
+        for out in outs:
+            if out in self.required or out not in candidate.members:
+                continue
+            for inn in ins:
+                alt = candidate.remove(out).add(inn)
+                if self.satisfied(alt):
+                    yield alt
 
     def allowed(self, pool: SitePool) -> tuple[str, ...]:
         """Pool sites not forbidden, in pool order."""

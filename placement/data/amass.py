@@ -300,6 +300,21 @@ def _synthesise_all(args: list[tuple], n_jobs: int):
     return (_synthesise_file(*a) for a in args)
 
 
+def _cached(
+    entries: list[Path | None], pool: SitePool, mmap: bool
+) -> tuple[dict[int, tuple[IMU, np.ndarray] | None], list[int]]:
+    """The sequences the cache already holds, by index, and the indices still to synthesise."""
+    results: dict[int, tuple[IMU, np.ndarray] | None] = {}
+    todo = []
+    for i, entry in enumerate(entries):
+        got = _read_entry(entry, pool, mmap) if entry is not None and entry.is_dir() else None
+        if got is not None:
+            results[i] = got
+        else:
+            todo.append(i)
+    return results, todo
+
+
 def amass_dataset(
     root: str | Path,
     body: str | Path | None = None,
@@ -364,14 +379,7 @@ def amass_dataset(
         cache / f"{_cache_key(path, body_id + vertices, pool, smoothing)}" if cache else None
         for path in files
     ]
-    results: dict[int, tuple[IMU, np.ndarray] | None] = {}
-    todo = []
-    for i, entry in enumerate(entries):
-        got = _read_entry(entry, pool, mmap) if entry is not None and entry.is_dir() else None
-        if got is not None:
-            results[i] = got
-        else:
-            todo.append(i)
+    results, todo = _cached(entries, pool, mmap)
     if cache is not None:
         cache.mkdir(parents=True, exist_ok=True)
     # workers load the model file themselves, once each, rather than receive it per sequence
@@ -384,8 +392,6 @@ def amass_dataset(
     bar.close()
     recs = [_recording(root, path, *results[i]) for i, path in enumerate(files) if results.get(i)]
     if not recs:
-        raise InputError(
-            f"no usable AMASS sequence under {root} (all shorter than "
-            f"{MIN_FRAMES + 1} frames at 60 Hz, or without poses)"
-        )
+        raise InputError(f"no usable AMASS sequence under {root} (all shorter than "
+                         f"{MIN_FRAMES + 1} frames at 60 Hz, or without poses)")  # fmt: skip
     return PoseDataset(recs, pool, "amass")

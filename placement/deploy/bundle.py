@@ -189,6 +189,20 @@ def load_bundle(path: str | Path, device: str = "cpu") -> Bundle:
     return Bundle(model=model, check=check, **meta)
 
 
+def _test_summary(model, test, subjects) -> dict[str, Any]:
+    """Every metric of ``model`` on the held-out windows: mean and interval per sequence."""
+    from placement.metrics import per_window_errors
+    from placement.stats import mean_interval
+    from surrogates.evaluation import predict_batched
+
+    per = per_window_errors(predict_batched(model, test.flat), test.y, fps=test.fps)
+    summary: dict[str, Any] = {"windows": len(test), "subjects": sorted(subjects)}
+    for m in METRICS:
+        mean, low, high = mean_interval(per[m].cpu().numpy()[None], test.sequences)
+        summary[m] = {"mean": mean, "low": low, "high": high}
+    return summary
+
+
 def train_bundle(
     sites: Sequence[str],
     run: Any = None,
@@ -226,9 +240,6 @@ def train_bundle(
     """
     from placement.api import load_data, split_data
     from placement.config import RunConfig
-    from placement.metrics import per_window_errors
-    from placement.stats import mean_interval
-    from surrogates.evaluation import predict_batched
     from surrogates.model import build_surrogate
     from surrogates.training import TrainConfig, fit
 
@@ -252,12 +263,7 @@ def train_bundle(
                             causal=causal, **config.surrogate.network)  # fmt: skip
     info = fit(model, placed[0], placed[1], tcfg, progress=progress)
     test = placed[2]
-    per = per_window_errors(predict_batched(model, test.flat), test.y, fps=test.fps)
-    seqs = test.sequences
-    summary: dict[str, Any] = {"windows": len(test), "subjects": sorted(subjects["test"])}
-    for m in METRICS:
-        mean, low, high = mean_interval(per[m].cpu().numpy()[None], seqs)
-        summary[m] = {"mean": mean, "low": low, "high": high}
+    summary = _test_summary(model, test, subjects["test"])
     return Bundle(
         model=model.cpu().eval(),
         sites=tuple(test.pool.names),
