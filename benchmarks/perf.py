@@ -854,10 +854,32 @@ def _noop(i: int) -> int:
     return i
 
 
+def _length(windows, i: int) -> int:
+    return len(windows) + i
+
+
+def _shared_windows(table: Table, dask: str, windows) -> None:
+    """Eight jobs that each take the same windows: sent to the cluster once (scattered, each
+    worker fetching it once) against pickled into every job."""
+    import pickle
+
+    from placement.executors import run_jobs
+
+    mb = len(pickle.dumps(windows)) / 2**20
+    jobs = [(windows, i) for i in range(8)]
+    secs = {}
+    for share in (True, False, True):  # the first round warms the workers' imports
+        _, secs[share] = timed(lambda share=share: list(run_jobs(_length, jobs, executor=dask,
+                                                                 share=share)))  # fmt: skip
+    table.add("executors", f"8 Dask jobs on the same {mb:.0f} MB of windows, sent once", secs[True],
+              "s", "sent with each job", secs[False], higher=False)  # fmt: skip
+
+
 def executors(table: Table, quick: bool) -> None:
-    """Per-job overhead of the local and Dask executors (jobs that return at once), and a
-    verification's retrain rung (four 6-site trainings) one after another, in two local
-    worker processes and on two Dask workers (one thread each, TCP on loopback)."""
+    """Per-job overhead of the local and Dask executors (jobs that return at once), the
+    training windows sent to Dask once against with every job, and a verification's retrain
+    rung (four 6-site trainings) one after another, in two local worker processes and on two
+    Dask workers (one thread each, TCP on loopback)."""
     from distributed import LocalCluster
 
     from placement.executors import run_jobs
@@ -877,6 +899,7 @@ def executors(table: Table, quick: bool) -> None:
         data = {"params": DATA} if quick else None
         wb = prepare(data, {"network": NET, "train": {"epochs": 1}},
                      compute={"progress": False, "cache_dir": ""})  # fmt: skip
+        _shared_windows(table, dask, wb.train)
         rng = np.random.default_rng(0)
         pool = wb.scorer.pool
         cands = [Candidate.from_sites(pool, rng.choice(pool.names, 6, replace=False).tolist())

@@ -2,6 +2,7 @@
 planted problem and on the built-in data, then the placements retrained.
 
     python -m benchmarks.strategy_quality [--seeds 6] [--budget 450] [--k 6] [--json F]
+        [--executor dask://HOST:PORT]
 
 1. **Interacting planted problem** (:func:`placement.testing.interacting_dataset`, its exact
    oracle): per strategy at its defaults, plain and ``refine="swap"``, every run capped at
@@ -20,22 +21,25 @@ planted problem and on the built-in data, then the placements retrained.
 Strategies that draw no random numbers (ablation, backward, forward, fixed; the shipped
 determinism check holds them to it) run once and stand for every seed.  Intervals over seeds
 are bootstrap intervals of the mean (:func:`placement.stats.mean_interval`).  Every number
-comes from this one process.
+comes from this one run.  With ``--executor`` each strategy run of parts 1 and 2 and each
+retraining of part 4 is a job there (the answers are the same; the seconds are then each
+worker's, beside the others).
 """
 
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import tempfile
 import time
-from collections.abc import Callable
 
 import numpy as np
 
 from placement.core import registry
 from placement.core.candidates import Candidate
 from placement.core.scoring import Scorer
+from placement.executors import HELP, check_executor, run_jobs
 from placement.scorers import MaskedScorer, RetrainScorer
 from placement.stats import mean_interval, paired_difference
 from placement.testing import INTERACTING_SIGNAL, interacting_scorer
@@ -50,28 +54,37 @@ DETERMINISTIC = {"ablation", "backward", "forward", "fixed"}
 
 
 def run_table(
-    factory: Callable[[], Scorer], k: int, seeds: range, budget: int, label: str
+    scorer: Scorer, k: int, seeds: range, budget: int, label: str, executor: str = "local"
 ) -> dict[str, dict]:
-    """Every strategy, plain and refined, per seed: sites, objective, evaluations, seconds."""
-    runs: dict[str, dict] = {}
+    """Every strategy, plain and refined, per seed, each run on a fresh copy of ``scorer``
+    (one job each, on ``executor``): sites, objective, evaluations, seconds."""
+    keys, jobs = [], []
     for name in STRATEGIES:
         for refine in (None, "swap"):
-            key = name + (" + swap" if refine else "")
-            rows = []
+            keys.append((name, name + (" + swap" if refine else "")))
             for seed in [seeds[0]] if name in DETERMINISTIC else seeds:
-                scorer = factory()
-                start = time.perf_counter()
-                sel = registry.load("strategy", name)(refine=refine).select(
-                    scorer, k, seed=seed, budget=Budget(evaluations=budget)
-                )
-                rows.append({
-                    "seed": seed, "sites": list(sel.sites), "score": sel.score[sel.objective],
-                    "evaluations": sel.cost["evaluations"],
-                    "seconds": time.perf_counter() - start,
-                })  # fmt: skip
-            runs[key] = {"runs": rows * (len(seeds) if name in DETERMINISTIC else 1)}
-            print(f"   [{label}] {key}: {np.mean([r['score'] for r in rows]):.3f}", flush=True)
+                jobs.append((scorer, name, refine, k, seed, budget))
+    done = iter(run_jobs(_one_run, jobs, executor=executor))
+    runs: dict[str, dict] = {}
+    for name, key in keys:
+        rows = [next(done) for _ in ([seeds[0]] if name in DETERMINISTIC else seeds)]
+        runs[key] = {"runs": rows * (len(seeds) if name in DETERMINISTIC else 1)}
+        print(f"   [{label}] {key}: {np.mean([r['score'] for r in rows]):.3f}", flush=True)
     return runs
+
+
+def _one_run(scorer: Scorer, name: str, refine, k: int, seed: int, budget: int) -> dict:
+    """One strategy run on a copy of ``scorer`` with nothing cached (a job: module level)."""
+    scorer = copy.deepcopy(scorer)
+    scorer.clear_cache()
+    start = time.perf_counter()
+    sel = registry.load("strategy", name)(refine=refine).select(
+        scorer, k, seed=seed, budget=Budget(evaluations=budget)
+    )
+    return {
+        "seed": seed, "sites": list(sel.sites), "score": sel.score[sel.objective],
+        "evaluations": sel.cost["evaluations"], "seconds": time.perf_counter() - start,
+    }  # fmt: skip
 
 
 def _interval(values) -> str:
@@ -119,7 +132,9 @@ def equal_evaluations(wb, k: int, seeds: range) -> dict:
     return out
 
 
-def retrained(wb, runs: dict, k: int, epochs: int, n_seeds: int, cache_dir) -> dict:
+def retrained(
+    wb, runs: dict, k: int, epochs: int, n_seeds: int, cache_dir, executor: str = "local"
+) -> dict:
     """Retrain each strategy's seed-0 placement (plain and refined) and dip6; pair each
     refinement with its start per test sequence."""
     pool = wb.scorer.pool
@@ -130,7 +145,7 @@ def retrained(wb, runs: dict, k: int, epochs: int, n_seeds: int, cache_dir) -> d
     unique = list(dict.fromkeys(cands.values()))
     config = TrainConfig(epochs=epochs)
     retrain = RetrainScorer(wb.train, wb.val, surrogate_params=NET, train_config=config,
-                            cache_dir=cache_dir)  # fmt: skip
+                            cache_dir=cache_dir, executor=executor)  # fmt: skip
     errors = dict(zip(unique, retrain.per_window(unique, wb.test, list(range(n_seeds)))))
     obj, seqs = wb.scorer.objective, wb.test.sequences
     out: dict = {"placements": {}, "comparisons": {}}
@@ -156,28 +171,31 @@ def main(argv=None) -> int:
     p.add_argument("--retrain-epochs", type=int, default=8)
     p.add_argument("--verify-seeds", type=int, default=2)
     p.add_argument("--cache-dir", default=None, help="disk cache (default: a temporary folder)")
+    p.add_argument("--executor", default="local", help=f"where the runs go: {HELP}")
     p.add_argument("--json")
     args = p.parse_args(argv)
+    check_executor(args.executor)
     cache = args.cache_dir or tempfile.mkdtemp(prefix="imuopt-quality-")
     seeds = range(args.seeds)
     out: dict = {"args": vars(args)}
     print(f"1. interacting planted problem: six of 24 sites, k=6, every run <= {args.budget} "
           "evaluations")  # fmt: skip
-    planted = run_table(interacting_scorer, 6, seeds, args.budget, "planted")
+    planted = run_table(interacting_scorer(), 6, seeds, args.budget, "planted", args.executor)
     six = Candidate.from_sites(interacting_scorer().pool, INTERACTING_SIGNAL)
     print_table(planted, interacting_scorer().objective_of(six), set(INTERACTING_SIGNAL))
     out["planted"] = planted
     wb, _ = workbenches(DATA, cache)
     print(f"\n2. built-in data (quick), masked scorer, k={args.k}, every run <= {args.budget}")
-    builtin = run_table(lambda: MaskedScorer(wb.surrogate, wb.val), args.k, seeds, args.budget,
-                        "built-in")  # fmt: skip
+    builtin = run_table(MaskedScorer(wb.surrogate, wb.val), args.k, seeds, args.budget,
+                        "built-in", args.executor)  # fmt: skip
     best = min(r["score"] for v in builtin.values() for r in v["runs"])
     print_table(builtin, best, None)
     out["builtin"] = {"best": best, "runs": builtin}
     print("\n3. equal evaluations on the built-in data (masked)")
     out["equal_evaluations"] = equal_evaluations(wb, args.k, seeds)
     print(f"\n4. retrained {args.retrain_epochs} epochs x {args.verify_seeds} seeds, test subjects")
-    out["retrained"] = retrained(wb, builtin, args.k, args.retrain_epochs, args.verify_seeds, cache)
+    out["retrained"] = retrained(wb, builtin, args.k, args.retrain_epochs, args.verify_seeds, cache,
+                                 args.executor)  # fmt: skip
     if args.json:
         with open(args.json, "w") as f:
             json.dump(out, f, indent=1, default=str)

@@ -504,7 +504,10 @@ def _run(config: RunConfig, workbench: Workbench | None) -> Selection:
     if workbench.training and not workbench.training.get("cached", False):
         sel.cost["trainings"] = sel.cost.get("trainings", 0) + 1  # the surrogate it trained
     if config.nested:
-        _nested_into(sel, workbench, strat, the_pool, constraints, problem, progress)
+        _nested_into(
+            sel, workbench, strat, the_pool, constraints, problem, progress,
+            config.compute.executor,
+        )  # fmt: skip
     if config.verify is not None:
         _verify_into(sel, workbench, config.verify, constraints, progress)
     sel.cost["total_seconds"] = round(time.perf_counter() - start, 3)
@@ -557,8 +560,8 @@ def _score_references(sel: Selection, scorer: Scorer, references: Sequence[str])
             sel.references[name] = {"sites": list(cand.sites), "score": scorer.score_one(cand)}
 
 
-def _nested_into(sel, wb, strat, the_pool, constraints, problem, progress) -> None:
-    from placement.nested import nested_path
+def _nested_into(sel, wb, strat, the_pool, constraints, problem, progress, executor) -> None:
+    from placement.nested import nested_path, runs_remotely
 
     before = wb.scorer.cost.evaluations
     sel.nested = nested_path(
@@ -569,8 +572,12 @@ def _nested_into(sel, wb, strat, the_pool, constraints, problem, progress) -> No
         constraints=constraints,
         seed=problem.seed,
         progress=progress,
+        executor=executor,
     )
-    sel.cost["nested_evaluations"] = wb.scorer.cost.evaluations - before
+    here = wb.scorer.cost.evaluations - before
+    # searches on a cluster evaluated on their own copies of the scorer
+    away = sum(s["search_evaluations"] for s in sel.nested)
+    sel.cost["nested_evaluations"] = here + (away if runs_remotely(wb.scorer, executor) else 0)
 
 
 def stability(

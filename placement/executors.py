@@ -14,7 +14,9 @@ command line, ``executor`` in a benchmark grid):
 
 Every job is a module-level function and its arguments, so it runs the same anywhere; each
 trains with one torch thread off this machine (run a Dask worker per core:
-``dask worker --nworkers N --nthreads 1``).  Results come back in the jobs' order.  The
+``dask worker --nworkers N --nthreads 1``).  An argument that several jobs share (the same
+windows or scorer) goes to a Dask cluster once, and each job works on its own copy of it.
+Results come back in the jobs' order.  The
 callers write each result into their cache or result store as it arrives (atomically), so a
 run stopped part way keeps what finished.  The engines are optional: ``pip install
 'imuoptimize[cluster]'``.
@@ -22,6 +24,7 @@ run stopped part way keeps what finished.  The engines are optional: ``pip insta
 
 from __future__ import annotations
 
+from collections import Counter
 from collections.abc import Callable, Iterator, Sequence
 from functools import lru_cache
 from typing import Any
@@ -60,6 +63,7 @@ def run_jobs(
     *,
     executor: str = "local",
     n_jobs: int = 1,
+    share: bool = True,
 ) -> Iterator[Any]:
     """``fn(*job)`` for each job, yielded in the jobs' order as they finish.
 
@@ -73,12 +77,17 @@ def run_jobs(
         :func:`check_executor`'s forms.
     n_jobs : int
         Worker processes of the local executor (1: run here, one after another).
+    share : bool
+        On Dask, send the bulky arguments that several jobs share (the same windows, scorer
+        or model object) to the cluster once instead of with every job (``False``: with each
+        job; ``benchmarks.perf`` compares the two).  The local executor's worker processes
+        get each job's arguments as before; submitit writes each job's arguments to FOLDER.
     """
     check_executor(executor)
     if not jobs:
         return iter(())
     if executor.startswith("dask://"):
-        return _dask(fn, jobs, executor[len("dask://") :])
+        return _dask(fn, jobs, executor[len("dask://") :], share)
     if executor.startswith("submitit:"):
         return _submitit(fn, jobs, executor[len("submitit:") :])
     if n_jobs > 1 and len(jobs) > 1:
@@ -109,12 +118,47 @@ def dask_client(address: str):
         ) from None
 
 
-def _dask(fn, jobs, address) -> Iterator[Any]:
+def _dask(fn, jobs, address, share: bool = True) -> Iterator[Any]:
     client = dask_client(address)
+    if share:
+        fn, jobs = _scatter_shared(client, fn, jobs)
     # pure=False: two equal jobs (say, the same seed twice) are still two runs
     futures = [client.submit(fn, *job, pure=False) for job in jobs]
     for future in futures:
         yield future.result()
+
+
+def _scatter_shared(client, fn, jobs: Sequence[tuple]) -> tuple[Callable[..., Any], list]:
+    """``fn`` and the jobs, or, where two or more jobs share an argument object (the same
+    windows, scorer or settings), :func:`_with_copies` and jobs with that argument replaced
+    by one future of it: the data goes to the cluster once and each worker fetches it once,
+    however many jobs it runs (Dask resolves futures given as arguments)."""
+    values = {id(v): v for job in jobs for v in job if not isinstance(v, _SCALARS)}
+    counts = Counter(i for job in jobs for i in {id(v) for v in job if id(v) in values})
+    shared = [i for i, n in counts.items() if n > 1]
+    if not shared:
+        return fn, list(jobs)
+    # hash=False: equal-looking objects are not taken to be the same data
+    futures = dict(zip(shared, client.scatter([values[i] for i in shared], hash=False)))
+    out = []
+    for job in jobs:
+        at = tuple(j for j, v in enumerate(job) if id(v) in futures)
+        out.append((fn, at, *(futures.get(id(v), v) for v in job)))
+    return _with_copies, out
+
+
+def _with_copies(fn: Callable[..., Any], at: tuple[int, ...], *args: Any) -> Any:
+    """``fn(*args)`` with the arguments at ``at`` copied first: a worker holds one object per
+    scattered future for all its jobs (and threads), and a job must not see another's changes
+    (a scorer's cache and counters), as it would not with its own pickled arguments."""
+    import copy
+
+    args = tuple(copy.deepcopy(a) if i in at else a for i, a in enumerate(args))
+    return fn(*args)
+
+
+#: arguments small enough to travel with every job (their ids are no sign of sharing)
+_SCALARS = (str, bytes, int, float, bool, type(None))
 
 
 def _submitit(fn, jobs, folder) -> Iterator[Any]:

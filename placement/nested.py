@@ -29,6 +29,7 @@ def nested_path(
     constraints: Constraints | None = None,
     seed: int = 0,
     progress: bool = False,
+    executor: str = "local",
 ) -> list[dict[str, Any]]:
     """The upgrade path 1..k and, at each size, its loss against the best placement.
 
@@ -40,6 +41,10 @@ def nested_path(
         What finds the best placement of each size (any registered strategy).
     pool, constraints, seed, progress
         As :meth:`strategies.base.Strategy.select`.
+    executor : str
+        Where the searches of each size run (:mod:`placement.executors`), one job per size,
+        when the scorer holds one trained model (:func:`runs_remotely`); a scorer that trains
+        per candidate searches here and sends its trainings to its own executor.
 
     Returns
     -------
@@ -48,48 +53,73 @@ def nested_path(
         ``best_sites`` and ``best_score`` (the strategy's placement of j sensors, or ``None``
         where the constraints allow none of that size), and ``loss``: ``objective(nested) -
         objective(best)`` with ``low``, ``high``, ``p_value`` when the scorer has per-window
-        errors (a negative loss: nesting found a better placement than the strategy did).
+        errors (a negative loss: nesting found a better placement than the strategy did);
+        ``search_evaluations``: the evaluations that size's search made.
     """
+    from tqdm.auto import tqdm
+
+    from placement.executors import check_executor, run_jobs
     from strategies.greedy import ForwardStrategy
 
+    remote = runs_remotely(scorer, check_executor(executor))
     forward = ForwardStrategy().select(
         scorer, k, pool=pool, constraints=constraints, seed=seed, progress=progress
     )
     order = forward.extra["added_order"]
     n_required = len(constraints.required) if constraints is not None else 0
+    sizes = range(max(1, n_required), k + 1)
+    jobs = [(strategy, scorer, j, pool, constraints, seed, progress and not remote)
+            for j in sizes]  # fmt: skip
+    found = run_jobs(_best_of_size, jobs, executor=executor if remote else "local")
+    bar = tqdm(found, total=len(jobs), desc="nested", disable=not (progress and remote))
+    return [_step(scorer, order[:j], *best) for j, best in zip(sizes, bar)]
+
+
+def runs_remotely(scorer: Scorer, executor: str) -> bool:
+    """Whether :func:`nested_path` sends its searches to ``executor``: a non-local one, and a
+    scorer of one trained model (whose placements score quickly here again)."""
+    from placement.core.scoring import ModelScorer
+    from placement.executors import is_local
+
+    return not is_local(executor) and isinstance(scorer, ModelScorer)
+
+
+def _best_of_size(strategy, scorer: Scorer, j: int, pool, constraints, seed: int,
+                  progress: bool) -> tuple[list[str] | None, str | None, int]:  # fmt: skip
+    """The strategy's placement of ``j`` sensors, or why there is none, and the evaluations
+    its search made (a module-level function: executors pickle it)."""
+    try:
+        best = strategy.select(
+            scorer, j, pool=pool, constraints=constraints, seed=seed, progress=progress
+        )
+    except InputError as exc:  # e.g. a group minimum no placement of j sensors meets
+        return None, str(exc), 0
+    return list(best.sites), None, int(best.cost.get("evaluations", 0))
+
+
+def _step(scorer: Scorer, sites: list[str], best_sites, error, evaluations) -> dict[str, Any]:
+    """One size of the path: the nested placement ``sites`` against the search's best."""
     objective = scorer.objective
-    steps = []
-    for j in range(max(1, n_required), k + 1):
-        nested = Candidate.from_sites(scorer.pool, order[:j])
-        step: dict[str, Any] = {
-            "k": j,
-            "sites": list(nested.sites),
-            "added": order[j - 1],
-            "score": scorer.score_one(nested),
-            "best_sites": None,
-            "best_score": None,
-            "loss": None,
-        }
-        try:
-            best = strategy.select(
-                scorer, j, pool=pool, constraints=constraints, seed=seed, progress=progress
-            )
-        except InputError as exc:  # e.g. a group minimum no placement of j sensors meets
-            step["best_error"] = str(exc)
-            steps.append(step)
-            continue
-        best_c = Candidate.from_sites(scorer.pool, best.sites)
-        step["best_sites"] = list(best_c.sites)
-        step["best_score"] = scorer.score_one(best_c)
-        step["loss"] = {"mean": step["score"][objective] - step["best_score"][objective]}
-        per_window = getattr(scorer, "per_window", None)
-        if callable(per_window) and nested.members != best_c.members:
-            a, b = (row[objective] for row in per_window([nested, best_c]))
-            diff = paired_difference(a, b, scorer.windows.sequences)
-            d = diff.to_dict()  # an unbounded end (too few sequences) is None
-            step["loss"].update(low=d["low"], high=d["high"], p_value=diff.p_value)
-        steps.append(step)
-    return steps
+    nested = Candidate.from_sites(scorer.pool, sites)
+    step: dict[str, Any] = {
+        "k": len(sites), "sites": list(nested.sites), "added": sites[-1],
+        "score": scorer.score_one(nested), "best_sites": None, "best_score": None,
+        "loss": None, "search_evaluations": evaluations,
+    }  # fmt: skip
+    if best_sites is None:
+        step["best_error"] = error
+        return step
+    best_c = Candidate.from_sites(scorer.pool, best_sites)
+    step["best_sites"] = list(best_c.sites)
+    step["best_score"] = scorer.score_one(best_c)
+    step["loss"] = {"mean": step["score"][objective] - step["best_score"][objective]}
+    per_window = getattr(scorer, "per_window", None)
+    if callable(per_window) and nested.members != best_c.members:
+        a, b = (row[objective] for row in per_window([nested, best_c]))
+        diff = paired_difference(a, b, scorer.windows.sequences)
+        d = diff.to_dict()  # an unbounded end (too few sequences) is None
+        step["loss"].update(low=d["low"], high=d["high"], p_value=diff.p_value)
+    return step
 
 
 def format_path(steps: list[dict[str, Any]], objective: str) -> str:

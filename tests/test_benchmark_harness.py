@@ -205,7 +205,9 @@ def test_report_by_activity_is_self_contained(finished):
         write_report(finished, by="subset")
 
 
-def test_benchmark_killed_midway_resumes_losing_nothing(tmp_path):
+def test_benchmark_killed_midway_resumes_losing_nothing(tmp_path, capsys):
+    from placement.cli import main
+
     out = tmp_path / "bench"
     cmd = [
         sys.executable,
@@ -240,9 +242,8 @@ def test_benchmark_killed_midway_resumes_losing_nothing(tmp_path):
     assert len(first) == 5
     for content in first.values():
         json.loads(content)  # every finished record is complete
-    rc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
-    assert rc.returncode == 0, rc.stderr[-2000:]
-    assert f"{len(first)} already finished" in rc.stdout
+    assert main(cmd[3:]) == 0  # resumed here: only the killed run needs a process of its own
+    assert f"{len(first)} already finished" in capsys.readouterr().out
     after = {p.name: p.read_bytes() for p in records.glob("*.json")}
     assert len(after) == 11
     for name, content in first.items():

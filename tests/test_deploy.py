@@ -38,6 +38,13 @@ def bundle_dir(request, tmp_path_factory):
     return bundle.save(tmp_path_factory.mktemp(request.param))
 
 
+@pytest.fixture(scope="module")
+def onnx_export(bundle_dir) -> dict:
+    """The bundle exported to ONNX once (the export itself is checked against PyTorch below;
+    the how-to reuses the file)."""
+    return export(load_bundle(bundle_dir), "onnx", bundle_dir.parent / f"{bundle_dir.name}.onnx")
+
+
 def test_a_bundle_records_what_running_and_trusting_the_model_need(bundle_dir):
     meta = json.loads((bundle_dir / "bundle.json").read_text())
     assert meta["format_version"] == 1 and meta["sites"] == SITES  # pool order
@@ -69,9 +76,14 @@ def test_a_bundle_of_a_newer_format_or_none_is_refused(bundle_dir, tmp_path):
 
 
 @pytest.mark.parametrize("fmt", ["onnx", "torchscript"])
-def test_an_export_matches_pytorch_on_real_windows_and_any_length(bundle_dir, fmt, tmp_path):
+def test_an_export_matches_pytorch_on_real_windows_and_any_length(
+    bundle_dir, fmt, tmp_path, request
+):
     bundle = load_bundle(bundle_dir)
-    done = export(bundle, fmt, tmp_path / f"model.{fmt}")
+    if fmt == "onnx":
+        done = request.getfixturevalue("onnx_export")
+    else:
+        done = export(bundle, fmt, tmp_path / f"model.{fmt}")
     assert done["max_abs_diff"] <= TOLERANCE and done["windows"] == len(bundle.check)
     # other batch and time sizes than the export's example (dynamic axes)
     x = np.concatenate([bundle.check[:3, :20]] * 2, axis=1)  # (3, 40, S*12)
@@ -139,7 +151,7 @@ def test_deployment_commands_refuse_bad_input_in_one_line(argv, fragment, tmp_pa
     assert count_loads == []
 
 
-def test_the_deploy_howto_runs_an_exported_model(bundle_dir, tmp_path, monkeypatch):
+def test_the_deploy_howto_runs_an_exported_model(bundle_dir, onnx_export, tmp_path, monkeypatch):
     import shutil
     from pathlib import Path
 
@@ -148,7 +160,7 @@ def test_the_deploy_howto_runs_an_exported_model(bundle_dir, tmp_path, monkeypat
              if b.startswith("python\n")][0]  # fmt: skip
     shutil.copytree(bundle_dir, tmp_path / "bundle")
     monkeypatch.chdir(tmp_path)
-    export(load_bundle("bundle"), "onnx", "bundle/model.onnx")
+    shutil.copy(onnx_export["path"], "bundle/model.onnx")
     ns: dict = {}
     exec(block, ns)
     assert ns["sites"] == SITES and ns["rotations"].shape == (8, 32, 24, 3, 3)

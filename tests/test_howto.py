@@ -121,6 +121,8 @@ def test_the_own_arrays_walkthrough_runs(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     ns: dict = {}
     for block in blocks(DOCS / "howto" / "own-data.md", "python"):
+        # the page's code as written, on half its recording length (the suite's time budget)
+        block = block.replace("duration=4.0", "duration=2.0")
         exec(block.replace('"forward",', '"forward",\n    compute={"cache_dir": ""},'), ns)
     sel = ns["sel"]
     assert len(sel.sites) == 4 and set(sel.sites) <= set(ns["sites"])

@@ -199,6 +199,7 @@ def test_a_verification_on_a_dask_cluster_is_the_local_one(scheduler, tmp_path, 
     for name, extra in (("local", []), ("dask", ["--executor", f"dask://{scheduler}"])):
         out = tmp_path / name
         argv = ["select", "--config", str(run), "--verify", "3",
+                "--set", "verify.retrain_epochs=1", "--set", "verify.references=['dip6']",
                 "--set", f"compute.cache_dir={str(tmp_path / ('cache-' + name))!r}",
                 "--out", str(out), *extra]  # fmt: skip
         assert main(argv) == 0
@@ -215,13 +216,73 @@ def test_stability_resamples_on_a_dask_cluster_are_the_local_ones(scheduler, mon
 
     monkeypatch.setenv("IMUOPT_THREADS", "1")
     train_w, val_w, _, _ = signal_dataset().split_windows(24, 24, seed=0)
+    train = {**SIGNAL_TRAIN, "epochs": 4}  # the same answer either way is the point, not a good one
     found = {}
     for executor in ("local", f"dask://{scheduler}"):
         res = selection_stability(2, "forward", train_w, val_w, resamples=2,
-                                  surrogate_params=SIGNAL_NET, train_config=SIGNAL_TRAIN,
+                                  surrogate_params=SIGNAL_NET, train_config=train,
                                   cache_dir="", executor=executor)  # fmt: skip
         found[executor.split(":")[0]] = (res.placements, res.frequencies)
     assert found["dask"] == found["local"]
+
+
+class Payload:
+    """Data that writes a line to ``log`` each time it is unpickled (not when copied)."""
+
+    def __init__(self, log: str, items: list):
+        self.log, self.items = log, items
+
+    def __reduce__(self):
+        return _unpickle_payload, (self.log, self.items)
+
+    def __deepcopy__(self, memo):
+        return Payload(self.log, list(self.items))
+
+
+def _unpickle_payload(log: str, items: list) -> Payload:
+    with open(log, "a") as f:
+        f.write("unpickled\n")
+    return Payload(log, items)
+
+
+def _append_and_count(payload: Payload, x: int) -> int:
+    payload.items.append(x)  # a job that changes its argument
+    return len(payload.items)
+
+
+def test_arguments_the_jobs_share_go_to_each_dask_worker_once(scheduler, tmp_path):
+    """Six jobs, one payload: unpickled at most once per worker (two) when shared, at least
+    once per job when not; either way each job sees its own copy."""
+    from placement.executors import run_jobs
+
+    counts = {}
+    for share in (True, False):
+        log = tmp_path / f"log-{share}"
+        payload = Payload(str(log), [0] * 1000)
+        got = list(run_jobs(_append_and_count, [(payload, i) for i in range(6)],
+                            executor=f"dask://{scheduler}", share=share))  # fmt: skip
+        assert got == [1001] * 6 and len(payload.items) == 1000
+        counts[share] = log.read_text().count("unpickled")
+    assert 1 <= counts[True] <= 2 and counts[False] >= 6  # Dask may unpickle a job twice
+
+
+def test_a_nested_path_searched_on_a_dask_cluster_is_the_local_one(
+    scheduler, nested_workbench, monkeypatch
+):
+    """Each size's search is a job (the scorer sent once); the path and its scores are those
+    of the searches run here."""
+    from placement.nested import nested_path
+    from strategies.greedy import ForwardStrategy
+
+    monkeypatch.setenv("IMUOPT_THREADS", "1")
+    found = {}
+    for executor in ("local", f"dask://{scheduler}"):
+        steps = nested_path(nested_workbench.scorer, 3, ForwardStrategy(), executor=executor)
+        found[executor.split(":")[0]] = [
+            {k: v for k, v in s.items() if k != "search_evaluations"} for s in steps
+        ]
+    assert found["dask"] == found["local"]
+    assert [s["k"] for s in found["local"]] == [1, 2, 3]
 
 
 def test_an_unknown_or_unreachable_executor_is_refused_with_its_forms(capsys):

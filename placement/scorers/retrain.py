@@ -42,10 +42,18 @@ def _train_and_score(
     threads: int | None,
     holdout: Windows | None = None,
     objective: str | None = None,
+    sites: Sequence[str] | None = None,
 ) -> tuple[dict[str, float], dict[str, list[float]] | None]:
     """Train one candidate's surrogate and score it on ``val`` (and, window by window, on
     ``holdout``); ``threads`` is set only in a worker process (``None`` in the caller's own
-    process, whose setting is left alone).  Also returns the thread count training used."""
+    process, whose setting is left alone).  Also returns the thread count training used.
+
+    ``sites``: the windows are the whole pool's, and the candidate's sites are taken here (a
+    cluster's jobs share one copy of the windows); ``None``: they are the candidate's already.
+    """
+    if sites is not None:
+        train, val = train.with_sites(sites), val.with_sites(sites)
+        holdout = holdout.with_sites(sites) if holdout is not None else None
     if threads is not None:
         # the worker's share, not "auto": that reads $IMUOPT_THREADS, which the command set
         # to every core, so each worker would take them all
@@ -338,20 +346,20 @@ class RetrainScorer(Scorer):
         parallel = n_jobs > 1 and len(specs) > 1
         # a cluster's jobs train with one thread each (a worker per core)
         threads = 1 if not local else max(1, usable_cores() // n_jobs) if parallel else None
-        args = [
-            (
-                self.arch,
-                self.size,
-                self.surrogate_params,
-                config,
-                self.train.with_sites(c.sites),
-                self.val.with_sites(c.sites),
-                threads,
-                holdout.with_sites(c.sites) if holdout is not None else None,
-                self.objective,
-            )
-            for c, config, holdout in specs
-        ]
+        common = (self.arch, self.size, self.surrogate_params)
+        if local:  # worker processes here get just the candidate's sites of the windows
+            args = [
+                (*common, config, self.train.with_sites(c.sites), self.val.with_sites(c.sites),
+                 threads, holdout.with_sites(c.sites) if holdout is not None else None,
+                 self.objective)
+                for c, config, holdout in specs
+            ]  # fmt: skip
+        else:  # a cluster gets the whole windows once and takes each candidate's sites there
+            args = [
+                (*common, config, self.train, self.val, threads, holdout, self.objective,
+                 list(c.sites))
+                for c, config, holdout in specs
+            ]  # fmt: skip
         lanes = gpu_lanes([config.device for _, config, _ in specs]) if parallel else None
         if not local:
             outs = run_jobs(_train_and_score, args, executor=self.executor)
