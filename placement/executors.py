@@ -16,10 +16,9 @@ Every job is a module-level function and its arguments, so it runs the same anyw
 trains with one torch thread off this machine (run a Dask worker per core:
 ``dask worker --nworkers N --nthreads 1``).  An argument that several jobs share (the same
 windows or scorer) goes to a Dask cluster once, and each job works on its own copy of it.
-Results come back in the jobs' order.  The
-callers write each result into their cache or result store as it arrives (atomically), so a
-run stopped part way keeps what finished.  The engines are optional: ``pip install
-'imuoptimize[cluster]'``.
+Results come back in the jobs' order.  The callers write each result into their cache or
+result store as it arrives (atomically), so a run stopped part way keeps what finished.  The
+engines are optional: ``pip install 'imuoptimize[cluster]'``.
 """
 
 from __future__ import annotations
@@ -32,7 +31,7 @@ from typing import Any
 from placement.core.errors import InputError
 from placement.core.optional import require
 
-__all__ = ["check_executor", "is_local", "run_jobs"]
+__all__ = ["check_executor", "is_local", "run_jobs", "shares_arguments"]
 
 HELP = "local (worker processes here), dask://HOST:PORT (a Dask scheduler) or submitit:FOLDER"
 
@@ -57,6 +56,11 @@ def is_local(spec: str) -> bool:
     return spec == "local"
 
 
+def shares_arguments(spec: str) -> bool:
+    """Whether ``spec`` sends the arguments its jobs share once (Dask), not with each job."""
+    return spec.startswith("dask://")
+
+
 def run_jobs(
     fn: Callable[..., Any],
     jobs: Sequence[tuple],
@@ -78,10 +82,11 @@ def run_jobs(
     n_jobs : int
         Worker processes of the local executor (1: run here, one after another).
     share : bool
-        On Dask, send the bulky arguments that several jobs share (the same windows, scorer
-        or model object) to the cluster once instead of with every job (``False``: with each
-        job; ``benchmarks.perf`` compares the two).  The local executor's worker processes
-        get each job's arguments as before; submitit writes each job's arguments to FOLDER.
+        On Dask, send each argument object that several jobs share (the same windows, scorer
+        or settings; numbers and strings aside) to the cluster once instead of with every
+        job (``False``: with each job; ``benchmarks.perf`` compares the two).  The local
+        executor's worker processes get each job's arguments with it; submitit writes each
+        job's arguments to FOLDER (:func:`shares_arguments`).
     """
     check_executor(executor)
     if not jobs:

@@ -338,7 +338,7 @@ class RetrainScorer(Scorer):
         callers store it at once: a run stopped part way keeps the trainings that finished."""
         from tqdm.auto import tqdm
 
-        from placement.executors import is_local, run_jobs
+        from placement.executors import is_local, run_jobs, shares_arguments
 
         specs = _spread_over_gpus(specs)
         n_jobs = max(self.n_jobs, len({config.device for _, config, _ in specs}))
@@ -347,14 +347,14 @@ class RetrainScorer(Scorer):
         # a cluster's jobs train with one thread each (a worker per core)
         threads = 1 if not local else max(1, usable_cores() // n_jobs) if parallel else None
         common = (self.arch, self.size, self.surrogate_params)
-        if local:  # worker processes here get just the candidate's sites of the windows
+        if not shares_arguments(self.executor):  # each job carries its candidate's windows
             args = [
                 (*common, config, self.train.with_sites(c.sites), self.val.with_sites(c.sites),
                  threads, holdout.with_sites(c.sites) if holdout is not None else None,
                  self.objective)
                 for c, config, holdout in specs
             ]  # fmt: skip
-        else:  # a cluster gets the whole windows once and takes each candidate's sites there
+        else:  # Dask gets the whole windows once; each job takes its candidate's sites there
             args = [
                 (*common, config, self.train, self.val, threads, holdout, self.objective,
                  list(c.sites))
