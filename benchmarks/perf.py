@@ -165,7 +165,8 @@ def scoring(table: Table, wb, device, quick: bool) -> None:
     sc: MaskedScorer = wb.scorer
     pool = sc.pool
     rng = np.random.default_rng(0)
-    cands = [Candidate.from_sites(pool, rng.choice(pool.names, 8, replace=False)) for _ in range(8)]
+    cands = [Candidate.from_sites(pool, rng.choice(pool.names, 8, replace=False))
+             for _ in range(16)]  # fmt: skip
     x = sc.windows.flat.to(device)
     secs = 1.0 if quick else 3.0
     # a GPU computes asynchronously: the clock stops when its work is done, not queued
@@ -182,14 +183,17 @@ def scoring(table: Table, wb, device, quick: bool) -> None:
         _, t = timed(lambda: s.score(cands, metrics=metrics))
         return len(cands) / t
 
-    def best(s, metrics=None) -> float:  # the fastest of a few repetitions, as rate()
-        return max(per_candidate(s, metrics) for _ in range(reps))
+    def best(*runs) -> list[float]:
+        """The fastest of a few repetitions (as rate()) of each ``(scorer, metrics)``, taken
+        in turn, so that the host's drift falls on every one alike."""
+        rates = [[per_candidate(s, m) for s, m in runs] for _ in range(reps)]
+        return [max(col) for col in zip(*rates)]
 
-    reps = 2 if quick else 3
+    reps = 3 if quick else 5
     objective = (sc.objective,)
     stacked = scorer()
     one = scorer(windows_per_pass=1)
-    r_stacked, r_one, r_lean = best(stacked), best(one), best(stacked, objective)
+    r_stacked, r_one, r_lean = best((stacked, None), (one, None), (stacked, objective))
     table.add(
         "scoring",
         "masked scoring, every metric (candidates/s)",
@@ -211,7 +215,7 @@ def scoring(table: Table, wb, device, quick: bool) -> None:
     _angle_rows(table, device, secs)
     if device.type == "cuda" or _has_bf16_cpu():
         b16 = scorer(precision="bf16")
-        r_b16 = best(b16, objective)
+        r_b16, r_lean = best((b16, objective), (stacked, objective))
         diff = max(
             abs(a[sc.objective] - b[sc.objective])
             for a, b in zip(b16.score(cands), stacked.score(cands))
