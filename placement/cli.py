@@ -693,7 +693,7 @@ def _add_sheet_command(sub) -> None:
 
 
 def _add_other_commands(sub) -> None:
-    from placement.data.generator import ALL_ACTIVITIES
+    from placement.data.extended_activities import ALL_ACTIVITIES
 
     sh = sub.add_parser("show", help="draw stick figures of a synthetic activity")
     sh.add_argument("activity", nargs="?", help=f"one of {', '.join(ALL_ACTIVITIES)}")

@@ -120,6 +120,7 @@ def test_the_benchmark_howto_grid_is_built_from_the_run_sections():
 def test_the_own_arrays_walkthrough_runs(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     ns: dict = {}
+    assert "duration=4.0" in (DOCS / "howto" / "own-data.md").read_text()
     for block in blocks(DOCS / "howto" / "own-data.md", "python"):
         # the page's code as written, on half its recording length (the suite's time budget)
         block = block.replace("duration=4.0", "duration=2.0")

@@ -32,12 +32,15 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, fields
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from placement.body.imu import IMU
 from placement.core.errors import InputError
+
+if TYPE_CHECKING:
+    from placement.body.imu import IMU
 
 #: Standard gravity, m/s^2 (the synthetic frame is y up).
 GRAVITY = 9.80665
@@ -390,6 +393,8 @@ def apply_errors(
     IMU
         Measured orientation and calibrated acceleration, float32; dropped samples are zero.
     """
+    from placement.body.imu import IMU  # here: the error models themselves need no torch
+
     rng = np.random.default_rng(seed)
     ori, acc = corrupt(imu.orientation[None], imu.acceleration[None], imu.fps, model, rng)
     return IMU(ori[0].astype(np.float32), acc[0].astype(np.float32), imu.sites, imu.fps)

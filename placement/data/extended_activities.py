@@ -363,3 +363,8 @@ def _explore(p: Pose, tr: Trial) -> None:
 
 #: Activities outside the ``"all"`` set (module docstring): ``explore``, ``free_clips``.
 EXPLORATION_ACTIVITIES = {"explore": _explore, "free_clips": _free_clips}
+
+#: Every activity :func:`placement.data.generator.generate_motion` knows: the 13 parametric
+#: ones, the extended, then the range-of-motion exploration (here, not in the generator, so
+#: that listing them imports no torch).
+ALL_ACTIVITIES = {**ACTIVITIES, **EXTENDED_ACTIVITIES, **EXPLORATION_ACTIVITIES}

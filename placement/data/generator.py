@@ -22,11 +22,7 @@ from placement.body.rom import soft_limit
 from placement.body.skeleton import Skeleton
 from placement.core.sites import N_JOINTS
 from placement.data.activities import ACTIVITIES, Pose, Trial
-from placement.data.extended_activities import EXPLORATION_ACTIVITIES, EXTENDED_ACTIVITIES
-
-#: Every activity :func:`generate_motion` knows: the 13 parametric ones, the extended, then
-#: the range-of-motion exploration.
-ALL_ACTIVITIES = {**ACTIVITIES, **EXTENDED_ACTIVITIES, **EXPLORATION_ACTIVITIES}
+from placement.data.extended_activities import ALL_ACTIVITIES
 
 # Distance from each joint centre to the skin on its lowest side, fraction of body height
 # (torso depth, limb radii; ankles and feet as the feet-only grounding uses).
