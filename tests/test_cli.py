@@ -429,3 +429,23 @@ def test_select_on_root_relative_features_keeps_the_pelvis(tmp_path, capsys):
     assert main(argv) == 0
     saved = json.loads(next(tmp_path.glob("selection-forward-*.json")).read_text())
     assert "pelvis" in saved["sites"]
+
+
+def test_the_help_starts_no_torch():
+    """Listing the commands and their options imports no model code (torch alone took 2 s
+    of a 4.4 s `imuopt --help`): a fresh interpreter, since this one has torch already."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    code = (
+        "import sys\nfrom placement.cli import main\n"
+        "for argv in (['--help'], ['select', '--help'], ['show', '--help']):\n"
+        "    try:\n        main(argv)\n    except SystemExit:\n        pass\n"
+        "print('torch' in sys.modules, file=sys.stderr)\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          cwd=Path(__file__).resolve().parents[1])  # fmt: skip
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stderr.strip().splitlines()[-1] == "False"
+    assert "select" in done.stdout and "--strategy" in done.stdout
