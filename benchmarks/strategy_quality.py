@@ -29,7 +29,6 @@ worker's, beside the others).
 from __future__ import annotations
 
 import argparse
-import copy
 import json
 import tempfile
 import time
@@ -56,7 +55,7 @@ DETERMINISTIC = {"ablation", "backward", "forward", "fixed"}
 def run_table(
     scorer: Scorer, k: int, seeds: range, budget: int, label: str, executor: str = "local"
 ) -> dict[str, dict]:
-    """Every strategy, plain and refined, per seed, each run on a fresh copy of ``scorer``
+    """Every strategy, plain and refined, per seed, each run on ``scorer`` with nothing cached
     (one job each, on ``executor``): sites, objective, evaluations, seconds."""
     keys, jobs = [], []
     for name in STRATEGIES:
@@ -74,8 +73,8 @@ def run_table(
 
 
 def _one_run(scorer: Scorer, name: str, refine, k: int, seed: int, budget: int) -> dict:
-    """One strategy run on a copy of ``scorer`` with nothing cached (a job: module level)."""
-    scorer = copy.deepcopy(scorer)
+    """One strategy run on ``scorer`` with nothing cached, so each run pays for its own
+    evaluations (a job: module level; a cluster's job gets its own copy of the scorer)."""
     scorer.clear_cache()
     start = time.perf_counter()
     sel = registry.load("strategy", name)(refine=refine).select(
