@@ -879,15 +879,43 @@ def _shared_windows(table: Table, dask: str, windows) -> None:
               "s", "sent with each job", secs[False], higher=False)  # fmt: skip
 
 
+def _stored_windows(table: Table, windows) -> None:
+    """Eight jobs that each take the same windows on two local worker processes: written to
+    a store once and read by the jobs from it against pickled into every job."""
+    import pickle
+
+    from placement.executors import run_jobs
+
+    mb = len(pickle.dumps(windows)) / 2**20
+    jobs = [(windows, i) for i in range(8)]
+    secs = {}
+    for share in (False, True):  # the store's files are written within the timed run
+        _, secs[share] = timed(lambda share=share: list(run_jobs(_length, jobs, n_jobs=2,
+                                                                 share=share)))  # fmt: skip
+    table.add(
+        "executors",
+        f"8 local-worker jobs on the same {mb:.0f} MB of windows, stored once",
+        secs[True],
+        "s",
+        "pickled into each job",
+        secs[False],
+        higher=False,
+    )
+
+
 def executors(table: Table, quick: bool) -> None:
     """Per-job overhead of the local and Dask executors (jobs that return at once), the
-    training windows sent to Dask once against with every job, and a verification's retrain
-    rung (four 6-site trainings) one after another, in two local worker processes and on two
-    Dask workers (one thread each, TCP on loopback)."""
+    training windows sent to Dask once against with every job (and stored once for local
+    workers against pickled into each), one job of each kind on one thread
+    (:mod:`benchmarks.job_costs`), and a verification's retrain rung (four 6-site trainings)
+    one after another, in two local worker processes and on two Dask workers (one thread
+    each, TCP on loopback)."""
     from distributed import LocalCluster
 
     from placement.executors import run_jobs
     from placement.scorers.retrain import RetrainScorer
+
+    from .job_costs import job_costs
 
     cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
                            dashboard_address=None)  # fmt: skip
@@ -904,11 +932,14 @@ def executors(table: Table, quick: bool) -> None:
         wb = prepare(data, {"network": NET, "train": {"epochs": 1}},
                      compute={"progress": False, "cache_dir": ""})  # fmt: skip
         _shared_windows(table, dask, wb.train)
+        _stored_windows(table, wb.train)
         rng = np.random.default_rng(0)
         pool = wb.scorer.pool
         cands = [Candidate.from_sites(pool, rng.choice(pool.names, 6, replace=False).tolist())
                  for _ in range(4)]  # fmt: skip
         epochs = 1 if quick else 3
+        for kind, secs_one, mb in job_costs(wb, list(cands[0].sites), epochs):
+            table.add("job costs", f"{kind} (carries {mb:.0f} MB unshared)", secs_one, "s")
         secs = {}
         for label, kw in (("one after another", {"n_jobs": 1}), ("2 local", {"n_jobs": 2}),
                           ("2 Dask", {"executor": dask})):  # fmt: skip

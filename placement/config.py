@@ -155,7 +155,8 @@ class DataConfig:
     draws : int
         Error-model draws of the validation windows (needs ``sensors``).
     window_store : str, optional
-        A scratch folder for the windows' frames: training streams memory-mapped batches.
+        A scratch folder for the windows' frames: training streams memory-mapped batches, and
+        jobs on other processes or machines read the frames from it (a folder they all see).
     """
 
     SECTION: ClassVar[str] = "data"

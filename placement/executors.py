@@ -14,8 +14,15 @@ command line, ``executor`` in a benchmark grid):
 
 Every job is a module-level function and its arguments, so it runs the same anywhere; each
 trains with one torch thread off this machine (run a Dask worker per core:
-``dask worker --nworkers N --nthreads 1``).  An argument that several jobs share (the same
-windows or scorer) goes to a Dask cluster once, and each job works on its own copy of it.
+``dask worker --nworkers N --nthreads 1``).  Large data is not shipped with each job:
+
+- frame-backed windows from a window store (``data.window_store``) travel as their files'
+  names and each job reads them from disk (the store must be on a folder every worker sees);
+- windows in memory that several jobs share are written once as such a store (local worker
+  processes: a temporary folder; submitit: ``FOLDER/windows``) and read by the jobs from it;
+- on Dask, every other argument that several jobs share (a scorer, settings) goes to the
+  cluster once; each job works on its own copy.
+
 Results come back in the jobs' order.  The callers write each result into their cache or
 result store as it arrives (atomically), so a run stopped part way keeps what finished.  The
 engines are optional: ``pip install 'imuoptimize[cluster]'``.
@@ -23,15 +30,17 @@ engines are optional: ``pip install 'imuoptimize[cluster]'``.
 
 from __future__ import annotations
 
+import warnings
 from collections import Counter
 from collections.abc import Callable, Iterator, Sequence
 from functools import lru_cache
+from pathlib import Path
 from typing import Any
 
 from placement.core.errors import InputError
 from placement.core.optional import require
 
-__all__ = ["check_executor", "is_local", "run_jobs", "shares_arguments"]
+__all__ = ["STORE_ABOVE", "check_executor", "is_local", "run_jobs"]
 
 HELP = "local (worker processes here), dask://HOST:PORT (a Dask scheduler) or submitit:FOLDER"
 
@@ -56,9 +65,9 @@ def is_local(spec: str) -> bool:
     return spec == "local"
 
 
-def shares_arguments(spec: str) -> bool:
-    """Whether ``spec`` sends the arguments its jobs share once (Dask), not with each job."""
-    return spec.startswith("dask://")
+#: In-memory windows of at least this many bytes that two or more jobs share are written to a
+#: store once for the local workers and submitit (smaller ones travel with each job).
+STORE_ABOVE = 16 * 2**20
 
 
 def run_jobs(
@@ -82,11 +91,11 @@ def run_jobs(
     n_jobs : int
         Worker processes of the local executor (1: run here, one after another).
     share : bool
-        On Dask, send each argument object that several jobs share (the same windows, scorer
-        or settings; numbers and strings aside) to the cluster once instead of with every
-        job (``False``: with each job; ``benchmarks.perf`` compares the two).  The local
-        executor's worker processes get each job's arguments with it; submitit writes each
-        job's arguments to FOLDER (:func:`shares_arguments`).
+        Send what several jobs share once, not with each job (``False``: with each;
+        ``benchmarks.perf`` compares the two).  On Dask, each shared argument object (numbers
+        and strings aside) goes to the cluster once.  For local worker processes and
+        submitit, shared in-memory windows of :data:`STORE_ABOVE` bytes or more are written
+        once to a store the jobs read (see the module's text).
     """
     check_executor(executor)
     if not jobs:
@@ -94,9 +103,13 @@ def run_jobs(
     if executor.startswith("dask://"):
         return _dask(fn, jobs, executor[len("dask://") :], share)
     if executor.startswith("submitit:"):
-        return _submitit(fn, jobs, executor[len("submitit:") :])
+        folder = executor[len("submitit:") :]
+        jobs = _store_shared(jobs, Path(folder) / "windows") if share else jobs
+        return _submitit(fn, jobs, folder)
     if n_jobs > 1 and len(jobs) > 1:
         from joblib import Parallel, delayed
+
+        jobs = _store_shared(jobs, _scratch()) if share else jobs
 
         return iter(
             Parallel(n_jobs=n_jobs, backend="loky", return_as="generator")(
@@ -124,13 +137,40 @@ def dask_client(address: str):
 
 
 def _dask(fn, jobs, address, share: bool = True) -> Iterator[Any]:
+    from concurrent.futures import CancelledError
+
     client = dask_client(address)
-    if share:
-        fn, jobs = _scatter_shared(client, fn, jobs)
-    # pure=False: two equal jobs (say, the same seed twice) are still two runs
-    futures = [client.submit(fn, *job, pure=False) for job in jobs]
-    for future in futures:
-        yield future.result()
+
+    def submit(some: Sequence[tuple]) -> list:
+        f, ready = _scatter_shared(client, fn, some) if share else (fn, list(some))
+        # pure=False: two equal jobs (say, the same seed twice) are still two runs
+        return [client.submit(f, *job, pure=False) for job in ready]
+
+    futures = submit(jobs)
+    for i in range(len(jobs)):
+        for attempt in range(_RESUBMITS + 1):
+            try:
+                yield futures[i].result()
+                break
+            except CancelledError:
+                # Dask reruns a job whose worker died, but not one whose shared argument
+                # died with the worker that held it: send those again, with the jobs that
+                # have not finished
+                if attempt == _RESUBMITS:
+                    raise
+                again = [j for j in range(i, len(jobs)) if futures[j].status != "finished"]
+                warnings.warn(
+                    f"a Dask worker died holding data that {len(again)} unfinished jobs "
+                    f"share; sending the data and those jobs again",
+                    RuntimeWarning,
+                    stacklevel=2,
+                )
+                for j, future in zip(again, submit([jobs[j] for j in again])):
+                    futures[j] = future
+
+
+#: times the jobs whose shared arguments were lost (their workers died) are sent again
+_RESUBMITS = 3
 
 
 def _scatter_shared(client, fn, jobs: Sequence[tuple]) -> tuple[Callable[..., Any], list]:
@@ -164,6 +204,35 @@ def _with_copies(fn: Callable[..., Any], at: tuple[int, ...], *args: Any) -> Any
 
 #: arguments small enough to travel with every job (their ids are no sign of sharing)
 _SCALARS = (str, bytes, int, float, bool, type(None))
+
+
+def _store_shared(jobs: Sequence[tuple], folder: Path) -> list[tuple]:
+    """The jobs with each in-memory :class:`~placement.data.windows.Windows` argument that two
+    or more of them share and that holds :data:`STORE_ABOVE` bytes or more replaced by its
+    copy stored under ``folder`` (:meth:`~placement.data.windows.Windows.stored`), which
+    pickles as its files' names."""
+    from placement.data.windows import Windows
+
+    values = {id(v): v for job in jobs for v in job if isinstance(v, Windows)}
+    counts = Counter(i for job in jobs for i in {id(v) for v in job if id(v) in values})
+    stored = {
+        i: values[i].stored(folder)
+        for i, n in counts.items()
+        if n > 1 and values[i].nbytes >= STORE_ABOVE
+    }
+    return [tuple(stored.get(id(v), v) for v in job) for job in jobs]
+
+
+@lru_cache(maxsize=1)
+def _scratch() -> Path:
+    """This process's folder for the local workers' stored windows, removed at its exit."""
+    import atexit
+    import shutil
+    import tempfile
+
+    folder = Path(tempfile.mkdtemp(prefix="imuopt-windows-"))
+    atexit.register(shutil.rmtree, folder, ignore_errors=True)
+    return folder
 
 
 def _submitit(fn, jobs, folder) -> Iterator[Any]:

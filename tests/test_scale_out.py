@@ -4,6 +4,7 @@ real PostgreSQL server."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -107,27 +108,7 @@ def test_a_lock_whose_holder_was_killed_is_taken_over(tmp_path):
 
 # -- Dask ------------------------------------------------------------------------------------
 
-GRID = """
-name = "tiny-dask"
-architectures = ["transformer"]
-strategies = [{ name = "random", params = { n_candidates = 2 } }]
-k = [2]
-seeds = [0]
-references = ["dip6"]
-validation_seeds = [0, 1]
-window = 32
-stride = 32
-train = { epochs = 1, batch_size = 16 }
-retrain = { epochs = 1, batch_size = 16 }
-
-[surrogate_params]
-transformer = { d_model = 16, layers = 1, heads = 2, ff = 32 }
-
-[[datasets]]
-name = "synthetic"
-source = "synthetic"
-params = { n_subjects = 4, trials = 1, duration = 2.0, activities = ["walk", "waving"] }
-"""
+TINY_GRID = ROOT / "tests" / "configs" / "tiny.toml"
 #: fields that time the run, not what it computed
 TIMINGS = ("train_seconds", "latency_ms_per_frame", "seconds")
 
@@ -153,22 +134,55 @@ def _untimed(value):
     return value
 
 
+@contextlib.contextmanager
+def _a_worker_dies(scheduler: str, flag: Path):
+    """The first job to start on the cluster SIGKILLs its worker as it begins (a lost
+    machine, the job lost with it; a plugin on every worker, so the job's code is untouched);
+    ``flag`` records the death.  The cluster's nanny starts a new worker in its place."""
+    from distributed import WorkerPlugin
+
+    from placement.executors import dask_client
+
+    class KillFirstJob(WorkerPlugin):
+        def transition(self, key, start, finish, **kwargs):
+            if finish != "executing":
+                return
+            try:  # one worker, however many start a job at once
+                os.close(os.open(flag, os.O_CREAT | os.O_EXCL))
+            except FileExistsError:
+                return
+            os.kill(os.getpid(), signal.SIGKILL)
+
+    client = dask_client(scheduler)
+    client.register_plugin(KillFirstJob(), name="kill-first-job")
+    try:
+        yield
+    finally:
+        client.unregister_worker_plugin("kill-first-job")
+    assert flag.exists()  # a worker did die
+
+
+def _dask_run(name: str, scheduler: str, flag: Path):
+    return _a_worker_dies(scheduler, flag) if name == "dask" else contextlib.nullcontext()
+
+
 def test_a_benchmark_on_a_dask_cluster_records_what_the_local_executor_does(
     scheduler, tmp_path, monkeypatch
 ):
+    """... and so does it when a worker dies in the middle of the grid."""
     from benchmarks.store import ResultStore
     from placement.cli import main
 
     monkeypatch.setenv("IMUOPT_THREADS", "1")  # the cluster's jobs train on one thread
-    grid = tmp_path / "grid.toml"
-    grid.write_text(GRID)
     records = {}
     for name, extra in (("local", []), ("dask", ["--executor", f"dask://{scheduler}"])):
         out = tmp_path / name
-        assert main(["benchmark", str(grid), "--out", str(out), "--quiet", *extra]) == 0
-        records[name] = {r["sites"].__str__() + str(r["seed"]): _untimed(r)
-                         for r in ResultStore(out).records("validate")}  # fmt: skip
-    assert len(records["local"]) == 4  # two placements (random, dip6) x two seeds
+        with _dask_run(name, scheduler, tmp_path / "died"):
+            assert main(["benchmark", str(TINY_GRID), "--out", str(out), "--quiet", *extra]) == 0
+        store = ResultStore(out)
+        records[name] = {kind: sorted((_untimed(r) for r in store.records(kind)), key=repr)
+                         for kind in ("search", "validate", "fidelity")}  # fmt: skip
+    assert [len(records["local"][k]) for k in ("search", "validate", "fidelity")] == [12, 24, 1]
     assert records["dask"] == records["local"]
 
 
@@ -189,7 +203,33 @@ def test_a_job_whose_dask_worker_died_is_run_again(scheduler, tmp_path):
     assert got == [0, 2, 4, 6] and os.path.exists(flag)
 
 
+def _die_once_with(payload: Payload, flag: str, x: int) -> int:
+    return _die_once(flag, x) + len(payload.items)
+
+
+def test_jobs_whose_shared_data_died_with_its_worker_are_sent_again(tmp_path):
+    """On a one-worker cluster the worker holds the data the jobs share; a job kills it. Dask
+    alone would cancel every job (the data is gone); the executor sends data and jobs again."""
+    distributed = pytest.importorskip("distributed", reason="needs the cluster extra")
+    from placement.executors import run_jobs
+
+    cluster = distributed.LocalCluster(
+        n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
+        protocol="tcp", dashboard_address=None,
+    )  # fmt: skip
+    try:
+        payload, flag = Payload(str(tmp_path / "log"), [0] * 10), str(tmp_path / "died")
+        address = cluster.scheduler_address.removeprefix("tcp://")
+        with pytest.warns(RuntimeWarning, match="holding data that 3 unfinished jobs share"):
+            got = list(run_jobs(_die_once_with, [(payload, flag, i) for i in range(3)],
+                                executor=f"dask://{address}"))  # fmt: skip
+        assert got == [10, 12, 14] and os.path.exists(flag)
+    finally:
+        cluster.close()
+
+
 def test_a_verification_on_a_dask_cluster_is_the_local_one(scheduler, tmp_path, monkeypatch):
+    """... even when a worker dies in the middle of the verification."""
     from placement.cli import main
 
     monkeypatch.setenv("IMUOPT_THREADS", "1")
@@ -198,11 +238,12 @@ def test_a_verification_on_a_dask_cluster_is_the_local_one(scheduler, tmp_path, 
     found = {}
     for name, extra in (("local", []), ("dask", ["--executor", f"dask://{scheduler}"])):
         out = tmp_path / name
-        argv = ["select", "--config", str(run), "--verify", "3",
+        argv = ["select", "--config", str(run), "--verify", "8",
                 "--set", "verify.retrain_epochs=1", "--set", "verify.references=['dip6']",
                 "--set", f"compute.cache_dir={str(tmp_path / ('cache-' + name))!r}",
                 "--out", str(out), *extra]  # fmt: skip
-        assert main(argv) == 0
+        with _dask_run(name, scheduler, tmp_path / "died"):
+            assert main(argv) == 0
         sel = json.loads(next(out.glob("selection-*.json")).read_text())
         found[name] = (sel["sites"], _untimed(sel["verification"]))
     assert found["dask"] == found["local"]
@@ -283,6 +324,24 @@ def test_a_nested_path_searched_on_a_dask_cluster_is_the_local_one(
         ]
     assert found["dask"] == found["local"]
     assert [s["k"] for s in found["local"]] == [1, 2, 3]
+
+
+def test_the_strategy_quality_study_on_a_dask_cluster_is_the_local_one(scheduler, monkeypatch):
+    """Each strategy run is a job on its own copy of the scorer: the same sites, scores and
+    evaluation counts as the runs made here (two strategies of the study's seven)."""
+    from benchmarks import strategy_quality
+    from placement.testing import interacting_scorer
+
+    monkeypatch.setattr(strategy_quality, "STRATEGIES", ("forward", "random"))
+    found = {}
+    for executor in ("local", f"dask://{scheduler}"):
+        runs = strategy_quality.run_table(interacting_scorer(), 3, range(2), 60, "t", executor)
+        found[executor.split(":")[0]] = {
+            key: [{k: v for k, v in r.items() if k != "seconds"} for r in table["runs"]]
+            for key, table in runs.items()
+        }
+    assert found["dask"] == found["local"]
+    assert list(found["local"]) == ["forward", "forward + swap", "random", "random + swap"]
 
 
 def test_an_unknown_or_unreachable_executor_is_refused_with_its_forms(capsys):
@@ -420,6 +479,32 @@ def test_optuna_workers_on_postgresql_survive_one_killed_mid_trial(postgres):
 
 def _square(x: int) -> int:
     return x * x
+
+
+def _what_the_job_got(windows, i: int) -> tuple:
+    return windows.lazy, windows.fingerprint(), float(windows.x.sum()) + i
+
+
+@pytest.mark.parametrize("engine", ["local", "submitit"])
+def test_windows_the_jobs_share_are_stored_once_and_read_from_disk(engine, tmp_path, monkeypatch):
+    """Local worker processes and submitit's jobs get shared in-memory windows as one stored
+    copy (the job carries the files' names, not the frames); ``share=False`` ships them."""
+    from placement import executors
+    from placement.testing import signal_dataset
+
+    if engine == "submitit":
+        pytest.importorskip("submitit", reason="needs the cluster extra")
+    monkeypatch.setattr(executors, "STORE_ABOVE", 0)  # the test's windows are small
+    w = signal_dataset(n=12, t=12).windows(12, 12)
+    spec = "local" if engine == "local" else f"submitit:{tmp_path}"
+    jobs = [(w, i) for i in range(2)]
+    want = [(True, w.fingerprint(), float(w.x.sum()) + i) for i in range(2)]
+    assert list(executors.run_jobs(_what_the_job_got, jobs, executor=spec, n_jobs=2)) == want
+    folder = executors._scratch() if engine == "local" else tmp_path / "windows"
+    assert (folder / w.fingerprint() / "x.npy").is_file()
+    if engine == "local":  # (submitit's path to it is the same; its processes start slowly)
+        shipped = list(executors.run_jobs(_what_the_job_got, jobs, n_jobs=2, share=False))
+        assert shipped == [(False, *rest) for _, *rest in want]
 
 
 def test_submitit_runs_jobs_in_its_local_processes_where_there_is_no_slurm(tmp_path):

@@ -73,6 +73,34 @@ def test_training_streams_from_the_store_with_the_same_result(both):
         assert torch.equal(weights[0][k], weights[1][k]), k
 
 
+def test_windows_travel_to_jobs_as_their_files_names(both, tmp_path):
+    """A store's windows, and in-memory ones written out with ``stored``, pickle as their
+    files' names (a job reads them from disk); a missing or rewritten file is refused."""
+    import os
+    import pickle
+
+    stacked, from_store, _ = both
+    written = stacked.select(np.arange(6)).stored(tmp_path)
+    assert written.lazy and written.nbytes == 0 and stacked.nbytes > 0
+    for w, like in ((from_store, stacked), (written, stacked.select(np.arange(6)))):
+        data = pickle.dumps(w.with_sites(["pelvis", "head"]))
+        assert len(data) < 0.05 * len(pickle.dumps(like.with_sites(["pelvis", "head"])))
+        back = pickle.loads(data)
+        _same(back, like.with_sites(["pelvis", "head"]))
+        assert str(back._frames.x.filename) == str(w._frames.x.filename)
+    first = str(written._frames.x.filename)
+    again = stacked.select(np.arange(6)).stored(tmp_path)
+    assert str(again._frames.x.filename) == first  # the files are reused
+    assert first.startswith(str(tmp_path / written.fingerprint()))
+    data = pickle.dumps(written)
+    os.utime(first, ns=(0, 0))  # as if another run wrote the file again
+    with pytest.raises(InputError, match="changed after its windows were made"):
+        pickle.loads(data)
+    os.remove(first)
+    with pytest.raises(InputError, match="is not on this machine .* every worker sees"):
+        pickle.loads(data)
+
+
 def test_split_windows_writes_one_store_per_part(tiny_dataset, tmp_path):
     parts = tiny_dataset.split_windows(40, 20, seed=1)
     stored = tiny_dataset.split_windows(40, 20, seed=1, store=tmp_path)

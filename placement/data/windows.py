@@ -12,8 +12,12 @@ window) also cost half the memory there.
 from __future__ import annotations
 
 import hashlib
+import mmap
+import os
+import socket
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -22,10 +26,16 @@ from placement.body.imu import features_to_imu, imu_features
 from placement.body.sensor_errors import ErrorModel, corrupt
 from placement.body.sensor_profiles import SensorSpec, sensor_models
 from placement.core.errors import InputError
+from placement.core.io import atomic_write
 from placement.core.sites import SitePool
 
 #: The site root-relative features are taken relative to (TransPose's root sensor).
 ROOT_SITE = "pelvis"
+
+
+def _save(path: Path, a: np.ndarray) -> None:
+    with open(path, "wb") as f:  # np.save given a name would add ".npy" to the temporary's
+        np.save(f, a)
 
 
 def required_sites(normalization: str) -> frozenset[str]:
@@ -63,6 +73,46 @@ class _Frames:
 
     def gather_y(self, index: np.ndarray) -> torch.Tensor:
         return torch.from_numpy(np.ascontiguousarray(self.y[self.rows(index)], dtype=np.float32))
+
+    def __reduce__(self):
+        # frames mapped from .npy files travel as the files' names (a job or a copy reopens
+        # them), not as their contents: a worker reads a store from disk, however large
+        refs = _file_ref(self.x), _file_ref(self.y)
+        rest = (self.starts, self.length, self.sites, self.keep)
+        if None in refs:
+            return _Frames, (self.x, self.y, *rest)
+        return _reopen_frames, (*refs, *rest)
+
+
+def _file_ref(a: np.ndarray) -> tuple[str, int, int] | None:
+    """``(path, size, mtime_ns)`` of the ``.npy`` file ``a`` maps whole (``np.load`` with
+    ``mmap_mode``), else ``None`` (an array in memory, or a view of part of a file)."""
+    if isinstance(a, np.memmap) and isinstance(a.base, mmap.mmap) and a.filename:
+        st = os.stat(a.filename)
+        return os.fspath(a.filename), st.st_size, st.st_mtime_ns
+    return None
+
+
+def _reopen(ref: tuple[str, int, int]) -> np.ndarray:
+    path, size, mtime = ref
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        raise InputError(
+            f"window file {path} is not on this machine ({socket.gethostname()}): jobs read "
+            f"frame-backed windows from their files, so put the window store "
+            f"(data.window_store) on a folder every worker sees at the same path"
+        ) from None
+    if (st.st_size, st.st_mtime_ns) != (size, mtime):
+        raise InputError(
+            f"window file {path} changed after its windows were made (another run wrote the "
+            f"same store?); give each run its own data.window_store folder"
+        )
+    return np.load(path, mmap_mode="r")
+
+
+def _reopen_frames(xref, yref, starts, length, sites, keep) -> _Frames:
+    return _Frames(_reopen(xref), _reopen(yref), starts, length, sites, keep)
 
 
 class Windows:
@@ -333,6 +383,41 @@ class Windows:
         x = torch.cat([w.x for w in parts])
         y = torch.cat([w.y for w in parts])
         return first._like(x, y, labels)
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes the windows hold in memory: their tensors, or 0 for frame-backed ones (whose
+        frames are files or the caller's arrays)."""
+        if self._frames is not None:
+            return 0
+        return sum(t.element_size() * t.numel() for t in (self._x, self._y))
+
+    def stored(self, folder: str | Path) -> Windows:
+        """The same windows, frame-backed on files under ``folder`` (memory-mapped): a copy
+        that pickles as the files' names, so jobs on other processes or machines sharing the
+        folder read it from disk instead of receiving it.  Each window's frames are written
+        once per content (``folder/<fingerprint>/``, reused when there), so equal windows
+        share their files.  Frame-backed windows are returned as they are.
+        """
+        from filelock import FileLock
+
+        if self._frames is not None:
+            return self
+        where = Path(folder) / self.fingerprint()
+        where.mkdir(parents=True, exist_ok=True)
+        n, w = self._x.shape[:2]
+        with FileLock(where / "write.lock"):  # one writer; the others reuse its files
+            for name, t in (("x", self._x), ("y", self._y)):
+                if not (where / f"{name}.npy").exists():
+                    frames = t.detach().cpu().reshape(n * w, *t.shape[2:]).numpy()
+                    atomic_write(where / f"{name}.npy", lambda tmp, a=frames: _save(tmp, a))
+        x, y = (np.load(where / f"{name}.npy", mmap_mode="r") for name in ("x", "y"))
+        if x.shape != (n * w, *self._x.shape[2:]) or y.shape != (n * w, *self._y.shape[2:]):
+            raise InputError(f"{where} holds other windows' frames; remove it and run again")
+        frames = _Frames(x, y, np.arange(n, dtype=np.int64) * w, w, None, None)
+        out = self._like(None, None, frames=frames)
+        out._fingerprint = self._fingerprint
+        return out
 
     def materialize(self) -> Windows:
         """Stacked windows in memory with the same contents (frame-backed ones are read)."""

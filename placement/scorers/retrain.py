@@ -48,8 +48,8 @@ def _train_and_score(
     ``holdout``); ``threads`` is set only in a worker process (``None`` in the caller's own
     process, whose setting is left alone).  Also returns the thread count training used.
 
-    ``sites``: the windows are the whole pool's, and the candidate's sites are taken here (a
-    cluster's jobs share one copy of the windows); ``None``: they are the candidate's already.
+    ``sites``: the windows are the whole pool's, and the candidate's sites are taken here (the
+    jobs share one copy of the windows); ``None``: they are the candidate's already.
     """
     if sites is not None:
         train, val = train.with_sites(sites), val.with_sites(sites)
@@ -338,7 +338,7 @@ class RetrainScorer(Scorer):
         callers store it at once: a run stopped part way keeps the trainings that finished."""
         from tqdm.auto import tqdm
 
-        from placement.executors import is_local, run_jobs, shares_arguments
+        from placement.executors import is_local, run_jobs
 
         specs = _spread_over_gpus(specs)
         n_jobs = max(self.n_jobs, len({config.device for _, config, _ in specs}))
@@ -347,19 +347,13 @@ class RetrainScorer(Scorer):
         # a cluster's jobs train with one thread each (a worker per core)
         threads = 1 if not local else max(1, usable_cores() // n_jobs) if parallel else None
         common = (self.arch, self.size, self.surrogate_params)
-        if not shares_arguments(self.executor):  # each job carries its candidate's windows
-            args = [
-                (*common, config, self.train.with_sites(c.sites), self.val.with_sites(c.sites),
-                 threads, holdout.with_sites(c.sites) if holdout is not None else None,
-                 self.objective)
-                for c, config, holdout in specs
-            ]  # fmt: skip
-        else:  # Dask gets the whole windows once; each job takes its candidate's sites there
-            args = [
-                (*common, config, self.train, self.val, threads, holdout, self.objective,
-                 list(c.sites))
-                for c, config, holdout in specs
-            ]  # fmt: skip
+        # every job gets the whole windows (sent or stored once, run_jobs) and takes its
+        # candidate's sites where it runs
+        args = [
+            (*common, config, self.train, self.val, threads, holdout, self.objective,
+             list(c.sites))
+            for c, config, holdout in specs
+        ]  # fmt: skip
         lanes = gpu_lanes([config.device for _, config, _ in specs]) if parallel else None
         if not local:
             outs = run_jobs(_train_and_score, args, executor=self.executor)

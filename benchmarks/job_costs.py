@@ -1,0 +1,67 @@
+"""What one job of each kind the executors run costs: its seconds on one thread (a cluster
+worker's share) and the megabytes it carries when its arguments travel with it.
+
+Run by ``python -m benchmarks.perf --sections executors``; each kind's job function is called
+here, in this process, on the main job's data, exactly as a worker would call it.
+"""
+
+from __future__ import annotations
+
+import pickle
+import time
+from collections.abc import Callable
+from typing import Any
+
+from benchmarks.config import from_dict
+from benchmarks.harness import _validate_job
+from benchmarks.strategy_quality import _one_run
+from placement.compute import torch_threads
+from placement.nested import _best_of_size
+from placement.scorers.retrain import RetrainScorer, _train_and_score
+from placement.stability import _one_resample
+from placement.testing import interacting_scorer
+from strategies.ablation import AblationStrategy
+
+K = 6
+
+
+def job_costs(wb, sites: list[str], epochs: int) -> list[tuple[str, float, float]]:
+    """``(kind, seconds, MB carried)`` for one job of each kind on ``wb``'s data, trainings of
+    ``epochs`` epochs, placements of ``sites`` (six of them) and searches for ``K`` sites."""
+    setup = wb.setup
+    retrain = RetrainScorer.from_setup(setup, epochs=epochs)
+    options = {
+        "seed": 0, "surrogate": setup.arch, "size": setup.size, "any_subset": setup.any_subset,
+        "surrogate_params": setup.surrogate_params, "train_config": {"epochs": epochs},
+        "cache_dir": "", "device": "cpu", "strategy_params": None, "pool": None,
+        "constraints": None,
+    }  # fmt: skip
+    grid = from_dict({
+        "name": "job-costs", "architectures": [setup.arch], "strategies": ["ablation"], "k": [K],
+        "retrain": {"epochs": epochs}, "surrogate_params": {setup.arch: setup.surrogate_params},
+        "datasets": [{"name": "synthetic", "source": "synthetic"}],
+    })  # fmt: skip
+    wb.scorer.clear_cache()
+    kinds: list[tuple[str, Callable[..., Any], tuple]] = [
+        (f"a retraining (the retrain scorer, a verification rung): {K} sites, {epochs} epochs",
+         _train_and_score, (setup.arch, setup.size, setup.surrogate_params,
+                            retrain.train_config, retrain.train, retrain.val, 1, None,
+                            retrain.objective, sites)),
+        (f"a stability resample: a bootstrap training of {epochs} epochs, then ablation for "
+         f"k={K}", _one_resample, (0, K, "ablation", wb.train, wb.val, options)),
+        (f"a nested path's size: ablation for k={K} on the masked scorer", _best_of_size,
+         (AblationStrategy(), wb.scorer, K, None, None, 0, False)),
+        (f"a benchmark grid's validation retraining: {K} sites, {epochs} epochs, tested per "
+         "group", _validate_job, (grid, grid.datasets[0], setup.arch, tuple(sites), 0, 1,
+                                  wb.train, wb.val, wb.test, None)),
+        (f"a strategy-quality run: forward + swap for k={K} on the interacting oracle",
+         _one_run, (interacting_scorer(), "forward", "swap", K, 0, 450)),
+    ]  # fmt: skip
+    out = []
+    for kind, fn, args in kinds:
+        carried = len(pickle.dumps(args)) / 2**20
+        with torch_threads(1):
+            start = time.perf_counter()
+            fn(*args)
+            out.append((kind, time.perf_counter() - start, carried))
+    return out
