@@ -136,29 +136,41 @@ def _untimed(value):
 
 @contextlib.contextmanager
 def _a_worker_dies(scheduler: str, flag: Path):
-    """The first job to start on the cluster SIGKILLs its worker as it begins (a lost
-    machine, the job lost with it; a plugin on every worker, so the job's code is untouched);
-    ``flag`` records the death.  The cluster's nanny starts a new worker in its place."""
+    """The first worker to finish a training epoch in a job SIGKILLs itself there, in the
+    middle of the job (a lost machine, the job lost with it); ``flag`` records the death.  A
+    plugin on every worker wraps the epoch in that worker's process only, so the job's code
+    is unchanged; the cluster's nanny starts a new worker in place of the dead one."""
     from distributed import WorkerPlugin
 
     from placement.executors import dask_client
 
-    class KillFirstJob(WorkerPlugin):
-        def transition(self, key, start, finish, **kwargs):
-            if finish != "executing":
-                return
-            try:  # one worker, however many start a job at once
-                os.close(os.open(flag, os.O_CREAT | os.O_EXCL))
-            except FileExistsError:
-                return
-            os.kill(os.getpid(), signal.SIGKILL)
+    class DieAfterAnEpoch(WorkerPlugin):
+        def setup(self, worker):
+            from surrogates import training
+
+            self.real = real = training._train_epoch
+
+            def epoch_then_die(*args, **kwargs):
+                loss = real(*args, **kwargs)
+                try:  # one worker, however many finish an epoch at once
+                    os.close(os.open(flag, os.O_CREAT | os.O_EXCL))
+                except FileExistsError:
+                    return loss
+                os.kill(os.getpid(), signal.SIGKILL)
+
+            training._train_epoch = epoch_then_die
+
+        def teardown(self, worker):
+            from surrogates import training
+
+            training._train_epoch = self.real
 
     client = dask_client(scheduler)
-    client.register_plugin(KillFirstJob(), name="kill-first-job")
+    client.register_plugin(DieAfterAnEpoch(), name="die-after-an-epoch")
     try:
         yield
     finally:
-        client.unregister_worker_plugin("kill-first-job")
+        client.unregister_worker_plugin("die-after-an-epoch")
     assert flag.exists()  # a worker did die
 
 
