@@ -862,9 +862,10 @@ def _length(windows, i: int) -> int:
     return len(windows) + i
 
 
-def _shared_windows(table: Table, dask: str, windows) -> None:
-    """Eight jobs that each take the same windows: sent to the cluster once (scattered, each
-    worker fetching it once) against pickled into every job."""
+def _shared_windows(table: Table, windows, executor: str, label: str, once: str) -> None:
+    """Eight jobs that each take the same windows on ``executor`` (two workers): sent once
+    (Dask: scattered, each worker fetching them once; local workers: stored once and read
+    from disk) against pickled into every job."""
     import pickle
 
     from placement.executors import run_jobs
@@ -872,35 +873,11 @@ def _shared_windows(table: Table, dask: str, windows) -> None:
     mb = len(pickle.dumps(windows)) / 2**20
     jobs = [(windows, i) for i in range(8)]
     secs = {}
-    for share in (True, False, True):  # the first round warms the workers' imports
-        _, secs[share] = timed(lambda share=share: list(run_jobs(_length, jobs, executor=dask,
-                                                                 share=share)))  # fmt: skip
-    table.add("executors", f"8 Dask jobs on the same {mb:.0f} MB of windows, sent once", secs[True],
-              "s", "sent with each job", secs[False], higher=False)  # fmt: skip
-
-
-def _stored_windows(table: Table, windows) -> None:
-    """Eight jobs that each take the same windows on two local worker processes: written to
-    a store once and read by the jobs from it against pickled into every job."""
-    import pickle
-
-    from placement.executors import run_jobs
-
-    mb = len(pickle.dumps(windows)) / 2**20
-    jobs = [(windows, i) for i in range(8)]
-    secs = {}
-    for share in (False, True):  # the store's files are written within the timed run
-        _, secs[share] = timed(lambda share=share: list(run_jobs(_length, jobs, n_jobs=2,
-                                                                 share=share)))  # fmt: skip
-    table.add(
-        "executors",
-        f"8 local-worker jobs on the same {mb:.0f} MB of windows, stored once",
-        secs[True],
-        "s",
-        "pickled into each job",
-        secs[False],
-        higher=False,
-    )
+    for share in (False, True):  # the workers are warm; a store is written within its run
+        _, secs[share] = timed(lambda share=share: list(run_jobs(
+            _length, jobs, executor=executor, n_jobs=2, share=share)))  # fmt: skip
+    table.add("executors", f"8 {label} jobs on the same {mb:.0f} MB of windows, {once}",
+              secs[True], "s", "pickled into each job", secs[False], higher=False)  # fmt: skip
 
 
 def executors(table: Table, quick: bool) -> None:
@@ -931,8 +908,8 @@ def executors(table: Table, quick: bool) -> None:
         data = {"params": DATA} if quick else None
         wb = prepare(data, {"network": NET, "train": {"epochs": 1}},
                      compute={"progress": False, "cache_dir": ""})  # fmt: skip
-        _shared_windows(table, dask, wb.train)
-        _stored_windows(table, wb.train)
+        _shared_windows(table, wb.train, dask, "Dask", "sent once")
+        _shared_windows(table, wb.train, "local", "local-worker", "stored once")
         rng = np.random.default_rng(0)
         pool = wb.scorer.pool
         cands = [Candidate.from_sites(pool, rng.choice(pool.names, 6, replace=False).tolist())

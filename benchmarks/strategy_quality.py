@@ -179,9 +179,10 @@ def main(argv=None) -> int:
     out: dict = {"args": vars(args)}
     print(f"1. interacting planted problem: six of 24 sites, k=6, every run <= {args.budget} "
           "evaluations")  # fmt: skip
-    planted = run_table(interacting_scorer(), 6, seeds, args.budget, "planted", args.executor)
-    six = Candidate.from_sites(interacting_scorer().pool, INTERACTING_SIGNAL)
-    print_table(planted, interacting_scorer().objective_of(six), set(INTERACTING_SIGNAL))
+    oracle = interacting_scorer()
+    planted = run_table(oracle, 6, seeds, args.budget, "planted", args.executor)
+    six = Candidate.from_sites(oracle.pool, INTERACTING_SIGNAL)
+    print_table(planted, oracle.objective_of(six), set(INTERACTING_SIGNAL))
     out["planted"] = planted
     wb, _ = workbenches(DATA, cache)
     print(f"\n2. built-in data (quick), masked scorer, k={args.k}, every run <= {args.budget}")

@@ -178,13 +178,11 @@ def _scatter_shared(client, fn, jobs: Sequence[tuple]) -> tuple[Callable[..., An
     windows, scorer or settings), :func:`_with_copies` and jobs with that argument replaced
     by one future of it: the data goes to the cluster once and each worker fetches it once,
     however many jobs it runs (Dask resolves futures given as arguments)."""
-    values = {id(v): v for job in jobs for v in job if not isinstance(v, _SCALARS)}
-    counts = Counter(i for job in jobs for i in {id(v) for v in job if id(v) in values})
-    shared = [i for i, n in counts.items() if n > 1]
+    shared = _shared(jobs, lambda v: not isinstance(v, _SCALARS))
     if not shared:
         return fn, list(jobs)
     # hash=False: equal-looking objects are not taken to be the same data
-    futures = dict(zip(shared, client.scatter([values[i] for i in shared], hash=False)))
+    futures = dict(zip(shared, client.scatter(list(shared.values()), hash=False)))
     out = []
     for job in jobs:
         at = tuple(j for j, v in enumerate(job) if id(v) in futures)
@@ -213,14 +211,16 @@ def _store_shared(jobs: Sequence[tuple], folder: Path) -> list[tuple]:
     pickles as its files' names."""
     from placement.data.windows import Windows
 
-    values = {id(v): v for job in jobs for v in job if isinstance(v, Windows)}
-    counts = Counter(i for job in jobs for i in {id(v) for v in job if id(v) in values})
-    stored = {
-        i: values[i].stored(folder)
-        for i, n in counts.items()
-        if n > 1 and values[i].nbytes >= STORE_ABOVE
-    }
+    big = _shared(jobs, lambda v: isinstance(v, Windows) and v.nbytes >= STORE_ABOVE)
+    stored = {i: w.stored(folder) for i, w in big.items()}
     return [tuple(stored.get(id(v), v) for v in job) for job in jobs]
+
+
+def _shared(jobs: Sequence[tuple], wanted: Callable[[Any], bool]) -> dict[int, Any]:
+    """The ``wanted`` argument objects that two or more jobs take, by ``id``."""
+    values = {id(v): v for job in jobs for v in job if wanted(v)}
+    counts = Counter(i for job in jobs for i in {id(v) for v in job if id(v) in values})
+    return {i: values[i] for i, n in counts.items() if n > 1}
 
 
 @lru_cache(maxsize=1)

@@ -5,7 +5,9 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-from collections.abc import Callable
+import shutil
+import uuid
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -43,6 +45,29 @@ def atomic_write(path: str | Path, write: Callable[[Path], Any]) -> Path:
     finally:
         tmp.unlink(missing_ok=True)
     return path
+
+
+def atomic_write_arrays(folder: str | Path, arrays: Mapping[str, Any]) -> Path:
+    """Write ``folder`` as one ``NAME.npy`` per array, atomically: built beside it, then
+    renamed into place.  Where another process wrote ``folder`` first, theirs is kept (its
+    files never change once there, so readers holding them stay valid)."""
+    import numpy as np
+
+    folder = Path(folder)
+    tmp = folder.with_name(f"{folder.name}.tmp-{os.getpid()}-{uuid.uuid4().hex[:8]}")
+    tmp.mkdir(parents=True)
+    try:
+        for name, a in arrays.items():
+            np.save(tmp / f"{name}.npy", np.asarray(a), allow_pickle=False)
+        try:
+            os.replace(tmp, folder)
+        except OSError:  # another process wrote the same folder first: keep theirs
+            if not folder.is_dir():
+                raise
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
+    return folder
 
 
 def atomic_write_text(path: str | Path, text: str) -> Path:

@@ -17,9 +17,7 @@ from __future__ import annotations
 
 import functools
 import hashlib
-import os
 import shutil
-import uuid
 import warnings
 import zipfile
 from collections.abc import Iterable
@@ -34,7 +32,7 @@ from placement.body.imu import IMU, synthesize
 from placement.body.motion import Motion
 from placement.core.cache import resolve_cache_dir
 from placement.core.errors import CorruptFileError, InputError
-from placement.core.io import content_hash
+from placement.core.io import atomic_write_arrays, content_hash
 from placement.core.sites import SMPL_SITES, SitePool
 from placement.data.datasets import PoseDataset, Recording
 
@@ -116,23 +114,6 @@ CACHE_VERSION = 3
 _ENTRY_ARRAYS = ("ori", "acc", "pose", "fps")
 
 
-def _write_entry(folder: Path, arrays: dict[str, np.ndarray]) -> None:
-    """Write a cache entry as a folder of ``.npy`` files, atomically (build beside, rename)."""
-    tmp = folder.with_name(f"{folder.name}.tmp-{os.getpid()}-{uuid.uuid4().hex[:8]}")
-    tmp.mkdir(parents=True)
-    try:
-        for name in _ENTRY_ARRAYS:
-            np.save(tmp / f"{name}.npy", np.asarray(arrays[name]), allow_pickle=False)
-        try:
-            os.replace(tmp, folder)
-        except OSError:  # another process wrote the same entry first: keep theirs
-            if not folder.is_dir():
-                raise
-    finally:
-        if tmp.exists():
-            shutil.rmtree(tmp, ignore_errors=True)
-
-
 def _read_entry(folder: Path, pool: SitePool, mmap: bool) -> tuple[IMU, np.ndarray] | None:
     """A cached synthesis (memory-mapped when ``mmap``), or ``None`` (after removing the
     entry) when it is unreadable."""
@@ -208,7 +189,7 @@ def _synthesise_file(
     }
     if entry is None:
         return out
-    _write_entry(entry, out)
+    atomic_write_arrays(entry, out)
     return True
 
 

@@ -26,16 +26,11 @@ from placement.body.imu import features_to_imu, imu_features
 from placement.body.sensor_errors import ErrorModel, corrupt
 from placement.body.sensor_profiles import SensorSpec, sensor_models
 from placement.core.errors import InputError
-from placement.core.io import atomic_write
+from placement.core.io import atomic_write_arrays
 from placement.core.sites import SitePool
 
 #: The site root-relative features are taken relative to (TransPose's root sensor).
 ROOT_SITE = "pelvis"
-
-
-def _save(path: Path, a: np.ndarray) -> None:
-    with open(path, "wb") as f:  # np.save given a name would add ".npy" to the temporary's
-        np.save(f, a)
 
 
 def required_sites(normalization: str) -> frozenset[str]:
@@ -399,18 +394,15 @@ class Windows:
         once per content (``folder/<fingerprint>/``, reused when there), so equal windows
         share their files.  Frame-backed windows are returned as they are.
         """
-        from filelock import FileLock
-
         if self._frames is not None:
             return self
         where = Path(folder) / self.fingerprint()
-        where.mkdir(parents=True, exist_ok=True)
         n, w = self._x.shape[:2]
-        with FileLock(where / "write.lock"):  # one writer; the others reuse its files
-            for name, t in (("x", self._x), ("y", self._y)):
-                if not (where / f"{name}.npy").exists():
-                    frames = t.detach().cpu().reshape(n * w, *t.shape[2:]).numpy()
-                    atomic_write(where / f"{name}.npy", lambda tmp, a=frames: _save(tmp, a))
+        if not where.is_dir():  # written whole or not at all; a concurrent writer's is kept
+            atomic_write_arrays(where, {
+                name: t.detach().cpu().reshape(n * w, *t.shape[2:]).numpy()
+                for name, t in (("x", self._x), ("y", self._y))
+            })  # fmt: skip
         x, y = (np.load(where / f"{name}.npy", mmap_mode="r") for name in ("x", "y"))
         if x.shape != (n * w, *self._x.shape[2:]) or y.shape != (n * w, *self._y.shape[2:]):
             raise InputError(f"{where} holds other windows' frames; remove it and run again")

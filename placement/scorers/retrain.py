@@ -40,20 +40,18 @@ def _train_and_score(
     train: Windows,
     val: Windows,
     threads: int | None,
-    holdout: Windows | None = None,
-    objective: str | None = None,
-    sites: Sequence[str] | None = None,
+    holdout: Windows | None,
+    objective: str | None,
+    sites: Sequence[str],
 ) -> tuple[dict[str, float], dict[str, list[float]] | None]:
-    """Train one candidate's surrogate and score it on ``val`` (and, window by window, on
-    ``holdout``); ``threads`` is set only in a worker process (``None`` in the caller's own
-    process, whose setting is left alone).  Also returns the thread count training used.
-
-    ``sites``: the windows are the whole pool's, and the candidate's sites are taken here (the
-    jobs share one copy of the windows); ``None``: they are the candidate's already.
+    """Train one candidate's surrogate on its ``sites`` and score it on ``val`` (and, window
+    by window, on ``holdout``); ``threads`` is set only in a worker process (``None`` in the
+    caller's own process, whose setting is left alone).  Also returns the thread count
+    training used.  The windows are the whole pool's (the jobs share one copy of them), and
+    each job takes its candidate's sites where it runs.
     """
-    if sites is not None:
-        train, val = train.with_sites(sites), val.with_sites(sites)
-        holdout = holdout.with_sites(sites) if holdout is not None else None
+    train, val = train.with_sites(sites), val.with_sites(sites)
+    holdout = holdout.with_sites(sites) if holdout is not None else None
     if threads is not None:
         # the worker's share, not "auto": that reads $IMUOPT_THREADS, which the command set
         # to every core, so each worker would take them all
