@@ -71,6 +71,7 @@ from surrogates.evaluation import predict_batched
 from surrogates.layers import attention_as
 
 from .setups import DATA, NET
+from .stats import mean_ci
 
 AMASS_FRAMES = 8.6e6
 
@@ -183,17 +184,21 @@ def scoring(table: Table, wb, device, quick: bool) -> None:
         _, t = timed(lambda: s.score(cands, metrics=metrics))
         return len(cands) / t
 
-    def best(*runs) -> list[float]:
+    def best(*runs) -> tuple[list[float], list[list[float]]]:
         """The fastest of a few repetitions (as rate()) of each ``(scorer, metrics)``, taken
-        in turn, so that the host's drift falls on every one alike."""
+        in turn, so that the host's drift falls on every one alike; and every repetition's
+        rates (pairs for ratios)."""
         rates = [[per_candidate(s, m) for s, m in runs] for _ in range(reps)]
-        return [max(col) for col in zip(*rates)]
+        return [max(col) for col in zip(*rates)], rates
 
-    reps = 3 if quick else 5
+    reps = 5
     objective = (sc.objective,)
     stacked = scorer()
     one = scorer(windows_per_pass=1)
-    r_stacked, r_one, r_lean = best((stacked, None), (one, None), (stacked, objective))
+    (r_stacked, r_one, r_lean), rates = best((stacked, None), (one, None), (stacked, objective))
+    mean, half, n = mean_ci([row[0] / row[1] for row in rates])
+    table.add("scoring", f"stacked / one by one, paired within each of {n} repetitions "
+              f"(95% interval {mean - half:.3f} to {mean + half:.3f})", mean, "x")  # fmt: skip
     table.add(
         "scoring",
         "masked scoring, every metric (candidates/s)",
@@ -215,7 +220,7 @@ def scoring(table: Table, wb, device, quick: bool) -> None:
     _angle_rows(table, device, secs)
     if device.type == "cuda" or _has_bf16_cpu():
         b16 = scorer(precision="bf16")
-        r_b16, r_lean = best((b16, objective), (stacked, objective))
+        (r_b16, r_lean), _ = best((b16, objective), (stacked, objective))
         diff = max(
             abs(a[sc.objective] - b[sc.objective])
             for a, b in zip(b16.score(cands), stacked.score(cands))
