@@ -6,9 +6,10 @@ this same process.
 Sections (each row: the figure, its baseline, the ratio):
 
 1. **Scoring**: the surrogate's raw inference over the validation windows against the masked
-   scorer (candidates per second, which adds masking and the float64 metrics), candidates
-   stacked per pass against one by one, the objective alone (what searches ask for) against
-   every metric, and the bf16 network copy against fp32.
+   scorer (candidates per second, which adds masking and the float64 metrics), the candidates
+   per pass the scorer tunes on this host (its choice, its timings) against one by one, paired
+   within each repetition with an interval, the objective alone (what searches ask for)
+   against every metric, and the bf16 network copy against fp32.
 2. **Strategies**: wall time of each strategy on the same scorer; exact backward elimination
    computing every metric per candidate (the path before objective-only scoring) against
    the objective alone, in fp32 and with the bf16 network, and against screened
@@ -49,7 +50,6 @@ from __future__ import annotations
 import argparse
 import json
 import multiprocessing as mp
-import platform
 import time
 from collections.abc import Callable
 from dataclasses import replace
@@ -101,24 +101,7 @@ def timed(fn: Callable[[], Any]) -> tuple[Any, float]:
 
 
 def machine(device: torch.device) -> dict[str, Any]:
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    out = {
-        "cpu": cpu,
-        "cores": compute.usable_cores(),
-        "torch": torch.__version__,
-        "threads": torch.get_num_threads(),
-        "device": str(device),
-    }
-    if device.type == "cuda":
-        out["gpu"] = torch.cuda.get_device_name(device)
-    return out
+    return compute.host_signature(device)
 
 
 class Table:
@@ -174,8 +157,8 @@ def scoring(table: Table, wb, device, quick: bool) -> None:
     raw = rate(lambda: _sync(device, predict_batched(sc.model, x, sc.batch_size)), 1, secs)
     table.add("scoring", "raw inference, full pool (passes/s)", raw, "/s")
 
-    def scorer(cls=MaskedScorer, **kw):
-        s = cls(sc.model, sc.windows, device=device, **kw)
+    def scorer(cls=MaskedScorer, **kw):  # pass sizes tuned in this process, not the cache's
+        s = cls(sc.model, sc.windows, device=device, cache_dir="", **kw)
         s.truth()
         return s
 
@@ -186,19 +169,28 @@ def scoring(table: Table, wb, device, quick: bool) -> None:
 
     def best(*runs) -> tuple[list[float], list[list[float]]]:
         """The fastest of a few repetitions (as rate()) of each ``(scorer, metrics)``, taken
-        in turn, so that the host's drift falls on every one alike; and every repetition's
-        rates (pairs for ratios)."""
-        rates = [[per_candidate(s, m) for s, m in runs] for _ in range(reps)]
+        in turn, forwards in even repetitions and backwards in odd ones, so that neither the
+        host's drift nor a run's place in the order favours one; and every repetition's rates
+        (pairs for ratios)."""
+        rates = []
+        for r in range(reps):
+            order = range(len(runs)) if r % 2 == 0 else reversed(range(len(runs)))
+            row = {i: per_candidate(*runs[i]) for i in order}
+            rates.append([row[i] for i in range(len(runs))])
         return [max(col) for col in zip(*rates)], rates
 
-    reps = 5
+    reps = 6
     objective = (sc.objective,)
-    stacked = scorer()
-    one = scorer(windows_per_pass=1)
-    (r_stacked, r_one, r_lean), rates = best((stacked, None), (one, None), (stacked, objective))
-    mean, half, n = mean_ci([row[0] / row[1] for row in rates])
-    table.add("scoring", f"stacked / one by one, paired within each of {n} repetitions "
-              f"(95% interval {mean - half:.3f} to {mean + half:.3f})", mean, "x")  # fmt: skip
+    tuned, one = scorer(), scorer(windows_per_pass=1)
+    for metrics in (None, objective):
+        _tune(table, tuned, pool, metrics)
+    runs = [(tuned, None), (one, None), (tuned, objective), (one, objective)]
+    (r_stacked, r_one, r_lean, r_lean_one), rates = best(*runs)
+    for label, a, b in (("every metric", 0, 1), ("objective only", 2, 3)):
+        mean, half, n = mean_ci([row[a] / row[b] for row in rates])
+        table.add("scoring", f"tuned / one by one, {label}, paired within each of {n} "
+                  f"repetitions (95% interval {mean - half:.3f} to {mean + half:.3f})",
+                  mean, "x")  # fmt: skip
     table.add(
         "scoring",
         "masked scoring, every metric (candidates/s)",
@@ -207,7 +199,8 @@ def scoring(table: Table, wb, device, quick: bool) -> None:
         "raw inference",
         raw,
     )
-    table.add("scoring", "candidates stacked per pass", r_stacked, "/s", "one by one", r_one)
+    table.add("scoring", "tuned candidates per pass, every metric", r_stacked, "/s",
+              "one by one", r_one)  # fmt: skip
     table.add(
         "scoring",
         f"masked scoring, objective only ({sc.objective}; candidates/s)",
@@ -216,14 +209,16 @@ def scoring(table: Table, wb, device, quick: bool) -> None:
         "raw inference",
         raw,
     )
+    table.add("scoring", "tuned candidates per pass, objective only", r_lean, "/s",
+              "one by one", r_lean_one)  # fmt: skip
     table.add("scoring", "objective only", r_lean, "/s", "every metric", r_stacked)
     _angle_rows(table, device, secs)
     if device.type == "cuda" or _has_bf16_cpu():
         b16 = scorer(precision="bf16")
-        (r_b16, r_lean), _ = best((b16, objective), (stacked, objective))
+        (r_b16, r_lean), _ = best((b16, objective), (tuned, objective))
         diff = max(
             abs(a[sc.objective] - b[sc.objective])
-            for a, b in zip(b16.score(cands), stacked.score(cands))
+            for a, b in zip(b16.score(cands), tuned.score(cands))
         )
         table.add(
             "scoring",
@@ -235,6 +230,26 @@ def scoring(table: Table, wb, device, quick: bool) -> None:
         )
         raw16 = rate(lambda: predict_batched(b16.inference_model, x, sc.batch_size), 1, secs)
         table.add("scoring", "raw inference, bf16 network (passes/s)", raw16, "/s", "fp32", raw)
+
+
+def _tune(table: Table, scorer: MaskedScorer, pool, metrics) -> None:
+    """Score random candidates until the scorer's pass-size tuner has chosen (the tuning runs
+    on this real work), and report its choice and its timings."""
+    tuner = scorer.pass_tuner(metrics)
+    rng = np.random.default_rng(1)
+    scored, start = 0, time.perf_counter()
+    while tuner.chosen_ is None:
+        batch = [Candidate.from_sites(pool, rng.choice(pool.names, 8, replace=False))
+                 for _ in range(8)]  # fmt: skip
+        scorer.clear_cache()
+        scorer.score(batch, metrics=metrics)
+        scored += len(batch)
+    seconds = time.perf_counter() - start
+    medians = ", ".join(f"{s}: {1e3 * np.median(v):.0f}" for s, v in tuner.seconds_.items() if v)
+    kind = "every metric" if metrics is None else "objective only"
+    table.add("scoring", f"tuned candidates per pass, {kind} (ms per candidate by size: "
+              f"{medians}; chosen after {scored} candidates, {seconds:.0f} s)",
+              tuner.chosen_, "")  # fmt: skip
 
 
 def _angle_rows(table: Table, device, secs: float) -> None:

@@ -12,6 +12,7 @@ from __future__ import annotations
 import contextlib
 import copy
 import os
+import platform
 import time
 from collections.abc import Iterator
 from typing import Any
@@ -29,6 +30,7 @@ __all__ = [
     "check_precision",
     "command_threads",
     "free_cores",
+    "host_signature",
     "metric_dtype",
     "resolve_device",
     "resolve_threads",
@@ -208,6 +210,31 @@ def usable_cores() -> int:
         return len(os.sched_getaffinity(0))
     except AttributeError:  # macOS, Windows
         return os.cpu_count() or 1
+
+
+def host_signature(device: torch.device | str = "cpu") -> dict[str, Any]:
+    """What this process computes on: the CPU's model name, usable cores, torch's version and
+    threads, the device (and the GPU's name).  Speed measurements are valid for one such
+    signature; two hosts of the same kind share it."""
+    device = torch.device(device)
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            cpu = next(
+                (line.split(":", 1)[1].strip() for line in f if line.startswith("model name")), cpu
+            )
+    except OSError:
+        pass
+    out: dict[str, Any] = {
+        "cpu": cpu,
+        "cores": usable_cores(),
+        "torch": torch.__version__,
+        "threads": torch.get_num_threads(),
+        "device": str(device),
+    }
+    if device.type == "cuda":
+        out["gpu"] = torch.cuda.get_device_name(device)
+    return out
 
 
 def resolve_threads(threads: int | str | None = "auto") -> int | None:

@@ -61,6 +61,13 @@ _KINEMATIC_METRICS = {
 }
 
 
+def needs_kinematics(metrics: Collection[str] | None = None) -> bool:
+    """Whether any of ``metrics`` (default: every metric) needs the prediction's forward
+    kinematics; the local-rotation metrics do not."""
+    wanted = set(METRICS) if metrics is None else set(metrics)
+    return any(names & wanted for names in _KINEMATIC_METRICS.values())
+
+
 def _check_shape(x: torch.Tensor, name: str) -> None:
     if x.ndim < 5 or x.shape[-3:] != (24, 3, 3):
         raise ValueError(f"{name} must be (B, T, 24, 3, 3) local rotations; got {tuple(x.shape)}")

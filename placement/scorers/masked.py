@@ -2,28 +2,26 @@
 
 from __future__ import annotations
 
+import time
 from collections.abc import Collection, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
 
 from placement.compute import check_precision, on_device, resolve_device
+from placement.core.cache import resolve_cache_dir
 from placement.core.candidates import Candidate
 from placement.core.errors import InputError
 from placement.core.metric_names import METRICS, split_objective
 from placement.core.scoring import ModelScorer, PoseModel
 from placement.data.windows import Windows
-from placement.metrics import per_window_errors, truth_kinematics
+from placement.metrics import needs_kinematics, per_window_errors, truth_kinematics
+from placement.scorers import pass_sizes
 from placement.scorers.robust import CVAR_TAIL, tail_weights
 from placement.scorers.setup import ScorerSetup
 from surrogates.evaluation import inference_copy, predict_batched
-
-#: Windows scored per metrics pass on the CPU (candidates x validation windows); bounds the
-#: float64 kinematics' memory (about 1 MB per window) while amortising the per-call overhead.
-CPU_WINDOWS_PER_PASS = 1024
-#: The same bound on an accelerator, where larger passes keep the device busy.
-ACCELERATOR_WINDOWS_PER_PASS = 8192
 
 
 class MaskedScorer(ModelScorer):
@@ -52,7 +50,9 @@ class MaskedScorer(ModelScorer):
         fp32's forward passes on a CPU with AMX, objectives within 0.01 deg of fp32's on the
         main job's data (docs/performance.md).  Metrics are always computed in float64.
     windows_per_pass : int, optional
-        Candidates x windows per metrics pass (default: 1,024 on the CPU, 8,192 on a GPU).
+        Candidates x windows per metrics pass.  Default: chosen on this host by timing the
+        first passes of the real work, and kept in the cache (:mod:`placement.scorers.pass_sizes`);
+        scores do not depend on it, only the speed does.
     sensors : sensor spec, optional
         Score on real sensors' readings: ``draws`` draws of this error model
         (:meth:`~placement.data.windows.Windows.with_errors`) of the windows.  Default: the
@@ -61,6 +61,9 @@ class MaskedScorer(ModelScorer):
         Error-model draws R; metrics average over all of them.
     seed : int
         Seeds the draws.
+    cache_dir : path, optional
+        Where the chosen pass sizes are kept (default: the model cache; ``""``: in this
+        process only).
 
     Notes
     -----
@@ -90,6 +93,7 @@ class MaskedScorer(ModelScorer):
         sensors=None,
         draws: int = 1,
         seed: int = 0,
+        cache_dir: str | Path | None = None,
     ):
         super().__init__(windows.pool, objective, required_sites=windows.required_sites)
         if sensors is not None:
@@ -100,12 +104,10 @@ class MaskedScorer(ModelScorer):
         self.model = on_device(model, self.device)  # a copy there, never the caller's moved
         self.windows = windows
         self.batch_size = batch_size
-        if windows_per_pass is None:
-            big = self.device.type != "cpu"
-            windows_per_pass = ACCELERATOR_WINDOWS_PER_PASS if big else CPU_WINDOWS_PER_PASS
-        if windows_per_pass < 1:
+        if windows_per_pass is not None and windows_per_pass < 1:
             raise InputError(f"windows_per_pass must be a positive integer; got {windows_per_pass}")
-        self.windows_per_pass = int(windows_per_pass)
+        self.windows_per_pass = None if windows_per_pass is None else int(windows_per_pass)
+        self.cache_dir = cache_dir
         self._x: torch.Tensor | None = None  # the windows' features on the device
         self._truth = None  # ground-truth kinematics on the device, computed on first use
         self._infer: PoseModel | None = None  # the model at the scorer's precision
@@ -123,6 +125,7 @@ class MaskedScorer(ModelScorer):
             batch_size=batch_size,
             device=setup.device,
             precision=setup.precision,
+            cache_dir=setup.cache_dir,
         )
         scorer.sensors = setup.sensors
         scorer.training = info
@@ -181,7 +184,8 @@ class MaskedScorer(ModelScorer):
         """Every metric (or those in ``metrics``; a robust objective when the scorer has one)
         per validation window, per candidate: ``metric -> (N,)`` arrays.
 
-        Candidates are stacked ``windows_per_pass // N`` at a time (at least one).
+        Candidates are stacked ``windows_per_pass // N`` at a time (at least one), or as
+        many as this host scores fastest (:meth:`pass_tuner`).
         """
         kind, metric = split_objective(self.objective)
         candidates = list(candidates)
@@ -219,10 +223,14 @@ class MaskedScorer(ModelScorer):
         x = self._features()
         n, base = x.shape[0], self._n_truth
         truth = self.truth()
-        per_pass = max(1, self.windows_per_pass // max(n, 1))
+        fixed = self.windows_per_pass
+        tuner = self.pass_tuner(metrics) if fixed is None else None
         out: list[dict[str, np.ndarray]] = []
-        for start in range(0, len(site_masks), per_pass):
-            chunk = site_masks[start : start + per_pass]
+        start = 0
+        while start < len(site_masks):
+            size = tuner.next_size() if tuner is not None else max(1, fixed // max(n, 1))
+            chunk = site_masks[start : start + size]
+            start, clock = start + len(chunk), time.perf_counter()
             masks = torch.as_tensor(chunk, dtype=x.dtype, device=x.device)
             stacked = (x[None] * masks[:, None, None, :, None]).flatten(-2).flatten(0, 1)
             pred = self._predict(stacked)
@@ -235,8 +243,29 @@ class MaskedScorer(ModelScorer):
                 metrics=metrics,
             )
             host = {k: v.reshape(len(chunk), n).cpu().numpy() for k, v in errors.items()}
+            if tuner is not None:  # the copy to the host waited for the device's work
+                tuner.record(size, len(chunk), time.perf_counter() - clock)
             out.extend({k: v[i] for k, v in host.items()} for i in range(len(chunk)))
         return out
+
+    def pass_tuner(self, metrics: Collection[str] | None = None) -> pass_sizes.PassSizeTuner:
+        """This process's tuner of candidates per pass for the scorer's network, windows and
+        kind of metrics (those needing forward kinematics, or not): its ``chosen_`` is the
+        size in use once chosen."""
+        x = self._features()
+        workload = {
+            "network": type(self.model).__name__,
+            "parameters": sum(p.numel() for p in self.model.parameters()),
+            "precision": self.precision,
+            "batch_size": self.batch_size,
+            "windows": tuple(x.shape[:3]),
+            "kinematics": needs_kinematics(metrics),
+        }
+        try:
+            folder = resolve_cache_dir(self.cache_dir)
+        except InputError:  # a bad cache path is the model cache's error to raise
+            folder = None
+        return pass_sizes.tuner(workload, x.shape[0], self.device, folder)
 
     def _evaluate(self, candidates):
         return self._evaluate_some(candidates, None)
@@ -268,6 +297,7 @@ class MaskedScorer(ModelScorer):
             device=self.device,
             precision=self.precision,
             windows_per_pass=self.windows_per_pass,
+            cache_dir=self.cache_dir,
         )
         sub.training, sub.sensors, sub._infer = self.training, self.sensors, self.inference_model
         return sub
