@@ -1,21 +1,26 @@
 """What one job of each kind the executors run costs: its seconds on one thread (a cluster
-worker's share) and the megabytes it carries when its arguments travel with it.
+worker's share) and the megabytes it carries, when its arguments travel whole with it and as
+local workers and submitit send them shared (windows stored once, read from disk).
 
 Run by ``python -m benchmarks.perf --sections executors``; each kind's job function is called
-here, in this process, on the main job's data, exactly as a worker would call it.
+here, in this process, on the main job's data, on the arguments a worker receives (unpickled
+from what it is sent shared).
 """
 
 from __future__ import annotations
 
 import pickle
+import tempfile
 import time
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 from benchmarks.config import from_dict
 from benchmarks.harness import _validate_job
 from benchmarks.strategy_quality import _one_run
 from placement.compute import torch_threads
+from placement.executors import _store_shared
 from placement.nested import _best_of_size
 from placement.scorers.retrain import RetrainScorer, _train_and_score
 from placement.stability import _one_resample
@@ -25,9 +30,10 @@ from strategies.ablation import AblationStrategy
 K = 6
 
 
-def job_costs(wb, sites: list[str], epochs: int) -> list[tuple[str, float, float]]:
-    """``(kind, seconds, MB carried)`` for one job of each kind on ``wb``'s data, trainings of
-    ``epochs`` epochs, placements of ``sites`` (six of them) and searches for ``K`` sites."""
+def job_costs(wb, sites: list[str], epochs: int) -> list[tuple[str, float, float, float]]:
+    """``(kind, seconds, MB carried whole, MB carried shared)`` for one job of each kind on
+    ``wb``'s data, trainings of ``epochs`` epochs, placements of ``sites`` (six of them) and
+    searches for ``K`` sites."""
     setup = wb.setup
     retrain = RetrainScorer.from_setup(setup, epochs=epochs)
     options = {
@@ -42,6 +48,7 @@ def job_costs(wb, sites: list[str], epochs: int) -> list[tuple[str, float, float
         "datasets": [{"name": "synthetic", "source": "synthetic"}],
     })  # fmt: skip
     wb.scorer.clear_cache()
+    wb.scorer.truth()  # derived by the nested path's forward search before its jobs go
     kinds: list[tuple[str, Callable[..., Any], tuple]] = [
         (f"a retraining (the retrain scorer, a verification rung): {K} sites, {epochs} epochs",
          _train_and_score, (setup.arch, setup.size, setup.surrogate_params,
@@ -58,10 +65,14 @@ def job_costs(wb, sites: list[str], epochs: int) -> list[tuple[str, float, float
          _one_run, (interacting_scorer(), "forward", "swap", K, 0, 450)),
     ]  # fmt: skip
     out = []
-    for kind, fn, args in kinds:
-        carried = len(pickle.dumps(args)) / 2**20
-        with torch_threads(1):
-            start = time.perf_counter()
-            fn(*args)
-            out.append((kind, time.perf_counter() - start, carried))
+    with tempfile.TemporaryDirectory() as store:
+        for kind, fn, args in kinds:
+            whole = len(pickle.dumps(args)) / 2**20
+            sent = pickle.dumps(_store_shared([args, args], Path(store))[0])  # two jobs share
+            received = pickle.loads(sent)
+            with torch_threads(1):
+                start = time.perf_counter()
+                fn(*received)
+                seconds = time.perf_counter() - start
+            out.append((kind, seconds, whole, len(sent) / 2**20))
     return out

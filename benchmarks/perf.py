@@ -935,8 +935,9 @@ def executors(table: Table, quick: bool) -> None:
         cands = [Candidate.from_sites(pool, rng.choice(pool.names, 6, replace=False).tolist())
                  for _ in range(4)]  # fmt: skip
         epochs = 1 if quick else 3
-        for kind, secs_one, mb in job_costs(wb, list(cands[0].sites), epochs):
-            table.add("job costs", f"{kind} (carries {mb:.0f} MB unshared)", secs_one, "s")
+        for kind, secs_one, whole, shared in job_costs(wb, list(cands[0].sites), epochs):
+            table.add("job costs", f"{kind} (carries {whole:.0f} MB whole, {shared:.1f} MB "
+                      "shared)", secs_one, "s")  # fmt: skip
         secs = {}
         for label, kw in (("one after another", {"n_jobs": 1}), ("2 local", {"n_jobs": 2}),
                           ("2 Dask", {"executor": dask})):  # fmt: skip

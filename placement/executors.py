@@ -18,8 +18,10 @@ trains with one torch thread off this machine (run a Dask worker per core:
 
 - frame-backed windows from a window store (``data.window_store``) travel as their files'
   names and each job reads them from disk (the store must be on a folder every worker sees);
-- windows in memory that several jobs share are written once as such a store (local worker
-  processes: a temporary folder; submitit: ``FOLDER/windows``) and read by the jobs from it;
+- windows in memory that several jobs share, alone or as a shared masked scorer's windows,
+  are written once as such a store (local worker processes: a temporary folder; submitit:
+  ``FOLDER/windows``) and read by the jobs from it; a masked scorer travels without what it
+  derived from them (the truth's kinematics), which the job rebuilds;
 - on Dask, every other argument that several jobs share (a scorer, settings) goes to the
   cluster once; each job works on its own copy.
 
@@ -30,6 +32,7 @@ engines are optional: ``pip install 'imuoptimize[cluster]'``.
 
 from __future__ import annotations
 
+import copy
 import warnings
 from collections import Counter
 from collections.abc import Callable, Iterator, Sequence
@@ -94,8 +97,9 @@ def run_jobs(
         Send what several jobs share once, not with each job (``False``: with each;
         ``benchmarks.perf`` compares the two).  On Dask, each shared argument object (numbers
         and strings aside) goes to the cluster once.  For local worker processes and
-        submitit, shared in-memory windows of :data:`STORE_ABOVE` bytes or more are written
-        once to a store the jobs read (see the module's text).
+        submitit, shared in-memory windows of :data:`STORE_ABOVE` bytes or more (or a
+        shared scorer's windows) are written once to a store the jobs read (see the
+        module's text).
     """
     check_executor(executor)
     if not jobs:
@@ -194,8 +198,6 @@ def _with_copies(fn: Callable[..., Any], at: tuple[int, ...], *args: Any) -> Any
     """``fn(*args)`` with the arguments at ``at`` copied first: a worker holds one object per
     scattered future for all its jobs (and threads), and a job must not see another's changes
     (a scorer's cache and counters), as it would not with its own pickled arguments."""
-    import copy
-
     args = tuple(copy.deepcopy(a) if i in at else a for i, a in enumerate(args))
     return fn(*args)
 
@@ -208,11 +210,21 @@ def _store_shared(jobs: Sequence[tuple], folder: Path) -> list[tuple]:
     """The jobs with each in-memory :class:`~placement.data.windows.Windows` argument that two
     or more of them share and that holds :data:`STORE_ABOVE` bytes or more replaced by its
     copy stored under ``folder`` (:meth:`~placement.data.windows.Windows.stored`), which
-    pickles as its files' names."""
+    pickles as its files' names; a shared argument that holds such windows as its
+    ``windows`` (the masked scorer) is replaced by a shallow copy holding the stored ones."""
     from placement.data.windows import Windows
 
-    big = _shared(jobs, lambda v: isinstance(v, Windows) and v.nbytes >= STORE_ABOVE)
-    stored = {i: w.stored(folder) for i, w in big.items()}
+    def big(v: Any) -> bool:
+        return isinstance(v, Windows) and v.nbytes >= STORE_ABOVE
+
+    shared = _shared(jobs, lambda v: big(v) or big(getattr(v, "windows", None)))
+    stored = {}
+    for i, v in shared.items():
+        if isinstance(v, Windows):
+            stored[i] = v.stored(folder)
+        else:
+            stored[i] = copy.copy(v)
+            stored[i].windows = v.windows.stored(folder)
     return [tuple(stored.get(id(v), v) for v in job) for job in jobs]
 
 

@@ -519,6 +519,41 @@ def test_windows_the_jobs_share_are_stored_once_and_read_from_disk(engine, tmp_p
         assert shipped == [(False, *rest) for _, *rest in want]
 
 
+def _score_in_job(scorer, sites: tuple[str, ...]) -> tuple:
+    from placement.core.candidates import Candidate
+
+    arrived = (scorer.windows.lazy, scorer._truth is None)
+    return (*arrived, scorer.score_one(Candidate.from_sites(scorer.pool, sites)))
+
+
+def test_a_shared_masked_scorer_travels_without_its_windows_and_what_it_derived(
+    transformer_workbench, monkeypatch
+):
+    """A scorer that has scored (so holds the truth's kinematics) pickles no larger than a
+    fresh one; local workers get it with its windows stored once, and score as here."""
+    import pickle
+
+    from placement import executors
+    from placement.core.candidates import Candidate
+    from placement.scorers import MaskedScorer
+
+    wb = transformer_workbench
+    scorer = MaskedScorer(wb.surrogate, wb.val, device="cpu", cache_dir="")
+    fresh = len(pickle.dumps(scorer))
+    sites = tuple(wb.scorer.pool.names[:5])
+    here = scorer.score_one(Candidate.from_sites(scorer.pool, sites))
+    assert scorer._truth is not None
+    assert len(pickle.dumps(scorer)) < 1.05 * fresh  # without the truth it derived
+    monkeypatch.setattr(executors, "STORE_ABOVE", 0)  # the test's windows are small
+    scorer.clear_cache()
+    jobs = [(scorer, sites)] * 2
+    got = list(executors.run_jobs(_score_in_job, jobs, n_jobs=2))
+    assert [g[:2] for g in got] == [(True, True)] * 2
+    assert all(g[2] == pytest.approx(here, rel=1e-6) for g in got)
+    assert (executors._scratch() / wb.val.fingerprint() / "x.npy").is_file()
+    assert not scorer.windows.lazy and scorer._truth is not None  # the caller's is untouched
+
+
 def test_submitit_runs_jobs_in_its_local_processes_where_there_is_no_slurm(tmp_path):
     pytest.importorskip("submitit", reason="needs the cluster extra")
     import shutil

@@ -114,6 +114,11 @@ class MaskedScorer(ModelScorer):
         #: how the surrogate was obtained (set by :meth:`from_setup`)
         self.training: dict[str, Any] = {}
 
+    def __getstate__(self) -> dict[str, Any]:
+        # what derives from the model and the windows is rebuilt where the scorer lands (a
+        # job's worker): the truth's float64 kinematics alone are about 3x the windows' size
+        return {**self.__dict__, "_x": None, "_truth": None, "_infer": None}
+
     @classmethod
     def from_setup(cls, setup: ScorerSetup, batch_size: int = 64) -> MaskedScorer:
         """Train (or load from the cache) one surrogate on the whole pool and score with it."""
