@@ -215,6 +215,7 @@ def scoring(table: Table, wb, device, quick: bool) -> None:
     _angle_rows(table, device, secs)
     if device.type == "cuda" or _has_bf16_cpu():
         b16 = scorer(precision="bf16")
+        _tune(table, b16, pool, objective)  # its own choice: another network copy
         (r_b16, r_lean), _ = best((b16, objective), (tuned, objective))
         diff = max(
             abs(a[sc.objective] - b[sc.objective])
@@ -247,6 +248,7 @@ def _tune(table: Table, scorer: MaskedScorer, pool, metrics) -> None:
     seconds = time.perf_counter() - start
     medians = ", ".join(f"{s}: {1e3 * np.median(v):.0f}" for s, v in tuner.seconds_.items() if v)
     kind = "every metric" if metrics is None else "objective only"
+    kind += ", bf16" if scorer.precision == "bf16" else ""
     table.add("scoring", f"tuned candidates per pass, {kind} (ms per candidate by size: "
               f"{medians}; chosen after {scored} candidates, {seconds:.0f} s)",
               tuner.chosen_, "")  # fmt: skip

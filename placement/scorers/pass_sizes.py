@@ -22,6 +22,7 @@ from __future__ import annotations
 import datetime
 import json
 import statistics
+import threading
 from collections import deque
 from collections.abc import Mapping, Sequence
 from functools import lru_cache
@@ -90,6 +91,7 @@ class PassSizeTuner:
         self.sizes = list(sizes)
         self.path = path
         self.seconds_: dict[int, list[float]] = {s: [] for s in self.sizes}
+        self._lock = threading.Lock()  # scorers of one process may score from several threads
         self.chosen_: int | None = self.sizes[0] if len(self.sizes) == 1 else self._stored()
         # (size, timed): an untimed warm-up (first allocations), then the rounds
         self._plan = deque([(self.sizes[0], False)])
@@ -105,7 +107,8 @@ class PassSizeTuner:
 
     def next_size(self) -> int:
         """Candidates to put in the next pass."""
-        return self.chosen_ if self.chosen_ is not None else self._plan[0][0]
+        with self._lock:
+            return self.chosen_ if self.chosen_ is not None else self._plan[0][0]
 
     def record(self, size: int, candidates: int, seconds: float) -> None:
         """Note a pass of ``candidates`` candidates (asked ``size``) that took ``seconds``.
@@ -113,16 +116,18 @@ class PassSizeTuner:
         Only a full pass of the planned size counts; after the last one the fastest median
         per candidate is chosen (the smaller size on a tie) and saved.
         """
-        planned = self._plan[0][0] if self.chosen_ is None else None
-        if size != planned or candidates != size:  # chosen already, or a short last pass
-            return
-        _, timed = self._plan.popleft()
-        if timed:
-            self.seconds_[size].append(seconds / candidates)
-        if not self._plan:
+        with self._lock:
+            planned = self._plan[0][0] if self.chosen_ is None else None
+            if size != planned or candidates != size:  # chosen already, or a short last pass
+                return
+            _, timed = self._plan.popleft()
+            if timed:
+                self.seconds_[size].append(seconds / candidates)
+            if self._plan:
+                return
             medians = {s: statistics.median(v) for s, v in self.seconds_.items()}
             self.chosen_ = min(self.sizes, key=lambda s: (medians[s], s))
-            self._save(medians)
+        self._save(medians)
 
     def _save(self, medians: Mapping[int, float]) -> None:
         if self.path is None:
