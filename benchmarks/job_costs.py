@@ -3,12 +3,13 @@ worker's share) and the megabytes it carries, when its arguments travel whole wi
 local workers and submitit send them shared (windows stored once, read from disk).
 
 Run by ``python -m benchmarks.perf --sections executors``; each kind's job function is called
-here, in this process, on the main job's data, on the arguments a worker receives (unpickled
-from what it is sent shared).
+here, in this process, on the main job's data, on the arguments a worker rebuilds from what it
+is sent shared (stored windows reopened, a scorer without what it derived).
 """
 
 from __future__ import annotations
 
+import copy
 import pickle
 import tempfile
 import time
@@ -68,11 +69,13 @@ def job_costs(wb, sites: list[str], epochs: int) -> list[tuple[str, float, float
     with tempfile.TemporaryDirectory() as store:
         for kind, fn, args in kinds:
             whole = len(pickle.dumps(args)) / 2**20
-            sent = pickle.dumps(_store_shared([args, args], Path(store))[0])  # two jobs share
-            received = pickle.loads(sent)
+            shared = _store_shared([args, args], Path(store))[0]  # as two jobs share them
+            sent = len(pickle.dumps(shared)) / 2**20
+            # what a worker rebuilds from them (a copy takes the same reduce path as a pickle)
+            received = copy.deepcopy(shared)
             with torch_threads(1):
                 start = time.perf_counter()
                 fn(*received)
                 seconds = time.perf_counter() - start
-            out.append((kind, seconds, whole, len(sent) / 2**20))
+            out.append((kind, seconds, whole, sent))
     return out

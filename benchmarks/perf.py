@@ -185,33 +185,8 @@ def scoring(table: Table, wb, device, quick: bool) -> None:
     for metrics in (None, objective):
         _tune(table, tuned, pool, metrics)
     runs = [(tuned, None), (one, None), (tuned, objective), (one, objective)]
-    (r_stacked, r_one, r_lean, r_lean_one), rates = best(*runs)
-    for label, a, b in (("every metric", 0, 1), ("objective only", 2, 3)):
-        mean, half, n = mean_ci([row[a] / row[b] for row in rates])
-        table.add("scoring", f"tuned / one by one, {label}, paired within each of {n} "
-                  f"repetitions (95% interval {mean - half:.3f} to {mean + half:.3f})",
-                  mean, "x")  # fmt: skip
-    table.add(
-        "scoring",
-        "masked scoring, every metric (candidates/s)",
-        r_stacked,
-        "/s",
-        "raw inference",
-        raw,
-    )
-    table.add("scoring", "tuned candidates per pass, every metric", r_stacked, "/s",
-              "one by one", r_one)  # fmt: skip
-    table.add(
-        "scoring",
-        f"masked scoring, objective only ({sc.objective}; candidates/s)",
-        r_lean,
-        "/s",
-        "raw inference",
-        raw,
-    )
-    table.add("scoring", "tuned candidates per pass, objective only", r_lean, "/s",
-              "one by one", r_lean_one)  # fmt: skip
-    table.add("scoring", "objective only", r_lean, "/s", "every metric", r_stacked)
+    _, rates = best(*runs)
+    _tuned_rows(table, sc.objective, raw, rates)
     _angle_rows(table, device, secs)
     if device.type == "cuda" or _has_bf16_cpu():
         b16 = scorer(precision="bf16")
@@ -231,6 +206,28 @@ def scoring(table: Table, wb, device, quick: bool) -> None:
         )
         raw16 = rate(lambda: predict_batched(b16.inference_model, x, sc.batch_size), 1, secs)
         table.add("scoring", "raw inference, bf16 network (passes/s)", raw16, "/s", "fp32", raw)
+
+
+def _tuned_rows(table: Table, objective: str, raw: float, rates: list[list[float]]) -> None:
+    """The tuned scorer against one by one (paired within each repetition, with its
+    interval) and against raw inference, with every metric and with the objective alone;
+    each of ``rates`` is one repetition's (tuned, one by one) with every metric, then the
+    same with the objective (candidates/s)."""
+    for label, a, b in (("every metric", 0, 1), ("objective only", 2, 3)):
+        mean, half, n = mean_ci([row[a] / row[b] for row in rates])
+        table.add("scoring", f"tuned / one by one, {label}, paired within each of {n} "
+                  f"repetitions (95% interval {mean - half:.3f} to {mean + half:.3f})",
+                  mean, "x")  # fmt: skip
+    every, every_one, lean, lean_one = (max(col) for col in zip(*rates))
+    table.add("scoring", "masked scoring, every metric (candidates/s)", every, "/s",
+              "raw inference", raw)  # fmt: skip
+    table.add("scoring", "tuned candidates per pass, every metric", every, "/s",
+              "one by one", every_one)  # fmt: skip
+    table.add("scoring", f"masked scoring, objective only ({objective}; candidates/s)", lean,
+              "/s", "raw inference", raw)  # fmt: skip
+    table.add("scoring", "tuned candidates per pass, objective only", lean, "/s",
+              "one by one", lean_one)  # fmt: skip
+    table.add("scoring", "objective only", lean, "/s", "every metric", every)
 
 
 def _tune(table: Table, scorer: MaskedScorer, pool, metrics) -> None:

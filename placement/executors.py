@@ -97,9 +97,9 @@ def run_jobs(
         Send what several jobs share once, not with each job (``False``: with each;
         ``benchmarks.perf`` compares the two).  On Dask, each shared argument object (numbers
         and strings aside) goes to the cluster once.  For local worker processes and
-        submitit, shared in-memory windows of :data:`STORE_ABOVE` bytes or more (or a
-        shared scorer's windows) are written once to a store the jobs read (see the
-        module's text).
+        submitit, shared in-memory windows of :data:`STORE_ABOVE` bytes or more (alone or
+        held by a shared argument, a scorer's) are written once to a store the jobs read
+        (see the module's text).
     """
     check_executor(executor)
     if not jobs:
@@ -210,21 +210,24 @@ def _store_shared(jobs: Sequence[tuple], folder: Path) -> list[tuple]:
     """The jobs with each in-memory :class:`~placement.data.windows.Windows` argument that two
     or more of them share and that holds :data:`STORE_ABOVE` bytes or more replaced by its
     copy stored under ``folder`` (:meth:`~placement.data.windows.Windows.stored`), which
-    pickles as its files' names; a shared argument that holds such windows as its
-    ``windows`` (the masked scorer) is replaced by a shallow copy holding the stored ones."""
+    pickles as its files' names; a shared argument that holds such windows as attributes (a
+    scorer's ``windows``) is replaced by a shallow copy holding the stored ones."""
     from placement.data.windows import Windows
 
     def big(v: Any) -> bool:
         return isinstance(v, Windows) and v.nbytes >= STORE_ABOVE
 
-    shared = _shared(jobs, lambda v: big(v) or big(getattr(v, "windows", None)))
+    def held(v: Any) -> dict[str, Windows]:
+        return {name: a for name, a in getattr(v, "__dict__", {}).items() if big(a)}
+
     stored = {}
-    for i, v in shared.items():
-        if isinstance(v, Windows):
+    for i, v in _shared(jobs, lambda v: big(v) or bool(held(v))).items():
+        if big(v):
             stored[i] = v.stored(folder)
-        else:
-            stored[i] = copy.copy(v)
-            stored[i].windows = v.windows.stored(folder)
+            continue
+        stored[i] = copy.copy(v)
+        for name, w in held(v).items():
+            setattr(stored[i], name, w.stored(folder))
     return [tuple(stored.get(id(v), v) for v in job) for job in jobs]
 
 
