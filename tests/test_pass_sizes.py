@@ -48,6 +48,15 @@ def test_a_tie_goes_to_the_smaller_pass():
     assert tuner.chosen_ == 1
 
 
+def test_a_gain_inside_the_margin_keeps_one_by_one():
+    tuner = PassSizeTuner({"w": 1}, [1, 2, 4], rounds=1)
+    drive(tuner, {1: 1.0, 2: 1.0 - pass_sizes.MARGIN / 2, 4: 1.0})
+    assert tuner.chosen_ == 1
+    tuner = PassSizeTuner({"w": 1}, [1, 2, 4], rounds=1)
+    drive(tuner, {1: 1.0, 2: 1.0 - 2 * pass_sizes.MARGIN, 4: 1.0})
+    assert tuner.chosen_ == 2
+
+
 def test_short_and_unplanned_passes_are_not_counted():
     tuner = PassSizeTuner({"w": 1}, [1, 2], rounds=1)
     tuner.record(1, 1, 9.0)  # the warm-up

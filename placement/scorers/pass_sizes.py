@@ -8,8 +8,9 @@ measured 0.80x one by one on a 2-core AMD EPYC; there, with the small network of
 by one with every metric, and 105 against 103 ms with the objective alone
 (docs/performance.md).  So the scorer measures instead, the way
 ``torch.backends.cudnn.benchmark`` picks a convolution kernel: its first passes try each size
-in turn *on the real work* (no extra candidate is scored), the fastest per candidate is kept
-for the rest of the process and written to the cache for the next run, keyed by the host's
+in turn *on the real work* (no extra candidate is scored), the fastest per candidate (paired
+with one by one round by round, and only where it gains :data:`MARGIN` or more) is kept for
+the rest of the process and written to the cache for the next run, keyed by the host's
 signature (:func:`~placement.compute.host_signature`) and the workload.
 
 Scores do not depend on the choice: every window's prediction and metrics are computed on
@@ -41,8 +42,13 @@ SIZES = (1, 2, 4, 8, 16, 32)
 CPU_MAX_WINDOWS = 4096
 #: The same bound on an accelerator (the fixed pass of earlier versions).
 ACCELERATOR_MAX_WINDOWS = 8192
-#: Timed passes per size before choosing (after one untimed warm-up pass).
-ROUNDS = 3
+#: Timed passes per size before choosing (after one untimed warm-up pass): rounds in which
+#: every size runs once, next to the others.
+ROUNDS = 5
+#: A stacked size is kept only where its time per candidate, as a share of one by one's in the
+#: same round (median over the rounds), is below ``1 - MARGIN``: a tie taken for a gain measured
+#: 0.980x [0.960, 0.999] one by one (``benchmarks.perf --quick``, docs/performance.md).
+MARGIN = 0.05
 #: The file in the cache folder that keeps the choices.
 FILE = "pass_sizes.json"
 
@@ -113,8 +119,11 @@ class PassSizeTuner:
     def record(self, size: int, candidates: int, seconds: float) -> None:
         """Note a pass of ``candidates`` candidates (asked ``size``) that took ``seconds``.
 
-        Only a full pass of the planned size counts; after the last one the fastest median
-        per candidate is chosen (the smaller size on a tie) and saved.
+        Only a full pass of the planned size counts.  After the last one, each size's time
+        per candidate is taken as a share of one by one's in the same round (so that a slow
+        spell of the host falls on both), and the size with the lowest median share is
+        chosen (the smaller on a tie) where that share is below ``1 - MARGIN``, else one by
+        one; the choice is saved.
         """
         with self._lock:
             planned = self._plan[0][0] if self.chosen_ is None else None
@@ -125,11 +134,14 @@ class PassSizeTuner:
                 self.seconds_[size].append(seconds / candidates)
             if self._plan:
                 return
-            medians = {s: statistics.median(v) for s, v in self.seconds_.items()}
-            self.chosen_ = min(self.sizes, key=lambda s: (medians[s], s))
-        self._save(medians)
+            first = self.seconds_[self.sizes[0]]
+            shares = {s: statistics.median(a / b for a, b in zip(v, first))
+                      for s, v in self.seconds_.items()}  # fmt: skip
+            fastest = min(self.sizes, key=lambda s: (shares[s], s))
+            self.chosen_ = fastest if shares[fastest] < 1 - MARGIN else self.sizes[0]
+        self._save(shares)
 
-    def _save(self, medians: Mapping[int, float]) -> None:
+    def _save(self, shares: Mapping[int, float]) -> None:
         if self.path is None:
             return
         try:
@@ -137,7 +149,10 @@ class PassSizeTuner:
             table = table if isinstance(table, dict) else {}
             table[self.key] = {
                 "candidates_per_pass": self.chosen_,
-                "seconds_per_candidate": {str(s): m for s, m in medians.items()},
+                "seconds_per_candidate": {
+                    str(s): statistics.median(v) for s, v in self.seconds_.items()
+                },
+                "share_of_one_by_one": {str(s): m for s, m in shares.items()},
                 "workload": self.workload,
                 "measured": datetime.datetime.now(datetime.timezone.utc).isoformat(),
             }
