@@ -64,6 +64,7 @@ nav:
       - Metrics: metrics.md
       - The built-in synthetic data: synthetic.md
       - Benchmark results: results.md
+      - Reproducibility and near-ties: reproducibility.md
       - Performance: performance.md
       - Domain facts and sources: reference.md
   - Explanation:

@@ -33,6 +33,7 @@ from placement.core.io import atomic_write_text, json_default
 from placement.data.windows import Windows
 from placement.executors import is_local, run_jobs
 from placement.metrics import per_window_errors
+from placement.near_best import near_best
 from placement.scorers import MaskedScorer
 from placement.scorers.retrain import RetrainScorer
 from surrogates.evaluation import model_device, predict_batched
@@ -45,6 +46,8 @@ from .store import ResultStore, run_id
 
 #: metrics whose per-window test errors validation records keep (for paired statistics)
 PAIRED_METRICS = ("loc_rot_err", "ang_err", "pos_err", "sip_err")
+#: what a search record keeps of its near-best analysis (placement.near_best)
+NEAR_BEST_KEYS = ("placements", "core", "interchangeable", "alternatives", "tie", "n_sequences")
 
 
 def group_windows(w: Windows, spec: DatasetEntry, members: list[str]) -> Windows:
@@ -224,6 +227,7 @@ def _search(config, ds, store, model, val_w, arch, common, counts, progress):
         sel = build_strategy(entry).select(
             scorer, k, constraints=Constraints(required=config.required), seed=seed
         )
+        near = near_best(sel, scorer)
         store.put(
             rid,
             {
@@ -239,6 +243,7 @@ def _search(config, ds, store, model, val_w, arch, common, counts, progress):
                 "cost": sel.cost,
                 "params": params,
                 "surrogate": scorer.surrogate_kind,
+                "near_best": {key: near[key] for key in NEAR_BEST_KEYS},
             },
         )
         counts["done"] += 1

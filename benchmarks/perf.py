@@ -13,7 +13,8 @@ Sections (each row: the figure, its baseline, the ratio):
 2. **Strategies**: wall time of each strategy on the same scorer; exact backward elimination
    computing every metric per candidate (the path before objective-only scoring) against
    the objective alone, in fp32 and with the bf16 network, and against screened
-   (:mod:`strategies.screening`), with each variant's effect on the answer.
+   (:mod:`strategies.screening`), with each variant's effect on the answer; the near-best
+   analysis against the forward search it follows.
 3. **Synthesis**: frames/s of the skeleton's one-pass kinematics (rotations, joints, mounting
    points) against two separate passes (forward kinematics, then the mounting points), and
    SMPL subset skinning against smplx's full-mesh forward (a generated SMPL-size model), at
@@ -23,8 +24,8 @@ Sections (each row: the figure, its baseline, the ratio):
    the Transformer's fast CPU layers (:mod:`surrogates.layers`) against torch's own, and the
    paper's "Transformer about 5x faster than the BiRNN" at paper sizes.
 5. **Under load**: training steps/s while other processes keep every core busy, torch's
-   default threads (one per core) against ``threads="auto"`` (the free cores), with the idle
-   rate as reference.
+   default threads (one per core; what ``threads="auto"`` gives) against the opt-in
+   ``threads="free"`` (the free cores), with the idle rate as reference.
 6. **Window store**: one training epoch on stacked windows in memory against frame-backed
    windows memory-mapped from a store (``PoseDataset.windows(store=...)``), each in a fresh
    process: the process's peak anonymous memory above the loaded dataset (file-backed pages of
@@ -342,7 +343,34 @@ def strategies(table: Table, wb, device, quick: bool) -> dict[str, Any]:
         record("exact_bf16", b16, t_b16, n_b16, objective_gap=gap)
     _screened_backward(table, wb, device, run, record, exact, t_every)
     _other_strategies(table, run, k, quick, t_exact)
+    _near_best_rows(table, wb, device, k, sub)
     return out
+
+
+def _near_best_rows(table: Table, wb, device, k: int, sub) -> None:
+    """The near-best analysis (:mod:`placement.near_best`) against the forward search it
+    follows: from the per-window errors the scorer kept, and with all of them scored again."""
+    from placement.near_best import near_best
+
+    scorer = MaskedScorer(wb.scorer.model, wb.scorer.windows, device=device)
+    strat = registry.load("strategy", "forward").from_params({})
+    sel, t_search = timed(lambda: strat.select(scorer, k, pool=sub, seed=0, progress=False))
+    found, t_kept = min((timed(lambda: near_best(sel, scorer)) for _ in range(3)),
+                        key=lambda r: r[1])  # fmt: skip
+    n = len(found["compared"])
+    table.add("strategies", f"near-best analysis of forward k={k}, {n} runners-up from kept "
+              f"errors ({found['rescored']} scored again; s)", t_kept, "s", "the search",
+              t_search, higher=False)  # fmt: skip
+
+    def scored_again():
+        scorer._window_errors.clear()
+        return near_best(sel, scorer)
+
+    table.add("strategies", "near-best analysis from kept errors, share of the search's time",
+              t_kept / t_search, "", "", None)  # fmt: skip
+    again, t_again = timed(scored_again)
+    table.add("strategies", f"near-best analysis, all {again['rescored']} placements scored "
+              f"again (s)", t_again, "s", "the search", t_search, higher=False)  # fmt: skip
 
 
 def _screened_backward(table: Table, wb, device, run, record, exact, t_every: float) -> None:
@@ -648,7 +676,7 @@ def _spin(stop) -> None:
 def under_load(table: Table, quick: bool) -> None:
     cores = compute.usable_cores()
     steps = 6 if quick else 20
-    torch_default = torch.get_num_threads()
+    torch_default = compute.resolve_threads("auto")  # what a run uses unless told otherwise
     device = torch.device("cpu")
 
     def measure(threads: int) -> float:
@@ -664,9 +692,9 @@ def under_load(table: Table, quick: bool) -> None:
     try:
         time.sleep(1.0)  # let the competitors reach full speed before sampling (measurement only)
         compute._FREE_CACHE.clear()
-        auto = compute.resolve_threads("auto")
+        free = compute.resolve_threads("free")
         busy_default = measure(torch_default)
-        busy_auto = measure(auto)
+        busy_free = measure(free)
     finally:
         stop.set()
         for h in hogs:
@@ -674,14 +702,14 @@ def under_load(table: Table, quick: bool) -> None:
     table.add("under load", f"idle, {torch_default} threads (frames/s)", idle, "/s")
     table.add(
         "under load",
-        f"{cores} busy competitors, threads=auto -> {auto}",
-        busy_auto,
+        f"{cores} busy competitors, threads=free -> {free}",
+        busy_free,
         "/s",
-        f"torch default {torch_default} threads",
+        f"threads=auto, {torch_default} threads",
         busy_default,
     )
     table.add(
-        "under load", "threads=auto under load, share of idle rate", busy_auto / idle, "", "", None
+        "under load", "threads=free under load, share of idle rate", busy_free / idle, "", "", None
     )
 
 

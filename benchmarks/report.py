@@ -159,6 +159,7 @@ def placement_table(store: ResultStore, errors: dict | None = None) -> pd.DataFr
                 "k": r["k"],
                 "seed": r["seed"],
                 "sites": ", ".join(sites),
+                "near_best": _near_best_cell(r.get("near_best")),
                 "evaluations": r["cost"]["evaluations"],
                 "forward_passes": r["cost"].get("forward_passes", 0),
                 "search_seconds": r["cost"]["seconds"],
@@ -180,6 +181,7 @@ def placement_table(store: ResultStore, errors: dict | None = None) -> pd.DataFr
                     "k": len(ref.sites),
                     "seed": math.nan,
                     "sites": ", ".join(ref.sites),
+                    "near_best": "",
                     "evaluations": 0,
                     "forward_passes": 0,
                     "search_seconds": 0.0,
@@ -188,6 +190,19 @@ def placement_table(store: ResultStore, errors: dict | None = None) -> pd.DataFr
             )
     table = pd.DataFrame(rows)
     return _with_paired_columns(table, window_errors(store) if errors is None else errors)
+
+
+def _near_best_cell(near: dict | None) -> str:
+    """A search's near-best analysis in a table cell: how many placements tie with it, and
+    its interchangeable sites with their alternatives (empty for records made without it)."""
+    if not near:
+        return ""
+    n = len(near["placements"]) - 1
+    if not n:
+        return "no tie"
+    swap, others = ", ".join(near["interchangeable"]), near["alternatives"]
+    more = ", ..." if len(others) > 4 else ""
+    return f"{n} tied; swappable: {swap} (or {', '.join(others[:4])}{more})"
 
 
 def _key(row) -> tuple:
@@ -254,6 +269,7 @@ def _display(table: pd.DataFrame) -> pd.DataFrame:
             "placement": table.placement,
             "k": table.k,
             "sites": table.sites,
+            "near-best (search)": table.near_best,
             **{
                 f"{m} ({UNITS[m]})": [fmt_ci(a, b) for a, b in zip(table[m], table[f"{m}_ci"])]
                 for m in METRIC_COLS

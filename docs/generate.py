@@ -33,6 +33,7 @@ OTHER_FIELDS = {
     "--required": "problem.constraints.required",
     "--forbidden": "problem.constraints.forbidden",
     "--nested": "nested = true",
+    "--surrogates": "surrogates",
     "--quiet": "compute.progress = false",
 }
 
@@ -106,7 +107,10 @@ def run_files_page() -> str:
         "are refused with the nearest known name. TOML has no null: a field left out takes "
         'its default, and "not set" below means `None`.\n\n'
         "`nested` (true or false, default false) stands at the top of the file: it also builds "
-        "the upgrade path of 1..k sensors.\n\n"
+        "the upgrade path of 1..k sensors. So does `surrogates` (an integer, default 1): with "
+        "N > 1 the search is repeated on N - 1 more surrogates trained with the seeds after "
+        "the run's, and each site's share of the chosen and near-best placements is reported "
+        "(docs/reproducibility.md).\n\n"
     )
     sections = [*SECTIONS.items()]
     sections.insert(5, ("verify", VerifyConfig))

@@ -325,6 +325,7 @@ def select_sensors(
     problem: SearchProblem | Mapping | None = None,
     verify: int | Mapping | Any = None,
     nested: bool = False,
+    surrogates: int = 1,
     compute: ComputeConfig | Mapping | None = None,
     seed: int = 0,
     workbench: Workbench | None = None,
@@ -365,6 +366,11 @@ def select_sensors(
     nested : bool
         Also build the upgrade path of 1..k sensors, each step adding one site
         (:func:`placement.nested.nested_path`).
+    surrogates : int
+        Repeat the search on this many surrogates in all (1: the run's own only); the others
+        are trained with the seeds after ``seed`` and ``sensitivity`` says how often each
+        site is chosen or near-best across them
+        (:func:`placement.near_best.surrogate_sensitivity`).
     compute : ComputeConfig or mapping, optional
         Device, precision, threads, cache and progress bars.
     seed : int
@@ -377,7 +383,9 @@ def select_sensors(
     -------
     Selection
         ``sites``, ``score``, ``importances``/``ranking``, ``references``, ``cost``, ``seed``,
-        ``config`` (``config["run"]`` reruns it: :func:`run`), with ``verify`` ``verification``.
+        ``config`` (``config["run"]`` reruns it: :func:`run`), ``near_best`` (the placements
+        not shown worse than the chosen one, with the core and interchangeable sites), with
+        ``verify`` ``verification``, with ``surrogates > 1`` ``sensitivity``.
 
     Examples
     --------
@@ -391,6 +399,7 @@ def select_sensors(
         strategy=_strategy_section(strategy),
         verify=verify,
         nested=nested,
+        surrogates=surrogates,
         **sections,
     )
     return run(config, workbench=workbench)
@@ -459,11 +468,10 @@ def run(config: RunConfig | Mapping, *, workbench: Workbench | None = None) -> S
 
 
 def _run_threads(threads):
-    from contextlib import nullcontext
-
     from placement.compute import command_threads
 
-    return nullcontext() if threads is None else command_threads(threads)
+    # the API resolves threads as the CLI does: the same count for the same run file
+    return command_threads(threads)
 
 
 def _run(config: RunConfig, workbench: Workbench | None) -> Selection:
@@ -491,6 +499,9 @@ def _run(config: RunConfig, workbench: Workbench | None) -> Selection:
         progress=progress,
     )
     _score_references(sel, workbench.scorer, problem.references)
+    _near_best_into(sel, workbench.scorer)
+    if config.surrogates > 1:
+        _sensitivity_into(sel, workbench, config, the_pool, constraints)
     sel.config.update(
         {
             "main": workbench.config,
@@ -499,6 +510,7 @@ def _run(config: RunConfig, workbench: Workbench | None) -> Selection:
             "nested": config.nested,
             "run": config.to_dict(),
             "scores_note": SCORES_NOTES.get(config.scorer.kind),
+            "host": _host_record(config.compute, workbench.config.get("device", "cpu")),
         }
     )
     if workbench.training and not workbench.training.get("cached", False):
@@ -512,6 +524,49 @@ def _run(config: RunConfig, workbench: Workbench | None) -> Selection:
         _verify_into(sel, workbench, config.verify, constraints, progress)
     sel.cost["total_seconds"] = round(time.perf_counter() - start, 3)
     return sel
+
+
+def _near_best_into(sel: Selection, scorer: Scorer) -> None:
+    """The near-best placements, core and interchangeable sites (:mod:`placement.near_best`),
+    from the search's own scores; its time joins the cost."""
+    from placement.near_best import near_best
+
+    sel.near_best = near_best(sel, scorer)
+    sel.cost["near_best_seconds"] = sel.near_best["seconds"]
+
+
+def _sensitivity_into(sel: Selection, wb: Workbench, config: RunConfig, pool, constraints):
+    """The search repeated on ``config.surrogates - 1`` more surrogates
+    (:func:`placement.near_best.surrogate_sensitivity`); their trainings join the cost."""
+    from placement.near_best import surrogate_sensitivity
+
+    if wb.setup is None:
+        raise InputError("surrogates > 1 needs a workbench made by prepare() (it holds the setup)")
+    problem = config.problem
+    search = {
+        "pool": pool,
+        "constraints": constraints,
+        "budget": Budget(**problem.budget) if problem.budget else None,
+        "seed": problem.seed,
+    }
+    start = time.perf_counter()
+    sel.sensitivity = surrogate_sensitivity(
+        sel, wb.setup, wb.scorer.windows, config.strategy_instance, config.surrogates,
+        search=search, executor=config.compute.executor,
+    )  # fmt: skip
+    trained = sum(r["cached"] is False for r in sel.sensitivity["surrogates"])
+    sel.cost["trainings"] = sel.cost.get("trainings", 0) + trained
+    sel.cost["sensitivity_seconds"] = round(time.perf_counter() - start, 3)
+
+
+def _host_record(compute: ComputeConfig, device: str) -> dict[str, Any]:
+    """What the run computed on, beside its settings: the thread setting and the count it
+    resolved to, the CPU, torch's version and the device.  The same command, seed and run
+    file give the same sites and scores on a host with the same record
+    (docs/reproducibility.md)."""
+    from placement.compute import host_signature
+
+    return {**host_signature(device), "threads_setting": compute.threads or "auto"}
 
 
 def _problem_on_pool(problem: SearchProblem, full_pool, needed: frozenset[str]):
@@ -695,4 +750,5 @@ def _training_summary(info: Mapping[str, Any]) -> dict[str, Any]:
         "seconds": info.get("seconds"),
         "device": info.get("device"),
         "threads": info.get("threads"),
+        "key": info.get("key"),
     }

@@ -72,6 +72,8 @@ def run_config_from_args(args: argparse.Namespace):
         fields["problem.pool"] = args.pool
     if args.nested:
         fields["nested"] = True
+    if args.surrogates is not None:
+        fields["surrogates"] = args.surrogates
     if args.quiet:
         fields["compute.progress"] = False
     config = load_run(args.config, args.set or (), fields)
@@ -127,6 +129,20 @@ def _print_selection(sel, config) -> None:
     print(CONVENTIONS["per_window"].describe())
     if sel.config.get("scores_note"):
         print(sel.config["scores_note"])
+    if sel.near_best is not None:
+        from placement.near_best import near_best_summary
+
+        print()
+        print(near_best_summary(sel.near_best, sel.k))
+        searched = sel.near_best["chosen"]
+        if searched != list(sel.sites):
+            print(f"  (these compare with the search's choice, {', '.join(searched)}; the "
+                  f"verification then chose the sites above)")  # fmt: skip
+    if sel.sensitivity is not None:
+        from placement.near_best import sensitivity_summary
+
+        print()
+        print(sensitivity_summary(sel.sensitivity))
     if sel.verification is not None:
         from placement.verify import verification_table
 
@@ -144,6 +160,9 @@ def _print_selection(sel, config) -> None:
 
 def _write_figures(sel, out: Path, stem: str, arch: str) -> None:
     from placement.plotting import importance_bars
+
+    if sel.near_best is not None:
+        _near_best_figure(sel, out / f"{stem}-near-best.png", arch)
 
     if sel.nested is not None:
         from placement.plotting import nested_path_figure
@@ -167,6 +186,25 @@ def _write_figures(sel, out: Path, stem: str, arch: str) -> None:
         print(f"wrote {heat}")
     png = out / f"{stem}-importance.png"
     importance_bars(sel.importances, sel.sites, png, title=f"{sel.strategy} importance ({arch})")
+    print(f"wrote {png}")
+
+
+def _near_best_figure(sel, png: Path, arch: str) -> None:
+    from placement.near_best import describe_sites, site_shares
+    from placement.plotting import near_best_figure
+
+    nb, sens = sel.near_best, sel.sensitivity
+    if sens is None:
+        placements, what = nb["placements"], f"{len(nb['placements'])} near-best placements"
+    else:  # the placements near-best under any of the surrogates
+        placements = [p for r in sens["surrogates"] for p in r["placements"]]
+        what = f"near-best placements of {sens['n']} surrogates"
+    # the final answer first: "chosen" is what the user is given (verified, where it was)
+    parts = describe_sites([list(sel.sites), *placements], sel.pool)
+    near_best_figure(
+        site_shares(placements, sel.pool), parts["core"], parts["interchangeable"],
+        parts["alternatives"], png, title=f"{sel.strategy}, k={sel.k} ({arch}): {what}",
+    )  # fmt: skip
     print(f"wrote {png}")
 
 
@@ -214,6 +252,7 @@ def _refuse_unused_by_stability(config) -> None:
     unused = {
         "verify": config.verify is not None,
         "nested": config.nested,
+        "surrogates": config.surrogates != 1,
         "scorer": config.scorer != ScorerConfig(),
         "data.sensors": config.data.sensors is not None,
         "data.draws": config.data.draws != 1,
@@ -494,7 +533,32 @@ def _add_compute_options(p: argparse.ArgumentParser) -> None:
         "--threads",
         default=None,
         type=lambda text: int(text) if text.isdigit() else text,
-        help="torch CPU threads: a number, or auto (default: $IMUOPT_THREADS, else the free cores)",
+        help="torch CPU threads: a number; auto (default: $IMUOPT_THREADS, else every usable "
+        "core, so a run's answer does not depend on the machine's load); or free (the cores "
+        "free now: faster on a busy machine, but the surrogate then depends on the load)",
+    )
+
+
+def _add_follow_up_options(p: argparse.ArgumentParser) -> None:
+    """What a run does after its search: verify, the nested path, other surrogates."""
+    p.add_argument(
+        "--verify",
+        type=_int,
+        metavar="N",
+        help="verify by retraining: successive halving over the search's N best placements, "
+        "then the winner against dip6 and all sites on held-out subjects, with statistics",
+    )
+    p.add_argument(
+        "--nested",
+        action="store_true",
+        help="also build the upgrade path 1..k (each step adds one sensor)",
+    )
+    p.add_argument(
+        "--surrogates",
+        type=_int,
+        metavar="N",
+        help="repeat the search on N surrogates trained with different seeds and report how "
+        "often each site is chosen or near-best (default 1: the run's own)",
     )
 
 
@@ -550,18 +614,7 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
         help="score on real sensors: a profile (xsens, watch, phone_pocket, earbud) or "
         "'xsens,left_wrist=watch,...' per site (default: ideal signals)",
     )
-    p.add_argument(
-        "--verify",
-        type=_int,
-        metavar="N",
-        help="verify by retraining: successive halving over the search's N best placements, "
-        "then the winner against dip6 and all sites on held-out subjects, with statistics",
-    )
-    p.add_argument(
-        "--nested",
-        action="store_true",
-        help="also build the upgrade path 1..k (each step adds one sensor)",
-    )
+    _add_follow_up_options(p)
     p.add_argument("--seed", type=_int, help="seed of the whole run (default 0)")
     p.add_argument(
         "--precision", choices=["fp32", "bf16", "fp16"], help="fp32 (default); fp16 needs a GPU"
@@ -762,8 +815,8 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         if hasattr(args, "threads"):
-            # --threads, else $IMUOPT_THREADS, else the cores free now: torch's one thread per
-            # core spins against other processes on a busy machine
+            # one count for the whole command, resolved once: --threads, else $IMUOPT_THREADS,
+            # else every usable core (a fixed count: the answer must not follow the load)
             from placement.compute import command_threads
 
             with command_threads(args.threads):

@@ -2,9 +2,9 @@
 
 Every model, tensor and loop in the library takes a ``device``; this module turns what a user
 writes (``"auto"``, ``"cpu"``, ``"cuda:1"``, ``"mps"``) into a :class:`torch.device` or a clear
-error, chooses how many CPU threads torch may use on a shared machine, and opens the autocast
-context a ``precision`` option asks for.  It sits below the body layer so that synthesis, the
-surrogates and the scorers all share it.
+error, chooses how many CPU threads torch uses (a fixed count per machine unless asked to follow
+the load), and opens the autocast context a ``precision`` option asks for.  It sits below the
+body layer so that synthesis, the surrogates and the scorers all share it.
 """
 
 from __future__ import annotations
@@ -24,10 +24,12 @@ from placement.core.errors import InputError
 __all__ = [
     "PRECISIONS",
     "THREADS_ENV",
+    "THREAD_SETTINGS",
     "as_tensor",
     "autocast",
     "available_devices",
     "check_precision",
+    "check_threads",
     "command_threads",
     "free_cores",
     "host_signature",
@@ -38,7 +40,8 @@ __all__ = [
     "usable_cores",
 ]
 
-#: Environment variable fixing the number of torch CPU threads (an integer >= 1, or ``auto``).
+#: Environment variable fixing the number of torch CPU threads (an integer >= 1, ``auto`` or
+#: ``free``).
 THREADS_ENV = "IMUOPT_THREADS"
 #: Accepted ``precision`` values: full float32, or bf16 / fp16 autocast.
 PRECISIONS = ("fp32", "bf16", "fp16")
@@ -237,39 +240,63 @@ def host_signature(device: torch.device | str = "cpu") -> dict[str, Any]:
     return out
 
 
+#: ``threads`` settings besides a count: ``auto`` (every usable core, the same on every run)
+#: and ``free`` (the cores free right now: follows the machine's load).
+THREAD_SETTINGS = ("auto", "free")
+
+
 def resolve_threads(threads: int | str | None = "auto") -> int | None:
     """How many intra-op threads torch should use.
 
     Parameters
     ----------
-    threads : int, "auto" or None
+    threads : int, "auto", "free" or None
         An integer is used as given.  ``None`` leaves torch's own setting (returns ``None``).
-        ``"auto"``: ``$IMUOPT_THREADS`` when set, else the cores that are free now (at least 1,
-        at most the usable cores).  torch's default of one thread per core makes its OpenMP
-        workers spin against other processes on a busy machine, which is far slower than using
-        the cores that are actually free.
+        ``"auto"``: ``$IMUOPT_THREADS`` when set, else every core this process may use
+        (:func:`usable_cores`): a fixed count per machine, so the same command gives the same
+        result whatever else the machine is running.  ``"free"``: the cores free right now (at
+        least 1), which is faster on a busy machine (torch's OpenMP workers spin against other
+        processes) but makes a trained surrogate depend on the load: training on the CPU is not
+        bit-identical across thread counts (docs/reproducibility.md).
 
     Raises
     ------
     InputError
-        For a value (or ``$IMUOPT_THREADS``) that is not a positive integer or ``auto``.
+        For a value (or ``$IMUOPT_THREADS``) that is not a positive integer, ``auto`` or
+        ``free``.
     """
     if threads is None:
         return None
     source = "threads"
     if threads == "auto":
         env = os.environ.get(THREADS_ENV, "").strip()
-        if env and env.lower() != "auto":
-            threads, source = env, f"${THREADS_ENV}"
-        else:
-            return max(1, min(usable_cores(), int(free_cores() + 0.5)))
+        if not env or env.lower() == "auto":
+            return usable_cores()
+        threads, source = env.lower(), f"${THREADS_ENV}"
+    if threads == "free":
+        return max(1, min(usable_cores(), int(free_cores() + 0.5)))
+    return _count(threads, source)
+
+
+def _count(threads: Any, source: str = "threads") -> int:
     try:
         n = int(threads)
     except (TypeError, ValueError):
         n = 0
     if n < 1 or isinstance(threads, bool) or (isinstance(threads, float) and threads != n):
-        raise InputError(f"{source} must be a positive integer or 'auto'; got {threads!r}")
+        raise InputError(
+            f"{source} must be a positive integer, 'auto' (every usable core) or 'free' (the "
+            f"cores free now); got {threads!r}"
+        )
     return n
+
+
+def check_threads(threads: Any) -> None:
+    """Refuse a ``threads`` value that is not ``None``, a positive integer, ``auto`` or
+    ``free``, without reading the machine's load."""
+    if threads is None or threads in THREAD_SETTINGS:
+        return
+    _count(threads)
 
 
 @contextlib.contextmanager
@@ -288,19 +315,30 @@ def torch_threads(n: int | str | None) -> Iterator[None]:
         torch.set_num_threads(before)
 
 
+#: (setting, count) of each enclosing :func:`command_threads`, innermost last
+_COMMANDS: list[tuple[Any, int]] = []
+
+
 @contextlib.contextmanager
 def command_threads(threads: int | str | None = "auto") -> Iterator[int]:
     """One thread count for a whole command (training and scoring alike): ``threads`` or, for
-    ``None``/``"auto"``, :func:`resolve_threads`'s choice, set for torch and in
+    ``None``, ``"auto"`` (see :func:`resolve_threads`), resolved once, set for torch and in
     ``$IMUOPT_THREADS`` (so every training inside resolves ``"auto"`` to the same number);
-    both are restored afterwards."""
-    n = resolve_threads(threads or "auto")
+    both are restored afterwards.  Inside an enclosing command of the same setting its count
+    is kept: ``"free"`` reads the load once per command, not once per layer."""
+    setting = threads or "auto"
+    if _COMMANDS and _COMMANDS[-1][0] == setting:
+        n = _COMMANDS[-1][1]
+    else:
+        n = resolve_threads(setting)
     before = os.environ.get(THREADS_ENV)
     os.environ[THREADS_ENV] = str(n)
+    _COMMANDS.append((setting, n))
     try:
         with torch_threads(n):
             yield n
     finally:
+        _COMMANDS.pop()
         if before is None:
             os.environ.pop(THREADS_ENV, None)
         else:

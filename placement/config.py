@@ -675,9 +675,12 @@ class ComputeConfig:
         ``"cuda:1"``).
     precision : {"fp32", "bf16", "fp16"}
         Precision of training (autocast) and scoring; ``fp16`` needs a GPU.
-    threads : int or "auto", optional
-        torch CPU threads for the whole run (``None``: ``$IMUOPT_THREADS``, else the free
-        cores).
+    threads : int, "auto" or "free", optional
+        torch CPU threads for the whole run.  ``None`` or ``"auto"``: ``$IMUOPT_THREADS``, else
+        every usable core (the same count on every run, so the same result whatever the load);
+        ``"free"``: the cores free when the run starts (faster on a busy machine; the trained
+        surrogate then depends on the load).  The count used joins the surrogate's cache key
+        and is recorded in the selection (docs/reproducibility.md).
     cache_dir : str, optional
         Trained-model cache (``None``: ``$IMUOPT_CACHE`` or ``~/.cache/imuoptimize``; ``""``:
         none).
@@ -699,7 +702,7 @@ class ComputeConfig:
     executor: str = "local"
 
     def __post_init__(self) -> None:
-        from placement.compute import check_precision, resolve_device, resolve_threads
+        from placement.compute import check_precision, check_threads, resolve_device
         from placement.core.cache import resolve_cache_dir
 
         try:
@@ -713,7 +716,7 @@ class ComputeConfig:
             _reraise("compute.precision", exc)
         if self.threads is not None:
             try:
-                resolve_threads(self.threads)
+                check_threads(self.threads)
             except InputError as exc:
                 _reraise("compute.threads", exc)
         if self.cache_dir is not None:
@@ -805,6 +808,11 @@ class RunConfig:
         Verification by retraining (:mod:`placement.verify`); ``None``: none.
     nested : bool
         Also build the upgrade path 1..k (:func:`placement.nested.nested_path`).
+    surrogates : int
+        Surrogates the search is repeated on (1: only the run's own).  With N > 1, N - 1 more
+        are trained with the seeds after the run's, on the same windows, and each site's share
+        of the chosen and near-best placements over all N is reported
+        (:func:`placement.near_best.surrogate_sensitivity`).
     compute : ComputeConfig
     """
 
@@ -815,6 +823,7 @@ class RunConfig:
     strategy: Any = field(default_factory=StrategyConfig)
     verify: Any = None
     nested: bool = False
+    surrogates: int = 1
     compute: ComputeConfig = field(default_factory=ComputeConfig)
 
     def __post_init__(self) -> None:
@@ -830,6 +839,9 @@ class RunConfig:
         _set(self, "verify", _verify_section(self.verify, self.problem.references))
         if not isinstance(self.nested, bool):
             raise ConfigError("nested", f"must be true or false; got {self.nested!r}")
+        n = self.surrogates
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+            raise ConfigError("surrogates", f"must be an integer >= 1; got {n!r}")
         self._check_together()
 
     def _check_together(self) -> None:
@@ -860,6 +872,13 @@ class RunConfig:
                     f"pool {pool!r} takes vertices of an SMPL mesh: give the body model with "
                     f"--body smpl:PATH (data.body) and an AMASS dataset",
                 )
+        if self.surrogates > 1 and self.scorer.kind != "masked":
+            raise ConfigError(
+                "surrogates",
+                f"repeating the search on other surrogates needs the masked scorer (it scores "
+                f"with one trained surrogate); the {self.scorer.kind!r} scorer trains its own: "
+                f"use scorer.kind = 'masked' or surrogates = 1",
+            )
         if self.verify is not None and self.data.split[1] <= 0:
             raise ConfigError(
                 "data.split",

@@ -184,6 +184,47 @@ def importance_bars(
     return fig
 
 
+def near_best_figure(
+    shares: Mapping[str, float],
+    core: Sequence[str],
+    interchangeable: Sequence[str],
+    alternatives: Sequence[str],
+    path: str | Path | None = None,
+    *,
+    title: str = "Sites of the near-best placements",
+    ylabel: str = "share of near-best placements",
+):
+    """Each site's share of the near-best placements, sorted, coloured by its part: core
+    (in every near-best placement), interchangeable (chosen, but not in every one), an
+    alternative to those (in another near-best placement), or none."""
+    from matplotlib.patches import Patch
+
+    parts = [
+        ("core", core, "tab:blue"),
+        ("interchangeable (chosen)", interchangeable, "tab:orange"),
+        ("alternative", alternatives, "navajowhite"),
+    ]
+    colour_of = {s: colour for _, sites, colour in parts for s in sites}
+    items = sorted(shares.items(), key=lambda kv: (-kv[1], kv[0] not in colour_of))
+    items = [(s, v) for s, v in items if v > 0 or s in colour_of]
+    names = [s for s, _ in items]
+    fig = new_figure(figsize=(max(6, 0.35 * len(names) + 2), 3.6))
+    ax = fig.subplots()
+    ax.bar(range(len(names)), [v for _, v in items],
+           color=[colour_of.get(n, "tab:gray") for n in names])  # fmt: skip
+    ax.set_xticks(range(len(names)))
+    ax.set_xticklabels(names, rotation=70, ha="right", fontsize=8)
+    ax.set_ylim(0, 1.05)
+    ax.set_ylabel(ylabel, fontsize=8)
+    ax.set_title(title, fontsize=10)
+    handles = [Patch(color=c, label=label) for label, sites, c in parts if sites]
+    ax.legend(handles=handles, fontsize=7, loc="upper right")
+    fig.tight_layout()
+    if path is not None:
+        fig.savefig(path, dpi=110)
+    return fig
+
+
 def nested_path_figure(steps: Sequence[Mapping], objective: str, path: str | Path | None = None):
     """Error of the nested upgrade path against the best placement of each size, with the
     paired interval of the difference as error bars on the nested line."""

@@ -124,6 +124,8 @@ def resolved_toml(config: RunConfig) -> str:
     doc.add(tomlkit.nl())
     doc.add(tomlkit.comment("also build the upgrade path 1..k (each step adds one sensor)"))
     doc.add("nested", values["nested"])
+    doc.add(tomlkit.comment("surrogates the search is repeated on (seeds after the run's)"))
+    doc.add("surrogates", values["surrogates"])
     order = ["data", "surrogate", "scorer", "problem", "strategy", "verify", "compute"]
     for name in order:
         doc.add(tomlkit.nl())

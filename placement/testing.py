@@ -785,6 +785,29 @@ def check_scorer_deterministic(
         assert isinstance(a, registry.load("scorer", a.name))
 
 
+def check_scorer_window_errors(
+    scorer: str | type | Callable[[], Scorer], params: dict | None = None
+) -> None:
+    """Where a scorer gives per-window errors (:meth:`Scorer.window_errors`, which the
+    near-best analysis pairs), they are one finite value per labelled window, and their mean
+    is the objective it scores; ``None`` is allowed (the analysis then says so)."""
+    scorer = _scorer_factory(scorer, params)()
+    cands = _candidates(scorer)
+    scores = scorer.score(cands, metrics=(scorer.objective,))
+    errors = scorer.window_errors(cands)
+    if errors is None:
+        return
+    labels = scorer.window_sequences
+    assert labels is not None, "window_errors needs window_sequences to pair them"
+    for cand, err, score in zip(cands, errors, scores):
+        err = np.asarray(err, dtype=np.float64)
+        assert err.shape == (len(labels),), (err.shape, len(labels))
+        assert np.isfinite(err).all(), f"non-finite window errors for {cand.sites}"
+        assert math.isclose(float(err.mean()), score[scorer.objective], rel_tol=1e-9), (
+            f"window errors average {err.mean()}, the objective is {score[scorer.objective]}"
+        )
+
+
 def scorer_checks() -> list[Callable]:
     return [
         check_scorer_metrics,
@@ -792,6 +815,7 @@ def scorer_checks() -> list[Callable]:
         check_scorer_metric_subsets,
         check_scorer_refusals,
         check_scorer_deterministic,
+        check_scorer_window_errors,
     ]
 
 

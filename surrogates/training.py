@@ -21,6 +21,7 @@ from placement.body.sensor_profiles import check_sensor_spec, sensor_models
 from placement.compute import (
     autocast,
     check_precision,
+    check_threads,
     metric_dtype,
     resolve_device,
     resolve_threads,
@@ -67,10 +68,11 @@ class TrainConfig:
         in distribution for any candidate.  Each example keeps each site with a probability
         drawn uniformly from [0.1, 1], and at least one site.
     seed : int
-    threads : int, "auto" or None
+    threads : int, "auto", "free" or None
         torch intra-op threads while this training runs: ``"auto"`` (default) uses
-        ``$IMUOPT_THREADS`` or the cores free right now (:func:`placement.compute.resolve_threads`),
-        ``None`` leaves torch's setting; the caller's setting is restored afterwards.
+        ``$IMUOPT_THREADS`` or every usable core, ``"free"`` the cores free right now
+        (:func:`placement.compute.resolve_threads`), ``None`` leaves torch's setting; the
+        caller's setting is restored afterwards.  The count joins the cache key on the CPU.
     device : str
         ``"auto"`` (CUDA, then MPS, else CPU) or a torch device name.  The windows are copied
         to it once and stay there across epochs.  Its type joins the cache key when it is not
@@ -107,20 +109,24 @@ class TrainConfig:
             raise InputError(f"training lr must be a positive number; got {self.lr!r}")
         # a device this machine lacks, or one that cannot run the precision, is refused here
         check_precision(self.precision, resolve_device(self.device))
-        if self.threads not in (None, "auto"):
-            resolve_threads(self.threads)
+        check_threads(self.threads)
         if self.sensors is not None:
             check_sensor_spec(self.sensors)  # refused here, not mid-training
 
     def key_fields(self) -> dict[str, Any]:
-        """The fields that change what is trained (for cache keys): not ``threads``, the
-        device's type only when it is not the CPU, and ``precision`` and ``sensors`` only when
-        they are not the default (so keys made before they existed still match)."""
+        """The fields that change what is trained (for cache keys): the device's type only
+        when it is not the CPU, and ``precision`` and ``sensors`` only when they are not the
+        default (so keys made before they existed still match).  On the CPU ``threads`` is
+        the count the training will use (``"auto"`` and ``"free"`` resolved): a Transformer
+        trained on 1 thread differs from one trained on 2 in the last bits, so a surrogate
+        trained at one count is never served to a run at another."""
         d = asdict(self)
-        d["threads"] = None
         kind = resolve_device(d.pop("device")).type
         if kind != "cpu":
             d["device_type"] = kind
+            d["threads"] = None  # a GPU's result does not depend on the host's threads
+        else:
+            d["threads"] = resolve_threads(self.threads) or torch.get_num_threads()
         if d["precision"] == "fp32":
             del d["precision"]
         if d["sensors"] is None:

@@ -49,6 +49,11 @@ def test_select_end_to_end(tmp_path, capsys):
     assert saved["config"]["main"]["dataset_params"]["n_subjects"] == 4
     assert saved["config"]["main"]["device"] == "cpu"
     assert saved["config"]["surrogate_training"]["threads"] == 1  # --threads reached training
+    assert saved["config"]["host"]["threads_setting"] == 1 and saved["config"]["host"]["cpu"]
+    # one-shot ablation scores no other placement of k sites: said, not hidden
+    assert "near-best: the search scored no other placement of 4 sites" in out
+    assert saved["near_best"]["placements"] == [saved["sites"]]
+    assert f"{stem}-near-best.png" in files
     png = (tmp_path / f"{stem}-importance.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 5000
     # a second run loads the trained surrogate from the cache, though its windows are
@@ -68,6 +73,8 @@ def test_select_end_to_end(tmp_path, capsys):
             str(tmp_path / "cache"),
             "--set",
             "data.window_store=" + str(tmp_path / "frames"),
+            "--threads",  # the thread count is part of the cache key: a CPU training's bits
+            "1",  # depend on it
             *TINY,
         ]
     )

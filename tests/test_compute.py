@@ -72,18 +72,21 @@ def test_precision_checks():
         TrainConfig(precision="half")
 
 
-def test_train_config_refuses_a_missing_device_and_keys_ignore_the_device():
+def test_train_config_refuses_a_missing_device_and_keys_hold_the_cpu_threads():
     with pytest.raises(InputError, match="not available"):
         TrainConfig(device=MISSING)
     w = signal_dataset(n=12, t=12).windows(12, 12)
     m = build_surrogate("transformer", len(w.pool), **TINY_NET["transformer"])
-    keys = {
-        cache_key(m, w, w, TrainConfig(device=d, threads=t))
-        for d in ("cpu", "auto")
-        for t in (1, None)
-    }
-    assert len(keys) == 1  # where and with how many threads it trains is not the recipe
-    assert cache_key(m, w, w, TrainConfig(precision="bf16")) not in keys
+
+    def keys(threads):
+        return {cache_key(m, w, w, TrainConfig(device=d, threads=threads)) for d in ("cpu", "auto")}
+
+    # on this CPU-only machine "auto" is the CPU; torch's own setting (None) is its count
+    assert keys(1) != keys(2) and len(keys(1)) == 1
+    with compute.torch_threads(2):
+        assert keys(None) == keys(2) == keys("auto")  # $IMUOPT_THREADS=2 in the tests
+    # a CPU training's last bits depend on the thread count (docs/reproducibility.md)
+    assert cache_key(m, w, w, TrainConfig(precision="bf16")) not in keys(2)
 
 
 def test_every_scorer_and_the_api_take_device_cpu(tiny_dataset, cache_dir):
@@ -294,7 +297,7 @@ def test_precision_reaches_every_scorer_or_is_refused(transformer_workbench):
 
 def test_the_device_type_joins_training_cache_keys_only_off_the_cpu(monkeypatch):
     """A GPU-trained model is not the CPU's (other kernels, other last bits): the device type
-    is in the cache key off the CPU, and CPU keys are those made before it was."""
+    is in the cache key off the CPU, and the host's thread count only on the CPU."""
     from surrogates.training import TrainConfig
 
     cpu = TrainConfig(device="cpu").key_fields()
@@ -302,7 +305,8 @@ def test_the_device_type_joins_training_cache_keys_only_off_the_cpu(monkeypatch)
     monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
     monkeypatch.setattr(torch.cuda, "device_count", lambda: 1)
     gpu = TrainConfig(device="cuda").key_fields()
-    assert gpu.pop("device_type") == "cuda" and gpu == cpu
+    assert gpu.pop("device_type") == "cuda" and gpu == {**cpu, "threads": None}
+    assert cpu["threads"] == 2  # $IMUOPT_THREADS=2 in the tests
     assert TrainConfig(device="auto").key_fields()["device_type"] == "cuda"
 
 

@@ -80,6 +80,7 @@ BAD_FIELDS = [
     ("compute.progress", "loud", [], "compute.progress"),
     ("compute.executor", "spark://x", [], "compute.executor: unknown executor 'spark://x'"),
     ("nested", "yes", [], "nested"),
+    ("surrogates", "0", [], "surrogates: must be an integer >= 1"),
     # the common flags go the same way
     ("problem.k", None, ["--k", "0"], "problem.k"),
     ("data.sensors", None, ["--sensors", "fitbit"], "data.sensors"),
@@ -94,7 +95,7 @@ BAD_FIELDS = [
 def _every_field() -> set[str]:
     out = {f"{name}.{f.name}" for name, cls in SECTIONS.items() for f in fields(cls)}
     out |= {f"verify.{f.name}" for f in fields(VerifyConfig)}
-    return out | {"nested"}
+    return out | {"nested", "surrogates"}
 
 
 def test_the_table_covers_every_field_of_every_section():
@@ -141,7 +142,7 @@ def test_a_bad_field_from_the_api_names_its_path():
 
 def test_select_sensors_is_small_and_takes_no_kwargs():
     params = inspect.signature(api.select_sensors).parameters
-    assert len(params) <= 12
+    assert len(params) <= 13  # k, strategy, the sections, verify, nested, surrogates, seed...
     assert not any(p.kind is p.VAR_KEYWORD for p in params.values())
 
 

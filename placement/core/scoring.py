@@ -103,6 +103,8 @@ class Scorer(ABC):
         if unknown:
             raise InputError(f"required sites {unknown} are not in the scorer's pool")
         self.cost = Cost()
+        #: placements :meth:`window_errors` had to score again (their means were known)
+        self.window_rescores = 0
         self._cache: dict[frozenset[str], dict[str, float]] = {}
         self._complete: set[frozenset[str]] = set()  # cached with every metric
 
@@ -179,6 +181,19 @@ class Scorer(ABC):
         """Compute at least ``metrics`` (metric names or the objective) for distinct
         candidates; called instead of :meth:`_evaluate` when :attr:`partial_metrics`."""
         return self._evaluate(candidates)
+
+    def window_errors(self, candidates: Sequence[Candidate]) -> list[Any] | None:
+        """The objective per validation window, ``(N,)`` arrays whose mean is the objective,
+        one per candidate; ``None`` when this scorer has no per-window errors (the near-best
+        analysis, :mod:`placement.near_best`, then says so).  Windows are labelled by
+        :attr:`window_sequences`."""
+        return None
+
+    @property
+    def window_sequences(self) -> Any:
+        """The sequence (subject/activity) of each window :meth:`window_errors` covers,
+        shape (N,), or ``None``."""
+        return None
 
     def describe(self) -> dict[str, Any]:
         out: dict[str, Any] = {"name": self.name, "objective": self.objective}

@@ -50,6 +50,16 @@ class Selection:
         With ``select_sensors(verify=N)``: the successive-halving rungs, each verified
         placement's retrained test metrics with intervals, and the paired comparisons of the
         winner with the runner-up and the references (see :mod:`placement.verify`).
+    near_best : dict or None
+        The placements of ``k`` sites the search scored that are not shown worse than the
+        chosen one (paired intervals on the validation sequences), and the sites that are
+        ``core`` (in every near-best placement) and ``interchangeable`` (with their
+        ``alternatives``); ``tie`` says whether any runner-up is near-best (see
+        :mod:`placement.near_best`).  ``select_sensors`` fills it in.
+    sensitivity : dict or None
+        With ``select_sensors(surrogates=N)``: each site's share of the chosen and of the
+        near-best placements over N surrogates trained with different seeds (see
+        :func:`placement.near_best.surrogate_sensitivity`).
     nested : list of dict or None
         With ``select_sensors(nested=True)``: the upgrade path of 1..k sensors, each step
         adding one site, with each step's loss against the best placement of that size (see
@@ -72,6 +82,8 @@ class Selection:
     extra: dict[str, Any] = field(default_factory=dict)
     verification: dict[str, Any] | None = None
     nested: list[dict[str, Any]] | None = None
+    near_best: dict[str, Any] | None = None
+    sensitivity: dict[str, Any] | None = None
 
     @property
     def support_(self) -> tuple[str, ...]:

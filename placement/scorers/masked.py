@@ -75,6 +75,9 @@ class MaskedScorer(ModelScorer):
     """
 
     name = "masked"
+    #: how many candidates' per-window objectives are kept per placement size (the best
+    #: ones): the near-best analysis reads them instead of scoring its placements again
+    keep_window_errors = 32
     robust = frozenset({"cvar", "drop_mean", "drop_worst"})
     partial_metrics = True  # the local-rotation metrics need no forward kinematics
     #: share of windows CVaR averages over (the worst ones)
@@ -113,6 +116,8 @@ class MaskedScorer(ModelScorer):
         self._infer: PoseModel | None = None  # the model at the scorer's precision
         #: how the surrogate was obtained (set by :meth:`from_setup`)
         self.training: dict[str, Any] = {}
+        # members -> (objective, its (N,) per-window values), the best few evaluated
+        self._window_errors: dict[frozenset[str], tuple[float, np.ndarray]] = {}
 
     def __getstate__(self) -> dict[str, Any]:
         # what derives from the model and the windows is rebuilt where the scorer lands (a
@@ -276,8 +281,47 @@ class MaskedScorer(ModelScorer):
         return self._evaluate_some(candidates, None)
 
     def _evaluate_some(self, candidates, metrics):
-        rows = self.per_window(list(candidates), metrics)
-        return [{k: float(v.mean(dtype=np.float64)) for k, v in errors.items()} for errors in rows]
+        candidates = list(candidates)
+        rows = self.per_window(candidates, metrics)
+        out = [{k: float(v.mean(dtype=np.float64)) for k, v in errors.items()} for errors in rows]
+        for c, errors, means in zip(candidates, rows, out):
+            if self.objective in errors:
+                self._keep_window_errors(c.members, means[self.objective], errors[self.objective])
+        return out
+
+    def _keep_window_errors(self, members: frozenset[str], mean: float, errors: np.ndarray):
+        kept = self._window_errors
+        kept[members] = (mean, np.asarray(errors, dtype=np.float64))
+        same = [m for m in kept if len(m) == len(members)]
+        if len(same) > self.keep_window_errors:
+            del kept[max(same, key=lambda m: kept[m][0])]
+
+    def window_errors(self, candidates: Sequence[Candidate]) -> list[np.ndarray]:
+        """The objective per validation window (and draw), ``(N,)`` per candidate: the kept
+        values of the best candidates evaluated so far, the others scored now (their time
+        joins :attr:`cost`'s seconds; no evaluation is counted, as their means are known)."""
+        candidates = list(candidates)
+        missing = [c for c in candidates if c.members not in self._window_errors]
+        if missing:
+            start = time.perf_counter()
+            rows = self.per_window(missing, [self.objective])
+            self.cost.seconds += time.perf_counter() - start
+            self.window_rescores += len(missing)
+            fresh = {c.members: r[self.objective] for c, r in zip(missing, rows)}
+        else:
+            fresh = {}
+        return [
+            fresh[c.members] if c.members in fresh else self._window_errors[c.members][1]
+            for c in candidates
+        ]
+
+    def clear_cache(self) -> None:
+        super().clear_cache()
+        self._window_errors.clear()
+
+    @property
+    def window_sequences(self) -> np.ndarray:
+        return self.windows.sequences
 
     def subset(self, n_windows: int, seed: int = 0) -> MaskedScorer:
         """The same surrogate scored on a fixed, seeded subset of ``n_windows`` validation

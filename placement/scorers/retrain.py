@@ -220,14 +220,30 @@ class RetrainScorer(Scorer):
             "train": asdict(self.train_config),
         }
 
+    def job_threads(self, n_jobs: int | None = None) -> int | None:
+        """The torch threads each of this scorer's trainings uses: one on a cluster (a worker
+        per core), the cores split between ``n_jobs`` local workers, else ``None`` (the
+        command's count).  It depends on the settings alone, never on how many candidates
+        one batch holds, so a candidate's surrogate is the same however it was batched."""
+        from placement.executors import is_local
+
+        n_jobs = self.n_jobs if n_jobs is None else n_jobs
+        if not is_local(self.executor):
+            return 1
+        return max(1, usable_cores() // n_jobs) if n_jobs > 1 else None
+
     def key(self, candidate: Candidate) -> str:
+        threads = self.job_threads()
+        train = self.train_config
+        if threads is not None:
+            train = replace(train, threads=threads)
         payload = {
             "sites": list(candidate.sites),
             "data": self._data_key,
             "arch": self.arch,
             "size": self.size,
             "params": self.surrogate_params,
-            "train": self.train_config.key_fields(),
+            "train": train.key_fields(),
             "version": TRAINING_VERSION,
         }
         return content_hash(payload, 20)
@@ -342,8 +358,7 @@ class RetrainScorer(Scorer):
         n_jobs = max(self.n_jobs, len({config.device for _, config, _ in specs}))
         local = is_local(self.executor)
         parallel = n_jobs > 1 and len(specs) > 1
-        # a cluster's jobs train with one thread each (a worker per core)
-        threads = 1 if not local else max(1, usable_cores() // n_jobs) if parallel else None
+        threads = self.job_threads(n_jobs)
         common = (self.arch, self.size, self.surrogate_params)
         # every job gets the whole windows (sent or stored once, run_jobs) and takes its
         # candidate's sites where it runs
