@@ -34,6 +34,7 @@ from placement.config import (
 )
 from placement.core.errors import ConfigError
 from placement.core.io import content_hash
+from placement.core.sites import PRESETS
 from placement.data.windows import required_sites
 
 if sys.version_info >= (3, 11):
@@ -310,7 +311,29 @@ class BenchmarkConfig:
             raise ConfigError(field_, exc.problem) from None
         if isinstance(self.jobs, bool) or not isinstance(self.jobs, int) or self.jobs < 1:
             raise ConfigError("jobs", f"must be a positive integer; got {self.jobs!r}")
+        self._check_grid_values()
         self._check_required()
+
+    def _check_grid_values(self) -> None:
+        """The grid's own values, before any data is loaded or surrogate trained (what needs
+        a dataset's pool is checked by :func:`check_against_pool` once its data is loaded)."""
+        for name in ("k", "seeds", "validation_seeds"):
+            values, low = getattr(self, name), 1 if name == "k" else 0
+            if not isinstance(values, list) or not values:
+                raise ConfigError(name, f"must be a non-empty list of integers; got {values!r}")
+            bad = [v for v in values if isinstance(v, bool) or not isinstance(v, int) or v < low]
+            if bad:
+                raise ConfigError(name, f"must hold integers >= {low}; got {bad[0]!r}")
+        for ref in self.references:
+            if not isinstance(ref, str) or not _reference_form(ref):
+                raise ConfigError(
+                    "references",
+                    f"unknown reference {ref!r}; use 'all', 'random', 'random:N' or a named "
+                    f"preset ({', '.join(PRESETS)})",
+                )
+        for site, cost in self.site_cost.items():
+            if isinstance(cost, bool) or not isinstance(cost, (int, float)) or not cost >= 0:
+                raise ConfigError(f"site_cost.{site}", f"must be a number >= 0; got {cost!r}")
 
     def _check_required(self) -> None:
         # root-relative features are relative to the pelvis sensor: a placement without it
@@ -392,6 +415,34 @@ class BenchmarkConfig:
         if not d["required"]:
             d.pop("required")
         return content_hash(_plain(d), 12)
+
+
+def _reference_form(ref: str) -> bool:
+    if ref in ("all", "random") or ref in PRESETS:
+        return True
+    kind, _, count = ref.partition(":")
+    return kind == "random" and count.isdigit() and int(count) >= 1
+
+
+def check_against_pool(config: BenchmarkConfig, entry: Any, pool: Any) -> list[str]:
+    """What a dataset's pool decides: every k fits it and ``site_cost`` names its sites
+    (refused otherwise).  Called once the entry's data is loaded, before anything is trained
+    on it.  Returns notes for the named reference presets that are not made of its sites:
+    they are left out for this entry (another entry of the grid may hold them)."""
+    where = f"datasets[{config.datasets.index(entry)}] ({entry.name})"
+    too_big = [k for k in config.k if k > len(pool)]
+    if too_big:
+        raise ConfigError("k", f"{too_big[0]} is more than the {len(pool)} sites of {where}")
+    unknown = sorted(set(config.site_cost) - set(pool.names))
+    if unknown:
+        some = ", ".join(pool.names[:8])
+        raise ConfigError(f"site_cost.{unknown[0]}", f"is not a site of {where} ({some}, ...)")
+    named = pool.named_presets()
+    return [
+        f"reference {r!r} is not made of sites of {where}: left out for it"
+        for r in config.references
+        if r in PRESETS and r not in named
+    ]
 
 
 def strategy_name(strategy: Any) -> str:

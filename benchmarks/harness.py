@@ -40,7 +40,14 @@ from surrogates.evaluation import model_device, predict_batched
 from surrogates.model import build_surrogate
 from surrogates.training import TrainConfig, fit, train_surrogate
 
-from .config import BenchmarkConfig, DatasetEntry, build_strategy, load_config, strategy_name
+from .config import (
+    BenchmarkConfig,
+    DatasetEntry,
+    build_strategy,
+    check_against_pool,
+    load_config,
+    strategy_name,
+)
 from .stats import rank_correlations
 from .store import ResultStore, run_id
 
@@ -140,6 +147,8 @@ def run_benchmark(
     counts = {"done": 0, "skipped": 0}
     for ds in config.datasets:
         data, (train_w, val_w, test_w) = entry_windows(config, ds)
+        for note in check_against_pool(config, ds, data.pool):  # before anything trains on it
+            log(f"[{ds.name}] note: {note}")
         train_w, val_w, real_w = extra_and_real_windows(config, ds, train_w, val_w, log)
         if ds.data.sensors is not None:  # real sensors' readings to search and test on
             val_w = val_w.with_errors(ds.data.sensors, ds.data.draws, seed=0)

@@ -276,6 +276,10 @@ def _cmd_show(args: argparse.Namespace) -> int:
     from placement.data.generator import ALL_ACTIVITIES, generate_motion
     from placement.plotting import stick_figure_strip
 
+    if args.frames < 1:
+        raise InputError(f"--frames must be at least 1 (figures in the strip); got {args.frames}")
+    if not args.duration > 0:
+        raise InputError(f"--duration must be a positive number of seconds; got {args.duration}")
     if args.clip:
         from placement.data.deepmimic import deepmimic_motions
 
@@ -372,7 +376,7 @@ def _cmd_export(args: argparse.Namespace) -> int:
 
     bundle = load_bundle(args.bundle)
     suffix = {"onnx": ".onnx", "torchscript": ".pt"}[args.format]
-    out = Path(args.out) if args.out else Path(args.bundle) / f"model{suffix}"
+    out = Path(args.out) if args.out else bundle.folder / f"model{suffix}"
     done = export(bundle, args.format, out)
     print(
         f"wrote {done['path']} ({args.format}); largest difference from PyTorch on "
@@ -442,6 +446,10 @@ def _cmd_predict(args: argparse.Namespace) -> int:
     from placement.deploy.recording import Conventions, read_recording
 
     bundle, conv = load_bundle(args.bundle), Conventions.from_args(args)
+    if args.onnx:
+        from placement.deploy.export import check_onnx
+
+        check_onnx(args.onnx, bundle)  # another bundle's model, or no model, is refused
     cal = Calibration.load(args.calibration)
     rec = read_recording(args.recording, bundle.sites, bundle.fps, conv)
     out = _writable_folder(args.out)  # after the checks: a refused recording writes nothing

@@ -58,8 +58,16 @@ def check_executor(spec: Any) -> str:
         host, _, port = spec[len("dask://") :].rpartition(":")
         if not host or not port.isdigit():
             raise InputError(f"executor {spec!r}: give the scheduler as dask://HOST:PORT")
+        if not 0 < int(port) < 65536:
+            raise InputError(f"executor {spec!r}: port {port} is out of range (1 to 65535); "
+                             f"give the scheduler's port, 8786 by default")  # fmt: skip
         return spec
     if spec.startswith("submitit:") and len(spec) > len("submitit:"):
+        folder = Path(spec[len("submitit:") :]).expanduser()
+        above = next((p for p in (folder, *folder.parents) if p.exists()), None)
+        if above is not None and not above.is_dir():
+            raise InputError(f"executor {spec!r}: {str(above)!r} is a file; submitit needs "
+                             f"a folder for its jobs' files (one the cluster's nodes share)")
         return spec
     raise InputError(f"unknown executor {spec!r}; use {HELP}")
 

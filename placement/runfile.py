@@ -49,10 +49,17 @@ def read_run_file(path: str | Path) -> dict[str, Any]:
     except (json.JSONDecodeError, tomllib.TOMLDecodeError) as exc:
         raise ConfigError("--config", f"{p} cannot be read: {exc}") from None
     if isinstance(raw, Mapping) and "sites" in raw and "config" in raw:  # a selection
-        run = raw["config"].get("run")
-        if run is None:
+        config = raw["config"]
+        run = config.get("run") if isinstance(config, Mapping) else None
+        if run is None and isinstance(config, Mapping):
             raise ConfigError(
                 "--config", f"{p} is a selection from before run files; it records no run"
+            )
+        if not isinstance(run, Mapping):
+            raise ConfigError(
+                "--config",
+                f"{p} is not a selection imuoptimize wrote: its config (and config.run) must "
+                f"be tables of the run's sections; rerun from the selection's *-run.toml",
             )
         return _drop_none(run)
     if not isinstance(raw, Mapping):

@@ -313,6 +313,24 @@ BAD_INPUT = [
         {"SMPL_NEUTRAL.pkl": None, "amass_ok/CMU/01/01_01_poses.npz": None},
     ),
     ("--out is a file", ["--out", "{tmp}/taken"], "is a file, not a folder", {"taken": b"x"}),
+    (
+        "Dask port out of range",
+        ["--executor", "dask://127.0.0.1:99999"],
+        "port 99999 is out of range",
+        {},
+    ),
+    (
+        "submitit folder is a file",
+        ["--executor", "submitit:{tmp}/afile/jobs"],
+        "is a file; submitit needs a folder",
+        {"afile": b"x"},
+    ),
+    (
+        "a selection whose config is not a table",
+        ["--config", "{tmp}/sel.json"],
+        "is not a selection imuoptimize wrote",
+        {"sel.json": b'{"sites": ["pelvis"], "config": "oops"}'},
+    ),
     ("--cache-dir is a file", ["--cache-dir", "{tmp}/cachefile"], "is a file", {"cachefile": b"x"}),
 ]
 
@@ -335,6 +353,60 @@ def test_bad_input_is_one_clear_line_before_any_work(name, argv, fragment, files
     assert "Traceback" not in err
     # nothing was trained, and nothing already cached was touched
     assert sorted(p.name for p in cache.rglob("*")) == ["keep.txt"]
+
+
+GRID = """name = "bad"
+architectures = ["transformer"]
+strategies = ["ablation"]
+k = [2]
+references = ["all"]
+validation_seeds = [0]
+train = { epochs = 1, batch_size = 16 }
+[surrogate_params]
+transformer = { d_model = 16, layers = 1, heads = 2, ff = 32 }
+[[datasets]]
+name = "synthetic"
+source = "synthetic"
+params = { n_subjects = 4, trials = 1, duration = 2.0, activities = ["walk", "squat"] }
+"""
+
+#: (name, argv, fragment, files): the other commands' bad input, each refused in one line
+OTHER_BAD_INPUT = [
+    ("sheet of a calibration", ["sheet", "{tmp}/calibration.json", "--out", "{tmp}/s.html"],
+     "is not a selection (it lacks config)",
+     {"calibration.json": b'{"sites": ["pelvis"], "global_to_model": []}'}),
+    ("show no frames", ["show", "walk", "--frames", "0", "--out", "{tmp}/w.png"],
+     "--frames must be at least 1", {}),
+    ("show a negative duration", ["show", "walk", "--duration", "-1", "--out", "{tmp}/w.png"],
+     "--duration must be a positive number", {}),
+    ("grid k of 0", ["benchmark", "{tmp}/grid.toml", "--out", "{tmp}/res"], "k: must hold "
+     "integers >= 1", {"grid.toml": GRID.replace("k = [2]", "k = [0]").encode()}),
+    ("grid reference unknown", ["benchmark", "{tmp}/grid.toml", "--out", "{tmp}/res"],
+     "unknown reference 'nosuch_preset'",
+     {"grid.toml": GRID.replace('["all"]', '["nosuch_preset"]').encode()}),
+    ("grid site cost of an unknown site", ["benchmark", "{tmp}/grid.toml", "--out",
+     "{tmp}/res"], "site_cost.nosuch_site: is not a site of datasets[0]",
+     {"grid.toml": (GRID.replace("[surrogate_params]", "site_cost = { nosuch_site = 1.0 }\n"
+                                                       "[surrogate_params]")).encode()}),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    "name, argv, fragment, files", OTHER_BAD_INPUT, ids=[c[0] for c in OTHER_BAD_INPUT]
+)
+def test_the_other_commands_refuse_bad_input_in_one_line(name, argv, fragment, files, tmp_path,
+                                                         capsys):  # fmt: skip
+    for rel, data in files.items():
+        _garbage(tmp_path / rel, data)
+    argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
+    rc = main(argv)
+    err = capsys.readouterr().err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert rc == 2 and len(lines) == 1 and lines[0].startswith("imuopt: error: "), err
+    assert fragment in lines[0], lines[0]
+    # nothing trained or written but, for a grid, the record of what it was asked
+    made = sorted(str(p.relative_to(tmp_path)) for p in tmp_path.rglob("*") if p.is_file())
+    assert made in (sorted(files), sorted([*files, "res/config.json"])), made
 
 
 def test_imuopt_cache_env_pointing_at_a_file(tmp_path, monkeypatch, capsys):

@@ -151,6 +151,83 @@ def test_deployment_commands_refuse_bad_input_in_one_line(argv, fragment, tmp_pa
     assert count_loads == []
 
 
+def _damage(bundle_dir, tmp_path, onnx_path, case: str) -> tuple[list[str], str]:
+    """A copy of the bundle damaged as ``case`` says, and the command that must refuse it."""
+    import shutil
+
+    b = tmp_path / "bundle"
+    shutil.copytree(bundle_dir, b)
+    meta = json.loads((b / "bundle.json").read_text())
+    predict = ["predict", str(b), str(tmp_path / "rec.csv"), "--calibration",
+               str(tmp_path / "cal.json"), "--out", str(tmp_path / "pred")]  # fmt: skip
+    if case == "no model":
+        del meta["model"]
+    elif case == "fps 0":
+        meta["fps"] = 0
+    elif case == "another bundle's data":
+        meta["data_fingerprint"] = "0123456789ab"
+    (b / "bundle.json").write_text(json.dumps(meta))
+    if case == "truncated weights":
+        data = (b / "weights.pt").read_bytes()
+        (b / "weights.pt").write_bytes(data[: len(data) // 2])
+    elif case == "other weights":
+        torch.save({"w": torch.zeros(3)}, b / "weights.pt")
+    elif case == "truncated check":
+        data = (b / "check.npz").read_bytes()
+        (b / "check.npz").write_bytes(data[: len(data) // 2])
+    elif case == "not onnx":
+        (tmp_path / "model.onnx").write_text("not a model")
+        return [*predict, "--onnx", str(tmp_path / "model.onnx")], "is not an ONNX model"
+    elif case == "missing onnx":
+        return [*predict, "--onnx", str(tmp_path / "none.onnx")], "no such file"
+    elif case == "another bundle's data":
+        return [*predict, "--onnx", str(onnx_path)], "was exported from another bundle"
+    elif case in ("calibration NaN", "calibration shape"):
+        n = len(meta["sites"])
+        cal = {"sites": meta["sites"], "global_to_model": np.eye(3).tolist(),
+               "sensor_to_segment": np.tile(np.eye(3), (n, 1, 1)).tolist(),
+               "acc_offset": np.zeros((n, 3)).tolist()}  # fmt: skip
+        if case == "calibration NaN":
+            cal["global_to_model"][1][1] = float("nan")
+            fragment = "global_to_model holds NaN"
+        else:
+            cal["acc_offset"] = cal["acc_offset"][:-1]
+            fragment = f"acc_offset has shape ({n - 1}, 3); it must be ({n}, 3)"
+        (tmp_path / "cal.json").write_text(json.dumps(cal))
+        return predict, fragment
+    elif case == "export over weights":
+        return ["export", str(b), "--out", str(b / "weights.pt")], "one of the bundle's own"
+    elif case == "export under a file":
+        (tmp_path / "afile").write_text("x")
+        return ["export", str(b), "--out", str(tmp_path / "afile" / "m.onnx")], "is a file"
+    fragment = {
+        "no model": "model is missing",
+        "fps 0": "fps has an invalid value 0",
+        "truncated weights": "weights.pt is missing or damaged",
+        "other weights": "does not fit the network",
+        "truncated check": "check.npz is damaged",
+    }[case]
+    return ["export", str(b), "--format", "torchscript"], fragment
+
+
+@pytest.mark.parametrize(
+    "case",
+    ["no model", "fps 0", "truncated weights", "other weights", "truncated check", "not onnx",
+     "missing onnx", "another bundle's data", "export over weights", "export under a file",
+     "calibration NaN", "calibration shape"],
+)  # fmt: skip
+def test_a_damaged_or_mismatched_bundle_is_refused_and_nothing_changes(
+    bundle_dir, onnx_export, tmp_path, capsys, case
+):
+    argv, fragment = _damage(bundle_dir, tmp_path, onnx_export["path"], case)
+    before = {p: p.read_bytes() for p in tmp_path.rglob("*") if p.is_file()}
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("imuopt: error: ") and fragment in err and "\n" not in err, err
+    after = {p: p.read_bytes() for p in tmp_path.rglob("*") if p.is_file()}
+    assert after == before  # every file as it was; nothing new written
+
+
 def test_the_deploy_howto_runs_an_exported_model(bundle_dir, onnx_export, tmp_path, monkeypatch):
     import shutil
     from pathlib import Path

@@ -195,6 +195,10 @@ def _edit(rows: list[list[str]], mistake: str) -> list[list[str]]:
         rows[30][2] = str(float(rows[30][2]) * 1.2)
     elif mistake == "sensors":
         rows = [r for r in rows if r[1] != "right_knee"]
+    elif mistake == "nan":
+        rows[30][2] = "nan"
+    elif mistake == "one sample":
+        rows = [r for i, r in enumerate(rows) if r[1] != "head" or i < len(SITES)]
     return rows
 
 
@@ -205,6 +209,8 @@ def _edit(rows: list[list[str]], mistake: str) -> list[list[str]]:
         ("gap", "has a 0.5"),
         ("quaternion", "quaternions are not unit length"),
         ("sensors", "do not match the bundle's sites: missing ['right_knee']"),
+        ("nan", "quaternion at sample 5 (t = 0.083 s) is NaN or infinite"),
+        ("one sample", "sensor head has 1 sample(s)"),
     ],
 )
 def test_a_damaged_recording_is_refused_naming_what_is_wrong(session, mistake, fragment,
@@ -229,6 +235,39 @@ def test_a_calibration_in_which_the_subject_moved_is_refused(session, tmp_path, 
     out = tmp_path / "refused.json"
     _refused(["calibrate", str(session["dir"]), str(path), "--out", str(out), *CONV], out,
              "moved during the T-pose", capsys)  # fmt: skip
+
+
+@pytest.mark.parametrize("rate", [25.0, 10_000.0])
+def test_a_recording_reads_the_same_at_any_rate(session, rate, tmp_path):
+    """The checks measure rest, gaps and windows in seconds: a motion recorded at 25 Hz or at
+    10 kHz (the same motion, resampled) passes them as it does at 60 Hz."""
+    from scipy.spatial.transform import Slerp
+
+    from placement.deploy.recording import Conventions, read_recording
+
+    samples = _samples(session["tmp"] / "punch.csv")
+    t0 = samples["pelvis"]["time"]
+    grid = np.arange(t0[0], t0[-1], 1.0 / rate)
+    quat, acc = [], []
+    for name in SITES:
+        s = samples[name]
+        quat.append(Slerp(s["time"], Rotation.from_quat(s["quat"]))(grid).as_quat())
+        acc.append(np.stack([np.interp(grid, s["time"], s["acc"][:, k]) for k in range(3)], -1))
+    path = tmp_path / "resampled.npz"
+    np.savez(path, time=grid, sensors=np.array(SITES), quat=np.stack(quat, 1),
+             acc=np.stack(acc, 1))  # fmt: skip
+    conv = Conventions("xyzw", "g", "sensor", "included", "z")
+    rec = read_recording(path, tuple(SITES), 60.0, conv)
+    ref = read_recording(session["tmp"] / "punch.csv", tuple(SITES), 60.0, conv)
+    n = min(len(rec.orientation), len(ref.orientation)) - 2
+    turned = Rotation.from_matrix(rec.orientation[1:n].reshape(-1, 3, 3)).inv() * \
+        Rotation.from_matrix(ref.orientation[1:n].reshape(-1, 3, 3))
+    degrees = np.degrees(turned.magnitude())
+    if rate > 60:  # the same motion, finer: the same rotations
+        assert degrees.max() < 0.5
+    else:  # a punch at 25 Hz loses its fastest detail, not its shape
+        assert np.median(degrees) < 1.5
+    assert any("resampled to 60 Hz" in note for note in rec.notes)
 
 
 def _samples(path):

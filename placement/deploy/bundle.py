@@ -28,6 +28,7 @@ from placement.core.sites import JOINT_NAMES, SitePool
 #: the bundle layout this version writes; a larger one on disk is refused
 FORMAT_VERSION = 1
 META, WEIGHTS, CHECK = "bundle.json", "weights.pt", "check.npz"
+BUNDLE_FILES = (META, WEIGHTS, CHECK)
 #: test windows kept in the bundle, to check an export against PyTorch
 CHECK_WINDOWS = 8
 #: the deployment model's training, unless given: longer than a search surrogate's.  From
@@ -92,6 +93,8 @@ class Bundle:
         Hash of the training windows (another dataset gives another fingerprint).
     check : ndarray, shape (N, T, S*12)
         A few test windows' features, to check an export against this model.
+    folder : Path, optional
+        Where :func:`load_bundle` read it from (not saved): writers refuse its files.
     """
 
     model: Any
@@ -108,12 +111,14 @@ class Bundle:
     data_fingerprint: str = ""
     check: np.ndarray | None = None
     format_version: int = FORMAT_VERSION
+    folder: Path | None = None
 
     def metadata(self) -> dict[str, Any]:
         """Everything but the weights and check windows, as plain JSON values."""
         import placement
 
-        d = {k: v for k, v in asdict(self).items() if k not in ("model", "check")}
+        skip = ("model", "check", "folder")
+        d = {k: v for k, v in asdict(self).items() if k not in skip}
         d["model"] = self.model.config
         d["imuoptimize"] = placement.__version__
         return json.loads(json.dumps(d, default=str))
@@ -173,20 +178,99 @@ def load_bundle(path: str | Path, device: str = "cpu") -> Bundle:
             f"imuoptimize reads (it was written by imuoptimize {meta.get('imuoptimize')}): "
             f"upgrade imuoptimize to load it"
         )
+    _check_metadata(meta, meta_path)
     config = dict(meta.pop("model"))
-    model = registry.load("surrogate", config.pop("arch"))(**config)
+    arch = config.pop("arch")
     try:
-        model.load_state_dict(torch.load(folder / WEIGHTS, weights_only=True, map_location="cpu"))
-    except (FileNotFoundError, RuntimeError, EOFError) as exc:
-        raise InputError(f"{folder / WEIGHTS} is missing or damaged ({exc})") from None
+        model = registry.load("surrogate", arch)(**config)
+    except TypeError as exc:
+        raise InputError(f"{meta_path}: model does not describe a {arch} network ({exc}); "
+                         f"retrain the bundle with `imuopt train`") from None  # fmt: skip
+    try:
+        state = torch.load(folder / WEIGHTS, weights_only=True, map_location="cpu")
+    except Exception as exc:  # a truncated zip, a stray pickle: torch raises several kinds
+        raise InputError(
+            f"{folder / WEIGHTS} is missing or damaged ({type(exc).__name__}: "
+            f"{str(exc).splitlines()[0] if str(exc) else 'unreadable'}); retrain the bundle "
+            f"with `imuopt train`"
+        ) from None
+    try:
+        model.load_state_dict(state)
+    except (RuntimeError, TypeError, AttributeError):
+        raise InputError(
+            f"{folder / WEIGHTS} does not fit the network {meta_path.name} describes (weights "
+            f"of another bundle?); keep each bundle's files together, or retrain it"
+        ) from None
     model.to(resolve_device(device)).eval()
-    check = None
-    if (folder / CHECK).is_file():
-        with np.load(folder / CHECK, allow_pickle=False) as f:
-            check = f["x"]
     meta.pop("imuoptimize", None)
     meta["sites"] = tuple(meta["sites"])
-    return Bundle(model=model, check=check, **meta)
+    return Bundle(model=model, check=_load_check(folder / CHECK), folder=folder, **meta)
+
+
+#: bundle.json's fields: their JSON types, and a test of the value where one applies
+_FIELDS: dict[str, tuple[type | tuple[type, ...], Any]] = {
+    "model": (dict, lambda v: isinstance(v.get("arch"), str)),
+    "sites": (list, lambda v: v and all(isinstance(s, str) for s in v)),
+    "mounting": (list, None),
+    "normalization": (str, lambda v: v in ("global", "root_relative")),
+    "fps": ((int, float), lambda v: np.isfinite(v) and v > 0),
+    "window": (int, lambda v: v >= 1),
+    "convention": (str, None),
+    "test": (dict, None),
+    "run": (dict, None),
+    "train": (dict, None),
+}
+_OPTIONAL = ("history", "data_fingerprint", "format_version", "imuoptimize")
+
+
+def _check_metadata(meta: dict[str, Any], path: Path) -> None:
+    """Refuse a bundle.json whose fields are missing, of the wrong type or out of range,
+    naming the field, before any of them is used."""
+    def bad(name: str, problem: str) -> InputError:
+        return InputError(
+            f"{path}: {name} {problem}; the file is damaged or was edited by hand: retrain "
+            f"the bundle with `imuopt train`"
+        )
+
+    for name, (kind, valid) in _FIELDS.items():
+        if name not in meta:
+            raise bad(name, "is missing")
+        value = meta[name]
+        if isinstance(value, bool) or not isinstance(value, kind):
+            raise bad(name, f"must be {_kind_name(kind)}; it is {value!r}")
+        if valid is not None and not valid(value):
+            raise bad(name, f"has an invalid value {value!r}")
+    if len(meta["mounting"]) != len(meta["sites"]):
+        raise bad("mounting", f"lists {len(meta['mounting'])} sensors for "
+                              f"{len(meta['sites'])} sites")  # fmt: skip
+    unknown = sorted(set(meta) - set(_FIELDS) - set(_OPTIONAL))
+    if unknown:
+        raise bad(f"fields {unknown}", "are not bundle fields")
+
+
+def _kind_name(kind) -> str:
+    names = {dict: "a table", list: "a list", str: "a string", int: "an integer"}
+    if isinstance(kind, tuple):
+        return "a number"
+    return names.get(kind, kind.__name__)
+
+
+def _load_check(path: Path) -> np.ndarray | None:
+    """The bundle's check windows, or ``None`` where it keeps none."""
+    if not path.is_file():
+        return None
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            check = f["x"]
+    except Exception as exc:  # truncated zip, no "x", an object array
+        raise InputError(
+            f"{path} is damaged ({type(exc).__name__}); delete it to load the bundle without "
+            f"export checks, or retrain the bundle"
+        ) from None
+    if check.ndim != 3 or not np.isfinite(check).all():
+        raise InputError(f"{path} holds no (N, T, features) finite windows; delete it or "
+                         f"retrain the bundle")  # fmt: skip
+    return check
 
 
 def _test_summary(model, test, subjects) -> dict[str, Any]:

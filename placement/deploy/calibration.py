@@ -99,13 +99,42 @@ class Calibration:
 
     @classmethod
     def load(cls, path: str | Path) -> Calibration:
+        """A calibration written by :meth:`save`, its fields checked: the sites, a finite
+        rotation (3, 3), one finite rotation (3, 3) and offset (3,) per site, a known pose."""
         p = Path(path)
         if not p.is_file():
             raise InputError(f"no calibration at {str(p)!r}: `imuopt calibrate` writes one")
         try:
-            return cls(**json.loads(p.read_text()))
+            cal = cls(**json.loads(p.read_text()))
         except (json.JSONDecodeError, TypeError) as exc:
             raise InputError(f"{p} is not a calibration ({exc})") from None
+        cal._check(p)
+        return cal
+
+    def _check(self, p: Path) -> None:
+        def bad(field: str, problem: str) -> InputError:
+            return InputError(f"{p}: {field} {problem}; calibrate again with `imuopt calibrate`")
+
+        if not isinstance(self.sites, list) or not all(isinstance(s, str) for s in self.sites):
+            raise bad("sites", "must be a list of site names")
+        n = len(self.sites)
+        for field, shape in (("global_to_model", (3, 3)), ("sensor_to_segment", (n, 3, 3)),
+                             ("acc_offset", (n, 3))):  # fmt: skip
+            try:
+                value = np.asarray(getattr(self, field), dtype=np.float64)
+            except (TypeError, ValueError):
+                raise bad(field, "must be a nested list of numbers") from None
+            if value.shape != shape:
+                raise bad(field, f"has shape {value.shape}; it must be {shape} for {n} sites")
+            if not np.isfinite(value).all():
+                raise bad(field, "holds NaN or infinite values")
+            if field != "acc_offset":
+                rot = value.reshape(-1, 3, 3)
+                eye = np.einsum("sij,skj->sik", rot, rot)
+                if np.abs(eye - np.eye(3)).max() > 1e-4 or (np.linalg.det(rot) < 0).any():
+                    raise bad(field, "is not a rotation (or one per site)")
+        if self.pose not in POSES:
+            raise bad("pose", f"{self.pose!r} is not a calibration pose ({', '.join(POSES)})")
 
 
 def held_still(rec: Recording, what: str) -> None:

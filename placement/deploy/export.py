@@ -21,8 +21,9 @@ import numpy as np
 import torch
 
 from placement.core.errors import InputError
+from placement.core.io import atomic_write
 from placement.core.optional import require
-from placement.deploy.bundle import Bundle
+from placement.deploy.bundle import BUNDLE_FILES, Bundle
 
 FORMATS = ("onnx", "torchscript")
 OPSET = 18
@@ -51,20 +52,48 @@ def export(bundle: Bundle, fmt: str, out: str | Path) -> dict[str, Any]:
         raise InputError(f"unknown export format {fmt!r}; use one of {', '.join(FORMATS)}")
     if bundle.check is None or len(bundle.check) == 0:
         raise InputError("this bundle keeps no check windows; retrain it with `imuopt train`")
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
+    out = check_target(bundle, out)
     model = bundle.model.cpu().eval()
     x = torch.as_tensor(bundle.check)
     with torch.no_grad():
         reference = model(x).numpy()
-    got = _onnx(bundle, model, x, out) if fmt == "onnx" else _torchscript(model, x, out)
-    diff = float(np.abs(got - reference).max())
-    if not diff <= TOLERANCE:
-        raise InputError(
-            f"the {fmt} export differs from PyTorch by {diff:.2g} (> {TOLERANCE:g}) on the "
-            f"bundle's check windows; it was written to {out} but should not be used"
-        )
-    return {"path": str(out), "format": fmt, "max_abs_diff": diff, "windows": len(x)}
+    found: dict[str, float] = {}
+
+    def write_and_check(tmp: Path) -> None:
+        # written beside `out` and renamed over it only once it matches PyTorch: a failed
+        # export leaves whatever was at `out` as it was
+        got = _onnx(bundle, model, x, tmp) if fmt == "onnx" else _torchscript(model, x, tmp)
+        found["diff"] = diff = float(np.abs(got - reference).max())
+        if not diff <= TOLERANCE:
+            raise InputError(
+                f"the {fmt} export differs from PyTorch by {diff:.2g} (> {TOLERANCE:g}) on the "
+                f"bundle's check windows; nothing was written to {out}"
+            )
+
+    atomic_write(out, write_and_check)
+    return {"path": str(out), "format": fmt, "max_abs_diff": found["diff"], "windows": len(x)}
+
+
+def check_target(bundle: Bundle, out: str | Path) -> Path:
+    """``out`` as a path an export may write: not a folder, not under a file, and never one
+    of the bundle's own files (an export must not replace its input)."""
+    out = Path(out)
+    if out.is_dir():
+        raise InputError(f"--out {str(out)!r} is a folder; name the exported file in it")
+    parent = next((p for p in out.parents if p.exists()), None)
+    if parent is not None and not parent.is_dir():
+        raise InputError(f"--out {str(out)!r} lies under {str(parent)!r}, which is a file; "
+                         f"choose a path in a folder")  # fmt: skip
+    folder = bundle.folder
+    if folder is not None:
+        own = {(Path(folder) / name).resolve() for name in BUNDLE_FILES}
+        if out.resolve() in own:
+            raise InputError(
+                f"--out {str(out)!r} is one of the bundle's own files; an export never "
+                f"replaces its input: choose another name (default: model.onnx or model.pt in "
+                f"the bundle)"
+            )
+    return out
 
 
 def _require(module: str):
@@ -131,6 +160,35 @@ def _torchscript(model, x: torch.Tensor, out: Path) -> np.ndarray:
         traced.save(str(out))
         loaded = torch.jit.load(str(out))
         return loaded(x).numpy()
+
+
+def check_onnx(path: str | Path, bundle: Bundle) -> Path:
+    """Refuse an ``--onnx`` file that is missing, is not an ONNX model, or was exported from
+    another bundle (other sites or other training data than ``bundle``'s)."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"--onnx {str(path)!r}: no such file; `imuopt export BUNDLE --format "
+                         f"onnx` writes one")  # fmt: skip
+    try:
+        props = onnx_metadata(path)
+    except InputError:
+        raise
+    except Exception:  # protobuf's DecodeError and kin: not a model
+        raise InputError(f"--onnx {str(path)!r} is not an ONNX model (it does not parse); "
+                         f"export one with `imuopt export BUNDLE --format onnx`") from None
+    sites = props.get("imuoptimize.sites", "").split(",")
+    try:
+        fingerprint = json.loads(props.get("imuoptimize.bundle", "{}")).get("data_fingerprint")
+    except json.JSONDecodeError:
+        fingerprint = None
+    if sites != list(bundle.sites) or fingerprint != bundle.data_fingerprint:
+        raise InputError(
+            f"--onnx {str(path)!r} was exported from another bundle (sites "
+            f"{','.join(sites) or 'not recorded'}, data {fingerprint or 'not recorded'}) than "
+            f"{bundle.folder or 'this bundle'} (sites {','.join(bundle.sites)}, data "
+            f"{bundle.data_fingerprint}); export this bundle with `imuopt export`"
+        )
+    return path
 
 
 def onnx_metadata(path: str | Path) -> dict[str, str]:

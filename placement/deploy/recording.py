@@ -30,6 +30,8 @@ from placement.core.errors import InputError
 
 #: largest gap in a sensor's samples that is interpolated (longer: refused), s
 MAX_GAP_S = 0.25
+#: the span the conventions check takes as a sensor's rest, seconds (whatever its rate)
+REST_S = 0.5
 
 
 #: each convention's choices (the first is the default) and its command-line help
@@ -163,7 +165,24 @@ def check_samples(samples: dict, sites: tuple[str, ...], conv: Conventions, path
     for name in sites:
         s = samples[name]
         t, q = s["time"], s["quat"]
-        if len(t) < 2 or not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
+        if len(t) < 2:
+            raise InputError(
+                f"{path}: sensor {name} has {len(t)} sample(s); a recording needs at least "
+                f"two (a calibration pose, a few seconds): record it again"
+            )
+        if not np.all(np.isfinite(t)):
+            i = int(np.argmax(~np.isfinite(t)))
+            raise InputError(f"{path}: sensor {name}'s timestamp at sample {i} is {t[i]}; "
+                             f"fix or drop that sample")  # fmt: skip
+        for what, values in (("quaternion", q), ("acceleration", s["acc"])):
+            bad = ~np.isfinite(values).all(axis=-1)
+            if bad.any():
+                i = int(np.argmax(bad))
+                raise InputError(
+                    f"{path}: sensor {name}'s {what} at sample {i} (t = {t[i]:.3f} s) is "
+                    f"NaN or infinite; fix or drop that sample"
+                )
+        if np.any(np.diff(t) <= 0):
             back = int(np.argmax(np.diff(t) <= 0)) if len(t) > 1 else 0
             raise InputError(
                 f"{path}: sensor {name}'s clock does not increase (at sample {back}, t = "
@@ -182,8 +201,6 @@ def check_samples(samples: dict, sites: tuple[str, ...], conv: Conventions, path
                 f"{path}: sensor {name}'s quaternions are not unit length (|q| from "
                 f"{norms.min():.3f} to {norms.max():.3f}); check the q0..q3 columns"
             )
-        if not np.all(np.isfinite(s["acc"])):
-            raise InputError(f"{path}: sensor {name} has non-finite accelerations")
 
 
 def check_conventions(samples: dict, sites, conv: Conventions, path: Any) -> None:
@@ -193,7 +210,7 @@ def check_conventions(samples: dict, sites, conv: Conventions, path: Any) -> Non
         s = samples[name]
         acc = s["acc"] * (GRAVITY if conv.acc_units == "g" else 1.0)
         mag = np.linalg.norm(acc, axis=-1)
-        calm = _stillest(mag)
+        calm = _stillest(mag, s["time"])
         rest = float(np.median(mag[calm]))
         if np.std(mag[calm]) > 0.05 * max(rest, 1e-9):
             continue  # no second of rest in this sensor's recording: nothing to judge by
@@ -241,9 +258,11 @@ def _check_up(name, quat, acc, conv: Conventions, path) -> None:
     )
 
 
-def _stillest(mag: np.ndarray, n: int = 30) -> np.ndarray:
-    """Indices of the calmest run of ``n`` samples (least acceleration change)."""
-    n = min(n, len(mag))
+def _stillest(mag: np.ndarray, time: np.ndarray, seconds: float = REST_S) -> np.ndarray:
+    """Indices of the calmest ``seconds`` of samples (least acceleration change): as many
+    samples as that span holds at the sensor's rate, so 0.5 s at 60 Hz and at 10 kHz alike."""
+    rate = 1.0 / float(np.median(np.diff(time)))
+    n = min(max(2, int(round(seconds * rate))), len(mag))
     change = np.convolve(np.abs(np.diff(mag, prepend=mag[0])), np.ones(n), "valid")
     start = int(np.argmin(change))
     return np.arange(start, start + n)

@@ -37,6 +37,10 @@ STEPS = (
 )
 
 
+#: what every selection JSON holds (a calibration file, say, has sites but no config)
+SELECTION_KEYS = ("sites", "config")
+
+
 def sheet_sites(source: str | Path) -> tuple[SitePool, list[str], str, dict[str, str]]:
     """``(pool, sites, title, profile per site)`` of a bundle folder or a selection JSON."""
     from placement.body.pools import known_sites, pool_from_spec
@@ -51,10 +55,18 @@ def sheet_sites(source: str | Path) -> tuple[SitePool, list[str], str, dict[str,
         pool, sites, run = site_pool(bundle), list(bundle.sites), bundle.run
         title = f"bundle {path.resolve().name if path.is_dir() else path.parent.name}"
     elif path.suffix == ".json" and path.is_file():
-        raw = json.loads(path.read_text())
-        if "sites" not in raw:
-            raise InputError(f"{path} is not a selection (it has no sites)")
-        sites, run = list(raw["sites"]), (raw.get("config") or {}).get("run") or {}
+        try:
+            raw = json.loads(path.read_text())
+        except json.JSONDecodeError as exc:
+            raise InputError(f"{path} is not JSON ({exc})") from None
+        missing = [k for k in SELECTION_KEYS if not isinstance(raw, dict) or k not in raw]
+        if missing:
+            raise InputError(
+                f"{path} is not a selection (it lacks {', '.join(missing)}): draw a sheet "
+                f"from a selection-*.json that `imuopt select` wrote, or from a bundle folder"
+            )
+        config = raw["config"] if isinstance(raw["config"], dict) else {}
+        sites, run = list(raw["sites"]), config.get("run") or {}
         spec = (run.get("problem") or {}).get("pool")
         pool = pool_from_spec(spec) if isinstance(spec, str) else known_sites(sites)
         if pool is None:
