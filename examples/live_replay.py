@@ -43,6 +43,9 @@ def replay(args: argparse.Namespace) -> dict[str, float]:
         tick = time.perf_counter()
         poses += len(stream.push(t, {name: (s["quat"][i], s["acc"][i])}))
         compute += time.perf_counter() - tick
+    tick = time.perf_counter()
+    poses += len(stream.flush())  # the last frames, which waited for their latency
+    compute += time.perf_counter() - tick
     wall = time.perf_counter() - start
     return {"poses": poses, "poses_per_s": poses / wall, "latency_ms": stream.latency_s * 1000,
             "compute_ms_per_pose": 1000 * compute / max(poses, 1)}  # fmt: skip

@@ -305,6 +305,68 @@ def test_a_stream_poses_each_frame_once_its_latency_has_arrived(session):
         assert np.abs(rot - ref).max() < 1e-4
 
 
+def test_a_stream_on_jittered_clocks_gives_the_offline_poses_and_flushes_its_tail(session):
+    """Each sensor on its own clock at its own rate (60 to 120 Hz), every interval jittered
+    by up to 20 % (the samples pushed in time order, one sensor at a time): the stream
+    interpolates every sensor at each tick from its samples around it, so its poses are the
+    offline model's on the same ticks, and flush() poses the last frames, which wait for
+    their latency."""
+    from scipy.spatial.transform import Slerp
+
+    from placement.deploy.predict import torch_runner
+    from placement.deploy.recording import Conventions, Recording
+    from placement.deploy.stream import PoseStream
+
+    bundle, tmp = session["bundle"], session["tmp"]
+    conv = Conventions("xyzw", "g", "sensor", "included", "z")
+    cal = Calibration.load(tmp / "calibration.json")
+    samples = _samples(tmp / "punch.csv")
+    t_common = samples["pelvis"]["time"]
+    rng = np.random.default_rng(0)
+    clocks, events = {}, []
+    rates = dict(zip(SITES, (60.0, 100.0, 75.0, 60.0, 120.0, 90.0)))  # mixed sensors
+    for name in SITES:  # its own clock and rate, every interval jittered by up to 20 %
+        steps = (1 + rng.uniform(-0.2, 0.2, 3 * len(t_common))) / rates[name]
+        t = t_common[0] + np.concatenate([[0.0], np.cumsum(steps)])
+        t = t[t <= t_common[-1]]
+        s = samples[name]
+        quat = Slerp(t_common, Rotation.from_quat(s["quat"]))(t).as_quat()
+        acc = np.stack([np.interp(t, t_common, s["acc"][:, k]) for k in range(3)], -1)
+        clocks[name] = (t, quat, acc)
+        events += [(float(ti), name, i) for i, ti in enumerate(t)]
+    latency = 4
+    stream = PoseStream(bundle, cal, latency=latency, conventions=conv)
+    poses = []
+    for t, name, i in sorted(events):
+        poses += stream.push(t, {name: (clocks[name][1][i], clocks[name][2][i])})
+    tail = stream.flush()
+    assert len(tail) == latency and stream.flush() == []
+    poses += tail
+    # offline: each sensor read at the stream's ticks from its own samples
+    ticks = t_common[0] + np.arange(stream.frames_made) / 60.0
+    ori, acc = [], []
+    for name in SITES:
+        t, quat, a = clocks[name]
+        rot = Slerp(t, quat_rotations_xyzw(quat))(np.clip(ticks, t[0], t[-1]))
+        a_model = rot.apply(np.stack([np.interp(ticks, t, a[:, k]) for k in range(3)], -1))
+        ori.append(rot.as_matrix())
+        acc.append(a_model * GRAVITY - GRAVITY * conv.up_vector)
+    rec = Recording(tuple(SITES), 60.0, np.stack(ori, 1), np.stack(acc, 1), [])
+    x = features(bundle, *cal.apply(rec))
+    run, w = torch_runner(bundle), bundle.window
+    assert len(poses) == stream.frames_made
+    for k in range(len(poses)):  # every frame, the flushed tail included
+        t_pose, rot = poses[k]
+        assert t_pose == pytest.approx(ticks[k], abs=1e-6)
+        end = min(k + latency + 1, len(x))
+        ref = run(x[max(0, end - w) : end][None])[0][k - end]
+        assert np.abs(rot - ref).max() < 1e-4, k
+
+
+def quat_rotations_xyzw(quat: np.ndarray) -> Rotation:
+    return Rotation.from_quat(quat / np.linalg.norm(quat, axis=-1, keepdims=True))
+
+
 def test_a_stream_with_a_hop_poses_hop_frames_per_run_each_from_its_window(session):
     """hop 3, latency 2: the model runs every third frame and poses the three frames whose
     latency has passed, each from the window ending at that run's newest frame."""

@@ -10,6 +10,9 @@ bidirectional models need frames after the one they pose: the pose of frame ``t`
 frame ``t + latency`` has, from the window of the bundle's length ending there.  A causal
 bundle (``imuopt train --causal``) needs none, so its default latency is 0.
 
+When the recording ends, :meth:`PoseStream.flush` poses the frames still waiting for their
+latency, from the window ending at the newest frame.
+
 ``hop`` trades latency for throughput: the model runs once every ``hop`` frames and poses the
 ``hop`` frames that became ready, so a pose waits ``latency`` to ``latency + hop - 1`` frames
 and the poses per second a core can make grow about ``hop``-fold (docs/performance.md).
@@ -82,11 +85,14 @@ class PoseStream:
         self.stale_s = stale_s
         self.dt = 1.0 / bundle.fps
         self._last: dict[str, tuple[float, Rotation, np.ndarray]] = {}
-        self._prev: dict[str, tuple[float, Rotation, np.ndarray]] = {}
+        # each sensor's samples from just before the oldest tick not made yet: a tick reads
+        # the two around it, however many samples of a fast sensor came since
+        self._history: dict[str, deque[tuple[float, Rotation, np.ndarray]]] = {}
         self._frames: deque[np.ndarray] = deque(maxlen=w)
         self._t0: float | None = None
         self._ticks = 0
         self.frames_made = 0
+        self.frames_posed = 0
 
     @property
     def latency_s(self) -> float:
@@ -110,7 +116,21 @@ class PoseStream:
         while self._ready(self._t0 + self._ticks * self.dt, now):
             out += self._tick(self._t0 + self._ticks * self.dt)
             self._ticks += 1  # ticks counted, not summed: no drift over a long session
+        self._forget(self._t0 + self._ticks * self.dt)
         return out
+
+    def flush(self) -> list[tuple[float, np.ndarray]]:
+        """The poses of the frames made but still waiting for their latency (the last
+        ``latency`` frames, and those a hop holds back), from the window ending at the newest
+        frame: call it when the recording ends.  ``(time, rotations (24, 3, 3))``, oldest
+        first; nothing when every frame made is posed."""
+        pending = self.frames_made - self.frames_posed
+        if pending <= 0:
+            return []
+        window = self.run(np.stack(self._frames)[None])[0]
+        newest = self._t0 + (self._ticks - 1) * self.dt
+        self.frames_posed = self.frames_made
+        return [(newest - b * self.dt, window[-1 - b]) for b in range(pending - 1, -1, -1)]
 
     def reset_heading(self) -> float:
         """Turn the calibration's heading so that the subject, standing still and facing
@@ -124,7 +144,7 @@ class PoseStream:
         if missing:
             raise InputError(f"no reading yet from {missing}: push one before a heading reset")
         ori = np.stack([self._last[n][1].as_matrix() for n in sites])[None]
-        acc = np.stack([self._last[n][2] for n in sites])[None]
+        acc = np.stack([self._global_acc(*self._last[n][1:]) for n in sites])[None]
         rec = Recording(tuple(sites), self.bundle.fps, ori, acc, [])
         joints = [m["joint"] for m in self.bundle.mounting]
         rest = rest_orientations(self.bundle)
@@ -149,28 +169,42 @@ class PoseStream:
     def _store(self, name: str, t: float, quat: np.ndarray, acc: np.ndarray) -> None:
         if name in self._last and t <= self._last[name][0]:
             raise InputError(f"sensor {name}: timestamp {t} is not after its previous one")
+        # kept as read (in m/s^2): a tick interpolates the readings, then turns them into
+        # the global frame, in the order offline recordings are read (read_recording)
         acc = acc * (GRAVITY if self.conv.acc_units == "g" else 1.0)
         rot = quat_rotations(quat / np.linalg.norm(quat), self.conv.quat_order)
+        self._last[name] = (t, rot, acc)
+        self._history.setdefault(name, deque()).append((t, rot, acc))
+
+    def _forget(self, tick: float) -> None:
+        """Drop the samples no tick from ``tick`` on can read: keep the last one at or before
+        it (the interpolation's left end), and every later one."""
+        for samples in self._history.values():
+            while len(samples) > 1 and samples[1][0] <= tick + 1e-9:
+                samples.popleft()
+
+    def _reading(self, name: str, t: float) -> tuple[np.ndarray, np.ndarray] | None:
+        """The sensor's reading at ``t``: interpolated between its samples on either side
+        (slerp, linear), held from the nearest one at the ends, ``None`` when it is stale."""
+        samples = self._history.get(name)
+        if not samples or t - samples[-1][0] > self.stale_s:
+            return None
+        after = next((i for i, s in enumerate(samples) if s[0] >= t - 1e-12), None)
+        if after is None or after == 0:
+            ref = samples[-1] if after is None else samples[0]
+            return ref[1].as_matrix(), self._global_acc(ref[1], ref[2])
+        (t0, r0, a0), (t1, r1, a1) = samples[after - 1], samples[after]
+        f = (t - t0) / (t1 - t0)
+        rot = Slerp([t0, t1], Rotation.concatenate([r0, r1]))([t])[0]
+        return rot.as_matrix(), self._global_acc(rot, (1 - f) * a0 + f * a1)
+
+    def _global_acc(self, rot: Rotation, acc: np.ndarray) -> np.ndarray:
+        """A reading's free acceleration in the global frame, m/s^2."""
         if self.conv.acc_frame == "sensor":
             acc = rot.apply(acc)
         if self.conv.gravity == "included":
             acc = acc - GRAVITY * self.conv.up_vector
-        if name in self._last:
-            self._prev[name] = self._last[name]
-        self._last[name] = (t, rot, acc)
-
-    def _reading(self, name: str, t: float) -> tuple[np.ndarray, np.ndarray] | None:
-        last = self._last.get(name)
-        if last is None or t - last[0] > self.stale_s:
-            return None
-        prev = self._prev.get(name)
-        if prev is None or t >= last[0] or t <= prev[0]:
-            ref = last if prev is None or t >= last[0] else prev
-            return ref[1].as_matrix(), ref[2]
-        f = (t - prev[0]) / (last[0] - prev[0])
-        rots = Rotation.concatenate([prev[1], last[1]])
-        rot = Slerp([prev[0], last[0]], rots)([t])[0]
-        return rot.as_matrix(), (1 - f) * prev[2] + f * last[2]
+        return acc
 
     def _tick(self, t: float) -> list[tuple[float, np.ndarray]]:
         sites = self.bundle.sites
@@ -190,6 +224,7 @@ class PoseStream:
         ready = self.frames_made - self.latency  # frames whose latency has passed
         if ready <= 0 or ready % self.hop:
             return []
+        self.frames_posed = ready
         window = self.run(np.stack(self._frames)[None])[0]
         # the hop newest ready frames, oldest first: each ``latency`` or more from the end
         back = range(self.latency + self.hop - 1, self.latency - 1, -1)
