@@ -162,10 +162,11 @@ def describe_sites(placements: Sequence[Sequence[str]], pool: Sequence[str]) -> 
     frequent first, then in the order the placements come, best first)."""
     first = list(placements[0])
     core = [s for s in first if all(s in p for p in placements)]
-    counts = Counter(s for p in placements[1:] for s in p if s not in first)
-    seen = {s: i for i, s in enumerate(reversed([s for p in placements[1:] for s in p]))}
-    order = {s: len(seen) - i for s, i in seen.items()}  # first appearance
-    alternatives = sorted(counts, key=lambda s: (-counts[s], order[s]))
+    others = [s for p in placements[1:] for s in p if s not in first]
+    counts, first_seen = Counter(others), {}
+    for i, s in enumerate(others):
+        first_seen.setdefault(s, i)
+    alternatives = sorted(counts, key=lambda s: (-counts[s], first_seen[s]))
     return {
         "core": core,
         "interchangeable": [s for s in first if s not in core],
