@@ -227,6 +227,32 @@ def test_a_damaged_recording_is_refused_naming_what_is_wrong(session, mistake, f
              fragment, capsys)  # fmt: skip
 
 
+def test_a_z_down_frame_is_declared_with_a_signed_axis_and_named_when_not(session, tmp_path,
+                                                                          capsys):  # fmt: skip
+    """A vendor frame with z pointing down (NED): calibrated with --up=-z, its mountings
+    come out as with z up; declared z up, it is refused with the flag that fixes it."""
+    bundle = session["bundle"]
+    tpose = Motion(np.tile(np.eye(3), (120, 24, 1, 1)), np.zeros((120, 3)) + [0, 0.9, 0], 60.0)
+    ideal = imu_of(tpose, bundle)
+    # z down, turned 70 degrees about the vertical; the reference sensor gives the heading
+    ned = Rotation.from_euler("z", 70, degrees=True) * Rotation.from_euler("x", -90, degrees=True)
+    path = record(ideal.orientation, ideal.acceleration, session["mount"], 60.0,
+                  tmp_path / "tpose-ned.csv", earth=ned)  # fmt: skip
+    ref = record(np.tile(np.eye(3), (120, 1, 1, 1)), np.zeros((120, 1, 3)), np.eye(3)[None],
+                 60.0, tmp_path / "ref-ned.csv", ["reference"], earth=ned)  # fmt: skip
+    out = tmp_path / "cal.json"
+    conv = [*CONV[:-2], "--up=-z"]
+    assert main(["calibrate", str(session["dir"]), str(path), "--reference", str(ref),
+                 "--out", str(out), *conv]) == 0  # fmt: skip
+    capsys.readouterr()
+    cal = Calibration.load(out)
+    truth = np.transpose(session["mount"], (0, 2, 1))
+    assert mounting_error_deg(np.asarray(cal.sensor_to_segment), truth).max() < 1.0
+    refused = tmp_path / "refused.json"
+    _refused(["calibrate", str(session["dir"]), str(path), "--out", str(refused), *CONV],
+             refused, "pass --up=-z", capsys)  # fmt: skip
+
+
 def test_a_calibration_in_which_the_subject_moved_is_refused(session, tmp_path, capsys):
     bundle = session["bundle"]
     moving = imu_of(session["clips"][0], bundle)  # getting up: nothing like a held pose

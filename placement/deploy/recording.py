@@ -34,6 +34,10 @@ MAX_GAP_S = 0.25
 REST_S = 0.5
 
 
+#: the signed axes ``--up`` takes (``-z``: the z axis points down, as in NED frames)
+AXES = ("z", "y", "x", "-z", "-y", "-x")
+
+
 #: each convention's choices (the first is the default) and its command-line help
 CONVENTION_CHOICES: dict[str, tuple[tuple[str, ...], str]] = {
     "quat_order": (("wxyz", "xyzw"), "quaternion component order (default wxyz: scalar first)"),
@@ -42,7 +46,8 @@ CONVENTION_CHOICES: dict[str, tuple[tuple[str, ...], str]] = {
                   "acceleration in the sensor's frame (default) or the global one"),
     "gravity": (("included", "removed"),
                 "gravity in the acceleration, as an accelerometer reads it (default)"),
-    "up": (("z", "y"), "the recording's vertical axis (default z)"),
+    "up": (AXES, "the recording's up axis: x, y or z, or -x, -y, -z where that axis points "
+           "down (a z-down/NED frame: --up=-z; default z)"),
 }  # fmt: skip
 
 
@@ -69,8 +74,8 @@ class Conventions:
     gravity : {"included", "removed"}
         Specific force as an accelerometer measures it (gravity included) or free
         acceleration.
-    up : {"z", "y"}
-        The recording's vertical axis (most IMU vendors: z).
+    up : {"z", "y", "x", "-z", "-y", "-x"}
+        The recording's up axis (most IMU vendors: z; a z-down NED frame: ``"-z"``).
     """
 
     quat_order: str = "wxyz"
@@ -91,7 +96,22 @@ class Conventions:
 
     @property
     def up_vector(self) -> np.ndarray:
-        return np.array([0.0, 0.0, 1.0]) if self.up == "z" else np.array([0.0, 1.0, 0.0])
+        return axis_vector(self.up)
+
+
+def axis_vector(axis: str) -> np.ndarray:
+    """The unit vector of a signed axis name (``"z"``, ``"-y"``)."""
+    out = np.zeros(3)
+    out["xyz".index(axis[-1])] = -1.0 if axis.startswith("-") else 1.0
+    return out
+
+
+def nearest_axis(direction: np.ndarray) -> tuple[str, float]:
+    """The signed axis nearest ``direction`` (3,), and the angle to it, degrees."""
+    unit = direction / np.linalg.norm(direction)
+    angles = {a: float(np.degrees(np.arccos(np.clip(unit @ axis_vector(a), -1, 1)))) for a in AXES}
+    best = min(angles, key=angles.get)
+    return best, angles[best]
 
 
 @dataclass
@@ -235,10 +255,12 @@ def _check_up(name, quat, acc, conv: Conventions, path) -> None:
     if conv.acc_frame == "global":
         off = _angle_from_up(acc, conv.up_vector)
         if off > 20.0:
+            axis, near = nearest_axis(acc.mean(0))
+            fix = (f"the up axis is {axis} (pass --up={axis})" if near < 10.0 else
+                   "the acceleration is in the sensor frame (pass --acc-frame sensor)")  # fmt: skip
             raise InputError(
                 f"{path}: sensor {name}'s resting force points {off:.0f} deg away from the "
-                f"{conv.up} axis: the acceleration is in the sensor frame (pass --acc-frame "
-                f"sensor) or the vertical is another axis (--up)"
+                f"{conv.up} axis: {fix}"
             )
         return
     other = "xyzw" if conv.quat_order == "wxyz" else "wxyz"
@@ -248,8 +270,11 @@ def _check_up(name, quat, acc, conv: Conventions, path) -> None:
     }
     if off[conv.quat_order] <= 20.0:
         return
+    axis, near = nearest_axis(quat_rotations(quat, conv.quat_order).apply(acc).mean(0))
     if off[other] < 10.0:
         fix = f"pass --quat-order {other} (it points {off[other]:.1f} deg away with it)"
+    elif near < 10.0:
+        fix = f"the up axis is {axis} (pass --up={axis}; it points {near:.1f} deg from it)"
     else:
         fix = "check --up, --acc-frame and the quaternion columns"
     raise InputError(
