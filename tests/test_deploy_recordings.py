@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from placement.body.imu import synthesize
@@ -251,6 +253,56 @@ def test_a_z_down_frame_is_declared_with_a_signed_axis_and_named_when_not(sessio
     refused = tmp_path / "refused.json"
     _refused(["calibrate", str(session["dir"]), str(path), "--out", str(refused), *CONV],
              refused, "pass --up=-z", capsys)  # fmt: skip
+
+
+MALFORMED = ("nan", "inf", "shuffle", "repeat", "drop", "unknown sensor", "rate", "short")
+
+
+@settings(max_examples=40, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow])
+@given(kind=st.sampled_from(MALFORMED), where=st.floats(0.0, 1.0), seed=st.integers(0, 9))
+def test_a_malformed_recording_reads_correctly_or_is_refused_never_a_traceback(
+    session, tmp_path_factory, kind, where, seed
+):
+    """Property: a recording damaged any of these ways is read into finite arrays of the
+    right shape, or refused with an InputError; nothing else escapes."""
+    from placement.deploy.recording import Conventions, read_recording
+
+    samples = _samples(session["tmp"] / "tpose.csv")
+    rng = np.random.default_rng(seed)
+    t = samples["pelvis"]["time"].copy()
+    quat = np.stack([samples[n]["quat"] for n in SITES], 1)
+    acc = np.stack([samples[n]["acc"] for n in SITES], 1)
+    names, i = list(SITES), int(where * (len(t) - 1))
+    if kind in ("nan", "inf"):
+        target = quat if rng.random() < 0.5 else acc
+        target[i, rng.integers(len(SITES)), rng.integers(target.shape[-1])] = (
+            np.nan if kind == "nan" else np.inf
+        )
+    elif kind == "shuffle":
+        t = rng.permutation(t)
+    elif kind == "repeat":
+        t[i] = t[max(i - 1, 0)]
+    elif kind == "drop":
+        keep = np.ones(len(t), bool)
+        keep[i : i + rng.integers(1, 40)] = False
+        t, quat, acc = t[keep], quat[keep], acc[keep]
+    elif kind == "unknown sensor":
+        names[rng.integers(len(names))] = "left_ear"
+    elif kind == "rate":
+        t = t[0] + (t - t[0]) * float(rng.choice([0.01, 0.3, 3.0, 40.0]))
+    elif kind == "short":
+        t, quat, acc = t[: i % 4 + 1], quat[: i % 4 + 1], acc[: i % 4 + 1]
+    path = tmp_path_factory.mktemp("malformed") / "rec.npz"
+    np.savez(path, time=t, sensors=np.array(names), quat=quat, acc=acc)
+    conv = Conventions("xyzw", "g", "sensor", "included", "z")
+    try:
+        rec = read_recording(path, tuple(SITES), 60.0, conv)
+    except InputError as exc:
+        assert str(exc).startswith(str(path)) and "\n" not in str(exc), exc
+        return
+    assert rec.orientation.shape[1:] == (len(SITES), 3, 3) and len(rec.orientation) >= 2
+    assert np.isfinite(rec.orientation).all() and np.isfinite(rec.acceleration).all()
 
 
 def test_a_calibration_in_which_the_subject_moved_is_refused(session, tmp_path, capsys):
