@@ -26,12 +26,11 @@ from tqdm.auto import tqdm
 
 import placement
 from placement.api import load_data, split_data
-from placement.compute import usable_cores
 from placement.core.candidates import Candidate
 from placement.core.constraints import Constraints
 from placement.core.io import atomic_write_text, json_default
 from placement.data.windows import Windows
-from placement.executors import is_local, run_jobs
+from placement.executors import job_threads, run_jobs
 from placement.metrics import per_window_errors
 from placement.near_best import near_best
 from placement.scorers import MaskedScorer
@@ -331,8 +330,7 @@ def _validate(
             else:
                 pending.append((rid, sites, vseed))
     # independent retrainings: on the grid's executor, each stored as it comes back
-    local = is_local(config.executor)
-    threads = 1 if not local else max(1, usable_cores() // config.jobs) if config.jobs > 1 else None
+    threads = job_threads(config.executor, config.jobs)
     jobs = [
         (config, ds, arch, sites, vseed, threads, train_w, val_w, test_w, real_w)
         for _, sites, vseed in pending

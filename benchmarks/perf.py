@@ -363,7 +363,7 @@ def _near_best_rows(table: Table, wb, device, k: int, sub) -> None:
               t_search, higher=False)  # fmt: skip
 
     def scored_again():
-        scorer._window_errors.clear()
+        scorer.clear_cache()  # the kept per-window errors too: every placement scored again
         return near_best(sel, scorer)
 
     table.add("strategies", "near-best analysis from kept errors, share of the search's time",

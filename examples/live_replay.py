@@ -26,7 +26,7 @@ from placement.deploy.stream import PoseStream
 def replay(args: argparse.Namespace) -> dict[str, float]:
     bundle = load_bundle(args.bundle)
     conv = Conventions.from_args(args)
-    runner = onnx_runner(args.onnx) if args.onnx else None
+    runner = onnx_runner(args.onnx, bundle=bundle) if args.onnx else None
     stream = PoseStream(bundle, Calibration.load(args.calibration), latency=args.latency,
                         hop=args.hop, conventions=conv, runner=runner)  # fmt: skip
     samples = read_samples(args.recording)

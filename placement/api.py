@@ -14,7 +14,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-from placement.compute import resolve_device
+from placement.compute import command_threads, resolve_device
 from placement.config import (
     ComputeConfig,
     DataConfig,
@@ -358,19 +358,15 @@ def select_sensors(
         The rest of the search problem: ``pool``, ``zones``, ``budget``, ``references``
         (its ``k`` and ``seed`` are this call's).
     verify : int, mapping or VerifyConfig, optional
-        Verify by retraining (:func:`placement.verify.verify`): the ``verify`` best distinct
-        placements go through successive halving (fine-tune, then retrain), and the winner
-        is retrained with several seeds and compared, on the held-out test subjects, with
-        the runner-up and the references (paired differences with 95 % intervals and
-        p-values).  The returned placement is then the verified winner.
+        Verify by retraining (:func:`placement.verify.verify`): successive halving over the
+        ``verify`` best placements, then the winner against the runner-up and the references
+        on the test subjects, with statistics.  The returned placement is the verified one.
     nested : bool
         Also build the upgrade path of 1..k sensors, each step adding one site
         (:func:`placement.nested.nested_path`).
     surrogates : int
-        Repeat the search on this many surrogates in all (1: the run's own only); the others
-        are trained with the seeds after ``seed`` and ``sensitivity`` says how often each
-        site is chosen or near-best across them
-        (:func:`placement.near_best.surrogate_sensitivity`).
+        Surrogates (seeds from ``seed`` on) the search is repeated on; ``sensitivity`` then
+        gives each site's share of their choices (:mod:`placement.near_best`).
     compute : ComputeConfig or mapping, optional
         Device, precision, threads, cache and progress bars.
     seed : int
@@ -383,9 +379,8 @@ def select_sensors(
     -------
     Selection
         ``sites``, ``score``, ``importances``/``ranking``, ``references``, ``cost``, ``seed``,
-        ``config`` (``config["run"]`` reruns it: :func:`run`), ``near_best`` (the placements
-        not shown worse than the chosen one, with the core and interchangeable sites), with
-        ``verify`` ``verification``, with ``surrogates > 1`` ``sensitivity``.
+        ``config`` (``config["run"]`` reruns it: :func:`run`), ``near_best`` (placements not
+        shown worse, core and interchangeable sites), ``verification``, ``sensitivity``.
 
     Examples
     --------
@@ -463,15 +458,9 @@ def run(config: RunConfig | Mapping, *, workbench: Workbench | None = None) -> S
         for name, value in workbench.sections.items():
             if getattr(config, name) != value:
                 raise ConfigError(name, "differs from the workbench's; drop the workbench")
-    with _run_threads(config.compute.threads):
+    # threads resolved as the CLI resolves them: the same count for the same run file
+    with command_threads(config.compute.threads):
         return _run(config, workbench)
-
-
-def _run_threads(threads):
-    from placement.compute import command_threads
-
-    # the API resolves threads as the CLI does: the same count for the same run file
-    return command_threads(threads)
 
 
 def _run(config: RunConfig, workbench: Workbench | None) -> Selection:

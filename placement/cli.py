@@ -446,15 +446,11 @@ def _cmd_predict(args: argparse.Namespace) -> int:
     from placement.deploy.recording import Conventions, read_recording
 
     bundle, conv = load_bundle(args.bundle), Conventions.from_args(args)
-    if args.onnx:
-        from placement.deploy.export import check_onnx
-
-        check_onnx(args.onnx, bundle)  # another bundle's model, or no model, is refused
+    run = onnx_runner(args.onnx, bundle=bundle) if args.onnx else None  # checked: this bundle's
     cal = Calibration.load(args.calibration)
     rec = read_recording(args.recording, bundle.sites, bundle.fps, conv)
     out = _writable_folder(args.out)  # after the checks: a refused recording writes nothing
     x = features(bundle, *cal.apply(rec))
-    run = onnx_runner(args.onnx) if args.onnx else None
     rotations = predict_frames(bundle, x, run)
     for note in rec.notes:
         print(f"note: {note}")

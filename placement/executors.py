@@ -76,6 +76,18 @@ def is_local(spec: str) -> bool:
     return spec == "local"
 
 
+def job_threads(executor: str, n_jobs: int = 1) -> int | None:
+    """The torch threads each training job of a batch uses: one on a cluster (a worker per
+    core), the usable cores split between ``n_jobs`` local workers, else ``None`` (the
+    command's count).  It depends on these settings alone, never on how many jobs one batch
+    holds, so a job's result is the same however it was batched."""
+    from placement.compute import usable_cores
+
+    if not is_local(executor):
+        return 1
+    return max(1, usable_cores() // n_jobs) if n_jobs > 1 else None
+
+
 #: In-memory windows of at least this many bytes that two or more jobs share are written to a
 #: store once for the local workers and submitit (smaller ones travel with each job).
 STORE_ABOVE = 16 * 2**20

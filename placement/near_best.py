@@ -95,14 +95,13 @@ def near_best(
         "note": None,
     }
     rescored = scorer.window_rescores
-    errors = scorer.window_errors([chosen, *others["candidates"]]) if others["candidates"] else []
     if not others["candidates"]:
         out["note"] = (
             f"the search scored no other placement of {selection.k} sites, so none is compared "
             f"with its choice (forward, backward, optuna, random and exhaustive searches score "
             f"many)"
         )
-    elif errors is None:
+    elif (errors := scorer.window_errors([chosen, *others["candidates"]])) is None:
         out["note"] = f"the {scorer.name} scorer gives no per-window errors to compare on"
     else:
         _compare(out, chosen, others, errors, scorer, level)

@@ -54,9 +54,16 @@ def torch_runner(bundle: Bundle) -> Runner:
     return lambda x: bundle.predict(x).numpy()
 
 
-def onnx_runner(path: str | Path, threads: int | None = None) -> Runner:
-    """ONNX Runtime on an exported model (``threads``: its intra-op threads; default all)."""
-    from placement.deploy.export import INPUT, onnx_session
+def onnx_runner(
+    path: str | Path, threads: int | None = None, bundle: Bundle | None = None
+) -> Runner:
+    """ONNX Runtime on an exported model (``threads``: its intra-op threads; default all).
+    Given the ``bundle`` it will feed, a file that is no model, or another bundle's export,
+    is refused first (:func:`~placement.deploy.export.check_onnx`)."""
+    from placement.deploy.export import INPUT, check_onnx, onnx_session
+
+    if bundle is not None:
+        check_onnx(path, bundle)
 
     session = onnx_session(path, threads=threads)
     return lambda x: session.run(None, {INPUT: np.ascontiguousarray(x, dtype=np.float32)})[0]

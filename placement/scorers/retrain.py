@@ -15,7 +15,6 @@ from typing import Any
 
 import numpy as np
 
-from placement.compute import usable_cores
 from placement.core import registry
 from placement.core.cache import resolve_cache_dir
 from placement.core.candidates import Candidate
@@ -220,20 +219,10 @@ class RetrainScorer(Scorer):
             "train": asdict(self.train_config),
         }
 
-    def job_threads(self, n_jobs: int | None = None) -> int | None:
-        """The torch threads each of this scorer's trainings uses: one on a cluster (a worker
-        per core), the cores split between ``n_jobs`` local workers, else ``None`` (the
-        command's count).  It depends on the settings alone, never on how many candidates
-        one batch holds, so a candidate's surrogate is the same however it was batched."""
-        from placement.executors import is_local
-
-        n_jobs = self.n_jobs if n_jobs is None else n_jobs
-        if not is_local(self.executor):
-            return 1
-        return max(1, usable_cores() // n_jobs) if n_jobs > 1 else None
-
     def key(self, candidate: Candidate) -> str:
-        threads = self.job_threads()
+        from placement.executors import job_threads
+
+        threads = job_threads(self.executor, self.n_jobs)
         train = self.train_config
         if threads is not None:
             train = replace(train, threads=threads)
@@ -352,13 +341,13 @@ class RetrainScorer(Scorer):
         callers store it at once: a run stopped part way keeps the trainings that finished."""
         from tqdm.auto import tqdm
 
-        from placement.executors import is_local, run_jobs
+        from placement.executors import is_local, job_threads, run_jobs
 
         specs = _spread_over_gpus(specs)
         n_jobs = max(self.n_jobs, len({config.device for _, config, _ in specs}))
         local = is_local(self.executor)
         parallel = n_jobs > 1 and len(specs) > 1
-        threads = self.job_threads(n_jobs)
+        threads = job_threads(self.executor, n_jobs)
         common = (self.arch, self.size, self.surrogate_params)
         # every job gets the whole windows (sent or stored once, run_jobs) and takes its
         # candidate's sites where it runs
