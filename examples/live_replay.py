@@ -19,7 +19,12 @@ import time
 from placement.deploy import load_bundle
 from placement.deploy.calibration import Calibration
 from placement.deploy.predict import onnx_runner
-from placement.deploy.recording import Conventions, add_convention_options, read_samples
+from placement.deploy.recording import (
+    Conventions,
+    add_convention_options,
+    check_clocks,
+    read_samples,
+)
 from placement.deploy.stream import PoseStream
 
 
@@ -30,6 +35,7 @@ def replay(args: argparse.Namespace) -> dict[str, float]:
     stream = PoseStream(bundle, Calibration.load(args.calibration), latency=args.latency,
                         hop=args.hop, conventions=conv, runner=runner)  # fmt: skip
     samples = read_samples(args.recording)
+    check_clocks(samples, conv, args.recording)  # the stream takes one time base
     events = sorted((float(t), name, i) for name, s in samples.items()
                     for i, t in enumerate(s["time"]))  # fmt: skip
     start, first = time.perf_counter(), events[0][0]

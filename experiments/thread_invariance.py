@@ -74,8 +74,13 @@ def ops() -> None:
     op("softmax (32, 4, 64, 64)", lambda x: torch.softmax(x, -1), (32, 4, 64, 64))
     op("bmm (128, 64, 16) @ (128, 16, 64)", lambda a, b: a @ b, (128, 64, 16), (128, 16, 64))
     op("mean of 131,072 values", lambda x: x.mean(), (32, 64, 64))
-    op("layer_norm, fused weight and bias",
-       lambda x, w, b: torch.nn.functional.layer_norm(x, (64,), w, b), (32, 64, 64), (64,), (64,))
+    op(
+        "layer_norm, fused weight and bias",
+        lambda x, w, b: torch.nn.functional.layer_norm(x, (64,), w, b),
+        (32, 64, 64),
+        (64,),
+        (64,),
+    )
     op("layer_norm, then * weight + bias",
        lambda x, w, b: torch.nn.functional.layer_norm(x, (64,)) * w + b,
        (32, 64, 64), (64,), (64,))  # fmt: skip

@@ -418,9 +418,23 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
                              f"it holds {list(names)}")  # fmt: skip
         reference = read_recording(args.reference, names, bundle.fps, conv)
     rest = rest_orientations(bundle, args.pose)
-    cal = calibrate(tpose, rest, reference, up=conv.up_vector, pose=args.pose)
+    joints = [m["joint"] for m in bundle.mounting]
+    try:
+        cal = calibrate(
+            tpose,
+            rest,
+            reference,
+            up=conv.up_vector,
+            pose=args.pose,
+            joints=joints,
+            heading=args.heading,
+            mounting=bundle.mounting_key(),
+        )
+    except InputError as exc:  # what was wrong with the pose: name its recording
+        raise InputError(f"{args.tpose}: {exc}") from None
     for note in tpose.notes:
         print(f"note: {note}")
+    print(f"heading: {cal.heading}")
     print(f"wrote {cal.save(args.out)} ({len(cal.sites)} sensors, from a held {cal.pose})")
     return 0
 
@@ -431,6 +445,7 @@ def _heading_reset(args: argparse.Namespace, bundle, standing) -> int:
 
     joints = [m["joint"] for m in bundle.mounting]
     cal = Calibration.load(args.reset_heading)
+    cal.check_bundle(bundle, args.reset_heading)
     cal, turned = reset_heading(cal, standing, rest_orientations(bundle), joints)
     print(f"wrote {cal.save(args.out)}: the heading of {args.reset_heading} turned by "
           f"{turned:+.1f}° (mountings kept)")  # fmt: skip
@@ -448,6 +463,7 @@ def _cmd_predict(args: argparse.Namespace) -> int:
     bundle, conv = load_bundle(args.bundle), Conventions.from_args(args)
     run = onnx_runner(args.onnx, bundle=bundle) if args.onnx else None  # checked: this bundle's
     cal = Calibration.load(args.calibration)
+    cal.check_bundle(bundle, args.calibration)
     rec = read_recording(args.recording, bundle.sites, bundle.fps, conv)
     out = _writable_folder(args.out)  # after the checks: a refused recording writes nothing
     x = features(bundle, *cal.apply(rec))
@@ -711,6 +727,14 @@ def _add_deploy_commands(sub) -> None:
     )
     ca.add_argument("--reference", help="one sensor held along the body's axes (x left, y up, "
                     "z forward): the heading")  # fmt: skip
+    ca.add_argument(
+        "--heading",
+        choices=["check", "arms", "recorded"],
+        default="check",
+        help="without --reference: check the recording's heading against the arm sensors and "
+        "refuse a disagreement (default), take the arm sensors' heading (arms), or assume "
+        "the recording's unchecked (recorded)",
+    )
     ca.add_argument("--out", default="calibration.json", help="default calibration.json")
     ca.add_argument(
         "--reset-heading",

@@ -66,8 +66,10 @@ def check_executor(spec: Any) -> str:
         folder = Path(spec[len("submitit:") :]).expanduser()
         above = next((p for p in (folder, *folder.parents) if p.exists()), None)
         if above is not None and not above.is_dir():
-            raise InputError(f"executor {spec!r}: {str(above)!r} is a file; submitit needs "
-                             f"a folder for its jobs' files (one the cluster's nodes share)")
+            raise InputError(
+                f"executor {spec!r}: {str(above)!r} is a file; submitit needs "
+                f"a folder for its jobs' files (one the cluster's nodes share)"
+            )
         return spec
     raise InputError(f"unknown executor {spec!r}; use {HELP}")
 

@@ -182,7 +182,7 @@ def tie_line(result: Mapping[str, Any], k: int) -> str | None:
         f"tie: {n} other placement{'s' if n > 1 else ''} of {k} sites {'are' if n > 1 else 'is'}"
         f" not shown worse than the chosen one; to decide, retrain and compare on the test "
         f"subjects (--verify {min(n + 1, 8)}), add motion, or train a larger surrogate "
-        f"(--set surrogate.size=\"paper\")"
+        f'(--set surrogate.size="paper")'
     )
 
 

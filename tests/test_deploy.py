@@ -164,14 +164,18 @@ def _damage(bundle_dir, tmp_path, onnx_path, case: str) -> tuple[list[str], str]
         del meta["model"]
     elif case == "fps 0":
         meta["fps"] = 0
-    elif case == "another bundle's data":
-        meta["data_fingerprint"] = "0123456789ab"
     (b / "bundle.json").write_text(json.dumps(meta))
     if case == "truncated weights":
         data = (b / "weights.pt").read_bytes()
         (b / "weights.pt").write_bytes(data[: len(data) // 2])
     elif case == "other weights":
         torch.save({"w": torch.zeros(3)}, b / "weights.pt")
+    elif case == "another bundle's export":  # the same network and sites, other weights
+        state = torch.load(b / "weights.pt", weights_only=True)
+        first = next(iter(state))
+        state[first] = state[first] + 1e-3
+        torch.save(state, b / "weights.pt")
+        return [*predict, "--onnx", str(onnx_path)], "was exported from another bundle"
     elif case == "truncated check":
         data = (b / "check.npz").read_bytes()
         (b / "check.npz").write_bytes(data[: len(data) // 2])
@@ -180,9 +184,7 @@ def _damage(bundle_dir, tmp_path, onnx_path, case: str) -> tuple[list[str], str]
         return [*predict, "--onnx", str(tmp_path / "model.onnx")], "is not an ONNX model"
     elif case == "missing onnx":
         return [*predict, "--onnx", str(tmp_path / "none.onnx")], "no such file"
-    elif case == "another bundle's data":
-        return [*predict, "--onnx", str(onnx_path)], "was exported from another bundle"
-    elif case in ("calibration NaN", "calibration shape"):
+    elif case in ("calibration NaN", "calibration shape", "another placement's calibration"):
         n = len(meta["sites"])
         cal = {"sites": meta["sites"], "global_to_model": np.eye(3).tolist(),
                "sensor_to_segment": np.tile(np.eye(3), (n, 1, 1)).tolist(),
@@ -190,6 +192,9 @@ def _damage(bundle_dir, tmp_path, onnx_path, case: str) -> tuple[list[str], str]
         if case == "calibration NaN":
             cal["global_to_model"][1][1] = float("nan")
             fragment = "global_to_model holds NaN"
+        elif case == "another placement's calibration":  # the sites alike, mounted otherwise
+            cal["mounting"] = "0123456789abcdef"
+            fragment = "was made for another placement"
         else:
             cal["acc_offset"] = cal["acc_offset"][:-1]
             fragment = f"acc_offset has shape ({n - 1}, 3); it must be ({n}, 3)"
@@ -213,8 +218,8 @@ def _damage(bundle_dir, tmp_path, onnx_path, case: str) -> tuple[list[str], str]
 @pytest.mark.parametrize(
     "case",
     ["no model", "fps 0", "truncated weights", "other weights", "truncated check", "not onnx",
-     "missing onnx", "another bundle's data", "export over weights", "export under a file",
-     "calibration NaN", "calibration shape"],
+     "missing onnx", "another bundle's export", "export over weights", "export under a file",
+     "calibration NaN", "calibration shape", "another placement's calibration"],
 )  # fmt: skip
 def test_a_damaged_or_mismatched_bundle_is_refused_and_nothing_changes(
     bundle_dir, onnx_export, tmp_path, capsys, case

@@ -258,17 +258,8 @@ def test_a_z_down_frame_is_declared_with_a_signed_axis_and_named_when_not(sessio
 MALFORMED = ("nan", "inf", "shuffle", "repeat", "drop", "unknown sensor", "rate", "short")
 
 
-@settings(max_examples=40, deadline=None, derandomize=True,
-          suppress_health_check=[HealthCheck.too_slow])
-@given(kind=st.sampled_from(MALFORMED), where=st.floats(0.0, 1.0), seed=st.integers(0, 9))
-def test_a_malformed_recording_reads_correctly_or_is_refused_never_a_traceback(
-    session, tmp_path_factory, kind, where, seed
-):
-    """Property: a recording damaged any of these ways is read into finite arrays of the
-    right shape, or refused with an InputError; nothing else escapes."""
-    from placement.deploy.recording import Conventions, read_recording
-
-    samples = _samples(session["tmp"] / "tpose.csv")
+def _malformed(samples, kind: str, where: float, seed: int, path):
+    """The T-pose's samples damaged as ``kind`` says, written to ``path`` (.npz)."""
     rng = np.random.default_rng(seed)
     t = samples["pelvis"]["time"].copy()
     quat = np.stack([samples[n]["quat"] for n in SITES], 1)
@@ -293,16 +284,47 @@ def test_a_malformed_recording_reads_correctly_or_is_refused_never_a_traceback(
         t = t[0] + (t - t[0]) * float(rng.choice([0.01, 0.3, 3.0, 40.0]))
     elif kind == "short":
         t, quat, acc = t[: i % 4 + 1], quat[: i % 4 + 1], acc[: i % 4 + 1]
-    path = tmp_path_factory.mktemp("malformed") / "rec.npz"
     np.savez(path, time=t, sensors=np.array(names), quat=quat, acc=acc)
-    conv = Conventions("xyzw", "g", "sensor", "included", "z")
-    try:
-        rec = read_recording(path, tuple(SITES), 60.0, conv)
-    except InputError as exc:
-        assert str(exc).startswith(str(path)) and "\n" not in str(exc), exc
-        return
-    assert rec.orientation.shape[1:] == (len(SITES), 3, 3) and len(rec.orientation) >= 2
-    assert np.isfinite(rec.orientation).all() and np.isfinite(rec.acceleration).all()
+    return path
+
+
+@settings(
+    max_examples=30, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow]
+)
+@given(kind=st.sampled_from(MALFORMED), where=st.floats(0.0, 1.0), seed=st.integers(0, 9))
+def test_a_malformed_recording_is_calibrated_and_predicted_or_refused_never_a_traceback(
+    session, tmp_path_factory, kind, where, seed
+):
+    """Property: `imuopt calibrate` and `imuopt predict` of a recording damaged any of these
+    ways end with exit 0 and finite results, or exit 2 and one line naming the file; nothing
+    else escapes, and a refused command writes nothing."""
+    import contextlib
+    import io
+
+    tmp = tmp_path_factory.mktemp("malformed")
+    path = _malformed(_samples(session["tmp"] / "tpose.csv"), kind, where, seed, tmp / "rec.npz")
+    cal = tmp / "cal.json"
+    commands = {
+        "calibrate": ["--reference", str(session["tmp"] / "ref.csv"), "--out", str(cal)],
+        "predict": ["--calibration", str(session["tmp"] / "calibration.json"), "--out",
+                    str(tmp / "pred")],
+    }  # fmt: skip
+    for command, options in commands.items():
+        err = io.StringIO()
+        argv = [command, str(session["dir"]), str(path), *options, *CONV]
+        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+            code = main(argv)
+        line = err.getvalue().strip()
+        if code == 2:
+            assert line.startswith(f"imuopt: error: {path}") and "\n" not in line, line
+            assert not cal.exists() and not (tmp / "pred").exists()
+            continue
+        assert code == 0, line
+        if command == "calibrate":
+            assert np.isfinite(np.asarray(Calibration.load(cal).sensor_to_segment)).all()
+        else:
+            with np.load(tmp / "pred" / "poses.npz") as f:
+                assert np.isfinite(f["poses"]).all() and len(f["poses"]) >= 2
 
 
 def test_a_calibration_in_which_the_subject_moved_is_refused(session, tmp_path, capsys):
@@ -338,8 +360,9 @@ def test_a_recording_reads_the_same_at_any_rate(session, rate, tmp_path):
     rec = read_recording(path, tuple(SITES), 60.0, conv)
     ref = read_recording(session["tmp"] / "punch.csv", tuple(SITES), 60.0, conv)
     n = min(len(rec.orientation), len(ref.orientation)) - 2
-    turned = Rotation.from_matrix(rec.orientation[1:n].reshape(-1, 3, 3)).inv() * \
-        Rotation.from_matrix(ref.orientation[1:n].reshape(-1, 3, 3))
+    turned = Rotation.from_matrix(
+        rec.orientation[1:n].reshape(-1, 3, 3)
+    ).inv() * Rotation.from_matrix(ref.orientation[1:n].reshape(-1, 3, 3))
     degrees = np.degrees(turned.magnitude())
     if rate > 60:  # the same motion, finer: the same rotations
         assert degrees.max() < 0.5
@@ -589,3 +612,76 @@ def test_an_n_pose_calibrates_as_well_as_a_t_pose_when_named(session, tmp_path):
     assert found["npose"].max() < 1.0, found
     wrists = [bundle.sites.index(s) for s in ("left_wrist", "right_wrist")]
     assert found["tpose"][wrists].min() > 45.0  # the wrong pose named: the arms' sensors off
+
+
+def _along_the_bones(bundle, seed: int = 5) -> np.ndarray:
+    """Straps as a mounting sheet asks: each arm sensor turned any way about its bone (its x),
+    the others any way at all."""
+    from placement.deploy.calibration import ARM_JOINTS
+
+    rng = np.random.default_rng(seed)
+    mount = yaws(len(SITES), seed)
+    for j, m in enumerate(bundle.mounting):
+        if m["joint"] in ARM_JOINTS:
+            mount[j] = Rotation.from_euler("x", rng.uniform(-180, 180), degrees=True).as_matrix()
+    return mount
+
+
+def test_calibration_without_a_reference_checks_its_heading_on_the_arm_sensors(
+    session, tmp_path, capsys
+):
+    """The recording frame is turned 40 degrees from where the subject faced: without a
+    reference that turn would go into every mounting.  The arm sensors, strapped along their
+    bones, measure it: the calibration is refused naming the turn, `--heading arms` takes it
+    out (mountings within a degree), and a subject who faced the assumed way passes checked."""
+    bundle = session["bundle"]
+    tpose = Motion(np.tile(np.eye(3), (120, 24, 1, 1)), np.zeros((120, 3)) + [0, 0.9, 0], 60.0)
+    ideal = imu_of(tpose, bundle)
+    mount = _along_the_bones(bundle)
+    truth = np.transpose(mount, (0, 2, 1))
+    turned = record(ideal.orientation, ideal.acceleration, mount, 60.0, tmp_path / "turned.csv")
+    out = tmp_path / "cal.json"
+    base = ["calibrate", str(session["dir"]), str(turned), "--out", str(out), *CONV]
+    _refused(base, out, "Pass --heading arms", capsys)
+    assert main([*base, "--heading", "arms"]) == 0
+    assert "heading: from 2 arm sensors" in capsys.readouterr().out
+    assert mounting_error_deg(np.asarray(Calibration.load(out).sensor_to_segment), truth).max() < 1
+    facing = Rotation.from_euler("x", 90, degrees=True)  # z up, no turn: the subject faced -y
+    path = record(ideal.orientation, ideal.acceleration, mount, 60.0, tmp_path / "faced.csv",
+                  earth=facing)  # fmt: skip
+    assert main(["calibrate", str(session["dir"]), str(path), "--out", str(out), *CONV]) == 0
+    said = capsys.readouterr().out
+    assert "faced the recording's -y (checked: 2 arm sensors" in said, said
+    cal = Calibration.load(out)
+    assert mounting_error_deg(np.asarray(cal.sensor_to_segment), truth).max() < 1
+    assert cal.mounting == bundle.mounting_key() and "checked" in cal.heading
+    # straps turned any way: nothing to check by, and the calibration says so
+    assert main([*base[:2], str(session["tmp"] / "tpose.csv"), *base[3:]]) == 0
+    assert "assumed, not checked" in capsys.readouterr().out
+
+
+def test_a_sensor_on_another_clock_is_refused_until_its_offset_is_declared(
+    session, tmp_path, capsys
+):
+    """One sensor's clock counts from another moment (1000 s later): refused, naming the
+    offset to declare; declared, the poses are those of the recording on one clock."""
+    import shutil
+
+    samples = _samples(session["tmp"] / "punch.csv")
+    time = {n: samples[n]["time"] + (1000.0 if n == "left_wrist" else 0.0) for n in SITES}
+    rows = ["time,sensor,q0,q1,q2,q3,ax,ay,az"]
+    for n in SITES:
+        for t, q, a in zip(time[n], samples[n]["quat"], samples[n]["acc"]):
+            rows.append(",".join([f"{t:.6f}", n, *(f"{v:.9g}" for v in (*q, *a))]))
+    path = tmp_path / "clocks.csv"
+    path.write_text("\n".join(rows) + "\n")
+    out = tmp_path / "pred"
+    argv = ["predict", str(session["dir"]), str(path), "--calibration",
+            str(session["tmp"] / "calibration.json"), "--out", str(out), *CONV]  # fmt: skip
+    _refused(argv, out, "--clock-offset left_wrist=-1000.000", capsys)
+    assert main([*argv, "--clock-offset", "left_wrist=-1000"]) == 0
+    shutil.move(out / "poses.npz", tmp_path / "declared.npz")
+    argv[2] = str(session["tmp"] / "punch.csv")
+    assert main(argv) == 0
+    with np.load(tmp_path / "declared.npz") as a, np.load(out / "poses.npz") as b:
+        assert np.abs(a["poses"] - b["poses"]).max() < 1e-4

@@ -22,7 +22,7 @@ import numpy as np
 import torch
 
 from placement.core.errors import InputError
-from placement.core.io import atomic_write, atomic_write_text
+from placement.core.io import atomic_write, atomic_write_text, content_hash
 from placement.core.sites import JOINT_NAMES, SitePool
 
 #: the bundle layout this version writes; a larger one on disk is refused
@@ -134,6 +134,23 @@ class Bundle:
         atomic_write_text(folder / META, json.dumps(self.metadata(), indent=1))
         return folder
 
+    def fingerprint(self) -> str:
+        """A hash of the weights and what they are fed (sites, features, rate, window):
+        an export carries it, so another bundle's export is refused by name."""
+        import hashlib
+
+        h = hashlib.sha1(content_hash([list(self.sites), self.normalization, self.fps,
+                                       self.window, self.model.config]).encode())  # fmt: skip
+        for name, tensor in sorted(self.model.state_dict().items()):
+            h.update(name.encode())
+            h.update(tensor.detach().cpu().contiguous().numpy().tobytes())
+        return h.hexdigest()[:16]
+
+    def mounting_key(self) -> str:
+        """A hash of where and how each sensor sits (the sites and their mounting): what a
+        calibration depends on, so a retrained bundle of the same mounting keeps it."""
+        return content_hash(self.mounting)
+
     @property
     def causal(self) -> bool:
         """Whether a frame's pose depends only on it and earlier frames (live use)."""
@@ -226,6 +243,7 @@ _OPTIONAL = ("history", "data_fingerprint", "format_version", "imuoptimize")
 def _check_metadata(meta: dict[str, Any], path: Path) -> None:
     """Refuse a bundle.json whose fields are missing, of the wrong type or out of range,
     naming the field, before any of them is used."""
+
     def bad(name: str, problem: str) -> InputError:
         return InputError(
             f"{path}: {name} {problem}; the file is damaged or was edited by hand: retrain "

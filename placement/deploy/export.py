@@ -104,6 +104,7 @@ def _onnx(bundle: Bundle, model, x: torch.Tensor, out: Path) -> np.ndarray:
     props = {
         "imuoptimize.bundle": json.dumps(bundle.metadata()),
         "imuoptimize.sites": ",".join(bundle.sites),
+        "imuoptimize.fingerprint": bundle.fingerprint(),
         "imuoptimize.fps": str(bundle.fps),
         "imuoptimize.normalization": bundle.normalization,
         "imuoptimize.format_version": str(bundle.format_version),
@@ -164,7 +165,7 @@ def _torchscript(model, x: torch.Tensor, out: Path) -> np.ndarray:
 
 def check_onnx(path: str | Path, bundle: Bundle) -> Path:
     """Refuse an ``--onnx`` file that is missing, is not an ONNX model, or was exported from
-    another bundle (other sites or other training data than ``bundle``'s)."""
+    another bundle (other weights, sites or training data than ``bundle``'s)."""
     path = Path(path)
     if not path.is_file():
         raise InputError(f"--onnx {str(path)!r}: no such file; `imuopt export BUNDLE --format "
@@ -174,19 +175,27 @@ def check_onnx(path: str | Path, bundle: Bundle) -> Path:
     except InputError:
         raise
     except Exception:  # protobuf's DecodeError and kin: not a model
-        raise InputError(f"--onnx {str(path)!r} is not an ONNX model (it does not parse); "
-                         f"export one with `imuopt export BUNDLE --format onnx`") from None
+        raise InputError(
+            f"--onnx {str(path)!r} is not an ONNX model (it does not parse); "
+            f"export one with `imuopt export BUNDLE --format onnx`"
+        ) from None
     sites = props.get("imuoptimize.sites", "").split(",")
-    try:
-        fingerprint = json.loads(props.get("imuoptimize.bundle", "{}")).get("data_fingerprint")
-    except json.JSONDecodeError:
-        fingerprint = None
-    if sites != list(bundle.sites) or fingerprint != bundle.data_fingerprint:
+    if "imuoptimize.fingerprint" in props:  # the weights' own hash: any other bundle differs
+        theirs, ours = props["imuoptimize.fingerprint"], bundle.fingerprint()
+        what = "model"
+    else:  # an export without one: its sites and training data name its bundle
+        try:
+            meta = json.loads(props.get("imuoptimize.bundle", "{}"))
+        except json.JSONDecodeError:
+            meta = {}
+        theirs, ours = meta.get("data_fingerprint"), bundle.data_fingerprint
+        what = "data"
+    if sites != list(bundle.sites) or theirs != ours:
         raise InputError(
             f"--onnx {str(path)!r} was exported from another bundle (sites "
-            f"{','.join(sites) or 'not recorded'}, data {fingerprint or 'not recorded'}) than "
-            f"{bundle.folder or 'this bundle'} (sites {','.join(bundle.sites)}, data "
-            f"{bundle.data_fingerprint}); export this bundle with `imuopt export`"
+            f"{','.join(sites) or 'not recorded'}, {what} {theirs or 'not recorded'}) than "
+            f"{bundle.folder or 'this bundle'} (sites {','.join(bundle.sites)}, {what} "
+            f"{ours}); export this bundle with `imuopt export`"
         )
     return path
 

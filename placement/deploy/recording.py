@@ -32,6 +32,9 @@ from placement.core.errors import InputError
 MAX_GAP_S = 0.25
 #: the span the conventions check takes as a sensor's rest, seconds (whatever its rate)
 REST_S = 0.5
+#: sensors whose first samples lie further apart than this (s) may be on clocks of other
+#: time bases: refused unless their offsets are declared (``--clock-offset``)
+CLOCK_SKEW_S = 1.0
 
 
 #: the signed axes ``--up`` takes (``-z``: the z axis points down, as in NED frames)
@@ -52,11 +55,28 @@ CONVENTION_CHOICES: dict[str, tuple[tuple[str, ...], str]] = {
 
 
 def add_convention_options(parser) -> None:
-    """``--quat-order``, ``--acc-units``, ``--acc-frame``, ``--gravity``, ``--up`` on an
-    argparse parser; :meth:`Conventions.from_args` reads them back."""
+    """``--quat-order``, ``--acc-units``, ``--acc-frame``, ``--gravity``, ``--up`` and
+    ``--clock-offset`` on an argparse parser; :meth:`Conventions.from_args` reads them back."""
     for name, (allowed, help_) in CONVENTION_CHOICES.items():
         parser.add_argument(f"--{name.replace('_', '-')}", choices=list(allowed),
                             default=allowed[0], help=help_)  # fmt: skip
+    parser.add_argument(
+        "--clock-offset",
+        action="append",
+        metavar="SENSOR=SECONDS",
+        help="seconds added to SENSOR's timestamps, for a sensor whose clock counts from "
+        "another moment (repeat per sensor; SENSOR=0: it shares the time base and started "
+        "later)",
+    )
+
+
+def _clock_offset(text: str) -> tuple[str, float]:
+    sensor, _, seconds = text.partition("=")
+    try:
+        return sensor, float(seconds)
+    except ValueError:
+        raise InputError(f"--clock-offset {text!r}: write SENSOR=SECONDS, e.g. "
+                         f"left_wrist=-12.5") from None  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -76,6 +96,10 @@ class Conventions:
         acceleration.
     up : {"z", "y", "x", "-z", "-y", "-x"}
         The recording's up axis (most IMU vendors: z; a z-down NED frame: ``"-z"``).
+    clock_offsets : tuple of (str, float)
+        Seconds added to a sensor's timestamps to put them on the recording's time base,
+        for sensors whose clocks count from another moment; ``0`` declares that a sensor
+        shares the time base and only started later.
     """
 
     quat_order: str = "wxyz"
@@ -83,16 +107,22 @@ class Conventions:
     acc_frame: str = "sensor"
     gravity: str = "included"
     up: str = "z"
+    clock_offsets: tuple[tuple[str, float], ...] = ()
 
     def __post_init__(self) -> None:
         for name, (allowed, _) in CONVENTION_CHOICES.items():
             if getattr(self, name) not in allowed:
                 raise InputError(f"--{name.replace('_', '-')} must be one of {', '.join(allowed)}")
+        for sensor, offset in self.clock_offsets:
+            if not np.isfinite(offset):
+                raise InputError(f"--clock-offset {sensor}: {offset} is not a number of seconds")
 
     @classmethod
     def from_args(cls, args: Any) -> Conventions:
         """From the options :func:`add_convention_options` added."""
-        return cls(**{name: getattr(args, name) for name in CONVENTION_CHOICES})
+        offsets = tuple(_clock_offset(text) for text in getattr(args, "clock_offset", None) or ())
+        return cls(**{name: getattr(args, name) for name in CONVENTION_CHOICES},
+                   clock_offsets=offsets)  # fmt: skip
 
     @property
     def up_vector(self) -> np.ndarray:
@@ -223,6 +253,30 @@ def check_samples(samples: dict, sites: tuple[str, ...], conv: Conventions, path
             )
 
 
+def check_clocks(samples: dict, conv: Conventions, path: Any) -> None:
+    """Put each sensor's timestamps on the recording's time base (``conv.clock_offsets``,
+    in place), and refuse sensors whose first samples lie more than :data:`CLOCK_SKEW_S`
+    from the others' with no offset declared: their clocks may count from another moment."""
+    declared = dict(conv.clock_offsets)
+    unknown = sorted(set(declared) - set(samples))
+    if unknown:
+        raise InputError(f"--clock-offset names {unknown}, not sensors of {path} "
+                         f"({', '.join(samples)})")  # fmt: skip
+    for name, offset in declared.items():
+        samples[name]["time"] = samples[name]["time"] + offset
+    starts = {name: float(s["time"][0]) for name, s in samples.items()}
+    middle = float(np.median(list(starts.values())))
+    odd = [n for n, t in starts.items() if abs(t - middle) > CLOCK_SKEW_S and n not in declared]
+    if odd:
+        name = max(odd, key=lambda n: abs(starts[n] - middle))
+        raise InputError(
+            f"{path}: sensor {name}'s first sample is at {starts[name]:.3f} s, the others' "
+            f"near {middle:.3f} s: its clock may count from another moment. Declare the "
+            f"offset added to its timestamps (--clock-offset {name}={middle - starts[name]:.3f}"
+            f"), or --clock-offset {name}=0 if it shares the time base and started later"
+        )
+
+
 def check_conventions(samples: dict, sites, conv: Conventions, path: Any) -> None:
     """The common mistakes, from the data: units in g, gravity or frame misdeclared, the
     quaternion order swapped.  Uses the stillest second of every sensor."""
@@ -304,6 +358,7 @@ def read_recording(path, sites: tuple[str, ...], fps: float, conv: Conventions) 
     ``fps`` on the sensors' common time span, with free global acceleration in m/s^2."""
     samples = read_samples(path)
     check_samples(samples, sites, conv, path)
+    check_clocks(samples, conv, path)
     check_conventions(samples, sites, conv, path)
     start = max(samples[n]["time"][0] for n in sites)
     stop = min(samples[n]["time"][-1] for n in sites)

@@ -69,8 +69,7 @@ class PoseStream:
         runner: Runner | None = None,
         stale_s: float = 0.25,
     ):
-        if tuple(calibration.sites) != tuple(bundle.sites):
-            raise InputError(f"the calibration is for {calibration.sites}, not {bundle.sites}")
+        calibration.check_bundle(bundle)
         w = bundle.window
         if latency is None:
             latency = 0 if bundle.causal else w // 2
