@@ -51,6 +51,7 @@ nav:
       - Train and export the pose model: howto/deploy.md
       - Run it on a cluster: howto/cluster.md
       - Write a strategy plug-in: howto/strategy-plugin.md
+      - Add an executor or export format: howto/other-plugins.md
   - Reference:
       - Run files: run-files.md
       - Benchmark files: benchmark-files.md

@@ -38,7 +38,7 @@ import numpy as np
 from placement.core import registry
 from placement.core.candidates import Candidate
 from placement.core.scoring import Scorer
-from placement.executors import HELP, check_executor, run_jobs
+from placement.executors import check_executor, executor_forms, run_jobs
 from placement.scorers import MaskedScorer, RetrainScorer
 from placement.stats import mean_interval, paired_difference
 from placement.testing import INTERACTING_SIGNAL, interacting_scorer
@@ -170,7 +170,7 @@ def main(argv=None) -> int:
     p.add_argument("--retrain-epochs", type=int, default=8)
     p.add_argument("--verify-seeds", type=int, default=2)
     p.add_argument("--cache-dir", default=None, help="disk cache (default: a temporary folder)")
-    p.add_argument("--executor", default="local", help=f"where the runs go: {HELP}")
+    p.add_argument("--executor", default="local", help=f"where the runs go: {executor_forms()}")
     p.add_argument("--json")
     args = p.parse_args(argv)
     check_executor(args.executor)

@@ -375,9 +375,7 @@ def _cmd_export(args: argparse.Namespace) -> int:
     from placement.deploy.export import export
 
     bundle = load_bundle(args.bundle)
-    suffix = {"onnx": ".onnx", "torchscript": ".pt"}[args.format]
-    out = Path(args.out) if args.out else bundle.folder / f"model{suffix}"
-    done = export(bundle, args.format, out)
+    done = export(bundle, args.format, args.out)
     print(
         f"wrote {done['path']} ({args.format}); largest difference from PyTorch on "
         f"{done['windows']} test windows: {done['max_abs_diff']:.2g}"
@@ -534,12 +532,12 @@ def _int(text: str) -> int:
 
 
 def _add_executor_option(p: argparse.ArgumentParser) -> None:
-    from placement.executors import HELP
+    from placement.executors import executor_forms
 
     p.add_argument(
         "--executor",
         help=f"where the retrain scorer's, a verification's and a benchmark grid's trainings "
-        f"run: {HELP} (default local; docs/howto/cluster.md)",
+        f"run: {executor_forms()} (default local; docs/howto/cluster.md)",
     )
 
 
@@ -714,8 +712,9 @@ def _add_deploy_commands(sub) -> None:
 
     ex = sub.add_parser("export", help="export a bundle's model to ONNX or TorchScript")
     ex.add_argument("bundle", help="a bundle folder (`imuopt train` writes one)")
-    ex.add_argument("--format", choices=["onnx", "torchscript"], default="onnx")
-    ex.add_argument("--out", help="the file to write (default: model.onnx or model.pt in it)")
+    ex.add_argument("--format", choices=registry.names("exporter"), default="onnx",
+                    help="the registered exporter to write with (default onnx)")  # fmt: skip
+    ex.add_argument("--out", help="the file to write (default: model.onnx, model.pt, ... in it)")
     ex.set_defaults(func=_cmd_export)
 
     ca = sub.add_parser("calibrate", help="calibrate real sensors from a held T- or N-pose")

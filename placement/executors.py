@@ -43,39 +43,154 @@ from typing import Any
 from placement.core.errors import InputError
 from placement.core.optional import require
 
-__all__ = ["STORE_ABOVE", "check_executor", "is_local", "run_jobs"]
+__all__ = [
+    "STORE_ABOVE",
+    "Executor",
+    "check_executor",
+    "executor_for",
+    "executor_forms",
+    "is_local",
+    "run_jobs",
+]
 
-HELP = "local (worker processes here), dask://HOST:PORT (a Dask scheduler) or submitit:FOLDER"
+
+class Executor:
+    """Runs batches of independent jobs: the contract of an executor plug-in.
+
+    An executor is registered under its ``name`` in the ``imuoptimize.executors`` entry-point
+    group and named by a string, ``NAME`` or ``NAME:TARGET`` (``dask://HOST:PORT``,
+    ``submitit:FOLDER``): the class is built with the ``TARGET`` text, and refuses a bad one
+    then, before any work (:class:`~placement.core.errors.InputError`).
+    :func:`placement.testing.check_executor_plugin` checks the contract.
+
+    Attributes
+    ----------
+    name : str
+        The registered name, the spec's text before the first ``:``.
+    remote : bool
+        Whether jobs leave this machine: they then train with one torch thread each
+        (:func:`job_threads`) and a masked scorer's windows travel with them.
+    usage : str
+        The spec's form, for help and errors (``"dask://HOST:PORT"``).
+    """
+
+    name: str = ""
+    remote: bool = True
+    usage: str = ""
+
+    def __init__(self, target: str = ""):
+        self.target = target
+
+    def run(
+        self, fn: Callable[..., Any], jobs: Sequence[tuple], *, n_jobs: int = 1, share: bool = True
+    ) -> Iterator[Any]:
+        """``fn(*job)`` for each job, yielded in the jobs' order (see :func:`run_jobs`)."""
+        raise NotImplementedError
+
+
+class LocalExecutor(Executor):
+    """joblib's loky worker processes on this machine, ``n_jobs`` of them, or the calling
+    process for one job at a time."""
+
+    name, remote, usage = "local", False, "local"
+
+    def __init__(self, target: str = ""):
+        if target:
+            raise InputError(f"executor 'local:{target}': the local executor takes no target")
+        super().__init__(target)
+
+    def run(self, fn, jobs, *, n_jobs=1, share=True):
+        if n_jobs > 1 and len(jobs) > 1:
+            from joblib import Parallel, delayed
+
+            jobs = _store_shared(jobs, _scratch()) if share else jobs
+            return iter(
+                Parallel(n_jobs=n_jobs, backend="loky", return_as="generator")(
+                    delayed(fn)(*job) for job in jobs
+                )
+            )
+        return (fn(*job) for job in jobs)
+
+
+class DaskExecutor(Executor):
+    """The workers of a running :mod:`dask.distributed` scheduler at ``HOST:PORT``."""
+
+    name, usage = "dask", "dask://HOST:PORT"
+
+    def __init__(self, target: str = ""):
+        address = target[2:] if target.startswith("//") else target
+        host, _, port = address.rpartition(":")
+        if not host or not port.isdigit():
+            raise InputError(f"executor 'dask:{target}': give the scheduler as dask://HOST:PORT")
+        if not 0 < int(port) < 65536:
+            raise InputError(
+                f"executor 'dask:{target}': port {port} is out of range (1 to 65535); give "
+                f"the scheduler's port, 8786 by default"
+            )
+        super().__init__(address)
+
+    def run(self, fn, jobs, *, n_jobs=1, share=True):
+        return _dask(fn, jobs, self.target, share)
+
+
+class SubmititExecutor(Executor):
+    """One Slurm job per job through :mod:`submitit` (its local processes where ``srun`` is
+    missing); ``FOLDER``, shared by the machines, holds the jobs' files."""
+
+    name, usage = "submitit", "submitit:FOLDER"
+
+    def __init__(self, target: str = ""):
+        if not target:
+            raise InputError("executor 'submitit:': name the jobs' folder, submitit:FOLDER")
+        folder = Path(target).expanduser()
+        above = next((p for p in (folder, *folder.parents) if p.exists()), None)
+        if above is not None and not above.is_dir():
+            raise InputError(
+                f"executor 'submitit:{target}': {str(above)!r} is a file; submitit needs a "
+                f"folder for its jobs' files (one the cluster's nodes share)"
+            )
+        super().__init__(target)
+
+    def run(self, fn, jobs, *, n_jobs=1, share=True):
+        jobs = _store_shared(jobs, Path(self.target) / "windows") if share else jobs
+        return _submitit(fn, jobs, self.target)
+
+
+def executor_forms() -> str:
+    """The registered executors' spec forms, ``local`` first (for help and errors)."""
+    from placement.core import registry
+
+    forms = {}
+    for name in registry.names("executor"):
+        try:
+            forms[name] = registry.load("executor", name).usage or name
+        except Exception:  # a broken plug-in is named, not allowed to hide the others
+            forms[name] = name
+    return ", ".join(forms[n] for n in sorted(forms, key=lambda n: (n != "local", n)))
+
+
+def executor_for(spec: Any) -> Executor:
+    """The executor a spec names, its target checked; an :class:`InputError` lists the
+    registered forms for an unknown name."""
+    from placement.core import registry
+
+    if not isinstance(spec, str):
+        raise InputError(f"executor must be a string ({executor_forms()}); got {spec!r}")
+    name, _, target = spec.partition(":")
+    if name not in registry.names("executor"):
+        raise InputError(f"unknown executor {spec!r}; use {executor_forms()}")
+    return registry.load("executor", name)(target)
 
 
 def check_executor(spec: Any) -> str:
     """``spec`` if it names an executor, else an :class:`InputError` that lists the forms."""
-    if not isinstance(spec, str):
-        raise InputError(f"executor must be a string ({HELP}); got {spec!r}")
-    if spec == "local":
-        return spec
-    if spec.startswith("dask://"):
-        host, _, port = spec[len("dask://") :].rpartition(":")
-        if not host or not port.isdigit():
-            raise InputError(f"executor {spec!r}: give the scheduler as dask://HOST:PORT")
-        if not 0 < int(port) < 65536:
-            raise InputError(f"executor {spec!r}: port {port} is out of range (1 to 65535); "
-                             f"give the scheduler's port, 8786 by default")  # fmt: skip
-        return spec
-    if spec.startswith("submitit:") and len(spec) > len("submitit:"):
-        folder = Path(spec[len("submitit:") :]).expanduser()
-        above = next((p for p in (folder, *folder.parents) if p.exists()), None)
-        if above is not None and not above.is_dir():
-            raise InputError(
-                f"executor {spec!r}: {str(above)!r} is a file; submitit needs "
-                f"a folder for its jobs' files (one the cluster's nodes share)"
-            )
-        return spec
-    raise InputError(f"unknown executor {spec!r}; use {HELP}")
+    executor_for(spec)
+    return spec
 
 
 def is_local(spec: str) -> bool:
-    return spec == "local"
+    """Whether the executor ``spec`` names runs its jobs on this machine."""
+    return not executor_for(spec).remote
 
 
 def job_threads(executor: str, n_jobs: int = 1) -> int | None:
@@ -112,7 +227,7 @@ def run_jobs(
     jobs : sequence of tuple
         Its arguments, one tuple per job.
     executor : str
-        :func:`check_executor`'s forms.
+        A registered executor's spec (:func:`executor_for`).
     n_jobs : int
         Worker processes of the local executor (1: run here, one after another).
     share : bool
@@ -123,26 +238,10 @@ def run_jobs(
         held by a shared argument, a scorer's) are written once to a store the jobs read
         (see the module's text).
     """
-    check_executor(executor)
+    runner = executor_for(executor)
     if not jobs:
         return iter(())
-    if executor.startswith("dask://"):
-        return _dask(fn, jobs, executor[len("dask://") :], share)
-    if executor.startswith("submitit:"):
-        folder = executor[len("submitit:") :]
-        jobs = _store_shared(jobs, Path(folder) / "windows") if share else jobs
-        return _submitit(fn, jobs, folder)
-    if n_jobs > 1 and len(jobs) > 1:
-        from joblib import Parallel, delayed
-
-        jobs = _store_shared(jobs, _scratch()) if share else jobs
-
-        return iter(
-            Parallel(n_jobs=n_jobs, backend="loky", return_as="generator")(
-                delayed(fn)(*job) for job in jobs
-            )
-        )
-    return (fn(*job) for job in jobs)
+    return runner.run(fn, jobs, n_jobs=n_jobs, share=share)
 
 
 @lru_cache(maxsize=4)

@@ -1,7 +1,7 @@
 """Shipped contract checks for plug-ins, as scikit-learn's ``estimator_checks``.
 
-A strategy, surrogate or scorer from any package can be checked against the contract of its
-kind::
+A strategy, surrogate, scorer or executor from any package can be checked against the
+contract of its kind (exporters: :mod:`placement.deploy.checks`)::
 
     from placement.testing import check_strategy
     check_strategy(MyStrategy)            # raises AssertionError naming the broken rule
@@ -54,6 +54,7 @@ from surrogates.model import PoseSurrogate, build_surrogate
 __all__ = [
     "OracleModel",
     "SIGNAL_POOL",
+    "check_executor_plugin",
     "check_scorer",
     "check_strategy",
     "check_surrogate",
@@ -63,6 +64,7 @@ __all__ = [
     "oracle_scorer",
     "parametrize_with_checks",
     "scorer_checks",
+    "executor_checks",
     "signal_dataset",
     "strategy_checks",
     "surrogate_checks",
@@ -860,22 +862,91 @@ def _scorer_factory(scorer, params: dict | None) -> Callable[[], Scorer]:
     return scorer
 
 
+# -- executors -------------------------------------------------------------------------------
+
+
+def _square(x: int) -> int:
+    return x * x
+
+
+def _fail(x: int) -> int:
+    raise ValueError(f"job {x} failed")
+
+
+def check_executor_describes_itself(spec: str, params: dict | None = None) -> None:
+    """The spec builds an :class:`~placement.executors.Executor` whose ``name`` is the
+    spec's name, with a ``usage`` form and a boolean ``remote``."""
+    from placement.executors import Executor, executor_for
+
+    ex = executor_for(spec)
+    assert isinstance(ex, Executor), f"{spec}: {type(ex).__name__} is not an Executor"
+    assert ex.name == spec.partition(":")[0], f"{spec}: name is {ex.name!r}"
+    assert isinstance(ex.usage, str) and ex.usage, f"{spec}: no usage form"
+    assert isinstance(ex.remote, bool), f"{spec}: remote must be a bool"
+
+
+def check_executor_keeps_the_jobs_order(spec: str, params: dict | None = None) -> None:
+    """Every job runs, equal jobs each once, and results come back in the jobs' order."""
+    from placement.executors import run_jobs
+
+    jobs = [(3,), (1,), (2,), (2,), (0,)]
+    got = list(run_jobs(_square, jobs, executor=spec, n_jobs=2))
+    assert got == [9, 1, 4, 4, 0], f"{spec}: results {got} for jobs {jobs}"
+    assert list(run_jobs(_square, [], executor=spec)) == []
+
+
+def check_executor_raises_a_jobs_error(spec: str, params: dict | None = None) -> None:
+    """A job's exception reaches the caller (it is never swallowed into a missing result)."""
+    from placement.executors import run_jobs
+
+    try:
+        list(run_jobs(_fail, [(1,), (2,)], executor=spec))
+    except Exception as exc:  # engines wrap it in their own kinds; the text survives
+        assert "failed" in str(exc) or "failed" in repr(exc.__cause__), exc
+    else:
+        raise AssertionError(f"{spec}: a failing job's error did not reach the caller")
+
+
+def executor_checks() -> list[Callable]:
+    return [
+        check_executor_describes_itself,
+        check_executor_keeps_the_jobs_order,
+        check_executor_raises_a_jobs_error,
+    ]
+
+
+def check_executor_plugin(spec: str, params: dict | None = None) -> None:
+    """Run every executor check on the executor ``spec`` names (``"local"``,
+    ``"dask://HOST:PORT"`` of a running scheduler, or a plug-in's ``"NAME:TARGET"``)."""
+    for check in executor_checks():
+        check(spec, params)
+
+
 # -- pytest ----------------------------------------------------------------------------------
 
-_CHECKS = {"strategy": strategy_checks, "surrogate": surrogate_checks, "scorer": scorer_checks}
+_CHECKS = {
+    "strategy": strategy_checks,
+    "surrogate": surrogate_checks,
+    "scorer": scorer_checks,
+    "executor": executor_checks,
+}
 
 
 def parametrize_with_checks(kind: str, names: Iterable[str] | None = None):
     """A ``pytest.mark.parametrize("name, check", ...)`` over every (plug-in, check) pair of
-    ``kind`` (``"strategy"``, ``"surrogate"``, ``"scorer"``); all registered plug-ins by
-    default.  Test ids read ``ablation-check_strategy_budget``.
+    ``kind`` (``"strategy"``, ``"surrogate"``, ``"scorer"``, ``"executor"``); all
+    registered plug-ins by default (executors: give the specs to check, such as ``local``).
+    Exporters have theirs in :mod:`placement.deploy.checks`.  Test ids read
+    ``ablation-check_strategy_budget``.
 
     Every check of every kind is called the same way, ``check(name, params)``: ``name`` a
     registered name (or the plug-in's class, or for scorers a factory), ``params`` the
     plug-in's own parameters (``None`` for the defaults)."""
     import pytest
 
-    names = list(names) if names is not None else registry.names(kind)
+    if names is None:  # the other executors need a target (a scheduler, a folder)
+        names = ["local"] if kind == "executor" else registry.names(kind)
+    names = list(names)
     checks = _CHECKS[kind]()
     pairs = [(n, c) for n in names for c in checks]
     return pytest.mark.parametrize(

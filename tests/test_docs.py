@@ -188,6 +188,23 @@ def test_the_concepts_page_lists_the_import_contracts_layers():
     assert listed == layers
 
 
+def test_every_module_is_in_a_layer_of_the_import_contract():
+    """lint-imports checks only the modules its layers name: none may be left out."""
+    if sys.version_info >= (3, 11):
+        import tomllib
+    else:  # pragma: no cover
+        import tomli as tomllib
+    contract = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["importlinter"]
+    named = [m.strip() for layer in contract["contracts"][0]["layers"] for m in layer.split("|")]
+    for package in ("placement", "surrogates", "strategies", "benchmarks"):
+        for path in (ROOT / package).rglob("*.py"):
+            module = ".".join(path.relative_to(ROOT).with_suffix("").parts)
+            module = module.removesuffix(".__init__")
+            if module == "placement":
+                continue  # the root package: its __init__ re-exports the API lazily
+            assert any(module == n or module.startswith(n + ".") for n in named), module
+
+
 def test_nothing_in_the_package_imports_the_experiments():
     for package in ("placement", "surrogates", "strategies", "benchmarks"):
         for path in (ROOT / package).rglob("*.py"):

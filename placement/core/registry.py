@@ -1,5 +1,5 @@
-"""Plug-in registry: strategies, surrogates, scorers, datasets and bodies are found by name
-through entry points.
+"""Plug-in registry: strategies, surrogates, scorers, datasets, bodies, executors and
+exporters are found by name through entry points.
 
 The built-in plug-ins are registered in ``pyproject.toml`` exactly as a third party would
 register theirs::
@@ -26,11 +26,19 @@ GROUPS = {
     "scorer": "imuoptimize.scorers",
     "dataset": "imuoptimize.datasets",
     "body": "imuoptimize.bodies",
+    "executor": "imuoptimize.executors",
+    "exporter": "imuoptimize.exporters",
 }
 
 #: the class attribute that must equal the registered name, per kind (checkpoints and
 #: records store that attribute, and reloading looks it up by name)
-NAME_ATTRIBUTE = {"strategy": "name", "surrogate": "arch", "scorer": "name"}
+NAME_ATTRIBUTE = {
+    "strategy": "name",
+    "surrogate": "arch",
+    "scorer": "name",
+    "executor": "name",
+    "exporter": "name",
+}
 
 
 @cache

@@ -1,4 +1,5 @@
-"""A bundle's model as ONNX or TorchScript, checked against PyTorch on real windows.
+"""A bundle's model as ONNX or TorchScript (or a registered exporter's format), checked
+against PyTorch on real windows.
 
 ONNX goes through torch's dynamo exporter (``torch.onnx.export(..., dynamo=True)``, which needs
 ``onnxscript``) with dynamic batch and time axes, opset 18, and the bundle's metadata in the
@@ -25,15 +26,77 @@ from placement.core.io import atomic_write
 from placement.core.optional import require
 from placement.deploy.bundle import BUNDLE_FILES, Bundle
 
-FORMATS = ("onnx", "torchscript")
 OPSET = 18
 #: the largest difference from PyTorch's rotation matrices an export may show
 TOLERANCE = 1e-4
 INPUT, OUTPUT = "imu_features", "joint_rotations"
 
 
-def export(bundle: Bundle, fmt: str, out: str | Path) -> dict[str, Any]:
-    """Write the bundle's model in ``fmt`` to ``out`` and check it.
+class Exporter:
+    """Writes a bundle's model in one format: the contract of an exporter plug-in.
+
+    Registered under its ``name`` in the ``imuoptimize.exporters`` entry-point group, it is
+    then a choice of ``imuopt export --format``; :func:`export` checks what it writes against
+    PyTorch on the bundle's check windows and writes it atomically, so an exporter only
+    writes and runs its file.  :func:`placement.testing.check_exporter_plugin` checks the
+    contract.
+
+    Attributes
+    ----------
+    name : str
+    suffix : str
+        The file name's ending (``".onnx"``): the default output is ``model{suffix}`` in the
+        bundle.
+    """
+
+    name: str = ""
+    suffix: str = ""
+
+    def write(
+        self, bundle: Bundle, model: torch.nn.Module, x: torch.Tensor, out: Path
+    ) -> np.ndarray:
+        """Write ``model`` (on the CPU, in eval mode) to ``out`` and return what the written
+        file computes for ``x`` (B, T, S*12): rotations (B, T, 24, 3, 3)."""
+        raise NotImplementedError
+
+
+class OnnxExporter(Exporter):
+    """ONNX through torch's dynamo exporter, run back by ONNX Runtime."""
+
+    name, suffix = "onnx", ".onnx"
+
+    def write(self, bundle, model, x, out):
+        return _onnx(bundle, model, x, out)
+
+
+class TorchScriptExporter(Exporter):
+    """A traced TorchScript archive (LibTorch loads it), run back by TorchScript."""
+
+    name, suffix = "torchscript", ".pt"
+
+    def write(self, bundle, model, x, out):
+        return _torchscript(model, x, out)
+
+
+def formats() -> list[str]:
+    """The registered export formats."""
+    from placement.core import registry
+
+    return registry.names("exporter")
+
+
+def exporter_for(fmt: str) -> Exporter:
+    """The registered exporter of ``fmt``; an :class:`InputError` lists the formats."""
+    from placement.core import registry
+
+    if fmt not in formats():
+        raise InputError(f"unknown export format {fmt!r}; use one of {', '.join(formats())}")
+    return registry.load("exporter", fmt)()
+
+
+def export(bundle: Bundle, fmt: str, out: str | Path | None = None) -> dict[str, Any]:
+    """Write the bundle's model in ``fmt`` to ``out`` (default: ``model{suffix}`` in the
+    bundle's folder) and check it.
 
     Returns
     -------
@@ -48,10 +111,15 @@ def export(bundle: Bundle, fmt: str, out: str | Path) -> dict[str, Any]:
         a bundle without check windows, or an export that differs from PyTorch by more than
         :data:`TOLERANCE`.
     """
-    if fmt not in FORMATS:
-        raise InputError(f"unknown export format {fmt!r}; use one of {', '.join(FORMATS)}")
+    exporter = exporter_for(fmt)
     if bundle.check is None or len(bundle.check) == 0:
         raise InputError("this bundle keeps no check windows; retrain it with `imuopt train`")
+    if out is None:
+        if bundle.folder is None:
+            raise InputError(
+                "name the file to write (out=): this bundle was not loaded from a folder"
+            )
+        out = Path(bundle.folder) / f"model{exporter.suffix}"
     out = check_target(bundle, out)
     model = bundle.model.cpu().eval()
     x = torch.as_tensor(bundle.check)
@@ -62,7 +130,7 @@ def export(bundle: Bundle, fmt: str, out: str | Path) -> dict[str, Any]:
     def write_and_check(tmp: Path) -> None:
         # written beside `out` and renamed over it only once it matches PyTorch: a failed
         # export leaves whatever was at `out` as it was
-        got = _onnx(bundle, model, x, tmp) if fmt == "onnx" else _torchscript(model, x, tmp)
+        got = exporter.write(bundle, model, x, tmp)
         found["diff"] = diff = float(np.abs(got - reference).max())
         if not diff <= TOLERANCE:
             raise InputError(
