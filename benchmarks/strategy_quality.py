@@ -43,6 +43,7 @@ from placement.scorers import MaskedScorer, RetrainScorer
 from placement.stats import mean_interval, paired_difference
 from placement.testing import INTERACTING_SIGNAL, interacting_scorer
 from strategies.base import Budget
+from strategies.refine import build_strategy
 from surrogates.training import TrainConfig
 
 from .setups import DATA, NET, workbenches
@@ -77,7 +78,7 @@ def _one_run(scorer: Scorer, name: str, refine, k: int, seed: int, budget: int) 
     evaluations (a job: module level; a cluster's job gets its own copy of the scorer)."""
     scorer.clear_cache()
     start = time.perf_counter()
-    sel = registry.load("strategy", name)(refine=refine).select(
+    sel = build_strategy(registry.load("strategy", name), {"refine": refine}).select(
         scorer, k, seed=seed, budget=Budget(evaluations=budget)
     )
     return {

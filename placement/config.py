@@ -627,7 +627,9 @@ class StrategyConfig:
     name : str
         A registered strategy (``imuopt strategies`` lists them).
     params : dict
-        Its constructor arguments (``{"n_trials": 100}`` for optuna).
+        Its constructor arguments (``{"n_trials": 100}`` for optuna), and ``refine``
+        (``"swap"``) to end any strategy with the swap refinement
+        (:class:`strategies.refine.Refined`).
     """
 
     SECTION: ClassVar[str] = "strategy"
@@ -652,14 +654,15 @@ class StrategyConfig:
     def build(self):
         """A fresh strategy instance with these parameters."""
         from placement.core import registry
+        from strategies.refine import build_strategy
 
         cls = registry.load("strategy", self.name)
-        known = cls._get_param_names()
+        known = [*cls._get_param_names(), "refine"]
         for key in self.params:
             if key not in known:
                 raise unknown_field("strategy.params", key, known)
         try:
-            return cls.from_params(self.params)
+            return build_strategy(cls, self.params)
         except (InputError, TypeError) as exc:
             _reraise("strategy.params", exc)
 

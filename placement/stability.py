@@ -23,6 +23,7 @@ from placement.core import registry
 from placement.core.errors import InputError
 from placement.data.windows import Windows
 from placement.scorers import MaskedScorer
+from strategies.refine import build_strategy
 
 __all__ = ["StabilityResult", "bootstrap_subjects", "selection_stability"]
 
@@ -98,7 +99,7 @@ def _one_resample(b: int, k: int, strategy: str, train: Windows, val: Windows, o
         train=o["train_config"], seed=seed, cache_dir=o["cache_dir"], device=o["device"],
         progress=False,
     )  # fmt: skip
-    sel = registry.load("strategy", strategy).from_params(o["strategy_params"]).select(
+    sel = build_strategy(registry.load("strategy", strategy), o["strategy_params"]).select(
         MaskedScorer(model, val, device=o["device"]), k, pool=o["pool"],
         constraints=o["constraints"], seed=seed,
     )  # fmt: skip
@@ -163,7 +164,7 @@ def selection_stability(
     resolve_device(device)  # refuse a missing device before the first training
     check_executor(executor)
     cls = registry.load("strategy", strategy)
-    cls.from_params(strategy_params)  # refuse bad parameters before the first training
+    build_strategy(cls, strategy_params)  # refuse bad parameters before the first training
     options = {
         "seed": seed, "surrogate": surrogate, "size": size, "any_subset": any_subset,
         "surrogate_params": surrogate_params, "train_config": train_config,

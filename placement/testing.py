@@ -49,6 +49,7 @@ from placement.data.windows import Windows
 from placement.scorers.masked import MaskedScorer
 from placement.scorers.setup import ScorerSetup
 from strategies.base import Budget, BudgetExhausted, Strategy
+from strategies.refine import build_strategy
 from surrogates.model import PoseSurrogate, build_surrogate
 
 __all__ = [
@@ -326,7 +327,7 @@ def _strategy_class(strategy: str | type[Strategy]) -> tuple[str, type[Strategy]
 
 
 def _make(strategy: str | type[Strategy], params: dict | None) -> Strategy:
-    return _strategy_class(strategy)[1].from_params(params)
+    return build_strategy(_strategy_class(strategy)[1], params)
 
 
 def check_strategy_describes_itself(strategy, params=None, scorer_factory=None) -> None:
@@ -493,12 +494,13 @@ def check_strategy_k_range(strategy, params=None, scorer_factory=None) -> None:
 
 
 def check_strategy_refine(strategy, params=None, scorer_factory=None) -> None:
-    """``refine="swap"`` is a parameter, never makes the search's placement worse, starts from
-    it, honours every constraint (zones included) and a small budget."""
+    """Wrapped in the swap refinement (:class:`~strategies.refine.Refined`, what
+    ``params.refine = "swap"`` builds), the strategy keeps its name and parameters in the
+    record, never gets a worse placement, starts from its own, and honours every constraint
+    (zones included) and a small budget."""
     name, cls = _strategy_class(strategy)
-    assert "refine" in cls._get_param_names(), (
-        f"{name}: declare refine: str | None = None in __init__ (the swap refinement every "
-        f"strategy can end with; Strategy.select runs it)"
+    assert "refine" not in cls._get_param_names(), (
+        f"{name}: drop the refine parameter: Refined wraps any strategy (params.refine)"
     )
     factory = scorer_factory or oracle_scorer
     refined = {**(params or {}), "refine": "swap"}
@@ -510,6 +512,7 @@ def check_strategy_refine(strategy, params=None, scorer_factory=None) -> None:
             assert not cls.searches, f"{name} refused {kind}"
             continue
         sel = _make(strategy, refined).select(factory(), K, constraints=c, seed=0)
+        assert sel.strategy == name and sel.config["params"]["refine"] == "swap", sel.config
         report = sel.extra.get("refine")
         assert report and report["method"] == "swap", f"{name}: no extra['refine'] report"
         assert set(report["start"]) == set(plain.sites), f"{name}: refinement's start moved"

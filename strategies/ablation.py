@@ -20,9 +20,6 @@ class AblationStrategy(AttributionStrategy):
         Site groups ablated in one forward pass (memory against speed).
     batch_size : int
         Windows per attribution call.
-    refine : None or "swap"
-        End with the swap refinement (:mod:`strategies.refine`): best single swaps until
-        none improves, within the budget and the constraints.
     """
 
     name = "ablation"
@@ -31,12 +28,9 @@ class AblationStrategy(AttributionStrategy):
 
     method = FeatureAblation
 
-    def __init__(
-        self, perturbations_per_eval: int = 4, batch_size: int = 64, refine: str | None = None
-    ):
+    def __init__(self, perturbations_per_eval: int = 4, batch_size: int = 64):
         self.perturbations_per_eval = perturbations_per_eval
         self.batch_size = batch_size
-        self.refine = refine
 
     def check_params(self) -> None:
         check_positive_int(self.perturbations_per_eval, "perturbations_per_eval")

@@ -221,10 +221,8 @@ class Strategy(BaseEstimator, ABC):
         before any work; strategies override it for their own parameters)."""
 
     def validate(self) -> None:
-        """:meth:`check_params`, and the ``refine`` every strategy may take: what callers run
-        before any training."""
+        """:meth:`check_params`: what callers run before any training."""
         self.check_params()
-        check_refine(getattr(self, "refine", None))
 
     @classmethod
     def from_params(cls, params: dict[str, Any] | None = None) -> Strategy:
@@ -242,12 +240,8 @@ class Strategy(BaseEstimator, ABC):
         return strategy
 
     def recorded_params(self) -> dict[str, Any]:
-        """:meth:`get_params` made JSON-friendly (callables by name), for results.  ``refine``
-        appears only when set, so the records (and digests) of unrefined runs are those from
-        before it existed."""
+        """:meth:`get_params` made JSON-friendly (callables by name), for results."""
         params = self.get_params(deep=False)
-        if params.get("refine", 0) is None:
-            del params["refine"]
         return {k: _recordable(v) for k, v in params.items()}
 
     def select(
@@ -299,18 +293,14 @@ class Strategy(BaseEstimator, ABC):
         reserve = 0 if self.returns_evaluated else 1
         ctx = SearchContext(scorer, k, pool, inner, budget, seed, progress, reserve=reserve)
         try:
-            result = self._search_and_refine(ctx)
+            result = self._checked_search(ctx)
         finally:
             ctx.close()
         return self._selection(ctx, result, constraints)
 
-    def _search_and_refine(self, ctx: SearchContext) -> SearchResult:
-        """The search's result, refined when ``refine`` asks, checked to be a valid placement."""
-        from .refine import swap_refine  # refine builds on this module
-
+    def _checked_search(self, ctx: SearchContext) -> SearchResult:
+        """The search's result, checked to be a valid placement."""
         result = self.search(ctx)
-        if getattr(self, "refine", None) == "swap":
-            result = swap_refine(ctx, result)
         cand = result.candidate
         if len(cand) != ctx.k or not ctx.constraints.satisfied(cand):
             raise RuntimeError(
@@ -367,17 +357,6 @@ def check_k(k: int, n_pool: int) -> None:
     if not 1 <= k <= n_pool:
         raise InputError(f"k={k} is out of range: choose 1 <= k <= {n_pool} (the pool size)")
 
-
-#: the refinements a strategy's ``refine`` parameter may name (:mod:`strategies.refine`)
-REFINEMENTS = ("swap",)
-
-
-def check_refine(refine: object) -> None:
-    """Refuse a ``refine`` that is not ``None`` or a known refinement."""
-    if refine is not None and refine not in REFINEMENTS:
-        raise InputError(
-            f"refine must be None or one of {', '.join(map(repr, REFINEMENTS))}; got {refine!r}"
-        )
 
 
 def check_positive_int(value: Any, name: str) -> None:

@@ -19,9 +19,6 @@ class ExhaustiveStrategy(Strategy):
         Refuse (with an error naming the count) when the pool has more k-subsets than this.
     batch : int
         Candidates per scorer call.
-    refine : None or "swap"
-        End with the swap refinement (:mod:`strategies.refine`): best single swaps until
-        none improves, within the budget and the constraints.
         (It cannot improve an exhaustive answer; accepted so every strategy takes it.)
     """
 
@@ -30,10 +27,9 @@ class ExhaustiveStrategy(Strategy):
     cost_hint = "C(N, k) scorer evaluations (refused above max_candidates)"
     returns_evaluated = True  # the winner is always among the scored: no evaluation held back
 
-    def __init__(self, max_candidates: int = 5000, batch: int = 64, refine: str | None = None):
+    def __init__(self, max_candidates: int = 5000, batch: int = 64):
         self.max_candidates = max_candidates
         self.batch = batch
-        self.refine = refine
 
     def check_params(self) -> None:
         check_positive_int(self.max_candidates, "max_candidates")

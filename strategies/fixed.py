@@ -18,10 +18,6 @@ class FixedStrategy(Strategy):
     sites : str or sequence of str
         A preset name (``"dip6"``, ``"imuposer"``, ``"paper_birnn6"``,
         ``"paper_transformer6"``) or site names.
-    refine : None or "swap"
-        End with the swap refinement (:mod:`strategies.refine`): best single swaps until
-        none improves, within the budget and the constraints.
-        (From the given placement: the habit, improved one swap at a time.)
     """
 
     name = "fixed"
@@ -29,9 +25,8 @@ class FixedStrategy(Strategy):
     cost_hint = "1 scorer evaluation"
     searches = False
 
-    def __init__(self, sites: str | Sequence[str] = "dip6", refine: str | None = None):
+    def __init__(self, sites: str | Sequence[str] = "dip6"):
         self.sites = sites
-        self.refine = refine
 
     def check_params(self) -> None:
         ok = isinstance(self.sites, str) or (

@@ -32,9 +32,6 @@ class BackwardStrategy(Strategy):
         ``screen_keep`` best on all of them (:mod:`strategies.screening`; needs the masked
         scorer).  ``extra["screening"]`` reports the subset's standard error.
     screen_keep : int
-    refine : None or "swap"
-        End with the swap refinement (:mod:`strategies.refine`): best single swaps until
-        none improves, within the budget and the constraints.
     """
 
     name = "backward"
@@ -46,12 +43,10 @@ class BackwardStrategy(Strategy):
         rank_survivors: bool = True,
         screen: int | None = None,
         screen_keep: int = 3,
-        refine: str | None = None,
     ):
         self.rank_survivors = rank_survivors
         self.screen = screen
         self.screen_keep = screen_keep
-        self.refine = refine
 
     def check_params(self) -> None:
         check_screen_params(self.screen, self.screen_keep)
@@ -136,19 +131,15 @@ class ForwardStrategy(Strategy):
         As :class:`BackwardStrategy`'s: screen each step on a seeded subset of this many
         validation windows, score the ``screen_keep`` best on all of them.
     screen_keep : int
-    refine : None or "swap"
-        End with the swap refinement (:mod:`strategies.refine`): best single swaps until
-        none improves, within the budget and the constraints.
     """
 
     name = "forward"
     summary = "greedy forward selection from the required sites up to k"
     cost_hint = "about k*N - k^2/2 scorer evaluations for a pool of N"
 
-    def __init__(self, screen: int | None = None, screen_keep: int = 3, refine: str | None = None):
+    def __init__(self, screen: int | None = None, screen_keep: int = 3):
         self.screen = screen
         self.screen_keep = screen_keep
-        self.refine = refine
 
     def check_params(self) -> None:
         check_screen_params(self.screen, self.screen_keep)

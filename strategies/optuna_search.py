@@ -158,9 +158,6 @@ class OptunaStrategy(Strategy):
     heartbeat : float
         Seconds between a running trial's heartbeats in an RDB storage (a trial that misses
         three is a dead worker's and is retried).
-    refine : None or "swap"
-        End with the swap refinement (:mod:`strategies.refine`): best single swaps until
-        none improves, within the budget and the constraints.
     """
 
     name = "optuna"
@@ -179,7 +176,6 @@ class OptunaStrategy(Strategy):
         callbacks: Sequence[Callable] = (),
         worker: int = 0,
         heartbeat: float = HEARTBEAT_S,
-        refine: str | None = None,
     ):
         self.n_trials = n_trials
         self.max_trials = max_trials
@@ -191,7 +187,6 @@ class OptunaStrategy(Strategy):
         self.callbacks = callbacks
         self.worker = worker
         self.heartbeat = heartbeat
-        self.refine = refine
 
     def check_params(self) -> None:
         check_positive_int(self.n_trials, "n_trials")

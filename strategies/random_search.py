@@ -18,9 +18,6 @@ class RandomStrategy(Strategy):
     ----------
     n_candidates : int
         How many to score (fewer if the budget or the number of feasible subsets is smaller).
-    refine : None or "swap"
-        End with the swap refinement (:mod:`strategies.refine`): best single swaps until
-        none improves, within the budget and the constraints.
     """
 
     name = "random"
@@ -28,9 +25,8 @@ class RandomStrategy(Strategy):
     cost_hint = "n_candidates scorer evaluations"
     recovers = False  # a baseline: it promises nothing on a planted problem
 
-    def __init__(self, n_candidates: int = 50, refine: str | None = None):
+    def __init__(self, n_candidates: int = 50):
         self.n_candidates = n_candidates
-        self.refine = refine
 
     def check_params(self) -> None:
         check_positive_int(self.n_candidates, "n_candidates")

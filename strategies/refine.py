@@ -1,4 +1,5 @@
-"""A final exchange stage any strategy can end with (``refine="swap"``).
+"""A final exchange stage any strategy can end with: :class:`Refined` wraps a strategy,
+``refine = "swap"`` in a run file's ``[strategy]`` asks for it.
 
 The exchange algorithm of optimal experimental design (Fedorov 1972): from the strategy's
 placement, score every feasible single swap (one chosen site out, one unchosen site in),
@@ -10,11 +11,78 @@ constraint the search kept.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 from placement.core.candidates import Candidate
+from placement.core.errors import InputError
 
-from .base import BudgetExhausted, SearchContext, SearchResult
+from .base import BudgetExhausted, SearchContext, SearchResult, Strategy
+
+#: the refinements :class:`Refined` (a run's ``strategy.refine``) may name
+REFINEMENTS = ("swap",)
+
+
+def check_refine(refine: object) -> None:
+    """Refuse a ``refine`` that is not ``None`` or a known refinement."""
+    if refine is not None and refine not in REFINEMENTS:
+        raise InputError(
+            f"refine must be None or one of {', '.join(map(repr, REFINEMENTS))}; got {refine!r}"
+        )
+
+
+class Refined(Strategy):
+    """``strategy``'s search, then a refinement of its placement.
+
+    The wrapped strategy keeps its identity: its name, requirements and parameters are the
+    selection's, with ``refine`` added to the recorded parameters (so a refined run reruns
+    from its record), and ``extra["refine"]`` reports the stage.
+
+    Parameters
+    ----------
+    strategy : Strategy
+    refine : "swap"
+        Best single swaps (one chosen site out, one other in) until none improves, within
+        the budget and the constraints.
+    """
+
+    def __init__(self, strategy: Strategy, refine: str = "swap"):
+        self.strategy = strategy
+        self.refine = refine
+
+    # what the wrapped strategy is, it stays
+    name = property(lambda self: self.strategy.name)  # type: ignore[assignment]
+    summary = property(lambda self: self.strategy.summary)  # type: ignore[assignment]
+    cost_hint = property(lambda self: self.strategy.cost_hint)  # type: ignore[assignment]
+    requires = property(lambda self: self.strategy.requires)  # type: ignore[assignment]
+    searches = property(lambda self: self.strategy.searches)  # type: ignore[assignment]
+    recovers = property(lambda self: self.strategy.recovers)  # type: ignore[assignment]
+    returns_evaluated = property(lambda self: self.strategy.returns_evaluated)  # type: ignore[assignment]
+
+    def check_params(self) -> None:
+        if not isinstance(self.strategy, Strategy):
+            raise InputError(f"Refined wraps a Strategy; got {type(self.strategy).__name__}")
+        check_refine(self.refine)
+        if self.refine is None:
+            raise InputError("Refined needs a refinement: refine='swap'")
+        self.strategy.validate()
+
+    def recorded_params(self) -> dict[str, Any]:
+        return {**self.strategy.recorded_params(), "refine": self.refine}
+
+    def search(self, ctx: SearchContext) -> SearchResult:
+        return swap_refine(ctx, self.strategy.search(ctx))
+
+
+def build_strategy(cls: type[Strategy], params: Mapping[str, Any] | None = None) -> Strategy:
+    """``cls.from_params(params)``, wrapped in :class:`Refined` when ``params`` names a
+    ``refine`` (``None``: not refined)."""
+    params = dict(params or {})
+    refine = params.pop("refine", None)
+    check_refine(refine)
+    strategy = cls.from_params(params)
+    return Refined(strategy, refine) if refine is not None else strategy
+
 
 #: candidates scored in one call (the masked scorer stacks them in one pass)
 _CHUNK = 64

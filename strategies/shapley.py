@@ -26,9 +26,6 @@ class ShapleyStrategy(AttributionStrategy):
         Perturbed inputs per forward pass.
     batch_size : int
         Windows per attribution call.
-    refine : None or "swap"
-        End with the swap refinement (:mod:`strategies.refine`): best single swaps until
-        none improves, within the budget and the constraints.
     """
 
     name = "shapley"
@@ -40,12 +37,10 @@ class ShapleyStrategy(AttributionStrategy):
         n_samples: int = 25,
         perturbations_per_eval: int = 8,
         batch_size: int = 64,
-        refine: str | None = None,
     ):
         self.n_samples = n_samples
         self.perturbations_per_eval = perturbations_per_eval
         self.batch_size = batch_size
-        self.refine = refine
 
     method = ShapleyValueSampling
 

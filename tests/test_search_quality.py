@@ -11,6 +11,7 @@ from placement.testing import DISTRACTORS, INTERACTING_SIGNAL, interacting_score
 from strategies.base import Budget
 from strategies.fixed import FixedStrategy
 from strategies.optuna_search import OptunaStrategy
+from strategies.refine import Refined
 
 from .helpers import interrupt_after
 
@@ -45,7 +46,7 @@ def test_the_subset_sampler_is_single_objective():
 
 
 def test_swap_refinement_climbs_from_a_habit_to_the_six():
-    sel = FixedStrategy("dip6", refine="swap").select(interacting_scorer(), 6)
+    sel = Refined(FixedStrategy("dip6")).select(interacting_scorer(), 6)
     report = sel.extra["refine"]
     assert frozenset(sel.sites) == SIX
     scores = [report["start_score"], *(s["score"] for s in report["swaps"])]
@@ -60,7 +61,7 @@ def test_swap_refinement_climbs_from_a_habit_to_the_six():
 
 def test_swap_refinement_stops_at_the_budget_with_the_best_so_far():
     scorer = interacting_scorer()
-    sel = FixedStrategy("dip6", refine="swap").select(scorer, 6, budget=Budget(evaluations=30))
+    sel = Refined(FixedStrategy("dip6")).select(scorer, 6, budget=Budget(evaluations=30))
     report = sel.extra["refine"]
     assert report["budget_exhausted"] and sel.cost["evaluations"] <= 30
     objective = scorer.objective
@@ -70,7 +71,7 @@ def test_swap_refinement_stops_at_the_budget_with_the_best_so_far():
 
 def test_unknown_refinement_is_refused_naming_the_choices():
     with pytest.raises(InputError, match="refine must be None or one of 'swap'"):
-        FixedStrategy("dip6", refine="anneal").select(interacting_scorer(), 6)
+        Refined(FixedStrategy("dip6"), "anneal").select(interacting_scorer(), 6)
 
 
 def test_the_subset_sampler_resumes_from_the_study_alone(tmp_path):
