@@ -38,10 +38,12 @@ validation:
   anchors: warn
 nav:
   - Home: index.md
+  - Install: install.md
   - Tutorial:
       - Getting started: getting-started.md
   - How-to guides:
       - Your own recordings: howto/own-data.md
+      - Your own motion capture (BVH): howto/bvh.md
       - AMASS on SMPL bodies: howto/amass.md
       - DIP-IMU and TotalCapture: howto/real-imu.md
       - Where sensors may go: howto/constraints-zones.md
@@ -68,6 +70,7 @@ nav:
       - Reproducibility and near-ties: reproducibility.md
       - Performance: performance.md
       - Domain facts and sources: reference.md
+      - Troubleshooting and questions: troubleshooting.md
   - Explanation:
       - Concepts and layers: concepts.md
       - Sim-to-real: sim-to-real.md

@@ -483,6 +483,7 @@ def synthesis(table: Table, quick: bool) -> None:
         data.n_frames / t,
         "/s",
     )
+    data_cache(table, quick)
     table.add(
         "synthesis",
         "projected AMASS, skinning alone (subset SMPL)",
@@ -493,6 +494,30 @@ def synthesis(table: Table, quick: bool) -> None:
         higher=False,
     )
     amass_folder(table, arrays, quick)
+
+
+def data_cache(table: Table, quick: bool) -> None:
+    """The main job's built-in data (the default data section) read back from the dataset
+    cache (:mod:`placement.data.dataset_cache`) against generating it: seconds to the same
+    dataset, and the windows cut from it."""
+    import tempfile
+
+    from placement.api import load_data, split_data
+    from placement.config import DataConfig
+
+    data = DataConfig(params={"n_subjects": 4} if quick else {})
+    with tempfile.TemporaryDirectory() as tmp:
+
+        def windows(cache_dir: str) -> None:
+            split_data(load_data(data, 0, cache_dir=cache_dir), data, 0)
+
+        _, made = timed(lambda: windows(tmp))  # generates it and fills the cache
+        _, fresh = timed(lambda: windows(""))
+        read = min(timed(lambda: windows(tmp))[1] for _ in range(3))
+    table.add("synthesis", "main job's data and windows, cached (s)", read, "s",
+              "generated", fresh, higher=False)  # fmt: skip
+    table.add("synthesis", "main job's data, first run storing it (s)", made, "s",
+              "generated", fresh, higher=False)  # fmt: skip
 
 
 def amass_folder(table: Table, arrays, quick: bool) -> None:

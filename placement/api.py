@@ -43,6 +43,7 @@ def load_dataset(
     seed: int = 0,
     body: str | None = None,
     progress: bool = False,
+    cache_dir: Any = ...,
     **params: Any,
 ) -> PoseDataset:
     """A dataset from a spec string ``NAME`` or ``NAME:PATH``, or an existing dataset.
@@ -60,8 +61,9 @@ def load_dataset(
         the 15 mocap clips shipped with pybullet (:mod:`placement.data.deepmimic`).
 
     A source is a callable; its first parameter, when it has no default, takes ``PATH``, and
-    it receives ``seed``, ``body`` and ``progress`` when it has parameters of those names.
-    ``params`` go to it as keywords.
+    it receives ``seed``, ``body`` and ``progress`` when it has parameters of those names, and
+    ``cache_dir`` (unless ``...``: the source's own default) when it has one and ``params``
+    do not set it.  ``params`` go to it as keywords.
 
     Raises
     ------
@@ -101,6 +103,8 @@ def load_dataset(
         kwargs["seed"] = seed
     if "progress" in sig.parameters:
         kwargs.setdefault("progress", progress)
+    if "cache_dir" in sig.parameters and cache_dir is not ...:
+        kwargs.setdefault("cache_dir", cache_dir)
     body_value = parse_body(body)
     if "body" in sig.parameters:
         kwargs["body"] = body_value
@@ -204,14 +208,23 @@ def prepare(
     scorer_cfg = section(ScorerConfig, scorer, "kind")
     compute_cfg = section(ComputeConfig, compute)
     check_seed_value(seed)
-    dataset = load_data(data_cfg, seed, compute_cfg.progress)
+    dataset = load_data(data_cfg, seed, compute_cfg.progress, cache_dir=compute_cfg.cache_dir)
     return _prepare_loaded(dataset, data_cfg, surrogate_cfg, scorer_cfg, seed, compute_cfg)
 
 
 def load_data(
-    data: DataConfig, seed: int = 0, progress: bool = False, pool: str | None = None
+    data: DataConfig,
+    seed: int = 0,
+    progress: bool = False,
+    pool: str | None = None,
+    *,
+    cache_dir: Any = ...,
 ) -> PoseDataset:
-    """The dataset a data section names (a synthesised ``pool`` name joins its parameters)."""
+    """The dataset a data section names (a synthesised ``pool`` name joins its parameters).
+
+    ``cache_dir`` (a run's ``compute.cache_dir``: ``None`` the default cache, ``""`` none)
+    goes to a source that caches what it makes (the built-in data, AMASS's synthesis) unless
+    ``data.params`` sets its own; ``...`` leaves the source's default."""
     if isinstance(data.source, PoseDataset):
         return data.source
     params = dict(data.params)
@@ -222,6 +235,7 @@ def load_data(
         seed=seed,
         body=data.body,
         progress=params.pop("progress", progress),
+        cache_dir=cache_dir,
         **params,
     )
 
@@ -467,7 +481,8 @@ def _run(config: RunConfig, workbench: Workbench | None) -> Selection:
     start = time.perf_counter()
     problem, progress = config.problem, config.compute.progress
     if workbench is None:
-        dataset = load_data(config.data, problem.seed, progress, problem.synthesised_pool)
+        dataset = load_data(config.data, problem.seed, progress, problem.synthesised_pool,
+                            cache_dir=config.compute.cache_dir)  # fmt: skip
         full_pool = dataset.pool
         needed = required_sites(config.data.normalization)
     else:
@@ -648,7 +663,7 @@ def stability(
     strategy_cfg = section(StrategyConfig, strategy, "name")
     compute_cfg = section(ComputeConfig, compute)
     prob = _problem(k, seed, None, problem)
-    dataset = load_data(data_cfg, seed, compute_cfg.progress)
+    dataset = load_data(data_cfg, seed, compute_cfg.progress, cache_dir=compute_cfg.cache_dir)
     train_w, val_w, _, _ = split_data(dataset, data_cfg, seed)
     return selection_stability(
         k,

@@ -564,12 +564,14 @@ def _add_follow_up_options(p: argparse.ArgumentParser) -> None:
         type=_int,
         metavar="N",
         help="verify by retraining: successive halving over the search's N best placements, "
-        "then the winner against dip6 and all sites on held-out subjects, with statistics",
+        "then the winner against dip6 (where the pool holds its sites) and all sites on "
+        "held-out subjects, with statistics (default: no verification)",
     )
     p.add_argument(
         "--nested",
         action="store_true",
-        help="also build the upgrade path 1..k (each step adds one sensor)",
+        help="also build the upgrade path 1..k, each size's best placement holding the one "
+        "before it (the error-against-k figure: how many sensors are worth it)",
     )
     p.add_argument(
         "--surrogates",
@@ -581,76 +583,95 @@ def _add_follow_up_options(p: argparse.ArgumentParser) -> None:
 
 
 def _add_run_options(p: argparse.ArgumentParser) -> None:
-    """The options that make a run configuration: a run file, overrides, the common flags.
-    Every default is ``None``: a flag left out keeps the run file's value (or its default)."""
-    p.add_argument(
+    """The options that make a run configuration: a run file, overrides, the common flags,
+    in groups (what to solve, how to search, what follows, where it computes).  Every
+    default is ``None``: a flag left out keeps the run file's value (or its default)."""
+    src = p.add_argument_group("run file and overrides")
+    src.add_argument(
         "--config",
         metavar="FILE",
-        help="a run file (TOML; `imuopt config` prints one) or a selection JSON to rerun",
+        help="a run file (TOML; `imuopt config` prints one) or a selection JSON to rerun "
+        "(default: none, the built-in defaults)",
     )
-    p.add_argument(
+    src.add_argument(
         "--set",
         action="append",
         metavar="PATH=VALUE",
         help="override one field, e.g. --set data.params.n_subjects=4 --set "
         "surrogate.train.epochs=2 (repeatable; see `imuopt config` for every field)",
     )
-    p.add_argument("--k", type=_int, help="number of sensors (default 6)")
-    p.add_argument(
-        "--strategy",
-        help="see `imuopt strategies` (default forward; ablation is the paper's method)",
-    )
-    p.add_argument(
+    problem = p.add_argument_group("the problem: data, sites, constraints")
+    problem.add_argument("--k", type=_int, help="number of sensors (default 6)")
+    problem.add_argument(
         "--dataset", help="synthetic (default), amass:PATH, dip:PATH, totalcapture:PATH, deepmimic"
     )
-    p.add_argument("--body", help="skeleton (default) or smpl:PATH (for AMASS)")
-    p.add_argument("--surrogate", help="transformer (default) or birnn")
-    p.add_argument("--scorer", help="masked (default), retrain or finetune")
-    p.add_argument(
-        "--objective",
-        help="metric to minimise (default loc_rot_err), or a robust form: cvar:METRIC (worst "
-        "10%% of windows), drop_mean:METRIC / drop_worst:METRIC (one sensor dropped)",
-    )
-    p.add_argument(
+    problem.add_argument("--body", help="skeleton (default) or smpl:PATH (for AMASS)")
+    problem.add_argument(
         "--pool",
         nargs="+",
         help="candidate sites (default: all), or a pool to synthesise: surface:N (N of the "
         "built-in body's 480 surface sites), surface, vertices:N (SMPL mesh vertices, AMASS "
         "with --body smpl:PATH), joints",
     )
-    p.add_argument(
+    problem.add_argument(
         "--zones",
         help="wearability zones, e.g. wrist,pocket,head,shoe (also upper_arm, chest, belt, "
-        "shin; left_/right_ for one side): only these, at most one sensor per zone",
+        "shin; left_/right_ for one side): only these, at most one sensor per sided zone",
     )
-    p.add_argument("--required", nargs="+", help="sites every placement must hold")
-    p.add_argument("--forbidden", nargs="+", help="sites no placement may hold")
-    p.add_argument("--budget", type=_int, help="maximum scorer evaluations (>= 1)")
-    p.add_argument(
+    problem.add_argument("--required", nargs="+", help="sites every placement must hold")
+    problem.add_argument("--forbidden", nargs="+", help="sites no placement may hold")
+    problem.add_argument(
         "--sensors",
         metavar="SPEC",
         help="score on real sensors: a profile (xsens, watch, phone_pocket, earbud) or "
         "'xsens,left_wrist=watch,...' per site (default: ideal signals)",
     )
-    _add_follow_up_options(p)
-    p.add_argument("--seed", type=_int, help="seed of the whole run (default 0)")
-    p.add_argument(
-        "--precision", choices=["fp32", "bf16", "fp16"], help="fp32 (default); fp16 needs a GPU"
+    problem.add_argument("--seed", type=_int, help="seed of the whole run (default 0)")
+    search = p.add_argument_group("the search: strategy, surrogate, scorer")
+    search.add_argument(
+        "--strategy",
+        help="see `imuopt strategies` (default forward; ablation is the paper's method)",
     )
-    p.add_argument("--cache-dir", help="trained-model cache ('' disables)")
-    p.add_argument("--quiet", action="store_true", help="no progress bars")
-    _add_compute_options(p)
-    _add_executor_option(p)
-    p.add_argument(
+    search.add_argument("--surrogate", help="transformer (default) or birnn")
+    search.add_argument(
+        "--scorer",
+        help="how a placement is scored: masked (default: the surrogate with the other sites' "
+        "inputs zeroed, one pass), finetune (the surrogate briefly tuned per placement) or "
+        "retrain (a model trained per placement: slowest, no surrogate bias)",
+    )
+    search.add_argument(
+        "--objective",
+        help="metric to minimise (default loc_rot_err), or a robust form: cvar:METRIC (worst "
+        "10%% of windows), drop_mean:METRIC / drop_worst:METRIC (one sensor dropped)",
+    )
+    search.add_argument(
+        "--budget", type=_int, help="maximum scorer evaluations (>= 1; default: no limit)"
+    )
+    search.add_argument(
         "--storage",
         metavar="URL",
         help="the Optuna strategy's shared study: postgresql://USER@HOST/DB (workers on many "
         "machines; a dead worker's trial is retried) or journal:PATH (one filesystem)",
     )
+    _add_follow_up_options(p.add_argument_group("after the search"))
+    compute = p.add_argument_group("where it computes")
+    compute.add_argument(
+        "--precision", choices=["fp32", "bf16", "fp16"], help="fp32 (default); fp16 needs a GPU"
+    )
+    compute.add_argument(
+        "--cache-dir",
+        help="trained-model cache (default: $IMUOPT_CACHE, else ~/.cache/imuoptimize; '' disables)",
+    )
+    compute.add_argument("--quiet", action="store_true", help="no progress bars")
+    _add_compute_options(compute)
+    _add_executor_option(compute)
 
 
 def build_parser() -> argparse.ArgumentParser:
+    import placement
+
     p = argparse.ArgumentParser(prog="imuopt", description="Data-driven IMU sensor placement.")
+    p.add_argument("--version", action="version", version=f"imuopt {placement.__version__}")
     p.add_argument(
         "--traceback",
         action="store_true",
@@ -658,9 +679,17 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = p.add_subparsers(dest="command", required=True)
 
-    s = sub.add_parser("select", help="choose k sensor sites")
+    s = sub.add_parser(
+        "select",
+        help="choose k sensor sites",
+        description="Choose k sensor sites: train a surrogate pose model on the data, search "
+        "the pool with a strategy, and write the selection (JSON), its run file (TOML) and "
+        "figures (PNG).",
+    )
     _add_run_options(s)
-    s.add_argument("--out", default="imuopt-out", help="output folder (JSON, TOML, PNG)")
+    s.add_argument(
+        "--out", default="imuopt-out", help="output folder (JSON, TOML, PNG; default imuopt-out)"
+    )
     s.set_defaults(func=_cmd_select)
 
     c = sub.add_parser(
@@ -669,11 +698,20 @@ def build_parser() -> argparse.ArgumentParser:
     _add_run_options(c)
     c.set_defaults(func=_cmd_config)
 
-    sb = sub.add_parser("stability", help="selection frequency over resampled training subjects")
+    sb = sub.add_parser(
+        "stability",
+        help="selection frequency over resampled training subjects",
+        description="Repeat the selection on surrogates trained on bootstrap resamples of the "
+        "training subjects, and report how often each site is chosen.",
+    )
     _add_run_options(sb)
-    sb.add_argument("--resamples", type=_at_least_two, default=10)
-    sb.add_argument("--threshold", type=float, default=0.8, help="frequency of a core site")
-    sb.add_argument("--out", default="imuopt-out")
+    sb.add_argument(
+        "--resamples", type=_at_least_two, default=10, help="resamples (>= 2; default 10)"
+    )
+    sb.add_argument(
+        "--threshold", type=float, default=0.8, help="frequency of a core site (default 0.8)"
+    )
+    sb.add_argument("--out", default="imuopt-out", help="output folder (default imuopt-out)")
     sb.set_defaults(func=_cmd_stability)
     _add_other_commands(sub)
     return p
@@ -717,6 +755,25 @@ def _add_deploy_commands(sub) -> None:
     ex.add_argument("--out", help="the file to write (default: model.onnx, model.pt, ... in it)")
     ex.set_defaults(func=_cmd_export)
 
+    _add_calibrate_command(sub)
+
+    pr = sub.add_parser("predict", help="poses from a calibrated recording")
+    pr.add_argument("bundle")
+    pr.add_argument("recording", help="CSV or npz (docs/howto/deploy.md: the format)")
+    pr.add_argument("--calibration", required=True, help="from `imuopt calibrate`")
+    pr.add_argument("--onnx", help="run this exported model (ONNX Runtime) instead of PyTorch")
+    pr.add_argument("--out", default="prediction", help="folder for poses.npz (default prediction)")
+    pr.add_argument(
+        "--animation", action="store_true", help="also a stick-figure animation (poses.gif)"
+    )
+    pr.add_argument("--bvh", action="store_true", help="also a BVH file (poses.bvh)")
+    add_convention_options(pr)
+    pr.set_defaults(func=_cmd_predict)
+
+
+def _add_calibrate_command(sub) -> None:
+    from placement.deploy.recording import add_convention_options
+
     ca = sub.add_parser("calibrate", help="calibrate real sensors from a held T- or N-pose")
     ca.add_argument("bundle", help="the bundle the sensors feed")
     ca.add_argument(
@@ -750,19 +807,6 @@ def _add_deploy_commands(sub) -> None:
     add_convention_options(ca)
     ca.set_defaults(func=_cmd_calibrate)
 
-    pr = sub.add_parser("predict", help="poses from a calibrated recording")
-    pr.add_argument("bundle")
-    pr.add_argument("recording", help="CSV or npz (docs/howto/deploy.md: the format)")
-    pr.add_argument("--calibration", required=True, help="from `imuopt calibrate`")
-    pr.add_argument("--onnx", help="run this exported model (ONNX Runtime) instead of PyTorch")
-    pr.add_argument("--out", default="prediction", help="folder for poses.npz")
-    pr.add_argument(
-        "--animation", action="store_true", help="also a stick-figure animation (poses.gif)"
-    )
-    pr.add_argument("--bvh", action="store_true", help="also a BVH file (poses.bvh)")
-    add_convention_options(pr)
-    pr.set_defaults(func=_cmd_predict)
-
 
 def _add_sheet_command(sub) -> None:
     sh = sub.add_parser("sheet", help="the mounting sheet of a bundle or selection (HTML, PDF)")
@@ -783,7 +827,7 @@ def _add_other_commands(sub) -> None:
     sh.add_argument(
         "--duration", type=float, default=4.0, help="seconds of motion drawn (default 4)"
     )
-    sh.add_argument("--seed", type=int, default=0)
+    sh.add_argument("--seed", type=int, default=0, help="seed of the motion (default 0)")
     sh.add_argument(
         "--perturb-degrees",
         type=float,

@@ -240,7 +240,7 @@ def verify(
         cands, rungs, eta=config.eta, min_keep=2, progress=progress
     )
     winner, runner_up = survivors[0], survivors[1] if len(survivors) > 1 else None
-    final = _final_placements(pool, winner, runner_up, config.references)
+    final, skipped = _final_placements(pool, winner, runner_up, config.references)
     unique = list(dict.fromkeys(final.values()))
     errors = dict(zip(unique, retrain.per_window(unique, test, seeds, progress=progress)))
     seqs = test.sequences
@@ -266,6 +266,7 @@ def verify(
             "retrain_epochs": config.retrain_epochs,
             "seeds": seeds,
             "references": list(config.references),
+            "references_skipped": skipped,
         },
         "cost": {
             "candidates": len(cands),
@@ -297,17 +298,23 @@ def _rungs(setup: ScorerSetup, config: VerifyConfig, test: Windows) -> list[Rung
     return rungs
 
 
-def _final_placements(pool, winner, runner_up, references) -> dict[str, Candidate]:
-    """The placements the final round retrains: winner, runner-up and the named references."""
+def _final_placements(
+    pool, winner, runner_up, references
+) -> tuple[dict[str, Candidate], list[str]]:
+    """The placements the final round retrains (winner, runner-up and the named references),
+    and the references left out because the pool lacks their sites."""
     named = {**pool.named_presets(), f"all{len(pool)}": pool.names}
     final = {"winner": winner}
     if runner_up is not None:
         final["runner_up"] = runner_up
+    skipped = []
     for ref in references:
         ref = f"all{len(pool)}" if ref == "all" else ref
         if ref in named:
             final[ref] = Candidate.from_sites(pool, named[ref])
-    return final
+        else:
+            skipped.append(ref)
+    return final, skipped
 
 
 def _compare(final: dict[str, Candidate], errors, seqs):
@@ -360,6 +367,9 @@ def verification_table(verification: dict[str, Any], metric: str | None = None) 
                 "    the runner-up did better on the test subjects; the winner stays the one "
                 "the validation subjects chose (the test set is not used to pick)"
             )
+    skipped = cfg.get("references_skipped") or []
+    if skipped:
+        lines.append(f"  not compared: {', '.join(skipped)} (the pool lacks its sites)")
     # paired statistics need a unit per window: the means weigh every window the same
     lines.append("  " + CONVENTIONS["per_window"].describe())
     return "\n".join(lines)

@@ -358,7 +358,6 @@ def check_k(k: int, n_pool: int) -> None:
         raise InputError(f"k={k} is out of range: choose 1 <= k <= {n_pool} (the pool size)")
 
 
-
 def check_positive_int(value: Any, name: str) -> None:
     """Refuse a strategy parameter that is not a positive integer, naming it."""
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:

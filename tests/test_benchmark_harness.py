@@ -19,6 +19,8 @@ from benchmarks.stats import mean_ci, rank_correlations
 from benchmarks.store import ResultStore
 from placement.core.errors import ConfigError
 
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parents[1]
 TINY = ROOT / "tests" / "configs" / "tiny.toml"
 # search: 3 groups x 2 strategies x 2 k; validate: distinct placements x 2 seeds; fidelity: 1

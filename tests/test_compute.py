@@ -237,6 +237,7 @@ def test_a_scorer_never_moves_the_model_it_was_given(transformer_workbench):
     assert {p.device.type for p in model.parameters()} == {"cpu"}
 
 
+@pytest.mark.slow
 def test_each_retrain_worker_trains_on_its_share_of_the_threads(monkeypatch):
     w = signal_dataset(n=12, t=12).windows(12, 12)
     monkeypatch.setenv("IMUOPT_THREADS", str(compute.usable_cores()))  # as the CLI sets it

@@ -179,6 +179,7 @@ def _select(argv, out, capsys):
     return json.loads(path.read_text())
 
 
+@pytest.mark.slow
 def test_imuopt_config_then_select_config_equals_the_flags(tmp_path, capsys):
     flags = ["--k", "3", "--strategy", "ablation", "--seed", "1", *TINY]
     assert main(["config", *flags]) == 0
@@ -278,6 +279,7 @@ def _doc_blocks(page: str) -> list[str]:
     return [b.split("\n", 1)[1] for b in text.split("```")[1::2] if b.startswith("python")]
 
 
+@pytest.mark.slow
 def test_the_plugin_howto_strategy_passes_the_shipped_checks_and_runs(signal_workbench):
     blocks = _doc_blocks("howto/strategy-plugin.md")
     ns: dict = {}

@@ -44,6 +44,7 @@ def test_retargeted_walk_looks_like_walking():
     assert (joints[:, 20, 1] < joints[:, 16, 1] - 0.3).all()  # wrists well below shoulders
 
 
+@pytest.mark.slow
 def test_clips_as_a_dataset_and_from_the_cli(tmp_path):
     ds = deepmimic_dataset(["walk", "run", "jump"])
     assert len(ds) == 3 and ds.activities == ["jump", "run", "walk"]
@@ -89,6 +90,7 @@ def test_clips_as_a_dataset_and_from_the_cli(tmp_path):
     assert rc == 0
 
 
+@pytest.mark.slow
 def test_held_out_clips_never_enter_training():
     from placement.data.deepmimic import (
         CLIPS,

@@ -16,6 +16,8 @@ from placement.deploy.export import TOLERANCE, export, onnx_metadata
 
 from .conftest import NO_CACHE
 
+pytestmark = pytest.mark.slow
+
 SITES = ["pelvis", "head", "left_wrist", "right_wrist"]
 DATA = {"n_subjects": 5, "trials": 1, "duration": 3.0, "activities": ["walk", "waving"]}
 NETS = {

@@ -28,6 +28,8 @@ from placement.stats import paired_difference
 
 from .conftest import NO_CACHE
 
+pytestmark = pytest.mark.slow
+
 #: in pool order (the bundle keeps its sites in the order of the dataset's pool)
 SITES = ["pelvis", "left_knee", "right_knee", "head", "left_wrist", "right_wrist"]
 #: the recording's global frame: z up, turned 40 degrees about it (model: y up)

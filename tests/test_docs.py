@@ -128,6 +128,7 @@ def served(site):
 PAGES = ["index.html", "getting-started.html", "results/sim_to_real.html"]
 
 
+@pytest.mark.integration
 def test_the_site_loads_in_a_real_browser(served):
     from urllib.error import HTTPError
     from urllib.request import urlopen

@@ -21,7 +21,7 @@ else:  # pragma: no cover
 DOCS = Path(__file__).resolve().parents[1] / "docs"
 PAGES = sorted((DOCS / "howto").glob("*.md")) + [DOCS / "getting-started.md"]
 #: the pages' placeholder paths, made to exist in the test's folder
-FOLDERS = ("~/data/AMASS", "~/data/DIP_IMU", "~/data/TotalCapture")
+FOLDERS = ("~/data/AMASS", "~/data/DIP_IMU", "~/data/TotalCapture", "~/data/captures")
 FILES = ("~/models/SMPL_NEUTRAL.npz", "~/models/SMPL_NEUTRAL.pkl")
 
 
@@ -78,7 +78,7 @@ def test_every_run_a_page_shows_is_valid_before_any_data(page, home, capsys, cou
     assert count_loads == []
 
 
-def test_the_run_files_and_grids_the_pages_show_load():
+def test_the_run_files_and_grids_the_pages_show_load(home):
     from benchmarks.config import from_dict
 
     shown = 0
@@ -117,6 +117,7 @@ def test_the_benchmark_howto_grid_is_built_from_the_run_sections():
     assert grid.datasets[0].data.params == {"n_subjects": 8}
 
 
+@pytest.mark.slow
 def test_the_own_arrays_walkthrough_runs(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     ns: dict = {}

@@ -59,6 +59,7 @@ def _storage(tmp_path):
     return make_storage(f"journal:{tmp_path / 'study.log'}")
 
 
+@pytest.mark.integration
 def test_two_processes_share_one_journal_study(tmp_path):
     """Two worker processes share one journal study.  A barrier makes them evaluate their
     first trials in lock-step, so they interleave by construction, not by sleeping."""

@@ -73,6 +73,7 @@ def test_the_local_executor_keeps_its_contract(name, check):
 
 @pytest.mark.parametrize("check", exporter_checks(), ids=lambda c: c.__name__)
 @pytest.mark.parametrize("name", ["onnx", "torchscript"])
+@pytest.mark.slow
 def test_the_built_in_exporters_keep_their_contract(name, check):
     pytest.importorskip("onnxruntime", reason="needs the deploy extra")
     check(name, None)

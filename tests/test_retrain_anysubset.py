@@ -99,6 +99,7 @@ def test_retrain_in_parallel_processes_matches_serial(windows, tmp_path):
         assert a["loc_rot_err"] == pytest.approx(b["loc_rot_err"], rel=1e-3)
 
 
+@pytest.mark.slow
 def test_backward_with_the_retrain_scorer(windows, tmp_path):
     from strategies.greedy import ForwardStrategy
 

@@ -29,6 +29,7 @@ def test_the_planted_six_are_a_strict_optimum_with_look_alike_neighbours():
     assert best + 1 < decoy < noise  # a look-alike costs less than a useless site
 
 
+@pytest.mark.slow
 def test_optuna_default_finds_the_interacting_six_in_most_seeds():
     found = []
     for seed in range(5):
@@ -74,6 +75,7 @@ def test_unknown_refinement_is_refused_naming_the_choices():
         Refined(FixedStrategy("dip6"), "anneal").select(interacting_scorer(), 6)
 
 
+@pytest.mark.slow
 def test_the_subset_sampler_resumes_from_the_study_alone(tmp_path):
     """Interrupted after 20 trials, a journal study resumed by a fresh process-like strategy
     (a new sampler, nothing carried over but the journal) still finds the six."""

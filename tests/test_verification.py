@@ -184,6 +184,7 @@ def small(tmp_path, **data):
     }
 
 
+@pytest.mark.slow
 def test_verified_selection_records_statistics_and_resumes(tmp_path):
     first = select_sensors(3, "forward", verify=VERIFY, **small(tmp_path))
     v = first.verification
@@ -219,6 +220,7 @@ def test_verify_is_checked_before_training(tmp_path):
     assert not (tmp_path / "surrogates").exists()
 
 
+@pytest.mark.slow
 def test_verify_from_the_command_line(tmp_path, capsys):
     from .test_cli import TINY
 
@@ -316,6 +318,7 @@ def test_stability_from_the_command_line(tmp_path, capsys):
     assert next(tmp_path.glob("stability-*.png")).read_bytes()[:4] == b"\x89PNG"
 
 
+@pytest.mark.slow
 def test_verification_on_real_sensors_with_a_robust_objective(tmp_path):
     sel = select_sensors(
         2,
@@ -348,4 +351,20 @@ def test_a_runner_up_better_on_the_test_subjects_is_said_plainly():
     text = verification_table(verification)
     assert "winner is worse than runner_up by 0.47" in text
     assert "the runner-up did better on the test subjects" in text
-    assert "test set is not used to pick" in text
+    assert "test set is not used to pick" in text and "not compared" not in text
+    verification["config"]["references_skipped"] = ["dip6"]
+    assert "not compared: dip6 (the pool lacks its sites)" in verification_table(verification)
+
+
+def test_a_reference_the_pool_cannot_hold_is_named_as_not_compared():
+    """dip6 needs its six joints: on a pool without them the final round leaves it out, and
+    the verification says so instead of dropping the row silently."""
+    from placement.verify import _final_placements
+
+    pool = SMPL_SITES.subset(["pelvis", "left_wrist", "right_wrist", "head", "left_hip"])
+    winner = Candidate.from_sites(pool, ["pelvis", "head"])
+    final, skipped = _final_placements(pool, winner, None, ["dip6", "all"])
+    assert list(final) == ["winner", "all5"] and skipped == ["dip6"]
+    full, none = _final_placements(SMPL_SITES, Candidate.from_sites(SMPL_SITES, ["head"]),
+                                   None, ["dip6"])  # fmt: skip
+    assert "dip6" in full and none == []

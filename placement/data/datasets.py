@@ -69,6 +69,8 @@ class PoseDataset:
         self.preferred_split: dict[str, list[str]] | None = None
         #: names of sequences a loader dropped, and why it may have (see the loader)
         self.dropped: list[str] = []
+        #: what a loader did to the data that a user should know (joints it held, ...)
+        self.notes: list[str] = []
         for r in self.recordings:
             if r.imu.sites != pool.names:
                 raise ValueError(

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from pathlib import Path
 
 import numpy as np
 from tqdm.auto import tqdm
@@ -12,6 +13,7 @@ from placement.body.skeleton import Skeleton
 from placement.core.errors import InputError
 from placement.core.sites import SMPL_SITES, SitePool
 from placement.data.activities import ACTIVITIES
+from placement.data.dataset_cache import cached
 from placement.data.datasets import PoseDataset, from_motions
 from placement.data.extended_activities import EXPLORATION_ACTIVITIES, EXTENDED_ACTIVITIES
 from placement.data.generator import ALL_ACTIVITIES, generate_motion
@@ -38,6 +40,7 @@ def synthetic_dataset(
     pool: SitePool | str = SMPL_SITES,
     mirror: bool = False,
     progress: bool = False,
+    cache_dir: str | Path | None = "",
 ) -> PoseDataset:
     """Generate subjects performing activities, and synthesise their IMUs.
 
@@ -69,6 +72,11 @@ def synthetic_dataset(
         as the same subject, so a split never separates a motion from its mirror image.
     progress : bool
         Show bars over motion generation and IMU synthesis.
+    cache_dir : path, optional
+        Keep the dataset under ``CACHE/datasets/synthetic/`` and read it from there next
+        time, keyed by these parameters and the generating code
+        (:mod:`placement.data.dataset_cache`); ``None``: the default cache folder, ``""``
+        (the default here; a run passes its ``compute.cache_dir``): no cache.
 
     Returns
     -------
@@ -94,15 +102,22 @@ def synthetic_dataset(
             f"n_subjects and trials must be >= 1 and duration > 0; got n_subjects={n_subjects}, "
             f"trials={trials}, duration={duration}"
         )
-    rng = np.random.default_rng(seed)
-    bodies = {f"s{i:02d}": Skeleton.random(rng) for i in range(n_subjects)}
-    jobs = [(s, body, a) for s, body in bodies.items() for a in activities for _ in range(trials)]
-    motions = [
-        generate_motion(a, body, rng, duration=duration, subject=s, noise_deg=noise_deg)
-        for s, body, a in tqdm(jobs, desc="generate motion", disable=not progress, leave=False)
-    ]
-    if mirror:
-        motions += [m.mirrored() for m in motions]
-    return from_motions(
-        motions, bodies, pool, smoothing=smoothing, name="synthetic", progress=progress
-    )
+
+    def make() -> PoseDataset:
+        rng = np.random.default_rng(seed)
+        bodies = {f"s{i:02d}": Skeleton.random(rng) for i in range(n_subjects)}
+        jobs = [(s, b, a) for s, b in bodies.items() for a in activities for _ in range(trials)]
+        motions = [
+            generate_motion(a, body, rng, duration=duration, subject=s, noise_deg=noise_deg)
+            for s, body, a in tqdm(jobs, desc="generate motion", disable=not progress, leave=False)
+        ]
+        if mirror:
+            motions += [m.mirrored() for m in motions]
+        return from_motions(
+            motions, bodies, pool, smoothing=smoothing, name="synthetic", progress=progress
+        )
+
+    params = {"n_subjects": n_subjects, "trials": trials, "duration": duration,
+              "activities": activities, "seed": seed, "smoothing": smoothing,
+              "noise_deg": noise_deg, "mirror": mirror}  # fmt: skip
+    return cached("synthetic", params, pool, make, cache_dir)

@@ -352,7 +352,8 @@ def train_bundle(
         {**config.surrogate.train, **DEPLOY_TRAIN, **(train or {})},
         seed=seed, device=compute.device, precision=compute.precision,
     )  # fmt: skip
-    dataset = load_data(config.data, seed, progress, config.problem.synthesised_pool)
+    dataset = load_data(config.data, seed, progress, config.problem.synthesised_pool,
+                        cache_dir=compute.cache_dir)  # fmt: skip
     missing = [s for s in sites if s not in dataset.pool.names]
     if missing or not sites:
         raise InputError(f"sites {missing or list(sites)} are not sites of {dataset.name}")

@@ -1,0 +1,197 @@
+"""BVH motion capture as a dataset: rigs written here as other tools write them (other joint
+names, an A-pose, centimetres, facing -z, any channel order per joint) are read back with
+bvhio and retargeted onto the built-in skeleton, giving the motion they were made from."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from placement.body.skeleton import Skeleton
+from placement.cli import main
+from placement.core.errors import InputError
+from placement.core.sites import JOINT_NAMES, PARENTS
+from placement.data.bvh import bvh_dataset, describe_matches
+from placement.data.generator import generate_motion
+
+pytest.importorskip("bvhio", reason="needs the mocap extra")
+
+#: SMPL joint -> the joint names of a Mixamo/CMU-style rig and of the Xsens MVN export
+HIPS_STYLE = {
+    "pelvis": "Hips", "spine1": "Spine", "spine2": "Spine1", "spine3": "Spine2",
+    "neck": "Neck", "head": "Head", "left_collar": "LeftShoulder",
+    "left_shoulder": "LeftArm", "left_elbow": "LeftForeArm", "left_wrist": "LeftHand",
+    "left_hand": "LeftHandIndex1", "left_hip": "LeftUpLeg", "left_knee": "LeftLeg",
+    "left_ankle": "LeftFoot", "left_foot": "LeftToeBase",
+}  # fmt: skip
+XSENS = {
+    "pelvis": "Hips", "spine1": "Chest", "spine2": "Chest2", "spine3": "Chest4",
+    "neck": "Neck", "head": "Head", "left_collar": "LeftCollar",
+    "left_shoulder": "LeftShoulder", "left_elbow": "LeftElbow", "left_wrist": "LeftWrist",
+    "left_hip": "LeftHip", "left_knee": "LeftKnee", "left_ankle": "LeftAnkle",
+    "left_foot": "LeftToe",
+}  # fmt: skip
+ORDERS = ("ZXY", "XYZ", "YZX", "ZYX", "XZY", "YXZ")
+ARM = {16: -45.0, 18: -45.0, 20: -45.0, 22: -45.0, 17: 45.0, 19: 45.0, 21: 45.0, 23: 45.0}
+
+
+def _names(table: dict[str, str], prefix: str = "") -> dict[int, str]:
+    """SMPL joint index -> a rig's name, both sides of each ``left_`` entry."""
+    out = {}
+    for smpl, theirs in table.items():
+        sides = ("left", "right") if "left" in smpl else ("",)
+        for side in sides:
+            name = smpl.replace("left", side) if side else smpl
+            rig = theirs.replace("Left", side.title()) if side else theirs
+            out[JOINT_NAMES.index(name)] = prefix + rig
+    return out
+
+
+def write_rig(path, motion, names: dict[int, str], *, apose=True, cm=True, facing=180.0,
+              skip=()):  # fmt: skip
+    """``motion`` as a BVH file of a rig: ``names`` (SMPL joint -> name; joints not named,
+    or in ``skip``, are left out and their rotation folded into their child), arms in an
+    A-pose, centimetres, the world turned ``facing`` degrees about y, a channel order per
+    joint."""
+    body = Skeleton()
+    rest = body.rest_joints()
+    align = {j: Rotation.from_euler("z", a, degrees=True).as_matrix() for j, a in ARM.items()}
+    rest_a = rest.copy()
+    if apose:  # each arm turned down about its shoulder
+        for side in ((16, 18, 20, 22), (17, 19, 21, 23)):
+            pivot = rest[side[0]]
+            rest_a[list(side)] = (rest[list(side)] - pivot) @ align[side[0]].T + pivot
+    world = Rotation.from_euler("y", facing, degrees=True).as_matrix()
+    scale = 100.0 if cm else 1.0
+    kept = [j for j in range(24) if j in names and j not in skip]
+    parent = {}
+    for j in kept:
+        p = PARENTS[j]
+        while p >= 0 and p not in kept:
+            p = PARENTS[p]
+        parent[j] = p
+    glob = np.empty_like(motion.rotations, dtype=np.float64)
+    for j in range(24):
+        glob[:, j] = (
+            motion.rotations[:, j] if j == 0 else glob[:, PARENTS[j]] @ motion.rotations[:, j]
+        )
+    c = {j: (align[j] if (apose and j in align) else np.eye(3)) for j in range(24)}
+    src_glob = {j: world @ glob[:, j] @ c[j].T @ world.T for j in kept}
+    children = {j: [k for k in kept if parent[k] == j] for j in kept}
+    order_of = {j: ORDERS[i % len(ORDERS)] for i, j in enumerate(kept)}
+    lines, layout = ["HIERARCHY"], []
+
+    def emit(j: int, depth: int) -> None:
+        pad = "  " * depth
+        off = (rest_a[j] - (rest_a[parent[j]] if parent[j] >= 0 else rest_a[j])) @ world.T * scale
+        rot = " ".join(f"{a}rotation" for a in order_of[j])
+        chans = f"CHANNELS 6 Xposition Yposition Zposition {rot}" if j == 0 else f"CHANNELS 3 {rot}"
+        lines.extend(
+            [
+                f"{pad}{'ROOT' if j == 0 else 'JOINT'} {names[j]}",
+                f"{pad}{{",
+                f"{pad}  OFFSET {off[0]:.6f} {off[1]:.6f} {off[2]:.6f}",
+                f"{pad}  {chans}",
+            ]
+        )
+        layout.append(j)
+        for k in children[j]:
+            emit(k, depth + 1)
+        if not children[j]:
+            lines.extend([f"{pad}  End Site", f"{pad}  {{", f"{pad}    OFFSET 0 5 0", f"{pad}  }}"])
+        lines.append(f"{pad}}}")
+
+    emit(0, 0)
+    t = len(motion.rotations)
+    rows = [world @ motion.translation[i] * scale for i in range(t)]
+    cols = []
+    for j in layout:
+        local = src_glob[j] if j == 0 else np.swapaxes(src_glob[parent[j]], -1, -2) @ src_glob[j]
+        cols.append(Rotation.from_matrix(local).as_euler(order_of[j], degrees=True))
+    motion_rows = [" ".join(f"{v:.6f}" for v in (*rows[i], *np.concatenate([c_[i] for c_ in cols])))
+                   for i in range(t)]  # fmt: skip
+    lines += ["MOTION", f"Frames: {t}", f"Frame Time: {1.0 / motion.fps:.8f}", *motion_rows]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+@pytest.fixture(scope="module")
+def walk():
+    return generate_motion("walk", Skeleton(), np.random.default_rng(0), duration=2.0)
+
+
+def _angles(a, b) -> np.ndarray:
+    rel = np.swapaxes(np.asarray(a, np.float64), -1, -2) @ np.asarray(b, np.float64)
+    return np.degrees(Rotation.from_matrix(rel.reshape(-1, 3, 3)).magnitude())
+
+
+@pytest.mark.parametrize("rig, prefix", [(HIPS_STYLE, "mixamorig:"), (XSENS, "")],
+                         ids=["mixamo", "xsens"])  # fmt: skip
+def test_an_a_pose_rig_in_centimetres_facing_away_gives_the_motion_back(walk, tmp_path, rig,
+                                                                         prefix):  # fmt: skip
+    path = write_rig(tmp_path / "walk.bvh", walk, _names(rig, prefix))
+    ds = bvh_dataset(path)
+    (rec,) = ds.recordings
+    assert rec.activity == "walk" and rec.source == "bvh" and rec.imu.fps == 60.0
+    held = [JOINT_NAMES[j] for j in range(24) if j not in _names(rig)]
+    err = _angles(
+        rec.pose[:, [j for j in range(24) if JOINT_NAMES[j] not in held]],
+        walk.rotations[:, [j for j in range(24) if JOINT_NAMES[j] not in held]],
+    )
+    assert err.max() < 0.05, err.max()
+    assert bool(held) == bool(ds.notes)
+    assert describe_matches(path)["held"] == held
+
+
+def test_t_pose_and_a_pose_rigs_of_one_motion_give_the_same_imus(walk, tmp_path):
+    a = bvh_dataset(write_rig(tmp_path / "a.bvh", walk, _names(HIPS_STYLE), apose=True))
+    t = bvh_dataset(write_rig(tmp_path / "t.bvh", walk, _names(HIPS_STYLE), apose=False,
+                              cm=False, facing=0.0))  # fmt: skip
+    ra, rt = a.recordings[0], t.recordings[0]
+    assert _angles(ra.imu.orientation, rt.imu.orientation).max() < 0.05
+    assert np.abs(ra.imu.acceleration - rt.imu.acceleration).max() < 0.05
+
+
+def test_missing_spine_and_hand_joints_are_held_and_said(walk, tmp_path):
+    names = _names(HIPS_STYLE)
+    path = write_rig(tmp_path / "lean.bvh", walk, names,
+                     skip=(6, 22, 23, 10, 11))  # spine2, the hands, the feet  # fmt: skip
+    ds = bvh_dataset(path)
+    assert ds.notes and "left_hand" in ds.notes[0] and "lean.bvh" in ds.notes[0]
+    pose = ds.recordings[0].pose
+    assert np.isfinite(pose).all()
+    hand = JOINT_NAMES.index("left_hand")
+    assert _angles(pose[:, hand], np.tile(np.eye(3), (len(pose), 1, 1))).max() < 1e-3
+
+
+def test_a_user_joint_map_names_a_rig_of_its_own(walk, tmp_path):
+    names = {j: f"bone_{j:02d}" for j in range(24)}
+    path = write_rig(tmp_path / "own.bvh", walk, names)
+    with pytest.raises(InputError, match="joint_map"):
+        bvh_dataset(path)
+    ds = bvh_dataset(path, joint_map={f"bone_{j:02d}": JOINT_NAMES[j] for j in range(24)})
+    assert _angles(ds.recordings[0].pose, walk.rotations).max() < 0.05
+    with pytest.raises(InputError, match="not a joint of the file"):
+        bvh_dataset(path, joint_map={"nosuch": "pelvis"})
+
+
+def test_a_folder_of_bvh_files_is_a_source_of_the_command_line(walk, tmp_path, capsys):
+    rng = np.random.default_rng(1)
+    for subject in ("ann", "bob", "cat", "dan"):
+        (tmp_path / "caps" / subject).mkdir(parents=True)
+        for activity in ("walk", "squat"):
+            m = generate_motion(activity, Skeleton(), rng, duration=2.0)
+            write_rig(tmp_path / "caps" / subject / f"{activity}.bvh", m, _names(HIPS_STYLE))
+    argv = ["select", "--dataset", f"bvh:{tmp_path / 'caps'}", "--k", "2", "--quiet",
+            "--set", "surrogate.train.epochs=1", "--set", "data.window=32",
+            "--set", "data.stride=32", "--cache-dir", "", "--out", str(tmp_path / "out"),
+            "--pool", "pelvis", "left_wrist", "right_wrist", "head", "left_knee"]  # fmt: skip
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert "chosen sites" in out
+    assert main(["select", "--dataset", f"bvh:{tmp_path / 'none'}", "--k", "2"]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(InputError, match="no BVH files at"):
+        bvh_dataset(tmp_path / "empty")
