@@ -603,7 +603,9 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
     problem = p.add_argument_group("the problem: data, sites, constraints")
     problem.add_argument("--k", type=_int, help="number of sensors (default 6)")
     problem.add_argument(
-        "--dataset", help="synthetic (default), amass:PATH, dip:PATH, totalcapture:PATH, deepmimic"
+        "--dataset",
+        help="synthetic (default), bvh:PATH (your motion capture), arrays:FILE.npz, "
+        "amass:PATH, dip:PATH, totalcapture:PATH, deepmimic",
     )
     problem.add_argument("--body", help="skeleton (default) or smpl:PATH (for AMASS)")
     problem.add_argument(

@@ -48,12 +48,12 @@ def _names(table: dict[str, str], prefix: str = "") -> dict[int, str]:
     return out
 
 
-def write_rig(path, motion, names: dict[int, str], *, apose=True, cm=True, facing=180.0,
+def write_rig(path, motion, names: dict[int, str], *, apose=True, units="cm", facing=180.0,
               skip=()):  # fmt: skip
     """``motion`` as a BVH file of a rig: ``names`` (SMPL joint -> name; joints not named,
     or in ``skip``, are left out and their rotation folded into their child), arms in an
-    A-pose, centimetres, the world turned ``facing`` degrees about y, a channel order per
-    joint."""
+    A-pose, lengths in ``units`` (m, cm, inch), the world turned ``facing`` degrees about
+    y, a channel order per joint (all six in turn)."""
     body = Skeleton()
     rest = body.rest_joints()
     align = {j: Rotation.from_euler("z", a, degrees=True).as_matrix() for j, a in ARM.items()}
@@ -63,7 +63,7 @@ def write_rig(path, motion, names: dict[int, str], *, apose=True, cm=True, facin
             pivot = rest[side[0]]
             rest_a[list(side)] = (rest[list(side)] - pivot) @ align[side[0]].T + pivot
     world = Rotation.from_euler("y", facing, degrees=True).as_matrix()
-    scale = 100.0 if cm else 1.0
+    scale = {"m": 1.0, "cm": 100.0, "inch": 1 / 0.0254}[units]
     kept = [j for j in range(24) if j in names and j not in skip]
     parent = {}
     for j in kept:
@@ -147,7 +147,7 @@ def test_an_a_pose_rig_in_centimetres_facing_away_gives_the_motion_back(walk, tm
 def test_t_pose_and_a_pose_rigs_of_one_motion_give_the_same_imus(walk, tmp_path):
     a = bvh_dataset(write_rig(tmp_path / "a.bvh", walk, _names(HIPS_STYLE), apose=True))
     t = bvh_dataset(write_rig(tmp_path / "t.bvh", walk, _names(HIPS_STYLE), apose=False,
-                              cm=False, facing=0.0))  # fmt: skip
+                              units="m", facing=0.0))  # fmt: skip
     ra, rt = a.recordings[0], t.recordings[0]
     assert _angles(ra.imu.orientation, rt.imu.orientation).max() < 0.05
     assert np.abs(ra.imu.acceleration - rt.imu.acceleration).max() < 0.05
@@ -195,3 +195,46 @@ def test_a_folder_of_bvh_files_is_a_source_of_the_command_line(walk, tmp_path, c
     (tmp_path / "empty").mkdir()
     with pytest.raises(InputError, match="no BVH files at"):
         bvh_dataset(tmp_path / "empty")
+
+
+def test_arrays_in_a_file_run_from_the_command_line_with_or_without_imus(walk, tmp_path,
+                                                                         capsys):  # fmt: skip
+    """``arrays:FILE.npz``: poses with IMU readings are read as given; poses alone have their
+    readings synthesised; a bad file is named."""
+    from placement.body.imu import synthesize
+
+    rng = np.random.default_rng(2)
+    motions = [generate_motion(a, Skeleton(), rng, duration=2.0) for a in ("walk", "squat")] * 3
+    poses = np.stack([m.rotations for m in motions])
+    subjects = np.array([f"s{i}" for i in range(len(motions))])
+    np.savez(tmp_path / "motion.npz", poses=poses, subjects=subjects,
+             activities=np.array([m.activity for m in motions]))  # fmt: skip
+    sites = ["pelvis", "left_wrist", "right_wrist", "head"]
+    from placement.core.sites import SMPL_SITES
+
+    imus = [synthesize(m, Skeleton(), SMPL_SITES.subset(sites)) for m in motions]
+    np.savez(tmp_path / "imu.npz", poses=poses, subjects=subjects, sites=np.array(sites),
+             orientation=np.stack([i.orientation for i in imus]),
+             acceleration=np.stack([i.acceleration for i in imus]))  # fmt: skip
+    from placement.data.arrays_file import arrays_dataset
+
+    given = arrays_dataset(tmp_path / "imu.npz")
+    made = arrays_dataset(tmp_path / "motion.npz", pool="joints")
+    assert given.pool.names == tuple(sites) and len(made.pool) == 24
+    assert np.allclose(
+        made.subset(["s0"]).recordings[0].imu.orientation[:, 0],
+        given.subset(["s0"]).recordings[0].imu.orientation[:, 0],
+        atol=1e-5,
+    )
+    for name in ("imu", "motion"):
+        argv = ["select", "--dataset", f"arrays:{tmp_path / name}.npz", "--k", "2", "--quiet",
+                "--set", "surrogate.train.epochs=1", "--set", "data.window=32", "--set",
+                "data.stride=32", "--cache-dir", "", "--out", str(tmp_path / name)]  # fmt: skip
+        if name == "motion":
+            argv += ["--pool", *sites]
+        assert main(argv) == 0, capsys.readouterr().err
+        assert "chosen sites" in capsys.readouterr().out
+    np.savez(tmp_path / "bad.npz", poses=poses[:, :, :23])
+    assert main(["select", "--dataset", f"arrays:{tmp_path / 'bad.npz'}", "--k", "2"]) == 2
+    err = capsys.readouterr().err
+    assert "bad.npz: poses must be (N, T, 24, 3, 3)" in err, err

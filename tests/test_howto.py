@@ -22,7 +22,7 @@ DOCS = Path(__file__).resolve().parents[1] / "docs"
 PAGES = sorted((DOCS / "howto").glob("*.md")) + [DOCS / "getting-started.md"]
 #: the pages' placeholder paths, made to exist in the test's folder
 FOLDERS = ("~/data/AMASS", "~/data/DIP_IMU", "~/data/TotalCapture", "~/data/captures")
-FILES = ("~/models/SMPL_NEUTRAL.npz", "~/models/SMPL_NEUTRAL.pkl")
+FILES = ("~/models/SMPL_NEUTRAL.npz", "~/models/SMPL_NEUTRAL.pkl", "~/data/mine.npz")
 
 
 def blocks(page: Path, lang: str) -> list[str]:
