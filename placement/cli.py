@@ -582,54 +582,8 @@ def _add_follow_up_options(p: argparse.ArgumentParser) -> None:
     )
 
 
-def _add_run_options(p: argparse.ArgumentParser) -> None:
-    """The options that make a run configuration: a run file, overrides, the common flags,
-    in groups (what to solve, how to search, what follows, where it computes).  Every
-    default is ``None``: a flag left out keeps the run file's value (or its default)."""
-    src = p.add_argument_group("run file and overrides")
-    src.add_argument(
-        "--config",
-        metavar="FILE",
-        help="a run file (TOML; `imuopt config` prints one) or a selection JSON to rerun "
-        "(default: none, the built-in defaults)",
-    )
-    src.add_argument(
-        "--set",
-        action="append",
-        metavar="PATH=VALUE",
-        help="override one field, e.g. --set data.params.n_subjects=4 --set "
-        "surrogate.train.epochs=2 (repeatable; see `imuopt config` for every field)",
-    )
-    problem = p.add_argument_group("the problem: data, sites, constraints")
-    problem.add_argument("--k", type=_int, help="number of sensors (default 6)")
-    problem.add_argument(
-        "--dataset",
-        help="synthetic (default), bvh:PATH (your motion capture), arrays:FILE.npz, "
-        "amass:PATH, dip:PATH, totalcapture:PATH, deepmimic",
-    )
-    problem.add_argument("--body", help="skeleton (default) or smpl:PATH (for AMASS)")
-    problem.add_argument(
-        "--pool",
-        nargs="+",
-        help="candidate sites (default: all), or a pool to synthesise: surface:N (N of the "
-        "built-in body's 480 surface sites), surface, vertices:N (SMPL mesh vertices, AMASS "
-        "with --body smpl:PATH), joints",
-    )
-    problem.add_argument(
-        "--zones",
-        help="wearability zones, e.g. wrist,pocket,head,shoe (also upper_arm, chest, belt, "
-        "shin; left_/right_ for one side): only these, at most one sensor per sided zone",
-    )
-    problem.add_argument("--required", nargs="+", help="sites every placement must hold")
-    problem.add_argument("--forbidden", nargs="+", help="sites no placement may hold")
-    problem.add_argument(
-        "--sensors",
-        metavar="SPEC",
-        help="score on real sensors: a profile (xsens, watch, phone_pocket, earbud) or "
-        "'xsens,left_wrist=watch,...' per site (default: ideal signals)",
-    )
-    problem.add_argument("--seed", type=_int, help="seed of the whole run (default 0)")
-    search = p.add_argument_group("the search: strategy, surrogate, scorer")
+def _add_search_options(search) -> None:
+    """How a run searches: strategy, surrogate, scorer, objective, budget, Optuna storage."""
     search.add_argument(
         "--strategy",
         help="see `imuopt strategies` (default forward; ablation is the paper's method)",
@@ -655,6 +609,56 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
         help="the Optuna strategy's shared study: postgresql://USER@HOST/DB (workers on many "
         "machines; a dead worker's trial is retried) or journal:PATH (one filesystem)",
     )
+
+
+def _add_run_options(p: argparse.ArgumentParser) -> None:
+    """The options that make a run configuration: a run file, overrides, the common flags,
+    in groups (what to solve, how to search, what follows, where it computes).  Every
+    default is ``None``: a flag left out keeps the run file's value (or its default)."""
+    src = p.add_argument_group("run file and overrides")
+    src.add_argument(
+        "--config",
+        metavar="FILE",
+        help="a run file (TOML; `imuopt config` prints one) or a selection JSON to rerun "
+        "(default: none, the built-in defaults)",
+    )
+    src.add_argument(
+        "--set",
+        action="append",
+        metavar="PATH=VALUE",
+        help="override one field, e.g. --set data.params.n_subjects=4 --set "
+        "surrogate.train.epochs=2 (repeatable; see `imuopt config` for every field)",
+    )
+    problem = p.add_argument_group("the problem: data, sites, constraints")
+    problem.add_argument("--k", type=_int, help="number of sensors (default 6)")
+    problem.add_argument(
+        "--dataset",
+        help="synthetic (default), bvh:PATH or mvnx:PATH (your motion capture), "
+        "arrays:FILE.npz, amass:PATH, dip:PATH, totalcapture:PATH, deepmimic",
+    )
+    problem.add_argument("--body", help="skeleton (default) or smpl:PATH (for AMASS)")
+    problem.add_argument(
+        "--pool",
+        nargs="+",
+        help="candidate sites (default: all), or a pool to synthesise: surface:N (N of the "
+        "built-in body's 480 surface sites), surface, vertices:N (SMPL mesh vertices, AMASS "
+        "with --body smpl:PATH), joints",
+    )
+    problem.add_argument(
+        "--zones",
+        help="wearability zones, e.g. wrist,pocket,head,shoe (also upper_arm, chest, belt, "
+        "shin; left_/right_ for one side): only these, at most one sensor per sided zone",
+    )
+    problem.add_argument("--required", nargs="+", help="sites every placement must hold")
+    problem.add_argument("--forbidden", nargs="+", help="sites no placement may hold")
+    problem.add_argument(
+        "--sensors",
+        metavar="SPEC",
+        help="score on real sensors: a profile (xsens, watch, phone_pocket, earbud) or "
+        "'xsens,left_wrist=watch,...' per site (default: ideal signals)",
+    )
+    problem.add_argument("--seed", type=_int, help="seed of the whole run (default 0)")
+    _add_search_options(p.add_argument_group("the search: strategy, surrogate, scorer"))
     _add_follow_up_options(p.add_argument_group("after the search"))
     compute = p.add_argument_group("where it computes")
     compute.add_argument(

@@ -21,7 +21,13 @@ else:  # pragma: no cover
 DOCS = Path(__file__).resolve().parents[1] / "docs"
 PAGES = sorted((DOCS / "howto").glob("*.md")) + [DOCS / "getting-started.md"]
 #: the pages' placeholder paths, made to exist in the test's folder
-FOLDERS = ("~/data/AMASS", "~/data/DIP_IMU", "~/data/TotalCapture", "~/data/captures")
+FOLDERS = (
+    "~/data/AMASS",
+    "~/data/DIP_IMU",
+    "~/data/TotalCapture",
+    "~/data/captures",
+    "~/data/suit",
+)
 FILES = ("~/models/SMPL_NEUTRAL.npz", "~/models/SMPL_NEUTRAL.pkl", "~/data/mine.npz")
 
 

@@ -1,0 +1,222 @@
+"""Motion of another skeleton retargeted onto the built-in one's 24 SMPL joints: the part
+that BVH and MVNX sources share (:mod:`placement.data.bvh`, :mod:`placement.data.mvnx`).
+
+A source gives a :class:`Skeletal`: its joints' names and parents, their rest positions, and
+per frame each joint's global rotation *relative to its rest* (the identity at rest) and the
+root's position.  :func:`retarget` then
+
+- turns the source's world frame into the body's, by the rest pose's line from the pelvis to
+  the head and its line across the hips, matched to the built-in skeleton's (y up, x to the
+  subject's left, facing +z);
+- tells the length unit (m, cm, inch) from the rest pose's head height, unless given, and
+  takes the subject's standing height from it;
+- aligns every bone: an SMPL joint's global rotation is its source joint's followed by the
+  rotation that takes the built-in skeleton's rest bone (joint to child) onto the source's,
+  so that each bone points where the source's does in every frame whatever the rest pose
+  (T-pose, A-pose); the pelvis is aligned by two lines (up the spine, across the hips), and
+  a joint without a matched child keeps its parent's alignment;
+- holds an SMPL joint with no source joint at its parent's rotation (a local rotation of 0).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from placement.body.motion import TARGET_FPS, Motion
+from placement.body.pools import pool_from_spec
+from placement.body.skeleton import Skeleton
+from placement.core.errors import InputError
+from placement.core.sites import JOINT_NAMES, PARENTS, SitePool
+from placement.data.datasets import PoseDataset, from_motions
+
+#: joints a retargeting cannot do without (the rest may be held)
+REQUIRED = ("pelvis", "left_hip", "right_hip", "left_knee", "right_knee", "left_shoulder",
+            "right_shoulder", "left_elbow", "right_elbow")  # fmt: skip
+#: rest-pose head height of the built-in skeleton, as a fraction of its standing height
+_HEAD_OVER_HEIGHT = 0.888
+#: which child's bone aligns a joint with several children (the spine's, not the limbs')
+_MAIN_CHILD = {0: 3, 9: 12}
+
+
+@dataclass
+class Skeletal:
+    """A source skeleton's motion.
+
+    Parameters
+    ----------
+    names : list of str
+    parents : list of int
+        Each joint's parent index (-1: the root).
+    rest : ndarray, shape (J, 3)
+        Rest positions, in the source's units and world frame.
+    glob : ndarray, shape (T, J, 3, 3)
+        Each joint's global rotation relative to its rest orientation.
+    root_position : ndarray, shape (T, 3)
+    fps : float
+    """
+
+    names: list[str]
+    parents: list[int]
+    rest: np.ndarray
+    glob: np.ndarray
+    root_position: np.ndarray
+    fps: float
+
+
+def world_frame(src: Skeletal, match: dict[int, int]) -> np.ndarray:
+    """The rotation from the file's world frame to the body's: the rest pose's line from
+    the pelvis to the head (or neck, or spine) onto the built-in skeleton's, and its line
+    from the right hip to the left one onto the skeleton's (y up, x to the left)."""
+    rest = Skeleton().rest_joints()
+    top = next(j for j in (15, 12, 9, 6, 3) if j in match)
+    theirs = [src.rest[match[top]] - src.rest[match[0]], src.rest[match[1]] - src.rest[match[2]]]
+    ours = [rest[top] - rest[0], rest[1] - rest[2]]
+    return Rotation.align_vectors(ours, theirs, weights=[10.0, 1.0])[0].as_matrix()
+
+
+def _scale(src: Skeletal, match: dict[int, int], world: np.ndarray, units: str | None) -> float:
+    """Metres per file unit: ``units`` (m, cm, inch), else told from the head's rest height."""
+    known = {"m": 1.0, "cm": 0.01, "inch": 0.0254}
+    if units is not None:
+        if units not in known:
+            raise InputError(f"units must be one of {', '.join(known)}; got {units!r}")
+        return known[units]
+    heights = (src.rest @ world.T)[:, 1]
+    top = next(match[j] for j in (15, 12) if j in match)
+    span = float(heights[top] - heights.min())
+    for unit, low, high in (("m", 0.4, 3.0), ("inch", 20.0, 100.0), ("cm", 100.0, 300.0)):
+        if low <= span <= high:
+            return known[unit]
+    raise InputError(f"cannot tell the units of a skeleton {span:.3g} units from head to "
+                     f"feet: give data.params.units (m, cm or inch)")  # fmt: skip
+
+
+def _alignments(src: Skeletal, match: dict[int, int], world: np.ndarray,
+                body: Skeleton) -> np.ndarray:  # fmt: skip
+    """Per SMPL joint, the rotation ``C`` taking the built-in skeleton's rest bone onto the
+    file's (in the body's frame), (24, 3, 3)."""
+    rest = body.rest_joints()
+    src_rest = src.rest @ world.T
+    out = np.tile(np.eye(3), (24, 1, 1))
+    children = {j: [k for k in range(24) if PARENTS[k] == j] for j in range(24)}
+    for j in range(24):  # parents first: a leaf inherits its parent's alignment
+        if j not in match:
+            out[j] = out[PARENTS[j]] if j else np.eye(3)
+            continue
+        kids = [k for k in children[j] if k in match]
+        if j == 0 and {1, 2, 3} <= set(match):
+            ours = [rest[3] - rest[0], rest[1] - rest[2]]
+            theirs = [src_rest[match[3]] - src_rest[match[0]],
+                      src_rest[match[1]] - src_rest[match[2]]]  # fmt: skip
+            out[0] = Rotation.align_vectors(theirs, ours, weights=[10.0, 1.0])[0].as_matrix()
+            continue
+        child = _MAIN_CHILD.get(j) if _MAIN_CHILD.get(j) in kids else (kids[0] if kids else None)
+        if child is None:
+            out[j] = out[PARENTS[j]]
+            continue
+        ours = rest[child] - rest[j]
+        theirs = src_rest[match[child]] - src_rest[match[j]]
+        out[j] = Rotation.align_vectors([theirs], [ours])[0].as_matrix()
+    return out
+
+
+def retarget(src: Skeletal, match: dict[int, int], units: str | None = None) -> tuple[
+    np.ndarray, np.ndarray, float]:  # fmt: skip
+    """Local SMPL joint rotations (T, 24, 3, 3), root translation (T, 3) in metres and the
+    subject's standing height (m) of a BVH source on the built-in skeleton."""
+    world = world_frame(src, match)
+    scale = _scale(src, match, world, units)
+    heights = (src.rest @ world.T)[:, 1] * scale
+    top = next(match[j] for j in (15, 12) if j in match)
+    height = float(np.clip((heights[top] - heights.min()) / _HEAD_OVER_HEIGHT, 0.6, 2.4))
+    body = Skeleton(height=height)
+    align = _alignments(src, match, world, body)
+    t = len(src.glob)
+    glob = np.empty((t, 24, 3, 3))
+    for j in range(24):
+        if j in match:  # the source's rotation in the body's frame, then the rest alignment
+            glob[:, j] = world @ src.glob[:, match[j]] @ world.T @ align[j]
+        else:
+            glob[:, j] = glob[:, PARENTS[j]] if j else np.eye(3)
+    local = glob.copy()
+    for j in range(1, 24):
+        local[:, j] = np.swapaxes(glob[:, PARENTS[j]], -1, -2) @ glob[:, j]
+    translation = src.root_position @ world.T * scale
+    return local, translation, height
+
+
+def source_files(path: str | Path, suffix: str, what: str) -> list[Path]:
+    """The files a path names: the file, the folder's (recursively), or a glob's, those
+    ending in ``suffix`` (any case)."""
+    import glob as globbing
+
+    text = str(Path(path).expanduser())
+    if any(c in text for c in "*?["):
+        found = sorted(Path(p) for p in globbing.glob(text, recursive=True))
+    elif Path(text).is_dir():
+        found = sorted(p for p in Path(text).rglob("*") if p.is_file())
+    else:
+        found = [Path(text)] if Path(text).is_file() else []
+    found = [p for p in found if p.suffix.lower() == suffix]
+    if not found:
+        raise InputError(
+            f"no {what} files at {text!r}: give a {suffix} file, a folder holding some, or "
+            f"a glob ({what.lower()}:captures/**/*{suffix})"
+        )
+    return found
+
+
+def check_matches(match: dict[int, int], names: Sequence[str], where: str) -> list[str]:
+    """The SMPL joints ``match`` lacks (to be held), refusing a match without the
+    :data:`REQUIRED` ones, naming the source's joints and ``joint_map``."""
+    missing = [JOINT_NAMES[j] for j in range(24) if j not in match]
+    lacking = [j for j in REQUIRED if j in missing]
+    if lacking:
+        raise InputError(
+            f"{where}: no joint matches {', '.join(lacking)} (its joints: {', '.join(names)}); "
+            f'map them with data.params.joint_map = {{ "their_name" = "smpl_joint" }}'
+        )
+    return missing
+
+
+def subjects_of(files: list[Path], root: Path, subjects: Mapping[str, str] | None) -> list[str]:
+    """Each file's subject: from ``subjects`` (file name or stem -> subject), else its folder
+    below the root when the files lie in three or more folders, else the file itself."""
+    folders = {f.parent for f in files}
+    out = []
+    for f in files:
+        given = (subjects or {}).get(f.name) or (subjects or {}).get(f.stem)
+        if given is not None:
+            out.append(str(given))
+        elif len(folders) >= 3:
+            out.append(str(f.parent.relative_to(root)) if root in f.parents else f.parent.name)
+        else:
+            out.append(f.stem)
+    return out
+
+
+def motion_of(src: Skeletal, match: dict[int, int], units: str | None, subject: str,
+              activity: str, source: str) -> tuple[Motion, float]:  # fmt: skip
+    """The retargeted motion at 60 Hz, and the subject's standing height (m)."""
+    local, translation, height = retarget(src, match, units)
+    motion = Motion(local.astype(np.float32), translation.astype(np.float32), src.fps,
+                    subject=subject, activity=activity, source=source)  # fmt: skip
+    return motion.resample(TARGET_FPS), height
+
+
+def synthesised(motions: list[Motion], heights: dict[str, float], pool: SitePool | str,
+                smoothing: int, name: str, progress: bool,
+                held: dict[str, list[str]]) -> PoseDataset:  # fmt: skip
+    """IMUs synthesised for retargeted motions, each subject on the built-in skeleton at its
+    height; ``held`` (joints -> files) becomes the dataset's notes."""
+    bodies = {s: Skeleton(height=h) for s, h in heights.items()}
+    dataset = from_motions(motions, bodies, pool_from_spec(pool), smoothing=smoothing,
+                           name=name, progress=progress)  # fmt: skip
+    dataset.notes = [f"held (no matching joint): {joints} in {', '.join(where)}"
+                     for joints, where in held.items()]  # fmt: skip
+    return dataset
