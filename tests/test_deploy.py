@@ -239,15 +239,24 @@ def test_the_deploy_howto_runs_an_exported_model(bundle_dir, onnx_export, tmp_pa
     import shutil
     from pathlib import Path
 
+    from placement.deploy.calibration import Calibration
+
     page = Path(__file__).resolve().parents[1] / "docs" / "howto" / "deploy.md"
-    block = [b.split("\n", 1)[1] for b in page.read_text().split("```")[1::2]
-             if b.startswith("python\n")][0]  # fmt: skip
+    python = [b.split("\n", 1)[1] for b in page.read_text().split("```")[1::2]
+              if b.startswith("python\n")]  # fmt: skip
     shutil.copytree(bundle_dir, tmp_path / "bundle")
     monkeypatch.chdir(tmp_path)
     shutil.copy(onnx_export["path"], "bundle/model.onnx")
     ns: dict = {}
-    exec(block, ns)
+    exec(python[0], ns)
     assert ns["sites"] == SITES and ns["rotations"].shape == (8, 32, 24, 3, 3)
+    # the streaming block, on a calibration made for this bundle
+    bundle = load_bundle("bundle")
+    eye = np.eye(3).tolist()
+    Calibration(list(bundle.sites), eye, [eye] * len(SITES), [[0.0] * 3] * len(SITES),
+                mounting=bundle.mounting_key()).save("calibration.json")  # fmt: skip
+    exec(python[1], ns)
+    assert ns["stream"].latency == 8 and ns["stream"].flush() == []
 
 
 def test_the_mounting_sheet_renders_in_a_real_browser_and_prints(bundle_dir, tmp_path):

@@ -115,12 +115,45 @@ def test_the_python_calls_the_pages_show_are_valid_runs(monkeypatch):
     assert seen[1].verify.n == 8 and list(seen[2].problem.zones) == ["wrist", "pocket", "shoe"]
 
 
+@pytest.mark.parametrize("page", ["../README.md", "sensors.md", "strategies.md", "verification.md"])
+def test_the_select_sensors_calls_of_the_other_pages_are_valid_runs(page, monkeypatch,
+                                                                    tmp_path):  # fmt: skip
+    """Every other page's Python block runs as written, with ``run`` a recorder (the runs
+    themselves take minutes): each builds a valid run configuration."""
+    seen: list[RunConfig] = []
+    monkeypatch.setattr(api, "run", lambda config, workbench=None: seen.append(config))
+    monkeypatch.chdir(tmp_path)
+    (block,) = blocks(DOCS / page, "python")
+    if "import select_sensors" not in block:
+        block = "from placement import select_sensors\n" + block
+    exec(block.replace("sel.", "sel and sel."), {})
+    assert seen and all(isinstance(c, RunConfig) for c in seen)
+    if page == "strategies.md":  # the refined run, by its parameters and as a wrapper
+        assert [c.strategy_instance().recorded_params()["refine"] for c in seen] == ["swap"] * 2
+
+
+@pytest.mark.slow
+def test_the_concepts_pages_contract_check_runs():
+    (block,) = blocks(DOCS / "concepts.md", "python")
+    ns: dict = {}
+    exec(block, ns)
+    assert callable(ns["test_contract"])
+
+
 def test_the_benchmark_howto_grid_is_built_from_the_run_sections():
     ns: dict = {}
     exec(blocks(DOCS / "howto" / "benchmarks.md", "python")[0], ns)
     grid = ns["grid"]
     assert [s.name for s in grid.strategies] == ["ablation", "optuna"]
     assert grid.datasets[0].data.params == {"n_subjects": 8}
+    import inspect
+
+    from benchmarks.harness import run_benchmark
+
+    # the page's second block starts the (minutes-long) run: its call binds as written
+    call = blocks(DOCS / "howto" / "benchmarks.md", "python")[1].split("#")[0].strip()
+    assert call == 'run_benchmark(grid, "results/mine")'
+    inspect.signature(run_benchmark).bind(grid, "results/mine")
 
 
 @pytest.mark.slow
