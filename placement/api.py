@@ -240,6 +240,16 @@ def load_data(
     )
 
 
+def generated_pool(data: DataConfig, pool: str | None = None):
+    """The site pool of the built-in synthetic data a data section asks for, known from its
+    parameters before any motion is made; ``None`` for every other source."""
+    if data.source != "synthetic":
+        return None
+    from placement.body.pools import pool_from_spec
+
+    return pool_from_spec(pool or data.params.get("pool", "joints"))
+
+
 def split_data(dataset: PoseDataset, data: DataConfig, seed: int = 0):
     """``(train, val, test, subjects)``: ``dataset`` split by subject and windowed as the data
     section ``data`` says."""
@@ -481,6 +491,9 @@ def _run(config: RunConfig, workbench: Workbench | None) -> Selection:
     start = time.perf_counter()
     problem, progress = config.problem, config.compute.progress
     if workbench is None:
+        known = generated_pool(config.data, problem.synthesised_pool)
+        if known is not None:  # the built-in data's pool is known before it is made
+            _problem_on_pool(problem, known, required_sites(config.data.normalization))
         dataset = load_data(config.data, problem.seed, progress, problem.synthesised_pool,
                             cache_dir=config.compute.cache_dir)  # fmt: skip
         full_pool = dataset.pool

@@ -361,8 +361,6 @@ def amass_dataset(
         for path in files
     ]
     results, todo = _cached(entries, pool, mmap)
-    if cache is not None:
-        cache.mkdir(parents=True, exist_ok=True)
     # workers load the model file themselves, once each, rather than receive it per sequence
     model = model_ref if arrays is not None and n_jobs != 1 else arrays
     args = [(files[i], model, fixed_body, vertices, pool, smoothing, entries[i]) for i in todo]

@@ -5,8 +5,8 @@ parameters and of the code that makes it.  :func:`cached` keys an entry by both 
 a hash of the source files that generate and synthesise motion), writes it once into
 ``CACHE/datasets/NAME/KEY/`` (written to a temporary folder, then renamed: a reader sees a
 whole entry or none) and reads it back memory-mapped: the recordings' arrays are read-only
-views of three ``.npy`` files (orientation, acceleration, pose).  A damaged entry is rebuilt
-with a warning.
+views of three ``.npy`` files (orientation, acceleration, pose), ``index.npy`` the labels.
+A damaged entry is rebuilt with a warning.
 """
 
 from __future__ import annotations
@@ -14,7 +14,6 @@ from __future__ import annotations
 import functools
 import hashlib
 import json
-import os
 import shutil
 import warnings
 from collections.abc import Callable
@@ -25,7 +24,7 @@ import numpy as np
 
 from placement.body.imu import IMU
 from placement.core.cache import resolve_cache_dir
-from placement.core.io import content_hash
+from placement.core.io import atomic_write_arrays, content_hash
 from placement.core.sites import SitePool
 from placement.data.datasets import PoseDataset, Recording
 
@@ -88,30 +87,20 @@ def cached(
 
 
 def _write(dataset: PoseDataset, folder: Path, params: dict[str, Any]) -> None:
-    tmp = folder.with_name(f".{folder.name}.{os.getpid()}.tmp")
-    shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir(parents=True)
     recs = dataset.recordings
-    try:
-        for field in ARRAYS:
-            parts = [getattr(r.imu, field) if field != "pose" else r.pose for r in recs]
-            np.save(tmp / f"{field}.npy", np.concatenate(parts), allow_pickle=False)
-        index = [{"subject": r.subject, "activity": r.activity, "source": r.source,
-                  "fps": r.imu.fps, "frames": r.n_frames} for r in recs]  # fmt: skip
-        (tmp / "index.json").write_text(json.dumps({"params": params, "recordings": index}))
-        try:
-            tmp.rename(folder)
-        except OSError:  # another process stored the same entry first: keep theirs
-            shutil.rmtree(tmp, ignore_errors=True)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+    index = [{"subject": r.subject, "activity": r.activity, "source": r.source,
+              "fps": r.imu.fps, "frames": r.n_frames} for r in recs]  # fmt: skip
+    arrays = {field: np.concatenate([getattr(r.imu, field) if field != "pose" else r.pose
+                                     for r in recs]) for field in ARRAYS}  # fmt: skip
+    # the index as a text array: one atomic folder of .npy files, read without pickle
+    arrays["index"] = np.array(json.dumps({"params": params, "recordings": index}))
+    atomic_write_arrays(folder, arrays)
 
 
 def _read(folder: Path, pool: SitePool, name: str) -> PoseDataset | None:
     """The entry's dataset, memory-mapped, or ``None`` after removing a damaged entry."""
     try:
-        index = json.loads((folder / "index.json").read_text())["recordings"]
+        index = json.loads(str(np.load(folder / "index.npy", allow_pickle=False)))["recordings"]
         arrays = {f: np.load(folder / f"{f}.npy", mmap_mode="r", allow_pickle=False)
                   for f in ARRAYS}  # fmt: skip
         total = sum(r["frames"] for r in index)
