@@ -720,6 +720,11 @@ def build_parser() -> argparse.ArgumentParser:
     sb.add_argument("--out", default="imuopt-out", help="output folder (default imuopt-out)")
     sb.set_defaults(func=_cmd_stability)
     _add_other_commands(sub)
+    for choice in sub._choices_actions:  # each command's page opens with its one line
+        command = sub.choices[choice.dest]
+        if not command.description:
+            command.description = choice.help[0].upper() + choice.help[1:] + "."
+        command.epilog = "Every command and option: docs/cli.md; run files: docs/run-files.md."
     return p
 
 
@@ -764,7 +769,7 @@ def _add_deploy_commands(sub) -> None:
     _add_calibrate_command(sub)
 
     pr = sub.add_parser("predict", help="poses from a calibrated recording")
-    pr.add_argument("bundle")
+    pr.add_argument("bundle", help="the bundle the sensors feed (`imuopt train` writes one)")
     pr.add_argument("recording", help="CSV or npz (docs/howto/deploy.md: the format)")
     pr.add_argument("--calibration", required=True, help="from `imuopt calibrate`")
     pr.add_argument("--onnx", help="run this exported model (ONNX Runtime) instead of PyTorch")

@@ -528,3 +528,29 @@ def test_the_help_starts_no_torch():
     assert done.returncode == 0, done.stderr[-2000:]
     assert done.stderr.strip().splitlines()[-1] == "False"
     assert "select" in done.stdout and "--strategy" in done.stdout
+
+
+def test_every_option_of_every_command_has_help_and_states_its_default():
+    import argparse
+
+    from placement.cli import build_parser
+
+    parser = build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    missing = []
+    for name, command in sub.choices.items():
+        if not command.description:
+            missing.append(f"{name}: no description")
+        for action in command._actions:
+            if isinstance(action, (argparse._HelpAction, argparse._VersionAction)):
+                continue
+            text = action.help or ""
+            if not text:
+                missing.append(f"{name} {action.option_strings or action.dest}: no help")
+            elif (
+                action.option_strings
+                and action.default not in (None, False)
+                and ("default" not in text.lower())
+            ):
+                missing.append(f"{name} {action.option_strings}: default {action.default!r}")
+    assert not missing, missing

@@ -189,6 +189,25 @@ def test_the_concepts_page_lists_the_import_contracts_layers():
     assert listed == layers
 
 
+#: phrases of a lab notebook, not of a user page (the history goes to experiments/ and the
+#: CHANGELOG)
+HISTORY = ("this stop", "earlier run", "before this release", "first version of",
+           "earlier the same day", "in this session", "the issue's")  # fmt: skip
+
+
+def test_no_user_page_tells_the_history_of_its_figures():
+    pages = sorted((ROOT / "docs").glob("*.md")) + sorted((ROOT / "docs" / "howto").glob("*.md"))
+    pages.append(ROOT / "README.md")
+    found = []
+    for page in pages:
+        text = page.read_text().lower()
+        found += [f"{page.name}: {p!r}" for p in HISTORY if p in text]
+        # a commit id: seven or more hex digits, with a letter and a digit, in backticks
+        found += [f"{page.name}: commit {m}" for m in re.findall(r"`([0-9a-f]{7,40})`", text)
+                  if re.search(r"[a-f]", m) and re.search(r"[0-9]", m)]  # fmt: skip
+    assert not found, found
+
+
 def test_every_module_is_in_a_layer_of_the_import_contract():
     """lint-imports checks only the modules its layers name: none may be left out."""
     if sys.version_info >= (3, 11):
@@ -211,3 +230,29 @@ def test_nothing_in_the_package_imports_the_experiments():
         for path in (ROOT / package).rglob("*.py"):
             assert "experiments" not in re.findall(r"^\s*(?:from|import) (\w+)", path.read_text(),
                                                    re.M), path  # fmt: skip
+
+
+def test_release_files_say_one_version_and_cite_the_paper(capsys):
+    """LICENSE, CHANGELOG.md and CITATION.cff exist; the version is one (the package's, the
+    CLI's, the citation's); the citation carries the fields CFF 1.2 requires and the paper."""
+    from importlib.metadata import version
+
+    import yaml
+
+    import placement
+    from placement.cli import main
+
+    assert (ROOT / "LICENSE").read_text().startswith("MIT License")
+    assert "## [Unreleased]" in (ROOT / "CHANGELOG.md").read_text()
+    with pytest.raises(SystemExit):
+        main(["--version"])
+    assert capsys.readouterr().out.strip() == f"imuopt {placement.__version__}"
+    assert version("imuoptimize") == placement.__version__
+    cff = yaml.safe_load((ROOT / "CITATION.cff").read_text())
+    assert cff["cff-version"] == "1.2.0" and cff["version"] == placement.__version__
+    for key in ("message", "title", "authors"):
+        assert cff[key], key
+    paper = cff["preferred-citation"]
+    assert paper["year"] == 2024 and "2402.08923" in paper["url"]
+    assert [a["family-names"] for a in paper["authors"]] == ["Ramani", "Khayami", "Bai", "Garg",
+                                                             "Roy"]  # fmt: skip
