@@ -19,6 +19,7 @@ markdown_extensions:
   - tables
   - fenced_code
   - admonition
+  - def_list
 plugins:
   - search
   - mkdocstrings:
@@ -71,8 +72,10 @@ nav:
       - Performance: performance.md
       - Domain facts and sources: reference.md
       - Troubleshooting and questions: troubleshooting.md
+      - Glossary: glossary.md
   - Explanation:
-      - Concepts and layers: concepts.md
       - Sim-to-real: sim-to-real.md
       - Reading a report: reading-the-report.md
+  - Developers:
+      - Concepts and layers: concepts.md
       - "Internals: costs and workarounds": internals.md
