@@ -174,6 +174,10 @@ def test_a_user_joint_map_names_a_rig_of_its_own(walk, tmp_path):
     assert _angles(ds.recordings[0].pose, walk.rotations).max() < 0.05
     with pytest.raises(InputError, match="not a joint of the file"):
         bvh_dataset(path, joint_map={"nosuch": "pelvis"})
+    headless = write_rig(tmp_path / "headless.bvh", walk, _names(HIPS_STYLE),
+                         skip=(3, 6, 9, 12, 15))  # no spine, neck or head  # fmt: skip
+    with pytest.raises(InputError, match="no head, neck or spine joint matches"):
+        bvh_dataset(headless)
 
 
 def test_a_folder_of_bvh_files_is_a_source_of_the_command_line(walk, tmp_path, capsys):

@@ -37,8 +37,8 @@ from placement.data.datasets import PoseDataset, from_motions
 #: joints a retargeting cannot do without (the rest may be held)
 REQUIRED = ("pelvis", "left_hip", "right_hip", "left_knee", "right_knee", "left_shoulder",
             "right_shoulder", "left_elbow", "right_elbow")  # fmt: skip
-#: rest-pose head height of the built-in skeleton, as a fraction of its standing height
-_HEAD_OVER_HEIGHT = 0.888
+#: the joints a rest pose's height is read at, best first: head, neck, then the spine
+_TOPS = (15, 12, 9, 6, 3)
 #: which child's bone aligns a joint with several children (the spine's, not the limbs')
 _MAIN_CHILD = {0: 3, 9: 12}
 
@@ -73,10 +73,29 @@ def world_frame(src: Skeletal, match: dict[int, int]) -> np.ndarray:
     the pelvis to the head (or neck, or spine) onto the built-in skeleton's, and its line
     from the right hip to the left one onto the skeleton's (y up, x to the left)."""
     rest = Skeleton().rest_joints()
-    top = next(j for j in (15, 12, 9, 6, 3) if j in match)
+    top = _top(match)
     theirs = [src.rest[match[top]] - src.rest[match[0]], src.rest[match[1]] - src.rest[match[2]]]
     ours = [rest[top] - rest[0], rest[1] - rest[2]]
     return Rotation.align_vectors(ours, theirs, weights=[10.0, 1.0])[0].as_matrix()
+
+
+def _top(match: dict[int, int]) -> int:
+    """The highest matched joint of head, neck and spine (an SMPL index)."""
+    found = [j for j in _TOPS if j in match]
+    if not found:
+        raise InputError("no head, neck or spine joint matches: the rest pose's up cannot be "
+                         "told; map one with data.params.joint_map")  # fmt: skip
+    return found[0]
+
+
+def _height(src_heights: np.ndarray, match: dict[int, int]) -> float:
+    """The subject's standing height, from the rest height of its highest joint (metres in,
+    metres out) over that joint's share of the built-in skeleton's height."""
+    ours = Skeleton()
+    rest = ours.rest_joints()[:, 1]
+    top = _top(match)
+    share = (rest[top] - rest.min()) / ours.height
+    return float((src_heights[match[top]] - src_heights.min()) / share)
 
 
 def _scale(src: Skeletal, match: dict[int, int], world: np.ndarray, units: str | None) -> float:
@@ -86,14 +105,12 @@ def _scale(src: Skeletal, match: dict[int, int], world: np.ndarray, units: str |
         if units not in known:
             raise InputError(f"units must be one of {', '.join(known)}; got {units!r}")
         return known[units]
-    heights = (src.rest @ world.T)[:, 1]
-    top = next(match[j] for j in (15, 12) if j in match)
-    span = float(heights[top] - heights.min())
+    span = _height((src.rest @ world.T)[:, 1], match)
     for unit, low, high in (("m", 0.4, 3.0), ("inch", 20.0, 100.0), ("cm", 100.0, 300.0)):
         if low <= span <= high:
             return known[unit]
-    raise InputError(f"cannot tell the units of a skeleton {span:.3g} units from head to "
-                     f"feet: give data.params.units (m, cm or inch)")  # fmt: skip
+    raise InputError(f"cannot tell the units of a skeleton {span:.3g} units tall: give "
+                     f"data.params.units (m, cm or inch)")  # fmt: skip
 
 
 def _alignments(src: Skeletal, match: dict[int, int], world: np.ndarray,
@@ -128,12 +145,10 @@ def _alignments(src: Skeletal, match: dict[int, int], world: np.ndarray,
 def retarget(src: Skeletal, match: dict[int, int], units: str | None = None) -> tuple[
     np.ndarray, np.ndarray, float]:  # fmt: skip
     """Local SMPL joint rotations (T, 24, 3, 3), root translation (T, 3) in metres and the
-    subject's standing height (m) of a BVH source on the built-in skeleton."""
+    subject's standing height (m) of a source on the built-in skeleton."""
     world = world_frame(src, match)
     scale = _scale(src, match, world, units)
-    heights = (src.rest @ world.T)[:, 1] * scale
-    top = next(match[j] for j in (15, 12) if j in match)
-    height = float(np.clip((heights[top] - heights.min()) / _HEAD_OVER_HEIGHT, 0.6, 2.4))
+    height = float(np.clip(_height((src.rest @ world.T)[:, 1] * scale, match), 0.6, 2.4))
     body = Skeleton(height=height)
     align = _alignments(src, match, world, body)
     t = len(src.glob)
