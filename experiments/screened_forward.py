@@ -1,5 +1,6 @@
-"""Forward selection screened on a share of the validation windows, against the exact search,
-on the main job's data and surrogate (issue 42's first lever).
+"""Forward selection screened on a share of the validation windows (``screen="auto"``: a
+quarter, the last step's 18 best scored on every window), against the exact search, on the
+main job's data and surrogate.
 
     python -m experiments.screened_forward [--cache-dir DIR]
 
@@ -29,10 +30,9 @@ def main(argv: list[str] | None = None) -> int:
     objective = wb.scorer.objective
     rows = []
     variants = {
-        "exact": {},
-        "quarter, keep 3": {"screen": n_val // 4},
+        "exact": {"screen": None},
+        "auto": {"screen": "auto"},
         "eighth, keep 2": {"screen": n_val // 8, "screen_keep": 2},
-        "quarter, keep 6": {"screen": n_val // 4, "screen_keep": 6},
     }
     for label, params in variants.items():
         scorer = MaskedScorer(wb.scorer.model, wb.scorer.windows)

@@ -27,10 +27,11 @@ class BackwardStrategy(Strategy):
     ----------
     rank_survivors : bool
         Rank the k survivors by the cost of removing each (k more evaluations).
-    screen : int, optional
+    screen : int, "auto" or None
         Screen each step on a seeded subset of this many validation windows and score only the
         ``screen_keep`` best on all of them (:mod:`strategies.screening`; needs the masked
-        scorer).  ``extra["screening"]`` reports the subset's standard error.
+        scorer; ``"auto"``: a quarter of the windows where there are 256 or more).
+        ``extra["screening"]`` reports the subset's standard error.
     screen_keep : int
     """
 
@@ -127,9 +128,11 @@ class ForwardStrategy(Strategy):
 
     Parameters
     ----------
-    screen : int, optional
+    screen : int, "auto" or None
         As :class:`BackwardStrategy`'s: screen each step on a seeded subset of this many
-        validation windows, score the ``screen_keep`` best on all of them.
+        validation windows, score the ``screen_keep`` best on all of them (the last step at
+        least :data:`~strategies.screening.FINAL_KEEP`).  ``"auto"``: a quarter of the
+        windows where the masked scorer holds 256 or more, else no screening.
     screen_keep : int
     """
 
@@ -137,7 +140,7 @@ class ForwardStrategy(Strategy):
     summary = "greedy forward selection from the required sites up to k"
     cost_hint = "about k*N - k^2/2 scorer evaluations for a pool of N"
 
-    def __init__(self, screen: int | None = None, screen_keep: int = 3):
+    def __init__(self, screen: int | str | None = None, screen_keep: int = 3):
         self.screen = screen
         self.screen_keep = screen_keep
 

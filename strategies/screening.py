@@ -7,6 +7,12 @@ the full scorer, and only full scores decide, so screening can change the result
 subset's ranking misses the true best by more than ``keep`` places.  Each subset mean comes
 with its standard error (std of the per-window objective / sqrt(n_windows)), reported in the
 search result so that a user can see how sharp the screen was.
+
+The last step of a search, whose candidates are k-site placements, sends at least
+:data:`FINAL_KEEP` of them to the full scorer: the near-best analysis compares the search's
+choice with the placements it scored on every window, so a screened search leaves it as many
+runners-up as an exact one.  ``screen="auto"`` screens on a quarter of the windows where the
+scorer can and holds at least :data:`AUTO_MIN_WINDOWS` of them, and not at all otherwise.
 """
 
 from __future__ import annotations
@@ -21,20 +27,40 @@ from placement.core.errors import IncompatibleError, InputError
 
 from .base import SearchContext, check_positive_int
 
+#: candidates of a search's last step (k-site placements) scored on every window, at least
+FINAL_KEEP = 18
+#: ``screen="auto"``: a quarter (1 / AUTO_SHARE) of the windows, where there are this many
+AUTO_MIN_WINDOWS, AUTO_SHARE = 256, 4
 
-def check_screen_params(screen: int | None, keep: int) -> None:
-    """Validate a strategy's ``screen`` (windows, or ``None`` for no screening) and
-    ``screen_keep``."""
-    if screen is not None and (
-        isinstance(screen, bool) or not isinstance(screen, int) or screen < 2
+
+def check_screen_params(screen: int | str | None, keep: int) -> None:
+    """Validate a strategy's ``screen`` (windows, ``"auto"``, or ``None`` for no screening)
+    and ``screen_keep``."""
+    if (
+        screen is not None
+        and screen != "auto"
+        and (isinstance(screen, bool) or not isinstance(screen, int) or screen < 2)
     ):
-        raise InputError(f"screen must be a number of windows >= 2 or None; got {screen!r}")
+        raise InputError(f"screen must be a number of windows >= 2, 'auto' or None; got {screen!r}")
     check_positive_int(keep, "screen_keep")
 
 
-def screened_objective(ctx: SearchContext, screen: int | None, keep: int):
+def resolve_screen(ctx: SearchContext, screen: int | str | None) -> int | None:
+    """The windows a search screens on: ``screen`` itself, or for ``"auto"`` a quarter of the
+    scorer's windows where it can score a subset and holds :data:`AUTO_MIN_WINDOWS` or more
+    (else ``None``: no screening)."""
+    if screen != "auto":
+        return screen
+    windows = getattr(ctx.scorer, "windows", None)
+    if not callable(getattr(ctx.scorer, "subset", None)) or windows is None:
+        return None
+    return len(windows) // AUTO_SHARE if len(windows) >= AUTO_MIN_WINDOWS else None
+
+
+def screened_objective(ctx: SearchContext, screen: int | str | None, keep: int):
     """``(Screen or None, objective)``: the step objective a greedy search calls, screened
-    when ``screen`` is set."""
+    when ``screen`` asks (:func:`resolve_screen`)."""
+    screen = resolve_screen(ctx, screen)
     if not screen:
         return None, ctx.objective
     s = Screen(ctx, screen, keep)
@@ -73,14 +99,17 @@ class Screen:
         """Full-scorer objective for the ``keep`` candidates best on the subset, ``inf`` for
         the others (so a ``min`` over the result never picks an unverified one)."""
         candidates = list(candidates)
-        if len(candidates) <= self.keep or self.scorer is self.ctx.scorer:
+        keep = self.keep
+        if candidates and len(candidates[0]) == self.ctx.k:  # the last step: k-site placements
+            keep = max(keep, FINAL_KEEP)
+        if len(candidates) <= keep or self.scorer is self.ctx.scorer:
             return self.ctx.objective(candidates)
         objective = self.scorer.objective
         rows = self.scorer.per_window(candidates)
         means = [float(np.mean(r[objective], dtype=np.float64)) for r in rows]
         self._se += [float(np.std(r[objective], ddof=1)) / math.sqrt(self.n_windows) for r in rows]
         self.scorer.cost.evaluations += len(candidates)
-        best = list(np.argsort(means, kind="stable")[: self.keep])
+        best = list(np.argsort(means, kind="stable")[:keep])
         full = self.ctx.objective([candidates[i] for i in best])
         self._steps += 1
         self._missed += int(int(np.argmin(full)) != 0)

@@ -254,3 +254,31 @@ def test_a_subset_of_metrics_equals_the_full_computation(subset):
         assert torch.allclose(part[name], full[name], rtol=1e-6, atol=1e-6), name
     with pytest.raises(ValueError, match="unknown metrics"):
         metrics.per_window_errors(pred, true, metrics=["loc_rot_error"])
+
+
+def test_a_screened_searchs_last_step_leaves_the_near_best_analysis_its_runners_up(
+    monkeypatch,
+):
+    """The last step's k-site candidates are scored on every window (at least FINAL_KEEP of
+    them), so the near-best analysis compares a screened search's choice with as many
+    runners-up as an exact search's; "auto" screens on a quarter of the windows where there
+    are enough of them, and not at all where there are few."""
+    from placement.near_best import near_best
+    from strategies import screening
+
+    exact_scorer = oracle_scorer()
+    exact = ForwardStrategy().select(exact_scorer, 3, seed=0)
+    screened_scorer = oracle_scorer()
+    screened = ForwardStrategy(screen=8, screen_keep=1).select(screened_scorer, 3, seed=0)
+    assert sorted(screened.sites) == sorted(exact.sites)
+    n_last = len(exact_scorer.pool) - 2  # the last step's candidates
+    assert len(near_best(screened, screened_scorer)["compared"]) == min(
+        screening.FINAL_KEEP, n_last) - 1  # fmt: skip
+    # the first two steps screened; the last one's candidates, fewer than FINAL_KEEP, all full
+    assert screened.extra["screening"]["steps"] == 2
+    # "auto": 120 windows are too few to screen; with the bar lowered, a quarter of them
+    few = ForwardStrategy(screen="auto").select(oracle_scorer(), 3, seed=0)
+    assert "screening" not in few.extra and few.sites == exact.sites
+    monkeypatch.setattr(screening, "AUTO_MIN_WINDOWS", 100)
+    auto = ForwardStrategy(screen="auto").select(oracle_scorer(), 3, seed=0)
+    assert auto.extra["screening"]["windows"] == 120 // screening.AUTO_SHARE
