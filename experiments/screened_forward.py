@@ -51,6 +51,8 @@ def main(argv: list[str] | None = None) -> int:
             f"{len(found['compared'])} runners-up, same six: "
             f"{sorted(sel.sites) == sorted(exact.sites)}  {', '.join(sel.sites)}"
         )
+        print(f"{'':>18}core: {', '.join(found['core'])}; interchangeable: "
+              f"{', '.join(found['interchangeable'])}")  # fmt: skip
     return 0
 
 
