@@ -181,10 +181,8 @@ def bvh_dataset(
         SMPL joints were held in which files.
     """
     files = bvh_files(path)
-    root = Path(str(path)).expanduser()
-    root = root if root.is_dir() else files[0].parent
     motions, heights, held = [], {}, {}
-    for f, subject in zip(files, subjects_of(files, root, subjects)):
+    for f, subject in zip(files, subjects_of(path, files, subjects)):
         src = read_skeletal(f)
         match = joint_matches(src.names, src.parents, joint_map)
         missing = check_matches(match, src.names, str(f))

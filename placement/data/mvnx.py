@@ -193,11 +193,9 @@ def mvnx_dataset(
     if readings not in READINGS:
         raise InputError(f"readings must be one of {', '.join(READINGS)}; got {readings!r}")
     files = source_files(path, ".mvnx", "MVNX")
-    root = Path(str(path)).expanduser()
-    root = root if root.is_dir() else files[0].parent
     motions, heights, recs, held = [], {}, [], {}
     site_pool = None
-    for f, subject in zip(files, subjects_of(files, root, subjects)):
+    for f, subject in zip(files, subjects_of(path, files, subjects)):
         data = read_mvnx(f, with_sensors=readings == "sensors")
         src = skeletal(data)
         match = _match(data["labels"])

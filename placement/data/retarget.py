@@ -199,9 +199,12 @@ def check_matches(match: dict[int, int], names: Sequence[str], where: str) -> li
     return missing
 
 
-def subjects_of(files: list[Path], root: Path, subjects: Mapping[str, str] | None) -> list[str]:
+def subjects_of(path: str | Path, files: list[Path],
+                subjects: Mapping[str, str] | None) -> list[str]:  # fmt: skip
     """Each file's subject: from ``subjects`` (file name or stem -> subject), else its folder
-    below the root when the files lie in three or more folders, else the file itself."""
+    below ``path`` when the files lie in three or more folders, else the file itself."""
+    root = Path(str(path)).expanduser()
+    root = root if root.is_dir() else files[0].parent
     folders = {f.parent for f in files}
     out = []
     for f in files:
