@@ -44,7 +44,7 @@ nav:
       - Getting started: getting-started.md
   - How-to guides:
       - Your own recordings: howto/own-data.md
-      - Your own motion capture (BVH): howto/bvh.md
+      - Your own motion capture (BVH, MVNX): howto/bvh.md
       - AMASS on SMPL bodies: howto/amass.md
       - DIP-IMU and TotalCapture: howto/real-imu.md
       - Where sensors may go: howto/constraints-zones.md
@@ -67,13 +67,13 @@ nav:
       - Strategies: strategies.md
       - Metrics: metrics.md
       - The built-in synthetic data: synthetic.md
-      - Benchmark results: results.md
       - Reproducibility and near-ties: reproducibility.md
       - Performance: performance.md
       - Domain facts and sources: reference.md
       - Troubleshooting and questions: troubleshooting.md
       - Glossary: glossary.md
   - Explanation:
+      - Benchmark results: results.md
       - Sim-to-real: sim-to-real.md
       - Reading a report: reading-the-report.md
   - Developers:
