@@ -666,7 +666,8 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
     )
     compute.add_argument(
         "--cache-dir",
-        help="trained-model cache (default: $IMUOPT_CACHE, else ~/.cache/imuoptimize; '' disables)",
+        help="the cache of trained models and generated data (default: $IMUOPT_CACHE, else "
+        "~/.cache/imuoptimize; '' disables)",
     )
     compute.add_argument("--quiet", action="store_true", help="no progress bars")
     _add_compute_options(compute)
