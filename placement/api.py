@@ -406,11 +406,7 @@ def select_sensors(
         ``config`` (``config["run"]`` reruns it: :func:`run`), ``near_best`` (placements not
         shown worse, core and interchangeable sites), ``verification``, ``sensitivity``.
 
-    Examples
-    --------
-    >>> sel = select_sensors(6)  # forward selection, docs/strategies.md  # doctest: +SKIP
-    >>> sel = select_sensors(4, "forward", data={"params": {"n_subjects": 4}},
-    ...                      problem={"zones": ["wrist", "pocket", "shoe"]})  # doctest: +SKIP
+    Examples are in ``docs/getting-started.md`` and ``docs/strategies.md``.
     """
     sections = _run_sections(data, surrogate, scorer, compute, workbench)
     config = RunConfig(

@@ -85,6 +85,29 @@ def synthetic_dataset(
         subject and activity.
     """
     pool = pool_from_spec(pool)
+    activities = activity_list(activities)
+    if n_subjects < 1 or trials < 1 or duration <= 0:
+        raise InputError(
+            f"n_subjects and trials must be >= 1 and duration > 0; got n_subjects={n_subjects}, "
+            f"trials={trials}, duration={duration}"
+        )
+
+    def make() -> PoseDataset:
+        motions, bodies = _motions(n_subjects, trials, duration, activities, seed, noise_deg,
+                                   mirror, progress)  # fmt: skip
+        return from_motions(
+            motions, bodies, pool, smoothing=smoothing, name="synthetic", progress=progress
+        )
+
+    params = {"n_subjects": n_subjects, "trials": trials, "duration": duration,
+              "activities": activities, "seed": seed, "smoothing": smoothing,
+              "noise_deg": noise_deg, "mirror": mirror}  # fmt: skip
+    return cached("synthetic", params, pool, make, cache_dir)
+
+
+def activity_list(activities: Sequence[str] | str | None) -> list[str]:
+    """Activity names from a list, a set of :data:`ACTIVITY_SETS` or sets joined by ``+``
+    (default: the parametric activities); an unknown name is refused, naming the known."""
     if isinstance(activities, str):  # a set, or sets joined by "+" ("all+explore")
         for name in activities.split("+"):
             if name not in ACTIVITY_SETS:
@@ -97,27 +120,18 @@ def synthetic_dataset(
     for a in activities:
         if a not in ALL_ACTIVITIES:
             raise KeyError(f"unknown activity {a!r}; activities: {', '.join(ALL_ACTIVITIES)}")
-    if n_subjects < 1 or trials < 1 or duration <= 0:
-        raise InputError(
-            f"n_subjects and trials must be >= 1 and duration > 0; got n_subjects={n_subjects}, "
-            f"trials={trials}, duration={duration}"
-        )
+    return activities
 
-    def make() -> PoseDataset:
-        rng = np.random.default_rng(seed)
-        bodies = {f"s{i:02d}": Skeleton.random(rng) for i in range(n_subjects)}
-        jobs = [(s, b, a) for s, b in bodies.items() for a in activities for _ in range(trials)]
-        motions = [
-            generate_motion(a, body, rng, duration=duration, subject=s, noise_deg=noise_deg)
-            for s, body, a in tqdm(jobs, desc="generate motion", disable=not progress, leave=False)
-        ]
-        if mirror:
-            motions += [m.mirrored() for m in motions]
-        return from_motions(
-            motions, bodies, pool, smoothing=smoothing, name="synthetic", progress=progress
-        )
 
-    params = {"n_subjects": n_subjects, "trials": trials, "duration": duration,
-              "activities": activities, "seed": seed, "smoothing": smoothing,
-              "noise_deg": noise_deg, "mirror": mirror}  # fmt: skip
-    return cached("synthetic", params, pool, make, cache_dir)
+def _motions(n_subjects, trials, duration, activities, seed, noise_deg, mirror, progress):
+    """The generated motions (mirrored too, with ``mirror``) and each subject's body."""
+    rng = np.random.default_rng(seed)
+    bodies = {f"s{i:02d}": Skeleton.random(rng) for i in range(n_subjects)}
+    jobs = [(s, b, a) for s, b in bodies.items() for a in activities for _ in range(trials)]
+    motions = [
+        generate_motion(a, body, rng, duration=duration, subject=s, noise_deg=noise_deg)
+        for s, body, a in tqdm(jobs, desc="generate motion", disable=not progress, leave=False)
+    ]
+    if mirror:
+        motions += [m.mirrored() for m in motions]
+    return motions, bodies
