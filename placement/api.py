@@ -322,6 +322,7 @@ def _prepare_loaded(
         "sensors": data.sensors,
         "draws": data.draws,
         "scorer": the_scorer.describe(),
+        "data_notes": list(dataset.notes),
     }
     sections = {"data": data, "surrogate": surrogate, "scorer": scorer, "compute": compute}
     return Workbench(

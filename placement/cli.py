@@ -116,6 +116,8 @@ def _print_selection(sel, config) -> None:
 
     training = sel.config["surrogate_training"]
     arch = config.surrogate.architecture
+    for note in sel.config.get("main", {}).get("data_notes", []):
+        print(f"data: {note}")
     if training["val_loss"] is not None:
         how = "loaded from cache" if training["cached"] else "trained"
         print(f"surrogate: {arch} ({how}, val loss {training['val_loss']:.5f})")

@@ -49,12 +49,13 @@ def _names(table: dict[str, str], prefix: str = "") -> dict[int, str]:
 
 
 def write_rig(path, motion, names: dict[int, str], *, apose=True, units="cm", facing=180.0,
-              skip=()):  # fmt: skip
+              skip=(), body=None):  # fmt: skip
     """``motion`` as a BVH file of a rig: ``names`` (SMPL joint -> name; joints not named,
     or in ``skip``, are left out and their rotation folded into their child), arms in an
     A-pose, lengths in ``units`` (m, cm, inch), the world turned ``facing`` degrees about
-    y, a channel order per joint (all six in turn)."""
-    body = Skeleton()
+    y, a channel order per joint (all six in turn), the bones of ``body`` (default: the
+    built-in skeleton)."""
+    body = body or Skeleton()
     rest = body.rest_joints()
     align = {j: Rotation.from_euler("z", a, degrees=True).as_matrix() for j, a in ARM.items()}
     rest_a = rest.copy()
@@ -153,6 +154,27 @@ def test_t_pose_and_a_pose_rigs_of_one_motion_give_the_same_imus(walk, tmp_path)
     assert np.abs(ra.imu.acceleration - rt.imu.acceleration).max() < 0.05
 
 
+def test_the_rigs_proportions_become_the_subjects_skeleton(walk, tmp_path):
+    """A subject with long thighs and short upper arms: the retargeted skeleton takes the
+    rig's bone lengths, so the synthesised acceleration is the subject's, not an average
+    body's."""
+    from placement.body.imu import synthesize
+    from placement.core.sites import SMPL_SITES
+
+    scale = {"left_knee": 1.12, "right_knee": 1.12, "left_elbow": 0.88, "right_elbow": 0.9,
+             "left_wrist": 1.05, "right_wrist": 1.05}  # fmt: skip
+    body = Skeleton(1.80, scale)
+    path = write_rig(tmp_path / "long.bvh", walk, _names(HIPS_STYLE), units="inch", body=body)
+    ds = bvh_dataset(path)
+    found = ds.recordings[0]
+    sites = ["left_hip", "right_hip", "left_shoulder", "right_shoulder", "left_elbow"]
+    idx = [ds.pool.names.index(s) for s in sites]
+    truth = synthesize(walk, body, SMPL_SITES.subset(sites)).acceleration
+    plain = synthesize(walk, Skeleton(1.80), SMPL_SITES.subset(sites)).acceleration
+    err = np.abs(found.imu.acceleration[:, idx] - truth).max()
+    assert err < 0.05 and np.abs(plain - truth).max() > 10 * err, (err, np.abs(plain - truth).max())
+
+
 def test_missing_spine_and_hand_joints_are_held_and_said(walk, tmp_path):
     names = _names(HIPS_STYLE)
     path = write_rig(tmp_path / "lean.bvh", walk, names,
@@ -186,6 +208,10 @@ def test_a_folder_of_bvh_files_is_a_source_of_the_command_line(walk, tmp_path, c
         (tmp_path / "caps" / subject).mkdir(parents=True)
         for activity in ("walk", "squat"):
             m = generate_motion(activity, Skeleton(), rng, duration=2.0)
+            if (subject, activity) == ("bob", "squat"):  # a capture whose jitter is noise
+                from tests.test_capture_filter import _jittered
+
+                m = _jittered(m, 0.15, 0.5, seed=4)
             write_rig(tmp_path / "caps" / subject / f"{activity}.bvh", m, _names(HIPS_STYLE))
     argv = ["select", "--dataset", f"bvh:{tmp_path / 'caps'}", "--k", "2", "--quiet",
             "--set", "surrogate.train.epochs=1", "--set", "data.window=32",
@@ -193,7 +219,7 @@ def test_a_folder_of_bvh_files_is_a_source_of_the_command_line(walk, tmp_path, c
             "--pool", "pelvis", "left_wrist", "right_wrist", "head", "left_knee"]  # fmt: skip
     assert main(argv) == 0
     out = capsys.readouterr().out
-    assert "chosen sites" in out
+    assert "chosen sites" in out and "data: low-passed at 10 Hz: squat\n" in out
     assert main(["select", "--dataset", f"bvh:{tmp_path / 'none'}", "--k", "2"]) == 2
     assert "does not exist" in capsys.readouterr().err
     (tmp_path / "empty").mkdir()

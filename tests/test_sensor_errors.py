@@ -155,3 +155,29 @@ def test_a_gyro_scale_error_over_or_under_turns_in_proportion():
         (imu.orientation[-1, 0].T @ drifted.orientation[-1, 0]).astype(np.float64)
     ).magnitude()
     assert 0 < np.rad2deg(err) < 20
+
+
+def test_an_accelerometer_saturates_at_its_full_scale_on_each_axis():
+    """A level sensor under 5 g sideways reads its 4 g full scale on x and gravity on y."""
+    t = 30
+    imu = IMU(np.broadcast_to(np.eye(3, dtype=np.float32), (t, 1, 3, 3)).copy(),
+              np.tile(np.float32([5 * GRAVITY, 0, 0]), (t, 1, 1)), ("s0",), 60.0)  # fmt: skip
+    out = apply_errors(imu, ErrorModel(acc_range_g=4.0), seed=0)
+    np.testing.assert_allclose(out.acceleration[:, 0], [[4 * GRAVITY, 0, 0]] * t, rtol=1e-6)
+    # within range, nothing changes; a 1 g range clips gravity itself, as a real sensor does
+    assert np.allclose(apply_errors(imu, ErrorModel(acc_range_g=8.0)).acceleration,
+                       imu.acceleration)  # fmt: skip
+    still = IMU(imu.orientation, np.zeros_like(imu.acceleration), ("s0",), 60.0)
+    tipped = apply_errors(still, ErrorModel(acc_range_g=0.5)).acceleration
+    np.testing.assert_allclose(tipped[:, 0, 1], -0.5 * GRAVITY, rtol=1e-6)
+
+
+def test_a_gyroscope_saturates_so_a_fast_turn_is_under_integrated():
+    fps, t, w = 100.0, 11, np.deg2rad(1000.0)  # 1000 deg/s about x for 0.1 s: 100 deg
+    angles = w * np.arange(t) / fps
+    ori = Rotation.from_rotvec(np.outer(angles, [1.0, 0, 0])).as_matrix()[:, None]
+    limit = np.array([np.deg2rad(500.0)])
+    out = _integrated_orientation(ori, np.zeros((t, 1, 3)), ori[0], 1 / fps, 1.0, limit)
+    assert np.rad2deg(Rotation.from_matrix(out[-1, 0]).magnitude()) == pytest.approx(50.0)
+    free = _integrated_orientation(ori, np.zeros((t, 1, 3)), ori[0], 1 / fps, 1.0, limit * 0)
+    assert np.rad2deg(Rotation.from_matrix(free[-1, 0]).magnitude()) == pytest.approx(100.0)

@@ -1,5 +1,5 @@
 """What a real IMU adds to ideal synthetic signals: gravity in its own frame, noise, bias,
-drift, mounting offset and dropout, then the calibration back to the global frame.
+drift, mounting offset, saturation and dropout, then the calibration back to the global frame.
 
 Ideal synthesis (:func:`placement.body.imu.synthesize`) gives each sensor's orientation
 (sensor-to-global, y up) and its free acceleration in the global frame.  A real accelerometer
@@ -123,6 +123,12 @@ class ErrorModel:
     rate_hz : float
         The sensor's own sample rate, Hz; below the stream's rate each sample is held until the
         next (0: the stream's rate).
+    acc_range_g : float
+        Accelerometer full scale, in g (9.80665 m/s^2): each axis of the specific force reads
+        at most this much either way, as a sensor saturates in an impact (0: no limit).
+    gyro_range_dps : float
+        Gyroscope full scale, degrees per second per axis (0: no limit).  It acts where the
+        orientation is integrated from the gyroscope, i.e. when a gyroscope error is modelled.
     """
 
     acc_noise_density: float = 0.0
@@ -142,6 +148,8 @@ class ErrorModel:
     slide_cm: float = 0.0
     latency_s: float = 0.0
     rate_hz: float = 0.0
+    acc_range_g: float = 0.0
+    gyro_range_dps: float = 0.0
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -164,6 +172,7 @@ class ErrorModel:
 
     @property
     def uses_gyro(self) -> bool:
+        """A gyroscope error is modelled, so the orientation is integrated from its rates."""
         return bool(
             self.gyro_noise_density or self.gyro_bias_sd or self.gyro_bias_walk
             or self.gyro_scale_sd
@@ -256,21 +265,31 @@ def lever_arm_acceleration(orientation: np.ndarray, offset: np.ndarray, fps: flo
     return out
 
 
+def _saturated(values: np.ndarray, limit: np.ndarray) -> np.ndarray:
+    """(..., S, 3) readings clipped per axis to +-``limit[site]`` (0: no limit)."""
+    bound = np.where(limit > 0, limit, np.inf)[:, None]
+    return np.clip(values, -bound, bound)
+
+
 def _integrated_orientation(
     true: np.ndarray,
     gyro_error: np.ndarray,
     start: np.ndarray,
     dt: float,
     scale: np.ndarray | float = 1.0,
+    limit: np.ndarray | None = None,
 ) -> np.ndarray:
     """Integrate the true body-frame angular velocity, times the per-axis ``scale``, plus
-    ``gyro_error`` from ``start``.
+    ``gyro_error`` from ``start``, each rate clipped to +-``limit[site]`` rad/s (0: none).
 
     ``true`` is (..., T, S, 3, 3) with time on axis -4, ``gyro_error`` (..., T, S, 3) in rad/s,
     ``start`` (..., S, 3, 3), ``scale`` broadcasts to (..., T-1, S, 3)."""
     rel = np.swapaxes(true[..., :-1, :, :, :], -1, -2) @ true[..., 1:, :, :, :]  # R(t)^T R(t+1)
     omega_dt = Rotation.from_matrix(rel.reshape(-1, 3, 3)).as_rotvec().reshape(*rel.shape[:-1])
-    steps = _rotations(omega_dt * scale + gyro_error[..., :-1, :, :] * dt)
+    rate = omega_dt / dt * scale + gyro_error[..., :-1, :, :]
+    if limit is not None:
+        rate = _saturated(rate, limit)
+    steps = _rotations(rate * dt)
     out = np.empty_like(true)
     out[..., 0, :, :, :] = start
     for i in range(true.shape[-4] - 1):  # a product of rotations: sequential by nature
@@ -352,7 +371,7 @@ def corrupt(
     bias = _random_walk(rng, (b, t, s, 3), p["acc_bias_walk"] * np.sqrt(dt), p["acc_bias_sd"])
     noise_sd = p["acc_noise_density"] * np.sqrt(fps)
     noise = rng.normal(0.0, 1.0, size=(b, t, s, 3)) * noise_sd[:, None]
-    measured_force = force * scale + bias + noise
+    measured_force = _saturated(force * scale + bias + noise, p["acc_range_g"] * GRAVITY)
     measured = sensor
     if any(m.uses_gyro for m in models) and t > 1:
         gyro_bias = _random_walk(
@@ -362,8 +381,9 @@ def corrupt(
         gyro_noise = rng.normal(0.0, 1.0, size=(b, t, s, 3)) * gyro_sd[:, None]
         gyro_scale = 1.0 + rng.normal(0.0, 1.0, size=(b, 1, s, 3)) * p["gyro_scale_sd"][:, None]
         measured = _integrated_orientation(
-            sensor, gyro_bias + gyro_noise, sensor[:, 0], dt, gyro_scale
-        )
+            sensor, gyro_bias + gyro_noise, sensor[:, 0], dt, gyro_scale,
+            np.deg2rad(p["gyro_range_dps"]),
+        )  # fmt: skip
     if p["orientation_noise_deg"].any():
         measured = measured @ _small_rotations(
             rng, (b, t, s), np.deg2rad(p["orientation_noise_deg"])

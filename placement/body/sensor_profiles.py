@@ -27,7 +27,16 @@ LSM6DSV = (
     "STMicroelectronics LSM6DSV typical noise densities, high-performance mode "
     "(https://docs.luxonis.com/hardware/platform/sensors/imu/lsm6dsv.md, from ST's datasheet)"
 )
+XSENS_MTI1_RANGE = "the standard full ranges of the Xsens MTi 1-series datasheet (MT0512P)"
+MEASURED_CLIP = (
+    "a shoe-mounted research IMU's heel strikes were measured clipping at ~16 g (docs/sensors.md)"
+)
 ASSUMED = "assumption (no published measurement used; set it for your device)"
+LSM6DSV_SCALES = (
+    "LSM6DSV's full scales (+-2/4/8/16 g, +-125 to +-4000 deg/s; "
+    "https://docs.luxonis.com/hardware/platform/sensors/imu/lsm6dsv.md, from ST's datasheet)"
+)
+ASSUMED_SETTING = "; which one the device sets: " + ASSUMED
 
 
 @dataclass(frozen=True)
@@ -53,6 +62,8 @@ PROFILES: dict[str, Profile] = {
                 acc_bias_sd=0.03e-3 * GRAVITY,
                 orientation_noise_deg=0.5,
                 mount_offset_deg=2.0,
+                acc_range_g=16.0,
+                gyro_range_dps=2000.0,
             ),
             {
                 "acc_noise_density": f"120 ug/sqrt(Hz): {XSENS_MTI1}",
@@ -60,6 +71,8 @@ PROFILES: dict[str, Profile] = {
                 "lower bound): " + XSENS_MTI1,
                 "orientation_noise_deg": "0.5 deg per axis: " + ASSUMED,
                 "mount_offset_deg": "2 deg left after T-pose calibration: " + ASSUMED,
+                "acc_range_g": f"+-16 g: {XSENS_MTI1_RANGE}; {MEASURED_CLIP}",
+                "gyro_range_dps": f"+-2000 deg/s: {XSENS_MTI1_RANGE}",
             },
         ),
         Profile(
@@ -75,6 +88,8 @@ PROFILES: dict[str, Profile] = {
                 slip_tau_s=3.0,
                 latency_s=0.02,
                 rate_hz=50.0,
+                acc_range_g=16.0,
+                gyro_range_dps=2000.0,
                 dropout_per_s=0.02,
                 dropout_s=0.3,
             ),
@@ -86,6 +101,8 @@ PROFILES: dict[str, Profile] = {
                 "slip_deg": "3 deg, band turning around the wrist: " + ASSUMED,
                 "latency_s": "20 ms: " + ASSUMED,
                 "rate_hz": "50 Hz stream: " + ASSUMED,
+                "acc_range_g": "+-16 g, the largest of the " + LSM6DSV_SCALES + ASSUMED_SETTING,
+                "gyro_range_dps": "+-2000 deg/s, one of the " + LSM6DSV_SCALES + ASSUMED_SETTING,
                 "dropout_per_s": "one 0.3 s gap per 50 s: " + ASSUMED,
             },
         ),
@@ -101,6 +118,8 @@ PROFILES: dict[str, Profile] = {
                 slip_tau_s=2.0,
                 latency_s=0.04,
                 rate_hz=60.0,
+                acc_range_g=8.0,
+                gyro_range_dps=2000.0,
                 dropout_per_s=0.01,
                 dropout_s=0.3,
             ),
@@ -112,6 +131,8 @@ PROFILES: dict[str, Profile] = {
                 "slip_deg": "8 deg, the phone shifting in the pocket: " + ASSUMED,
                 "latency_s": "40 ms: " + ASSUMED,
                 "rate_hz": "60 Hz stream: " + ASSUMED,
+                "acc_range_g": "+-8 g, one of the " + LSM6DSV_SCALES + ASSUMED_SETTING,
+                "gyro_range_dps": "+-2000 deg/s, one of the " + LSM6DSV_SCALES + ASSUMED_SETTING,
                 "dropout_per_s": "one 0.3 s gap per 100 s: " + ASSUMED,
             },
         ),
@@ -127,6 +148,8 @@ PROFILES: dict[str, Profile] = {
                 slip_tau_s=5.0,
                 latency_s=0.06,
                 rate_hz=25.0,
+                acc_range_g=8.0,
+                gyro_range_dps=2000.0,
                 dropout_per_s=0.05,
                 dropout_s=0.5,
             ),
@@ -138,6 +161,8 @@ PROFILES: dict[str, Profile] = {
                 "slip_deg": "2 deg, the bud settling in the ear: " + ASSUMED,
                 "latency_s": "60 ms: " + ASSUMED,
                 "rate_hz": "25 Hz stream: " + ASSUMED,
+                "acc_range_g": "+-8 g, one of the " + LSM6DSV_SCALES + ASSUMED_SETTING,
+                "gyro_range_dps": "+-2000 deg/s, one of the " + LSM6DSV_SCALES + ASSUMED_SETTING,
                 "dropout_per_s": "one 0.5 s gap per 20 s: " + ASSUMED,
             },
         ),

@@ -120,7 +120,9 @@ class Skeleton(BodyModel):
         Standing height in metres.
     scale : dict
         Multipliers of bone length per body part (``"leg"``, ``"arm"``, ``"torso"``,
-        ``"width"``, ``"foot"``) and of soft-tissue depth (``"girth"``); 1.0 when absent.
+        ``"width"``, ``"foot"``) and of soft-tissue depth (``"girth"``); 1.0 when absent.  A
+        joint's name as a key scales that one bone, the joint's offset from its parent, in
+        place of its part's factor (``"left_knee"``: the left thigh).
     """
 
     height: float = 1.70
@@ -156,7 +158,8 @@ class Skeleton(BodyModel):
         rest = _REST * self.height
         off = np.zeros_like(rest)
         for j in range(1, N_JOINTS):
-            off[j] = (rest[j] - rest[PARENTS[j]]) * self.scale.get(_PART[j], 1.0)
+            factor = self.scale.get(JOINT_NAMES[j], self.scale.get(_PART[j], 1.0))
+            off[j] = (rest[j] - rest[PARENTS[j]]) * factor
         return off
 
     def pelvis_height(self) -> float:

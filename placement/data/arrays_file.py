@@ -28,7 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
-from placement.body.motion import Motion
+from placement.body.filtering import Lowpass, capture_notes, captured, check_lowpass
+from placement.body.motion import TARGET_FPS, Motion
 from placement.body.pools import pool_from_spec
 from placement.body.skeleton import Skeleton
 from placement.core.errors import InputError
@@ -44,10 +45,13 @@ def arrays_dataset(
     *,
     pool: SitePool | str = SMPL_SITES,
     smoothing: int = 1,
+    lowpass_hz: Lowpass = "auto",
     progress: bool = False,
 ) -> PoseDataset:
-    """The dataset an ``.npz`` of arrays holds (the module's table); ``pool`` and
-    ``smoothing`` apply to a motion-only file, whose readings are synthesised."""
+    """The dataset an ``.npz`` of arrays holds (the module's table); ``pool``, ``smoothing``
+    and ``lowpass_hz`` (as :func:`placement.data.bvh.bvh_dataset`'s, per sequence) apply to a
+    motion-only file, whose readings are synthesised."""
+    check_lowpass(lowpass_hz)
     path = Path(path).expanduser()
     try:
         with np.load(path, allow_pickle=False) as f:
@@ -75,12 +79,13 @@ def arrays_dataset(
                 joints=arrays["joints"].tolist() if "joints" in arrays else None,
                 name=path.stem,
             )  # fmt: skip
-        return _motion_only(arrays, labels, fps, pool, smoothing, progress, path.stem)
+        return _motion_only(arrays, labels, fps, pool, smoothing, lowpass_hz, progress,
+                            path.stem)  # fmt: skip
     except InputError as exc:
         raise InputError(f"{path}: {exc}") from None
 
 
-def _motion_only(arrays, labels, fps, pool, smoothing, progress, name) -> PoseDataset:
+def _motion_only(arrays, labels, fps, pool, smoothing, lowpass_hz, progress, name) -> PoseDataset:
     """Poses (and root translation) only: IMUs synthesised on the built-in skeleton."""
     poses = np.asarray(arrays["poses"], dtype=np.float32)
     if poses.ndim != 5 or poses.shape[2:] != (24, 3, 3):
@@ -98,5 +103,10 @@ def _motion_only(arrays, labels, fps, pool, smoothing, progress, name) -> PoseDa
                           activity=activities[i], source=name) for i in range(n)]  # fmt: skip
     except ValueError as exc:  # Motion's own checks: rotations, NaN, fps
         raise InputError(str(exc)) from None
-    return from_motions([m.resample(60.0) for m in motions], Skeleton(), pool_from_spec(pool),
-                        smoothing=smoothing, name=name, progress=progress)  # fmt: skip
+    body = Skeleton()
+    motions = [captured(m, lowpass_hz, body, f"sequence {i}").resample(TARGET_FPS)
+               for i, m in enumerate(motions)]  # fmt: skip
+    dataset = from_motions(motions, body, pool_from_spec(pool), smoothing=smoothing, name=name,
+                           progress=progress)  # fmt: skip
+    dataset.notes = capture_notes(motions)
+    return dataset

@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from placement.body.filtering import Lowpass, check_lowpass
 from placement.core.errors import InputError
 from placement.core.optional import require
 from placement.core.sites import JOINT_NAMES, SMPL_SITES, SitePool
@@ -152,6 +153,7 @@ def bvh_dataset(
     subjects: Mapping[str, str] | None = None,
     pool: SitePool | str = SMPL_SITES,
     smoothing: int = 1,
+    lowpass_hz: Lowpass = "auto",
     progress: bool = False,
 ) -> PoseDataset:
     """BVH motion capture retargeted onto the built-in skeleton, with IMUs synthesised.
@@ -172,26 +174,32 @@ def bvh_dataset(
         Sites to synthesise (``"joints"``, ``"surface:N"``, ...).
     smoothing : int
         Finite-difference half-width for acceleration.
+    lowpass_hz : "auto", float, "none" or None
+        Zero-phase low-pass of the motion at the file's own rate before synthesis:
+        ``"auto"`` (default) filters at 10 Hz only a file whose motion is noise for its frame
+        rate, a number always filters at that cutoff, ``"none"`` or ``None`` never
+        (docs/howto/bvh.md).
     progress : bool
 
     Returns
     -------
     PoseDataset
         One recording per file (activity: the file's stem), at 60 Hz; ``notes`` says which
-        SMPL joints were held in which files.
+        SMPL joints were held in which files and which files were low-passed.
     """
+    check_lowpass(lowpass_hz)
     files = bvh_files(path)
-    motions, heights, held = [], {}, {}
+    motions, bodies, held = [], {}, {}
     for f, subject in zip(files, subjects_of(path, files, subjects)):
         src = read_skeletal(f)
         match = joint_matches(src.names, src.parents, joint_map)
         missing = check_matches(match, src.names, str(f))
         if missing:
             held.setdefault(", ".join(missing), []).append(f.name)
-        motion, height = motion_of(src, match, units, subject, f.stem, "bvh")
+        motion, body = motion_of(src, match, units, subject, f.stem, "bvh", lowpass_hz)
         motions.append(motion)
-        heights.setdefault(subject, height)
-    return synthesised(motions, heights, pool, smoothing, "bvh", progress, held)
+        bodies.setdefault(subject, body)
+    return synthesised(motions, bodies, pool, smoothing, "bvh", progress, held)
 
 
 def describe_matches(

@@ -139,9 +139,10 @@ class PoseDataset:
         if len(subjects) - n_val - n_test < 1:
             raise InputError(
                 f"{len(subjects)} subjects cannot be split into train/val/test by subject "
-                f"({n_val} val + {n_test} test leave none to train on); generate more subjects "
-                f"(dataset_params n_subjects) or lower split=(val, test) in prepare / "
-                f"select_sensors (--split VAL TEST on the command line)"
+                f"({n_val} val + {n_test} test leave none to train on); give more subjects "
+                f"(the built-in data: --set data.params.n_subjects=N; files: more files, or "
+                f"data.params.subjects naming each file's subject) or lower the split's "
+                f"fractions (--set data.split=[VAL,TEST]; 0 leaves that part out)"
             )
         order = list(np.random.default_rng(seed).permutation(subjects))
         test_s, val_s, train_s = (

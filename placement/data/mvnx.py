@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from placement.body.filtering import Lowpass, check_lowpass
 from placement.body.imu import IMU
 from placement.core.errors import InputError
 from placement.core.sites import JOINT_NAMES, SMPL_SITES, SitePool
@@ -172,6 +173,7 @@ def mvnx_dataset(
     subjects: Mapping[str, str] | None = None,
     pool: SitePool | str = SMPL_SITES,
     smoothing: int = 1,
+    lowpass_hz: Lowpass = "auto",
     progress: bool = False,
 ) -> PoseDataset:
     """MVNX captures as a dataset (see the module's text).
@@ -188,12 +190,19 @@ def mvnx_dataset(
     pool : SitePool or str
         Sites to synthesise (``readings="synthesised"`` only).
     smoothing : int
+    lowpass_hz : "auto", float, "none" or None
+        Zero-phase low-pass of the motion at the file's own rate before synthesis
+        (``readings="synthesised"`` only; the suit's own readings keep their poses):
+        ``"auto"`` (default) filters at 10 Hz only a file whose motion is noise for its frame
+        rate, a number always filters at that cutoff, ``"none"`` or ``None`` never
+        (docs/howto/bvh.md).
     progress : bool
     """
+    check_lowpass(lowpass_hz)
     if readings not in READINGS:
         raise InputError(f"readings must be one of {', '.join(READINGS)}; got {readings!r}")
     files = source_files(path, ".mvnx", "MVNX")
-    motions, heights, recs, held = [], {}, [], {}
+    motions, bodies, recs, held = [], {}, [], {}
     site_pool = None
     for f, subject in zip(files, subjects_of(path, files, subjects)):
         data = read_mvnx(f, with_sensors=readings == "sensors")
@@ -202,17 +211,18 @@ def mvnx_dataset(
         missing = check_matches(match, src.names, str(f))
         if missing:
             held.setdefault(", ".join(missing), []).append(f.name)
-        motion, height = motion_of(src, match, "m", subject, f.stem, "mvnx")
+        motion, body = motion_of(src, match, "m", subject, f.stem, "mvnx",
+                                   lowpass_hz if readings == "synthesised" else None)  # fmt: skip
         if readings == "synthesised":
             motions.append(motion)
-            heights.setdefault(subject, height)
+            bodies.setdefault(subject, body)
             continue
         imu, site_pool = _sensor_imu(data, src, match, f, site_pool)
         t = min(len(imu.orientation), len(motion.rotations))
         recs.append(Recording(IMU(imu.orientation[:t], imu.acceleration[:t], imu.sites, 60.0),
                               motion.rotations[:t], subject, f.stem, "mvnx"))  # fmt: skip
     if readings == "synthesised":
-        return synthesised(motions, heights, pool, smoothing, "mvnx", progress, held)
+        return synthesised(motions, bodies, pool, smoothing, "mvnx", progress, held)
     dataset = PoseDataset(recs, site_pool, "mvnx")
     dataset.notes = [f"held (no matching segment): {j} in {', '.join(w)}" for j, w in held.items()]
     return dataset

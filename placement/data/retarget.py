@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from placement.body.filtering import Lowpass, capture_notes, captured
 from placement.body.motion import TARGET_FPS, Motion
 from placement.body.pools import pool_from_spec
 from placement.body.skeleton import Skeleton
@@ -98,7 +99,9 @@ def _height(src_heights: np.ndarray, match: dict[int, int]) -> float:
     return float((src_heights[match[top]] - src_heights.min()) / share)
 
 
-def _scale(src: Skeletal, match: dict[int, int], world: np.ndarray, units: str | None) -> float:
+def metres_per_unit(
+    src: Skeletal, match: dict[int, int], world: np.ndarray, units: str | None
+) -> float:
     """Metres per file unit: ``units`` (m, cm, inch), else told from the head's rest height."""
     known = {"m": 1.0, "cm": 0.01, "inch": 0.0254}
     if units is not None:
@@ -143,13 +146,14 @@ def _alignments(src: Skeletal, match: dict[int, int], world: np.ndarray,
 
 
 def retarget(src: Skeletal, match: dict[int, int], units: str | None = None) -> tuple[
-    np.ndarray, np.ndarray, float]:  # fmt: skip
-    """Local SMPL joint rotations (T, 24, 3, 3), root translation (T, 3) in metres and the
-    subject's standing height (m) of a source on the built-in skeleton."""
+    np.ndarray, np.ndarray, Skeleton]:  # fmt: skip
+    """Local SMPL joint rotations (T, 24, 3, 3) and root translation (T, 3) in metres of a
+    source on the built-in skeleton, and that skeleton: the subject's standing height and the
+    rig's proportions (:func:`proportions`)."""
     world = world_frame(src, match)
-    scale = _scale(src, match, world, units)
+    scale = metres_per_unit(src, match, world, units)
     height = float(np.clip(_height((src.rest @ world.T)[:, 1] * scale, match), 0.6, 2.4))
-    body = Skeleton(height=height)
+    body = Skeleton(height, proportions((src.rest @ world.T) * scale, match, height))
     align = _alignments(src, match, world, body)
     t = len(src.glob)
     glob = np.empty((t, 24, 3, 3))
@@ -162,7 +166,44 @@ def retarget(src: Skeletal, match: dict[int, int], units: str | None = None) -> 
     for j in range(1, 24):
         local[:, j] = np.swapaxes(glob[:, PARENTS[j]], -1, -2) @ glob[:, j]
     translation = src.root_position @ world.T * scale
-    return local, translation, height
+    return local, translation, body
+
+
+#: the bones measured one by one (a joint and its parent: thighs, shins, upper arms, forearms)
+_LIMBS = (4, 5, 7, 8, 18, 19, 20, 21)
+#: the other body parts, and the joint pairs whose rest distance measures each
+_PARTS = {"torso": ((0, 12),), "width": ((1, 2), (16, 17)), "foot": ((7, 10), (8, 11))}
+#: proportions further than this from the built-in skeleton's are clipped to it
+PROPORTION_RANGE = (0.7, 1.3)
+
+
+def proportions(rest: np.ndarray, match: dict[int, int], height: float) -> dict[str, float]:
+    """The rig's proportions as the built-in skeleton's ``scale``: each limb bone's rest length
+    over the built-in skeleton's at ``height`` (keyed by its joint: ``"left_knee"`` is the left
+    thigh), and for the torso (pelvis to neck), the width (the hips' and the shoulders' spans)
+    and the feet (ankle to toe) one factor each.  What the rig lacks is left out (1.0); ratios
+    are clipped to :data:`PROPORTION_RANGE` and rounded to 1e-3.
+
+    Parameters
+    ----------
+    rest : ndarray, shape (J, 3)
+        The rig's rest positions in the body's frame, metres.
+    match : dict
+        SMPL joint -> rig joint.
+    height : float
+        The subject's standing height, metres.
+    """
+    ours = Skeleton(height=height).rest_joints()
+    groups = {JOINT_NAMES[j]: ((PARENTS[j], j),) for j in _LIMBS} | _PARTS
+    out = {}
+    for name, pairs in groups.items():
+        pairs = [(a, b) for a, b in pairs if a in match and b in match]
+        if not pairs:
+            continue
+        theirs = sum(np.linalg.norm(rest[match[a]] - rest[match[b]]) for a, b in pairs)
+        built_in = sum(np.linalg.norm(ours[a] - ours[b]) for a, b in pairs)
+        out[name] = round(float(np.clip(theirs / built_in, *PROPORTION_RANGE)), 3)
+    return out
 
 
 def source_files(path: str | Path, suffix: str, what: str) -> list[Path]:
@@ -219,22 +260,26 @@ def subjects_of(path: str | Path, files: list[Path],
 
 
 def motion_of(src: Skeletal, match: dict[int, int], units: str | None, subject: str,
-              activity: str, source: str) -> tuple[Motion, float]:  # fmt: skip
-    """The retargeted motion at 60 Hz, and the subject's standing height (m)."""
-    local, translation, height = retarget(src, match, units)
+              activity: str, source: str,
+              lowpass_hz: Lowpass = "auto") -> tuple[Motion, Skeleton]:  # fmt: skip
+    """The retargeted motion at 60 Hz, low-passed at the file's own rate as ``lowpass_hz``
+    says (:func:`placement.body.filtering.captured`), and the subject's skeleton."""
+    local, translation, body = retarget(src, match, units)
     motion = Motion(local.astype(np.float32), translation.astype(np.float32), src.fps,
                     subject=subject, activity=activity, source=source)  # fmt: skip
-    return motion.resample(TARGET_FPS), height
+    ready = captured(motion, lowpass_hz, body, label=activity)
+    return ready.resample(TARGET_FPS), body
 
 
-def synthesised(motions: list[Motion], heights: dict[str, float], pool: SitePool | str,
+def synthesised(motions: list[Motion], bodies: dict[str, Skeleton], pool: SitePool | str,
                 smoothing: int, name: str, progress: bool,
                 held: dict[str, list[str]]) -> PoseDataset:  # fmt: skip
-    """IMUs synthesised for retargeted motions, each subject on the built-in skeleton at its
-    height; ``held`` (joints -> files) becomes the dataset's notes."""
-    bodies = {s: Skeleton(height=h) for s, h in heights.items()}
+    """IMUs synthesised for retargeted motions, each subject on its skeleton (``bodies``:
+    subject -> the built-in skeleton at the subject's height and proportions); ``held``
+    (joints -> files) and what the low-pass did become the dataset's notes."""
     dataset = from_motions(motions, bodies, pool_from_spec(pool), smoothing=smoothing,
                            name=name, progress=progress)  # fmt: skip
     dataset.notes = [f"held (no matching joint): {joints} in {', '.join(where)}"
                      for joints, where in held.items()]  # fmt: skip
+    dataset.notes += capture_notes(motions)
     return dataset
