@@ -40,6 +40,8 @@ Sections (each row: the figure, its baseline, the ratio):
 9. **Executors** (:mod:`placement.executors`): the per-job overhead of a Dask cluster against
    local worker processes, and a verification's retrain rung (four trainings) in two local
    workers and on two Dask workers against one after another.
+10. **Main job** (:mod:`benchmarks.main_job`): README command (1) in fresh processes, each
+    phase cold and warm, against the defaults it replaced.
 
 ``--quick`` (under 3 minutes on 2 cores) uses the quick benchmark's data and network, a
 12-site pool for the strategy timings and fewer repetitions; the full form uses the main job's
@@ -71,6 +73,7 @@ from placement.scorers import MaskedScorer
 from surrogates.evaluation import predict_batched
 from surrogates.layers import attention_as
 
+from .main_job import main_job
 from .setups import DATA, NET
 from .stats import mean_ci
 
@@ -115,7 +118,7 @@ class Table:
 
     def add(self, section, figure, value, unit, baseline="", base_value=None, higher=True):
         ratio = None
-        if base_value:
+        if base_value and value:  # a phase a run skipped (a cached training) has no ratio
             ratio = value / base_value if higher else base_value / value
         self.rows.append(
             {
@@ -1006,7 +1009,7 @@ def executors(table: Table, quick: bool) -> None:
 
 
 SECTIONS = ["scoring", "strategies", "synthesis", "training", "load", "store", "export",
-            "streaming", "executors"]  # fmt: skip
+            "streaming", "executors", "main-job"]  # fmt: skip
 
 
 def main(argv=None) -> int:
@@ -1053,6 +1056,8 @@ def main(argv=None) -> int:
         streaming(table, args.quick)
     if "executors" in args.sections:
         executors(table, args.quick)
+    if "main-job" in args.sections:
+        extra["main_job"] = main_job(table, args.quick)
     seconds = time.perf_counter() - start
     print(f"\n{seconds:.0f} s in all")
     out = Path(args.out)

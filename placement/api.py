@@ -493,10 +493,12 @@ def _run(config: RunConfig, workbench: Workbench | None) -> Selection:
             _problem_on_pool(problem, known, required_sites(config.data.normalization))
         dataset = load_data(config.data, problem.seed, progress, problem.synthesised_pool,
                             cache_dir=config.compute.cache_dir)  # fmt: skip
+        data_seconds = time.perf_counter() - start
         full_pool = dataset.pool
         needed = required_sites(config.data.normalization)
     else:
         full_pool, needed = workbench.scorer.pool, workbench.scorer.required_sites
+        data_seconds = 0.0
     the_pool, constraints = _problem_on_pool(problem, full_pool, needed)
     if workbench is None:
         workbench = _prepare_loaded(
@@ -529,6 +531,7 @@ def _run(config: RunConfig, workbench: Workbench | None) -> Selection:
     )
     if workbench.training and not workbench.training.get("cached", False):
         sel.cost["trainings"] = sel.cost.get("trainings", 0) + 1  # the surrogate it trained
+    sel.cost["data_seconds"] = round(data_seconds, 3)
     if config.nested:
         _nested_into(
             sel, workbench, strat, the_pool, constraints, problem, progress,

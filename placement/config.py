@@ -309,8 +309,9 @@ class SurrogateConfig:
         architecture in ``docs/strategies.md``).
     train : dict
         :class:`surrogates.training.TrainConfig` fields of its training (``epochs`` 12,
-        ``batch_size`` 32, ``lr`` 1e-3, ``patience`` 3, ``sensors``, ``precision``); the seed,
-        device and threads come from ``problem.seed`` and the ``compute`` section.
+        ``batch_size`` 32, ``lr`` 2e-3, ``schedule``, ``patience`` 3, ``sensors``,
+        ``precision``); the seed, device and threads come from ``problem.seed`` and the
+        ``compute`` section.
     """
 
     SECTION: ClassVar[str] = "surrogate"

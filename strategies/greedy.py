@@ -131,8 +131,9 @@ class ForwardStrategy(Strategy):
     screen : int, "auto" or None
         As :class:`BackwardStrategy`'s: screen each step on a seeded subset of this many
         validation windows, score the ``screen_keep`` best on all of them (the last step at
-        least :data:`~strategies.screening.FINAL_KEEP`).  ``"auto"``: a quarter of the
-        windows where the masked scorer holds 256 or more, else no screening.
+        least :data:`~strategies.screening.FINAL_KEEP`).  ``"auto"`` (default): a quarter of
+        the windows where the masked scorer holds 256 or more, else no screening; ``None``:
+        every candidate on every window.
     screen_keep : int
     """
 
@@ -140,7 +141,7 @@ class ForwardStrategy(Strategy):
     summary = "greedy forward selection from the required sites up to k"
     cost_hint = "about k*N - k^2/2 scorer evaluations for a pool of N"
 
-    def __init__(self, screen: int | str | None = None, screen_keep: int = 3):
+    def __init__(self, screen: int | str | None = "auto", screen_keep: int = 3):
         self.screen = screen
         self.screen_keep = screen_keep
 

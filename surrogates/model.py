@@ -202,12 +202,12 @@ class BiRNNSurrogate(PoseSurrogate):
 
 
 class TransformerSurrogate(PoseSurrogate):
-    """The paper's Transformer encoder.  ``small``: d 128, 3 layers; ``paper``: d 512, 6."""
+    """The paper's Transformer encoder.  ``small``: d 64, 2 layers; ``paper``: d 512, 6."""
 
     arch = "transformer"
     CAUSAL = True
     PRESETS = {
-        "small": {"d_model": 128, "layers": 3, "heads": 4, "ff": 512, "dropout": 0.1},
+        "small": {"d_model": 64, "layers": 2, "heads": 4, "ff": 256, "dropout": 0.1},
         "paper": {"d_model": 512, "layers": 6, "heads": 4, "ff": 2048, "dropout": 0.1},
     }
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import contextlib
 import copy
+import math
 import sys
 import time
 import warnings
@@ -49,6 +50,23 @@ __all__ = [
 TRAINING_VERSION = 3  # 3: the Transformer's CPU dropout masks come from PCG64
 
 
+#: learning-rate schedules (:class:`TrainConfig`'s ``schedule``)
+SCHEDULES = ("constant", "cosine")
+#: the cosine schedule's warm-up share of the steps, start and floor as fractions of lr
+WARMUP, START, FLOOR = 0.05, 0.1, 0.02
+
+
+def learning_rate(config: TrainConfig, step: int, total: int) -> float:
+    """The learning rate at ``step`` (0-based) of ``total`` under ``config.schedule``."""
+    if config.schedule == "constant" or total <= 1:
+        return config.lr
+    warm = max(1, round(WARMUP * total))
+    if step < warm:
+        return config.lr * (START + (1 - START) * step / warm)
+    done = min(1.0, (step - warm) / max(1, total - warm))
+    return config.lr * (FLOOR + (1 - FLOOR) * 0.5 * (1 + math.cos(math.pi * done)))
+
+
 @dataclass(frozen=True)
 class TrainConfig:
     """Training budget and options.
@@ -59,7 +77,12 @@ class TrainConfig:
         Maximum passes over the training windows.
     batch_size : int
     lr : float
-        Adam learning rate.
+        Adam learning rate (the peak rate under a schedule).
+    schedule : {"constant", "cosine"}
+        The learning rate over the run: ``"constant"``, or ``"cosine"``: a linear warm-up
+        over the first 5 % of the steps of ``epochs`` epochs from a tenth of ``lr``, then a
+        half-cosine down to a fiftieth of it.  It is a function of the step alone, so a
+        resumed training continues on the same curve.
     patience : int
         Stop after this many epochs without validation improvement; the best epoch's weights
         are kept.
@@ -91,7 +114,8 @@ class TrainConfig:
 
     epochs: int = 12
     batch_size: int = 32
-    lr: float = 1e-3
+    lr: float = 2e-3
+    schedule: str = "constant"
     patience: int = 3
     any_subset: bool = False
     seed: int = 0
@@ -107,6 +131,10 @@ class TrainConfig:
                 raise InputError(f"training {name} must be a positive integer; got {value!r}")
         if not (isinstance(self.lr, (int, float)) and self.lr > 0):
             raise InputError(f"training lr must be a positive number; got {self.lr!r}")
+        if self.schedule not in SCHEDULES:
+            raise InputError(
+                f"training schedule must be one of {', '.join(SCHEDULES)}; got {self.schedule!r}"
+            )
         # a device this machine lacks, or one that cannot run the precision, is refused here
         check_precision(self.precision, resolve_device(self.device))
         check_threads(self.threads)
@@ -131,6 +159,8 @@ class TrainConfig:
             del d["precision"]
         if d["sensors"] is None:
             del d["sensors"]
+        if d["schedule"] == "constant":
+            del d["schedule"]
         return d
 
     @classmethod
@@ -326,7 +356,11 @@ def _train_epoch(model, train: Windows, config: TrainConfig, epoch: int, gen, op
     if masks is not None:
         masks = masks.to(dev)
     running = torch.zeros((), dtype=metric_dtype(dev), device=dev)
+    per_epoch = -(-n // config.batch_size)
     for i in range(0, n, config.batch_size):
+        step = epoch * per_epoch + i // config.batch_size
+        for group in opt.param_groups:
+            group["lr"] = learning_rate(config, step, config.epochs * per_epoch)
         idx = order[i : i + config.batch_size]
         x, y = fetch(idx)
         if models is not None:  # augmentation: a fresh, seeded draw of real sensors

@@ -256,3 +256,13 @@ def test_release_files_say_one_version_and_cite_the_paper(capsys):
     assert paper["year"] == 2024 and "2402.08923" in paper["url"]
     assert [a["family-names"] for a in paper["authors"]] == ["Ramani", "Khayami", "Bai", "Garg",
                                                              "Roy"]  # fmt: skip
+
+
+def test_the_docs_and_the_code_are_spelled_right(capsys):
+    """codespell over the pages and the package (its word list and skips are in
+    pyproject.toml); the tests themselves misspell on purpose and are left out."""
+    codespell = pytest.importorskip("codespell_lib", reason="needs the test extra")
+    paths = ["README.md", "CHANGELOG.md", "CONTRIBUTING.md", "docs", "placement", "strategies",
+             "surrogates", "benchmarks", "experiments"]  # fmt: skip
+    found = codespell.main("--toml", str(ROOT / "pyproject.toml"), *(str(ROOT / p) for p in paths))
+    assert found == 0, capsys.readouterr().out

@@ -2,7 +2,7 @@ import pytest
 import torch
 
 from placement.core import registry
-from placement.core.errors import IncompatibleError
+from placement.core.errors import IncompatibleError, InputError
 from surrogates.model import BiRNNSurrogate, PoseSurrogate, TransformerSurrogate
 from surrogates.training import TrainConfig, cache_key, evaluate_loss, fit, train_cached
 
@@ -185,3 +185,20 @@ def test_interrupted_training_resumes_to_the_same_weights(transformer_workbench,
     ]
     for p, q in zip(whole.parameters(), resumed.parameters()):
         assert torch.equal(p, q)
+
+
+def test_the_cosine_schedule_warms_up_peaks_and_decays_to_its_floor():
+    from surrogates.training import FLOOR, START, TrainConfig, learning_rate
+
+    flat = TrainConfig(lr=0.01)
+    assert {learning_rate(flat, s, 100) for s in (0, 50, 99)} == {0.01}
+    cos = TrainConfig(lr=0.01, schedule="cosine")
+    rates = [learning_rate(cos, s, 100) for s in range(100)]
+    assert rates[0] == pytest.approx(START * 0.01)
+    assert max(rates) == pytest.approx(0.01) and rates.index(max(rates)) == 5  # 5 % warm-up
+    assert all(a >= b for a, b in zip(rates[5:], rates[6:]))  # then only down
+    assert rates[-1] == pytest.approx(FLOOR * 0.01, rel=0.05)
+    with pytest.raises(InputError, match="schedule"):
+        TrainConfig(schedule="step")
+    # the default keeps cache keys of constant-rate trainings as they were
+    assert "schedule" not in flat.key_fields() and cos.key_fields()["schedule"] == "cosine"
