@@ -205,14 +205,15 @@ def near_best_summary(result: Mapping[str, Any], k: int, unit: str = "") -> str:
         f"{result['n_sequences']} validation sequences)"
     )
     worse = [c for c in compared if not c["near"]][:1]
-    for c in near[:SHOWN] + worse:
+    shown = near[:SHOWN]
+    for c in shown + worse:
         d = PairedComparison.from_dict(c["difference"])
         ci = f"[{d.low:+.3f}, {d.high:+.3f}]" if d.bounded else "[unbounded]"
         mark = "near " if c["near"] else "worse"
         lines.append(
             f"  {mark} {d.mean:+.3f}{unit} {ci} p={d.p_value:.2g}  {', '.join(c['sites'])}"
         )
-        if c is near[:SHOWN][-1] and len(near) > SHOWN:
+        if shown and c is shown[-1] and len(near) > SHOWN:
             lines.append(f"  ... and {len(near) - SHOWN} more near-best (the JSON lists them)")
     core = ", ".join(result["core"]) or "none"
     lines.append(f"core sites (in every near-best placement): {core}")

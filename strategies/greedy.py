@@ -11,7 +11,21 @@ from .base import BudgetExhausted, SearchContext, SearchResult, Strategy
 from .screening import check_screen_params, screened_objective
 
 
-class BackwardStrategy(Strategy):
+class _Screened(Strategy):
+    """What both greedy strategies share: the ``screen`` and ``screen_keep`` parameters."""
+
+    screen: int | str | None
+    screen_keep: int
+
+    def check_params(self) -> None:
+        check_screen_params(self.screen, self.screen_keep)
+
+    def step_objective(self, ctx: SearchContext):
+        """``(Screen or None, objective)`` of each step (:mod:`strategies.screening`)."""
+        return screened_objective(ctx, self.screen, self.screen_keep)
+
+
+class BackwardStrategy(_Screened):
     """Greedy backward elimination: from every allowed site down to k.
 
     At each step every removable site is tried and the one whose removal hurts the objective
@@ -49,12 +63,9 @@ class BackwardStrategy(Strategy):
         self.screen = screen
         self.screen_keep = screen_keep
 
-    def check_params(self) -> None:
-        check_screen_params(self.screen, self.screen_keep)
-
     def search(self, ctx: SearchContext) -> SearchResult:
         c = ctx.constraints
-        screen, step_objective = screened_objective(ctx, self.screen, self.screen_keep)
+        screen, step_objective = self.step_objective(ctx)
         current = ctx.candidate(c.allowed(ctx.scorer.pool))
         importances: dict[str, float] = {}
         eliminated: list[str] = []
@@ -118,7 +129,7 @@ class BackwardStrategy(Strategy):
         return SearchResult(current, importances or None, ranking, extra=extra)
 
 
-class ForwardStrategy(Strategy):
+class ForwardStrategy(_Screened):
     """Greedy forward selection: from the required sites (or none) up to k.
 
     At each step every feasible addition is tried and the best kept.  The order of addition is
@@ -145,12 +156,9 @@ class ForwardStrategy(Strategy):
         self.screen = screen
         self.screen_keep = screen_keep
 
-    def check_params(self) -> None:
-        check_screen_params(self.screen, self.screen_keep)
-
     def search(self, ctx: SearchContext) -> SearchResult:
         c = ctx.constraints
-        screen, step_objective = screened_objective(ctx, self.screen, self.screen_keep)
+        screen, step_objective = self.step_objective(ctx)
         pool = ctx.scorer.pool
         current = Candidate(pool, frozenset(c.required))
         order: list[str] = list(current.sites)

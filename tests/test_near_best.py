@@ -84,6 +84,10 @@ def test_a_clear_winner_is_no_tie_and_every_chosen_site_is_core():
     result = near_best(_selection(scorer, a, [b]), scorer)
     assert not result["tie"] and result["core"] == ["pelvis", "left_wrist"]
     assert result["interchangeable"] == [] and result["placements"] == [list(a)]
+    # the terminal summary of a decisive answer: no near-best, the runner-up shown worse
+    text = near_best_summary(result, 2)
+    assert text.startswith("near-best: 0 of the 1 other placements") and "  worse +0.500" in text
+    assert "interchangeable: none" in text
 
 
 def test_a_search_that_scored_no_other_placement_says_so():

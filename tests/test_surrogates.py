@@ -101,21 +101,16 @@ def test_checkpoint_round_trip_is_weights_only(tmp_path):
 def test_training_cache_skips_the_second_training(transformer_workbench, tmp_path):
     wb = transformer_workbench
     cfg = TrainConfig(epochs=1, batch_size=16)
-    m1, info1 = train_cached(
-        TransformerSurrogate(24, **TINY_NET["transformer"]),
-        wb.train,
-        wb.val,
-        cfg,
-        cache_dir=tmp_path,
-        progress=False,
-    )
-    m2, info2 = train_cached(
-        TransformerSurrogate(24, **TINY_NET["transformer"]),
-        wb.train,
-        wb.val,
-        cfg,
-        cache_dir=tmp_path,
-        progress=False,
+    (m1, info1), (m2, info2) = (
+        train_cached(
+            TransformerSurrogate(24, **TINY_NET["transformer"]),
+            wb.train,
+            wb.val,
+            cfg,
+            cache_dir=tmp_path,
+            progress=False,
+        )  # fmt: skip
+        for _ in range(2)
     )
     assert not info1["cached"] and info2["cached"]
     x = wb.val.flat[:2]

@@ -184,19 +184,9 @@ def mvnx_dataset(
         An ``.mvnx`` file, a folder (searched recursively) or a glob.
     readings : {"synthesised", "sensors"}
         IMUs synthesised on the built-in skeleton at ``pool``, or the suit's own readings.
-    subjects : mapping, optional
-        File name or stem -> subject (default: the folder when the files lie in three or
-        more folders, else each file is its own subject).
-    pool : SitePool or str
-        Sites to synthesise (``readings="synthesised"`` only).
-    smoothing : int
-    lowpass_hz : "auto", float, "none" or None
-        Zero-phase low-pass of the motion at the file's own rate before synthesis
-        (``readings="synthesised"`` only; the suit's own readings keep their poses):
-        ``"auto"`` (default) filters at 10 Hz only a file whose motion is noise for its frame
-        rate, a number always filters at that cutoff, ``"none"`` or ``None`` never
-        (docs/howto/bvh.md).
-    progress : bool
+    subjects, pool, smoothing, lowpass_hz, progress
+        As :func:`placement.data.bvh.bvh_dataset`'s; ``pool`` and ``lowpass_hz`` act on
+        synthesised readings only (the suit's own readings keep the file's poses).
     """
     check_lowpass(lowpass_hz)
     if readings not in READINGS:
