@@ -3,7 +3,7 @@
 Synthesised acceleration is a second difference of positions, so measurement noise in
 captured motion grows with the square of the frame rate: marker jitter of a millimetre at
 100 Hz becomes metres per second squared.  Human movement's acceleration lies mostly below
-10 Hz (docs/data-sources.md gives the measurement behind the defaults), so a zero-phase
+10 Hz (docs/howto/bvh.md gives the measurement behind the defaults), so a zero-phase
 low-pass before synthesis removes the noise and keeps the movement.
 
 The filter is scipy's Butterworth run forwards and backwards (``sosfiltfilt``): no delay, and
@@ -13,8 +13,8 @@ sign along time, then renormalised, the usual approximation for the small frame-
 steps of motion capture; renormalising keeps every filtered value a rotation.
 
 :func:`captured` applies the policy the file sources share (``lowpass_hz="auto"``: filter a
-capture only when most of its acceleration lies above :data:`CUTOFF_HZ`, which clean human
-motion never does at any frame rate measured) and records what it found in the motion's
+capture only when most of its acceleration lies above :data:`CUTOFF_HZ`, which the built-in
+activities never reach: at most 0.3 of it, a jog's footfalls) and records what it found in the motion's
 ``meta``.
 """
 
