@@ -14,8 +14,8 @@ steps of motion capture; renormalising keeps every filtered value a rotation.
 
 :func:`captured` applies the policy the file sources share (``lowpass_hz="auto"``: filter a
 capture only when most of its acceleration lies above :data:`CUTOFF_HZ`, which the built-in
-activities never reach: at most 0.3 of it, a jog's footfalls) and records what it found in the motion's
-``meta``.
+activities never reach: at most 0.3 of it, a jog's footfalls) and records what it found in
+the motion's ``meta``.
 """
 
 from __future__ import annotations
