@@ -187,7 +187,12 @@ def _write_figures(sel, out: Path, stem: str, arch: str) -> None:
         )  # fmt: skip
         print(f"wrote {heat}")
     png = out / f"{stem}-importance.png"
-    importance_bars(sel.importances, sel.sites, png, title=f"{sel.strategy} importance ({arch})")
+    try:  # what the strategy's importances measure (an unregistered one: the generic label)
+        label = registry.load("strategy", sel.strategy).importance_label
+    except (KeyError, InputError, AttributeError):
+        label = "importance"
+    importance_bars(sel.importances, sel.sites, png, title=f"{sel.strategy} importance ({arch})",
+                    ylabel=label)  # fmt: skip
     print(f"wrote {png}")
 
 

@@ -194,6 +194,8 @@ class Strategy(BaseEstimator, ABC):
         One line for ``imuopt strategies``.
     cost_hint : str
         What a run costs, in scorer evaluations or forward passes.
+    importance_label : str
+        What the strategy's ``importances`` measure, as the importance chart's axis says it.
     requires : type
         The scorer class the strategy needs (:class:`~placement.core.scoring.ModelScorer`
         for strategies that look inside the surrogate).
@@ -211,6 +213,7 @@ class Strategy(BaseEstimator, ABC):
     name: ClassVar[str] = ""
     summary: ClassVar[str] = ""
     cost_hint: ClassVar[str] = ""
+    importance_label: ClassVar[str] = "importance (loss increase when removed)"
     requires: ClassVar[type] = Scorer
     returns_evaluated: ClassVar[bool] = False
     searches: ClassVar[bool] = True

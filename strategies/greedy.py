@@ -150,6 +150,7 @@ class ForwardStrategy(_Screened):
 
     name = "forward"
     summary = "greedy forward selection from the required sites up to k"
+    importance_label = "importance (loss decrease when added)"
     cost_hint = "about k*N - k^2/2 scorer evaluations for a pool of N"
 
     def __init__(self, screen: int | str | None = "auto", screen_keep: int = 3):
