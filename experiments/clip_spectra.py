@@ -19,17 +19,11 @@ import json
 
 import numpy as np
 
+from placement.body.filtering import high_frequency_share
 from placement.body.imu import synthesize
 from placement.body.skeleton import Skeleton
 from placement.data.deepmimic import CLIPS, HELD_OUT_CLIPS, clip_dir, read_clip
 from placement.data.generator import ALL_ACTIVITIES, generate_motion
-
-
-def high_frequency_share(acc: np.ndarray, fps: float, cutoff: float) -> float:
-    """Share of the power of ``acc`` (T, S, 3), mean removed, above ``cutoff`` Hz."""
-    power = np.abs(np.fft.rfft(acc - acc.mean(0), axis=0)) ** 2
-    freq = np.fft.rfftfreq(acc.shape[0], 1.0 / fps)
-    return float(power[freq > cutoff].sum() / power.sum())
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -37,7 +37,7 @@ def source_positions(src) -> np.ndarray:
     for i in range(j):
         p = src.parents[i]
         if p < 0:
-            pos[:, i] = src.root_position + src.rest[i] - src.rest[i]
+            pos[:, i] = src.root_position
         else:
             pos[:, i] = pos[:, p] + src.glob[:, p] @ (src.rest[i] - src.rest[p])
     return pos

@@ -23,15 +23,8 @@ from placement.body.filtering import high_frequency_share, lowpass
 from placement.body.imu import synthesize
 from placement.body.motion import Motion
 from placement.body.skeleton import Skeleton
+from placement.data.augment import jittered
 from placement.data.generator import ACTIVITIES, generate_motion
-
-
-def noisy(motion: Motion, rot_deg: float, pos_mm: float, rng) -> Motion:
-    t = motion.n_frames
-    turn = Rotation.from_rotvec(rng.normal(0, np.deg2rad(rot_deg), (t * 24, 3)))
-    rot = (Rotation.from_matrix(motion.rotations.reshape(-1, 3, 3)) * turn).as_matrix()
-    trans = motion.translation + rng.normal(0, pos_mm / 1000, (t, 3))
-    return Motion(rot.reshape(t, 24, 3, 3), trans, motion.fps)
 
 
 def errors(motion: Motion, truth, body: Skeleton, smoothing: int = 1) -> tuple[float, float]:
@@ -58,7 +51,7 @@ def main(argv: list[str] | None = None) -> None:
         for a, activity in enumerate(ACTIVITIES):
             rng = np.random.default_rng([trial, a])
             clean = generate_motion(activity, body, rng, duration=8.0, fps=args.fps)
-            capture = noisy(clean, args.rot_noise, args.pos_noise, rng)
+            capture = jittered(clean, args.rot_noise, args.pos_noise, rng)
             truth = synthesize(clean, body)
             for name, m in (("clean", clean), ("noisy", capture)):
                 raw = synthesize(m, body, fps=m.fps)

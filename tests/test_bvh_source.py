@@ -209,9 +209,9 @@ def test_a_folder_of_bvh_files_is_a_source_of_the_command_line(walk, tmp_path, c
         for activity in ("walk", "squat"):
             m = generate_motion(activity, Skeleton(), rng, duration=2.0)
             if (subject, activity) == ("bob", "squat"):  # a capture whose jitter is noise
-                from tests.test_capture_filter import _jittered
+                from placement.data.augment import jittered
 
-                m = _jittered(m, 0.15, 0.5, seed=4)
+                m = jittered(m, 0.15, 0.5, seed=4)
             write_rig(tmp_path / "caps" / subject / f"{activity}.bvh", m, _names(HIPS_STYLE))
     argv = ["select", "--dataset", f"bvh:{tmp_path / 'caps'}", "--k", "2", "--quiet",
             "--set", "surrogate.train.epochs=1", "--set", "data.window=32",

@@ -16,18 +16,8 @@ from placement.body.imu import synthesize
 from placement.body.motion import Motion
 from placement.body.skeleton import Skeleton
 from placement.core.errors import InputError
+from placement.data.augment import jittered
 from placement.data.generator import generate_motion
-
-
-def _jittered(motion: Motion, rot_deg: float, pos_mm: float, seed: int) -> Motion:
-    """``motion`` with white noise on every joint's rotation and on the root, as an optical
-    solve leaves it."""
-    rng = np.random.default_rng(seed)
-    t = motion.n_frames
-    turn = Rotation.from_rotvec(rng.normal(0, np.deg2rad(rot_deg), (t * 24, 3)))
-    rot = (Rotation.from_matrix(motion.rotations.reshape(-1, 3, 3)) * turn).as_matrix()
-    return Motion(rot.reshape(t, 24, 3, 3), motion.translation + rng.normal(0, pos_mm / 1e3,
-                  (t, 3)), motion.fps, activity=motion.activity)  # fmt: skip
 
 
 @pytest.fixture(scope="module")
@@ -70,7 +60,7 @@ def test_the_share_above_a_cutoff_tells_jitter_from_movement(walk120):
     assert high_frequency_share(np.zeros((50, 1, 3)), 60.0, 10.0) == 0.0
     body = Skeleton()
     assert capture_noise(walk120, body) < 0.05
-    assert capture_noise(_jittered(walk120, 0.15, 0.5, 1), body) > 0.8
+    assert capture_noise(jittered(walk120, 0.15, 0.5, 1), body) > 0.8
 
 
 def test_a_noisy_capture_is_low_passed_by_default_and_said(walk120, tmp_path):
@@ -79,7 +69,7 @@ def test_a_noisy_capture_is_low_passed_by_default_and_said(walk120, tmp_path):
     from tests.test_bvh_source import HIPS_STYLE, _names, write_rig
 
     truth = synthesize(walk120, Skeleton())
-    noisy = write_rig(tmp_path / "walk.bvh", _jittered(walk120, 0.15, 0.5, 2),
+    noisy = write_rig(tmp_path / "walk.bvh", jittered(walk120, 0.15, 0.5, 2),
                       _names(HIPS_STYLE), apose=False, units="m", facing=0.0)  # fmt: skip
     clean = write_rig(tmp_path / "clean.bvh", walk120, _names(HIPS_STYLE), apose=False,
                       units="m", facing=0.0)  # fmt: skip

@@ -140,16 +140,19 @@ def captured(motion: Motion, lowpass_hz: Lowpass, body, label: str = "") -> Moti
     Returns
     -------
     Motion
-        ``meta["noise_share"]`` holds :func:`capture_noise`; ``meta["lowpass_hz"]`` the
-        cutoff applied, if any.
+        ``meta["noise_share"]`` holds :func:`capture_noise` (measured unless a cutoff was
+        given and applied); ``meta["lowpass_hz"]`` the cutoff applied, if any.
     """
     check_lowpass(lowpass_hz)
-    share = capture_noise(motion, body)
-    cutoff = CUTOFF_HZ if lowpass_hz == "auto" and share > NOISY_SHARE else lowpass_hz
-    out = motion if cutoff in (None, "auto", "none") else lowpass(motion, float(cutoff))
-    if out is motion:
-        out = motion._replace(motion.rotations, motion.translation, motion.fps)
-    out.meta["noise_share"] = share
+    fixed = lowpass_hz not in (None, "auto", "none")
+    out = lowpass(motion, float(lowpass_hz)) if fixed else motion
+    if out is motion:  # not filtered yet: measure the noise, for "auto" and for the notes
+        share = capture_noise(motion, body)
+        if lowpass_hz == "auto" and share > NOISY_SHARE:
+            out = lowpass(motion, CUTOFF_HZ)
+        if out is motion:  # a copy, so that the caller's motion keeps its meta
+            out = motion._replace(motion.rotations, motion.translation, motion.fps)
+        out.meta["noise_share"] = share
     out.meta["label"] = label or motion.activity
     return out
 

@@ -238,3 +238,17 @@ def perturb_motion(
         activity=motion.activity, source=motion.source,
         meta={**motion.meta, "perturbation": record},
     )  # fmt: skip
+
+
+def jittered(motion: Motion, rot_deg: float, pos_mm: float, seed: int | np.random.Generator = 0
+             ) -> Motion:  # fmt: skip
+    """``motion`` as a noisy capture would give it: white noise on every joint's local rotation
+    (``rot_deg`` degrees per axis) and on the root's position (``pos_mm`` mm per axis), the
+    jitter an optical solve leaves; labels kept."""
+    rng = np.random.default_rng(seed)
+    t = motion.n_frames
+    turn = Rotation.from_rotvec(rng.normal(0, np.deg2rad(rot_deg), (t * 24, 3)))
+    rot = (Rotation.from_matrix(motion.rotations.reshape(-1, 3, 3)) * turn).as_matrix()
+    trans = motion.translation + rng.normal(0, pos_mm / 1e3, (t, 3))
+    return Motion(rot.reshape(t, 24, 3, 3), trans, motion.fps, subject=motion.subject,
+                  activity=motion.activity, source=motion.source)  # fmt: skip

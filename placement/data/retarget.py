@@ -152,8 +152,9 @@ def retarget(src: Skeletal, match: dict[int, int], units: str | None = None) -> 
     rig's proportions (:func:`proportions`)."""
     world = world_frame(src, match)
     scale = metres_per_unit(src, match, world, units)
-    height = float(np.clip(_height((src.rest @ world.T)[:, 1] * scale, match), 0.6, 2.4))
-    body = Skeleton(height, proportions((src.rest @ world.T) * scale, match, height))
+    rest = src.rest @ world.T * scale  # metres, in the body's frame
+    height = float(np.clip(_height(rest[:, 1], match), 0.6, 2.4))
+    body = Skeleton(height, proportions(rest, match, height))
     align = _alignments(src, match, world, body)
     t = len(src.glob)
     glob = np.empty((t, 24, 3, 3))
