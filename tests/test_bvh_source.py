@@ -127,11 +127,20 @@ def _angles(a, b) -> np.ndarray:
     return np.degrees(Rotation.from_matrix(rel.reshape(-1, 3, 3)).magnitude())
 
 
-@pytest.mark.parametrize("rig, prefix", [(HIPS_STYLE, "mixamorig:"), (XSENS, "")],
-                         ids=["mixamo", "xsens"])  # fmt: skip
-def test_an_a_pose_rig_in_centimetres_facing_away_gives_the_motion_back(walk, tmp_path, rig,
-                                                                         prefix):  # fmt: skip
-    path = write_rig(tmp_path / "walk.bvh", walk, _names(rig, prefix))
+RIGS = [(HIPS_STYLE, "mixamorig:", "inch"), (XSENS, "", "cm")]
+
+
+@pytest.mark.parametrize("rig, prefix, units", RIGS, ids=["mixamo", "xsens"])
+def test_an_a_pose_rig_facing_away_gives_the_motion_and_its_imus_back(walk, tmp_path, rig,
+                                                                      prefix, units):  # fmt: skip
+    """The issue's round trip: the built-in motion written as a re-rigged BVH (renamed joints,
+    an A-pose rest, inches or centimetres, a channel order per joint, all six among them)
+    reads back to the same local rotations within 1e-4 rad and the same synthesised IMU
+    orientations within 1e-4 rad; the accelerations within 0.01 m/s^2 (the subject's height
+    and proportions are read from the rig, to 1e-3)."""
+    from placement.body.imu import synthesize
+
+    path = write_rig(tmp_path / "walk.bvh", walk, _names(rig, prefix), units=units)
     ds = bvh_dataset(path)
     (rec,) = ds.recordings
     assert rec.activity == "walk" and rec.source == "bvh" and rec.imu.fps == 60.0
@@ -140,9 +149,13 @@ def test_an_a_pose_rig_in_centimetres_facing_away_gives_the_motion_back(walk, tm
         rec.pose[:, [j for j in range(24) if JOINT_NAMES[j] not in held]],
         walk.rotations[:, [j for j in range(24) if JOINT_NAMES[j] not in held]],
     )
-    assert err.max() < 0.05, err.max()
+    assert np.deg2rad(err.max()) < 1e-4, err.max()
     assert bool(held) == bool(ds.notes)
     assert describe_matches(path)["held"] == held
+    if not held:  # every joint carried: the readings are the original motion's
+        truth = synthesize(walk, Skeleton(), ds.pool)
+        assert np.deg2rad(_angles(rec.imu.orientation, truth.orientation).max()) < 1e-4
+        assert np.abs(rec.imu.acceleration - truth.acceleration).max() < 0.01
 
 
 def test_t_pose_and_a_pose_rigs_of_one_motion_give_the_same_imus(walk, tmp_path):
@@ -268,3 +281,25 @@ def test_arrays_in_a_file_run_from_the_command_line_with_or_without_imus(walk, t
     assert main(["select", "--dataset", f"arrays:{tmp_path / 'bad.npz'}", "--k", "2"]) == 2
     err = capsys.readouterr().err
     assert "bad.npz: poses must be (N, T, 24, 3, 3)" in err, err
+
+
+def test_a_damaged_bvh_file_is_refused_naming_the_file_and_the_fault(walk, tmp_path):
+    good = write_rig(tmp_path / "good.bvh", walk, _names(HIPS_STYLE)).read_text()
+    head, motion = good.split("MOTION\n")
+    rows = motion.splitlines()[2:]
+    cases = {
+        "zero frame time": (head + f"MOTION\nFrames: {len(rows)}\nFrame Time: 0\n"
+                            + "\n".join(rows) + "\n", "Frame Time"),
+        "a NaN channel": (head + "MOTION\n" + "\n".join(motion.splitlines()[:2])
+                          + "\n" + rows[0].replace(rows[0].split()[4], "nan", 1) + "\n"
+                          + "\n".join(rows[1:]) + "\n", "NaN"),
+        "one frame": (head + "MOTION\nFrames: 1\n" + motion.splitlines()[1] + "\n" + rows[0]
+                      + "\n", "frame"),
+        "not BVH": ("HIERARCHY\nROOT Hips\n{ this is not a skeleton\n", "not a BVH file"),
+    }  # fmt: skip
+    for name, (text, fault) in cases.items():
+        path = tmp_path / f"{name.replace(' ', '_')}.bvh"
+        path.write_text(text)
+        with pytest.raises(InputError, match=fault) as err:
+            bvh_dataset(path)
+        assert str(path) in str(err.value), name
