@@ -146,16 +146,20 @@ def run_benchmark(
     counts = {"done": 0, "skipped": 0}
     for ds in config.datasets:
         data, (train_w, val_w, test_w) = entry_windows(config, ds)
-        for note in check_against_pool(config, ds, data.pool):  # before anything trains on it
-            log(f"[{ds.name}] note: {note}")
         train_w, val_w, real_w = extra_and_real_windows(config, ds, train_w, val_w, log)
+        pool = data.pool
+        if real_w is not None and real_w.pool.names != pool.names:
+            pool, (train_w, val_w, test_w, real_w) = on_real_sites(
+                ds, pool, (train_w, val_w, test_w, real_w), log
+            )
+        for note in check_against_pool(config, ds, pool):  # before anything trains on it
+            log(f"[{ds.name}] note: {note}")
         if ds.data.sensors is not None:  # real sensors' readings to search and test on
             val_w = val_w.with_errors(ds.data.sensors, ds.data.draws, seed=0)
             test_w = test_w.with_errors(ds.data.sensors, ds.data.draws, seed=1)
         train_cfg = dict(config.train)
         if ds.train_sensors is not None:
             train_cfg["sensors"] = ds.train_sensors
-        pool = data.pool
         log(
             f"[{ds.name}] {len(data)} recordings; windows train/val/test "
             f"{len(train_w)}/{len(val_w)}/{len(test_w)}"
@@ -307,6 +311,32 @@ def extra_and_real_windows(config, ds, train_w, val_w, log):
             )
         log(f"[{ds.name}] real test {r.source}: {len(real_w)} windows")
     return train_w, val_w, real_w
+
+
+def on_real_sites(ds, pool, windows, log):
+    """The entry's pool narrowed to the sites its real test set has readings at (a suit's
+    17 sensors, ``mvnx:PATH`` with ``readings = "sensors"``): a placement is only tested on
+    real readings where every one of its sites has them, so the surrogate, the searches and
+    the validations all work on the shared sites.  Returns ``(pool, windows)``."""
+    real_sites = set(windows[-1].pool.names)
+    shared = [n for n in pool.names if n in real_sites]
+    if not shared:
+        raise ValueError(
+            f"dataset {ds.name}: its real test set {ds.real_test.source} has readings at "
+            f"{', '.join(sorted(real_sites))}, none of them a site of the entry's pool "
+            f"({', '.join(pool.names[:8])}, ...); test on data of the same sites"
+        )
+    if len(shared) < len(pool):
+        log(f"[{ds.name}] note: the real test set has readings at {len(shared)} of the "
+            f"{len(pool)} sites; the entry searches and tests on those {len(shared)}")  # fmt: skip
+    narrowed = tuple(w.with_sites(shared) for w in windows)
+    if narrowed[-1].pool.names != narrowed[0].pool.names:  # a model reads sites by position
+        raise ValueError(
+            f"dataset {ds.name}: its real test set orders its sites "
+            f"({', '.join(narrowed[-1].pool.names)}) unlike the entry "
+            f"({', '.join(narrowed[0].pool.names)}); give both the same pool"
+        )
+    return pool.subset(shared), narrowed
 
 
 def _validate(

@@ -32,6 +32,15 @@ XSENS = {
     "left_hip": "LeftHip", "left_knee": "LeftKnee", "left_ankle": "LeftAnkle",
     "left_foot": "LeftToe",
 }  # fmt: skip
+#: Blender's human metarig (a generated rig's deform bones add "DEF-"); spine.005, the upper
+#: neck, is left out so that the head's parent is the neck, as in SMPL
+BLENDER = {
+    "pelvis": "spine", "spine1": "spine.001", "spine2": "spine.002", "spine3": "spine.003",
+    "neck": "spine.004", "head": "spine.006", "left_collar": "shoulder.L",
+    "left_shoulder": "upper_arm.L", "left_elbow": "forearm.L", "left_wrist": "hand.L",
+    "left_hand": "f_middle.01.L", "left_hip": "thigh.L", "left_knee": "shin.L",
+    "left_ankle": "foot.L", "left_foot": "toe.L",
+}  # fmt: skip
 ORDERS = ("ZXY", "XYZ", "YZX", "ZYX", "XZY", "YXZ")
 ARM = {16: -45.0, 18: -45.0, 20: -45.0, 22: -45.0, 17: 45.0, 19: 45.0, 21: 45.0, 23: 45.0}
 
@@ -43,7 +52,8 @@ def _names(table: dict[str, str], prefix: str = "") -> dict[int, str]:
         sides = ("left", "right") if "left" in smpl else ("",)
         for side in sides:
             name = smpl.replace("left", side) if side else smpl
-            rig = theirs.replace("Left", side.title()) if side else theirs
+            rig = theirs.replace("Left", side.title()).replace(".L", f".{side[:1].upper()}")
+            rig = rig if side else theirs
             out[JOINT_NAMES.index(name)] = prefix + rig
     return out
 
@@ -110,7 +120,7 @@ def write_rig(path, motion, names: dict[int, str], *, apose=True, units="cm", fa
     for j in layout:
         local = src_glob[j] if j == 0 else np.swapaxes(src_glob[parent[j]], -1, -2) @ src_glob[j]
         cols.append(Rotation.from_matrix(local).as_euler(order_of[j], degrees=True))
-    motion_rows = [" ".join(f"{v:.6f}" for v in (*rows[i], *np.concatenate([c_[i] for c_ in cols])))
+    motion_rows = [" ".join(f"{v:.8f}" for v in (*rows[i], *np.concatenate([c_[i] for c_ in cols])))
                    for i in range(t)]  # fmt: skip
     lines += ["MOTION", f"Frames: {t}", f"Frame Time: {1.0 / motion.fps:.8f}", *motion_rows]
     path.write_text("\n".join(lines) + "\n")
@@ -127,17 +137,18 @@ def _angles(a, b) -> np.ndarray:
     return np.degrees(Rotation.from_matrix(rel.reshape(-1, 3, 3)).magnitude())
 
 
-RIGS = [(HIPS_STYLE, "mixamorig:", "inch"), (XSENS, "", "cm")]
+RIGS = [(HIPS_STYLE, "mixamorig:", "inch"), (XSENS, "", "cm"), (BLENDER, "", "m"),
+        (BLENDER, "DEF-", "m")]  # fmt: skip
 
 
-@pytest.mark.parametrize("rig, prefix, units", RIGS, ids=["mixamo", "xsens"])
+@pytest.mark.parametrize("rig, prefix, units", RIGS, ids=["mixamo", "xsens", "blender", "rigify"])
 def test_an_a_pose_rig_facing_away_gives_the_motion_and_its_imus_back(walk, tmp_path, rig,
                                                                       prefix, units):  # fmt: skip
     """The issue's round trip: the built-in motion written as a re-rigged BVH (renamed joints,
     an A-pose rest, inches or centimetres, a channel order per joint, all six among them)
-    reads back to the same local rotations within 1e-4 rad and the same synthesised IMU
-    orientations within 1e-4 rad; the accelerations within 0.01 m/s^2 (the subject's height
-    and proportions are read from the rig, to 1e-3)."""
+    reads back to the same local rotations within 1e-4 rad and the same synthesised IMU:
+    orientations within 1e-4 rad, accelerations within 1e-4 of their largest magnitude (the
+    eight decimals and float32 synthesis leave about 4e-5 of it)."""
     from placement.body.imu import synthesize
 
     path = write_rig(tmp_path / "walk.bvh", walk, _names(rig, prefix), units=units)
@@ -155,7 +166,8 @@ def test_an_a_pose_rig_facing_away_gives_the_motion_and_its_imus_back(walk, tmp_
     if not held:  # every joint carried: the readings are the original motion's
         truth = synthesize(walk, Skeleton(), ds.pool)
         assert np.deg2rad(_angles(rec.imu.orientation, truth.orientation).max()) < 1e-4
-        assert np.abs(rec.imu.acceleration - truth.acceleration).max() < 0.01
+        scale = np.abs(truth.acceleration).max()
+        assert np.abs(rec.imu.acceleration - truth.acceleration).max() < 1e-4 * scale
 
 
 def test_t_pose_and_a_pose_rigs_of_one_motion_give_the_same_imus(walk, tmp_path):

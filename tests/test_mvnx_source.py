@@ -13,7 +13,7 @@ from placement.body.imu import synthesize
 from placement.body.skeleton import Skeleton
 from placement.cli import main
 from placement.core.errors import InputError
-from placement.core.sites import JOINT_NAMES, SMPL_SITES
+from placement.core.sites import JOINT_NAMES, PRESETS, SMPL_SITES
 from placement.data.generator import generate_motion
 from placement.data.mvnx import SEGMENTS, SMPL_OF, mvnx_dataset
 
@@ -142,3 +142,54 @@ def test_bad_mvnx_files_are_refused_naming_the_file_and_the_fix(walk, tmp_path):
         mvnx_dataset(tmp_path / "broken.mvnx")
     with pytest.raises(InputError, match="readings must be one of"):
         mvnx_dataset(tmp_path / "no-tpose.mvnx", readings="real")
+
+
+def test_the_sim_to_real_benchmark_tests_on_a_suits_own_readings(tmp_path):
+    """An MVNX folder as a benchmark entry's real test set: the entry's 24 joints narrow to
+    the suit's 17 sensor sites, every validated placement is tested on the suit's readings,
+    and the report's sim-to-real section compares them with the synthetic test errors."""
+    from benchmarks.config import load_config
+    from benchmarks.harness import run_benchmark
+    from benchmarks.report import write_results
+    from benchmarks.store import ResultStore
+
+    rng = np.random.default_rng(5)
+    for subject in ("suit-a", "suit-b", "suit-c"):
+        (tmp_path / "suit" / subject).mkdir(parents=True)
+        for activity in ("walk", "jump"):
+            m = generate_motion(activity, Skeleton(), rng, duration=2.0)
+            write_mvnx(tmp_path / "suit" / subject / f"{activity}.mvnx", m)
+    grid, folder = tmp_path / "grid.toml", tmp_path / "suit"
+    grid.write_text(f"""
+name = "suit"
+architectures = ["transformer"]
+strategies = [{{ name = "random", params = {{ n_candidates = 2 }} }}]
+k = [3]
+references = ["dip6"]
+validation_seeds = [0]
+window = 32
+stride = 32
+train = {{ epochs = 1, batch_size = 16 }}
+retrain = {{ epochs = 1, batch_size = 16 }}
+surrogate_params = {{ transformer = {{ d_model = 16, layers = 1, heads = 2, ff = 32 }} }}
+
+[[datasets]]
+name = "synthetic"
+source = "synthetic"
+params = {{ n_subjects = 4, trials = 1, duration = 2.0, activities = ["walk", "jump"] }}
+real_test = {{ source = "mvnx:{folder}", params = {{ readings = "sensors" }} }}
+""")
+    logs: list[str] = []
+    run_benchmark(load_config(grid), tmp_path / "out", progress=False, log=logs.append)
+    assert any("readings at 17 of the 24 sites" in line for line in logs), logs
+    suit = {SMPL_OF[s] for s in SENSORS}
+    records = list(ResultStore(tmp_path / "out").records("validate"))
+    assert records and {"real", "all"} <= set(records[0]["metrics"])
+    for r in records:
+        assert set(r["sites"]) <= suit
+        assert {q.split("/")[0] for q in r["errors"]["real"]["sequence"]} == {
+            "suit-a", "suit-b", "suit-c"}  # fmt: skip
+    assert any(set(r["sites"]) == set(PRESETS["dip6"]) for r in records)
+    write_results(tmp_path / "out")
+    section = (tmp_path / "out" / "results.md").read_text().split("## Sim-to-real")[1]
+    assert "gap ratio" in section and "dip6" in section

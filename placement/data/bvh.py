@@ -9,11 +9,14 @@ Joint names
 A source joint is matched to an SMPL joint by name: the rigs that name their joints ``Hips``,
 ``LeftUpLeg``, ``LeftArm``, ... (CMU, Mixamo with its ``mixamorig:`` prefix, Ubisoft LaFAN1,
 Perception Neuron, Rokoko) and the Xsens MVN export (``Hips``, ``Chest``, ``LeftCollar``,
-``LeftShoulder``, ``LeftHip``, ...), told apart by their names.  The spine joints between the
-hips and the neck, however many, become ``spine1`` (the first), ``spine3`` (the last) and
-``spine2`` (the middle one).  A user map (``data.params.joint_map = {"their_name" =
-"smpl_joint"}``) adds to or overrides these; joints left unmatched (fingers, twist bones,
-extra neck levels) are ignored, their rotation carried by the matched joints above and below.
+``LeftShoulder``, ``LeftHip``, ...), and Blender's human metarig (Rigify: ``spine`` at the
+pelvis, ``spine.004`` the neck, ``spine.006`` the head, ``upper_arm.L``, ``thigh.L``, ...,
+with or without the ``DEF-`` prefix of a generated rig's deform bones), told apart by their
+names.  The spine joints between the hips and the neck, however many, become ``spine1`` (the
+first), ``spine3`` (the last) and ``spine2`` (the middle one).  A user map
+(``data.params.joint_map = {"their_name" = "smpl_joint"}``) adds to or overrides these;
+joints left unmatched (fingers, twist bones, extra neck levels) are ignored, their rotation
+carried by the matched joints above and below.
 
 A BVH joint's frame is aligned with the world at rest, whatever pose the offsets draw, so
 the global rotations read from the channels are already relative to the rest;
@@ -57,6 +60,14 @@ LIMBS_XSENS = {
     "Hip": "hip", "Knee": "knee", "Ankle": "ankle", "Toe": "foot", "Collar": "collar",
     "Shoulder": "shoulder", "Elbow": "elbow", "Wrist": "wrist",
 }  # fmt: skip
+#: Blender's human metarig (Rigify), whose sides are suffixes: name + ".L" / ".R"
+LIMBS_BLENDER = {
+    "thigh": "hip", "shin": "knee", "foot": "ankle", "toe": "foot", "shoulder": "collar",
+    "upper_arm": "shoulder", "forearm": "elbow", "hand": "wrist", "f_middle.01": "hand",
+}  # fmt: skip
+#: the pelvis, neck and head of each rig family: (pelvis, neck, head) names, first found wins
+TRUNK_BLENDER = (("spine", "hips"), ("spine.004", "neck"), ("spine.006", "head"))
+TRUNK_NAMED = (("Hips",), ("Neck",), ("Head",))
 
 
 def read_skeletal(path: Path) -> Skeletal:
@@ -105,18 +116,26 @@ def joint_matches(
 ) -> dict[int, int]:
     """SMPL joint index -> source joint index, from the names (see the module's text)."""
     have = {n: i for i, n in enumerate(names)}
-    xsens = "LeftCollar" in have or "Chest" in have
-    limbs = LIMBS_XSENS if xsens else LIMBS_ARM_NAMED
+    if any(n.endswith((".L", ".R")) for n in names):  # Blender: a generated rig's DEF- bones
+        for n, i in list(have.items()):
+            if n.startswith("DEF-"):
+                have.setdefault(n[4:], i)
+        limbs = {f"{part}.{s[0].upper()}": f"{s}_{smpl}"
+                 for s in ("left", "right") for part, smpl in LIMBS_BLENDER.items()}  # fmt: skip
+        trunk = TRUNK_BLENDER
+    else:
+        table = LIMBS_XSENS if ("LeftCollar" in have or "Chest" in have) else LIMBS_ARM_NAMED
+        limbs = {f"{s.title()}{part}": f"{s}_{smpl}"
+                 for s in ("left", "right") for part, smpl in table.items()}  # fmt: skip
+        trunk = TRUNK_NAMED
     out: dict[int, int] = {}
-    if "Hips" in have:
-        out[0] = have["Hips"]
-    for side, smpl_side in (("Left", "left"), ("Right", "right")):
-        for part, smpl in limbs.items():
-            if f"{side}{part}" in have:
-                out.setdefault(JOINT_NAMES.index(f"{smpl_side}_{smpl}"), have[f"{side}{part}"])
-    for name in ("Neck", "Head"):
-        if name in have:
-            out[JOINT_NAMES.index(name.lower())] = have[name]
+    for theirs, smpl in limbs.items():
+        if theirs in have:
+            out.setdefault(JOINT_NAMES.index(smpl), have[theirs])
+    for smpl, candidates in zip((0, 12, 15), trunk):
+        found = next((have[c] for c in candidates if c in have), None)
+        if found is not None:
+            out[smpl] = found
     if 0 in out and 12 in out:  # the spine: the joints between the hips and the neck
         chain, j = [], parents[out[12]]
         while j >= 0 and j != out[0]:
