@@ -260,7 +260,18 @@ def split_data(dataset: PoseDataset, data: DataConfig, seed: int = 0):
         split=data.split,
         seed=seed,
         store=data.window_store,
+        split_by=data.split_by,
     )
+
+
+def _split_notes(data: DataConfig) -> list[str]:
+    """What a user should know of the split: a split in time tests the same people."""
+    if data.split_by != "time":
+        return []
+    val, test = data.split
+    return [f"split in time: each recording's first {1 - val - test:.0%} trains, the next "
+            f"{val:.0%} validates, the last {test:.0%} tests; the errors are on new motion of "
+            f"the same subjects, not on new people"]  # fmt: skip
 
 
 def _prepare_loaded(
@@ -276,6 +287,11 @@ def _prepare_loaded(
 
     device = str(resolve_device(compute.device))
     train_w, val_w, test_w, subjects = split_data(dataset, data, seed)
+    if val_w is None:
+        raise InputError(
+            f"no validation windows: the search scores placements on them; give the validation "
+            f"split a share (--set data.split=[0.2,{data.split[1]:g}])"
+        )
     setup = ScorerSetup(
         train_w,
         val_w,
@@ -313,6 +329,7 @@ def _prepare_loaded(
         "window": data.window,
         "stride": data.stride,
         "split": list(data.split),
+        "split_by": data.split_by,
         "normalization": data.normalization,
         "objective": scorer.objective,
         "seed": seed,
@@ -322,7 +339,7 @@ def _prepare_loaded(
         "sensors": data.sensors,
         "draws": data.draws,
         "scorer": the_scorer.describe(),
-        "data_notes": list(dataset.notes),
+        "data_notes": list(dataset.notes) + _split_notes(data),
     }
     sections = {"data": data, "surrogate": surrogate, "scorer": scorer, "compute": compute}
     return Workbench(

@@ -145,6 +145,10 @@ class DataConfig:
     split : (float, float)
         Fractions of subjects held out for validation and test, when the source prescribes
         no split of its own; they sum to less than 1 (the rest trains).
+    split_by : {"subject", "time"}
+        Hold out whole subjects (default), or split every recording in time (its first
+        frames train, its last ones test): for captures of one subject, whose errors then
+        measure new motion of the same person.
     normalization : {"global", "root_relative"}
         Input features: the paper's global frame, or TransPose's relative to the pelvis
         sensor (every placement then holds the pelvis).
@@ -167,6 +171,7 @@ class DataConfig:
     window: int = 64
     stride: int = 32
     split: tuple[float, float] = (0.2, 0.2)
+    split_by: str = "subject"
     normalization: str = "global"
     sensors: Any = None
     draws: int = 1
@@ -185,6 +190,7 @@ class DataConfig:
         _positive_int("data.window", self.window)
         _positive_int("data.stride", self.stride)
         self._check_split()
+        _choice("data.split_by", self.split_by, ("subject", "time"))
         _choice("data.normalization", self.normalization, ("global", "root_relative"))
         if self.sensors is not None:
             from placement.body.sensor_profiles import check_sensor_spec

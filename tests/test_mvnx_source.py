@@ -193,3 +193,29 @@ real_test = {{ source = "mvnx:{folder}", params = {{ readings = "sensors" }} }}
     write_results(tmp_path / "out")
     section = (tmp_path / "out" / "results.md").read_text().split("## Sim-to-real")[1]
     assert "gap ratio" in section and "dip6" in section
+
+
+def test_one_subjects_suit_file_is_split_in_time(tmp_path, capsys):
+    """One file of one subject cannot be split by subject: the error says how to split it in
+    time, and ``data.split_by = "time"`` runs, each recording's frames cut into train,
+    validation and test spans that cover it once, and the run says what the errors mean."""
+    m = generate_motion("walk", Skeleton(), np.random.default_rng(6), duration=12.0)
+    write_mvnx(tmp_path / "session.mvnx", m)
+    ds = mvnx_dataset(tmp_path / "session.mvnx", readings="sensors")
+    train, val, test = ds.split_in_time(0.25, 0.25)
+    (rec,) = ds.recordings
+    spans = [p.recordings[0].imu.acceleration for p in (train, val, test)]
+    assert [len(a) for a in spans] == [360, 180, 180]  # 12 s at 60 Hz
+    assert np.array_equal(np.concatenate(spans), rec.imu.acceleration)
+    argv = ["select", "--dataset", f"mvnx:{tmp_path / 'session.mvnx'}", "--k", "6", "--quiet",
+            "--set", 'data.params.readings="sensors"', "--set", "surrogate.train.epochs=1",
+            "--set", "data.window=32", "--set", "data.stride=32", "--cache-dir", "",
+            "--out", str(tmp_path / "out")]  # fmt: skip
+    assert main(argv) == 2
+    assert "data.split_by" in capsys.readouterr().err
+    assert main([*argv, "--set", "data.split=[0,0.2]", "--set", "data.split_by=time"]) == 2
+    assert "no validation windows" in capsys.readouterr().err
+    assert main([*argv, "--set", "data.split_by=time"]) == 0, capsys.readouterr().err
+    out = capsys.readouterr().out
+    assert "data: split in time: each recording's first 60% trains" in out
+    assert len(out.split("chosen sites: ")[1].splitlines()[0].split(", ")) == 6

@@ -1,7 +1,9 @@
 """Datasets of IMU recordings with pose ground truth: splits by subject, fixed-length windows.
 
 A :class:`PoseDataset` holds :class:`Recording` objects whose IMUs all cover the same site pool.
-Splits are by subject, never by window, so no person is seen in training and validation.
+Splits are by subject, never by window, so no person is seen in training and validation; one
+subject's own captures, which cannot be split so, are split in time (each recording's first
+frames train, its last ones test: :meth:`PoseDataset.split_in_time`).
 """
 
 from __future__ import annotations
@@ -11,7 +13,7 @@ import json
 import warnings
 from collections import Counter
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -49,6 +51,12 @@ class Recording:
     @property
     def n_frames(self) -> int:
         return self.imu.acceleration.shape[0]
+
+    def frames(self, start: int, stop: int) -> Recording:
+        """Frames ``start:stop`` of this recording."""
+        imu = replace(self.imu, orientation=self.imu.orientation[start:stop],
+                      acceleration=self.imu.acceleration[start:stop])  # fmt: skip
+        return replace(self, imu=imu, pose=None if self.pose is None else self.pose[start:stop])
 
 
 class PoseDataset:
@@ -141,8 +149,9 @@ class PoseDataset:
                 f"{len(subjects)} subjects cannot be split into train/val/test by subject "
                 f"({n_val} val + {n_test} test leave none to train on); give more subjects "
                 f"(the built-in data: --set data.params.n_subjects=N; files: more files, or "
-                f"data.params.subjects naming each file's subject) or lower the split's "
-                f"fractions (--set data.split=[VAL,TEST]; 0 leaves that part out)"
+                f"data.params.subjects naming each file's subject), lower the split's "
+                f"fractions (--set data.split=[VAL,TEST]; a test share of 0 leaves the test "
+                f"part out), or split each recording in time (--set 'data.split_by=\"time\"')"
             )
         order = list(np.random.default_rng(seed).permutation(subjects))
         test_s, val_s, train_s = (
@@ -151,6 +160,27 @@ class PoseDataset:
             order[n_test + n_val :],
         )
         return self.subset(train_s), self.subset(val_s), self.subset(test_s)
+
+    def split_in_time(
+        self, val: float = 0.2, test: float = 0.2
+    ) -> tuple[PoseDataset, PoseDataset, PoseDataset]:
+        """Split every recording in time: its first ``1 - val - test`` of frames train, the
+        next ``val`` validate and the last ``test`` test.
+
+        For captures of one subject, which a split by subject cannot hold out: the errors
+        then say how a placement does on new motion of the same person, not on a new person.
+        """
+        if not (0 <= val < 1 and 0 <= test < 1 and val + test < 1):
+            raise InputError(f"split fractions must lie in [0, 1) and sum to less than 1; got "
+                             f"val={val}, test={test}")  # fmt: skip
+        parts: tuple[list[Recording], ...] = ([], [], [])
+        for r in self.recordings:
+            n = r.n_frames
+            cuts = (0, round(n * (1 - val - test)), round(n * (1 - test)), n)
+            for part, start, stop in zip(parts, cuts, cuts[1:]):
+                if stop > start:
+                    part.append(r.frames(start, stop))
+        return tuple(PoseDataset(part, self.pool, self.name) for part in parts)  # type: ignore[return-value]
 
     def split_by_subjects(
         self, subjects: dict[str, Sequence[str]]
@@ -174,9 +204,11 @@ class PoseDataset:
         split: tuple[float, float] = (0.2, 0.2),
         seed: int = 0,
         store: str | Path | None = None,
+        split_by: str = "subject",
     ) -> tuple[Windows, Windows, Windows, dict[str, list[str]]]:
         """Split by subject (the source's own split where it prescribes one, else
-        ``split=(val, test)`` fractions drawn with ``seed``) and cut each part into windows
+        ``split=(val, test)`` fractions drawn with ``seed``), or with ``split_by="time"``
+        every recording in time (:meth:`split_in_time`), and cut each part into windows
         (frame-backed under ``store/train``, ``store/val``, ``store/test`` when ``store`` is
         given; see :meth:`windows`).
 
@@ -186,11 +218,12 @@ class PoseDataset:
         subjects : dict
             ``{"train": [...], "val": [...], "test": [...]}``, for the record.
         """
-        parts = (
-            self.split_by_subjects(self.preferred_split)
-            if self.preferred_split
-            else self.split(*split, seed=seed)
-        )
+        if split_by == "time":
+            parts = self.split_in_time(*split)
+        elif self.preferred_split:
+            parts = self.split_by_subjects(self.preferred_split)
+        else:
+            parts = self.split(*split, seed=seed)
         train_w, val_w, test_w = (
             p.windows(
                 length,
