@@ -12,6 +12,7 @@ not_in_nav: |
   results/*
 exclude_docs: |
   generate.py
+  outputs.py
   hooks/
 markdown_extensions:
   - toc:
@@ -53,6 +54,7 @@ nav:
       - Run a benchmark: howto/benchmarks.md
       - Train and export the pose model: howto/deploy.md
       - Run it on a cluster: howto/cluster.md
+      - Run on a GPU: gpu.md
       - Write a strategy plug-in: howto/strategy-plugin.md
       - Add an executor or export format: howto/other-plugins.md
   - Reference:

@@ -46,7 +46,7 @@ CONFIG_DIR = Path(__file__).parent / "configs"
 
 #: DataConfig fields a [[datasets]] table holds itself (window and stride: the grid's)
 ENTRY_DATA_FIELDS = ("source", "params", "body", "sensors", "draws", "normalization", "split",
-                     "split_by")  # fmt: skip
+                     "split_by", "val_stride")  # fmt: skip
 #: fields of the extra training and real test tables (the rest is the entry's own)
 EXTRA_FIELDS = {"train_extra": ("source", "params"), "real_test": ("source", "params", "stride")}
 GROUP_BY = ("activity", "dataset", "subject")
@@ -200,7 +200,9 @@ class DatasetEntry:
         }
         # fields added later join only when not at their first-release default
         later = {"normalization": (d.normalization, "global"), "split": (list(d.split), [0.2, 0.2]),
-                 "split_by": (d.split_by, "subject")}  # fmt: skip
+                 "split_by": (d.split_by, "subject"),
+                 # validation windows every stride frames until they became every window
+                 "val_stride": (d.val_stride or d.window, d.stride)}  # fmt: skip
         if self.train_extra is not None:
             later["train_extra"] = (_source_key(self.train_extra.source), None)
             later["train_extra_params"] = (self.train_extra.params, {})

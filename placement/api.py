@@ -261,6 +261,7 @@ def split_data(dataset: PoseDataset, data: DataConfig, seed: int = 0):
         seed=seed,
         store=data.window_store,
         split_by=data.split_by,
+        val_stride=data.val_stride or data.window,
     )
 
 
@@ -328,6 +329,7 @@ def _prepare_loaded(
         "train": asdict(tcfg),
         "window": data.window,
         "stride": data.stride,
+        "val_stride": data.val_stride or data.window,
         "split": list(data.split),
         "split_by": data.split_by,
         "normalization": data.normalization,

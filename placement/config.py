@@ -142,6 +142,11 @@ class DataConfig:
         ``"skeleton"`` (the built-in body) or ``"smpl:PATH"`` (an SMPL model file, for AMASS).
     window, stride : int
         Window length and stride in frames (60 Hz).
+    val_stride : int, optional
+        Frames between the starts of the validation windows, which the search scores every
+        candidate on and training stops early by.  Default: the window length, so that each
+        validation frame is scored once (windows half-overlapping, as the training ones are,
+        would score each twice for the same answer at twice the cost).
     split : (float, float)
         Fractions of subjects held out for validation and test, when the source prescribes
         no split of its own; they sum to less than 1 (the rest trains).
@@ -172,6 +177,7 @@ class DataConfig:
     stride: int = 32
     split: tuple[float, float] = (0.2, 0.2)
     split_by: str = "subject"
+    val_stride: int | None = None
     normalization: str = "global"
     sensors: Any = None
     draws: int = 1
@@ -189,6 +195,8 @@ class DataConfig:
         self._check_body()
         _positive_int("data.window", self.window)
         _positive_int("data.stride", self.stride)
+        if self.val_stride is not None:
+            _positive_int("data.val_stride", self.val_stride)
         self._check_split()
         _choice("data.split_by", self.split_by, ("subject", "time"))
         _choice("data.normalization", self.normalization, ("global", "root_relative"))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import textwrap
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -157,6 +158,11 @@ def _side(j: int) -> str:
     return "left" if name.startswith("left") else "right" if name.startswith("right") else ""
 
 
+def _fit(label: str, width: int = 30) -> str:
+    """An axis label in lines that fit a 3.6-inch-high chart's side at 8 pt."""
+    return textwrap.fill(label, width)
+
+
 def importance_bars(
     importances: Mapping[str, float],
     selected: Sequence[str] = (),
@@ -176,7 +182,7 @@ def importance_bars(
     ax.bar(range(len(names)), values, color=colours)
     ax.set_xticks(range(len(names)))
     ax.set_xticklabels(names, rotation=70, ha="right", fontsize=8)
-    ax.set_ylabel(ylabel, fontsize=8)
+    ax.set_ylabel(_fit(ylabel), fontsize=8)
     ax.set_title(title + (f" (orange = {selected_label})" if selected else ""), fontsize=10)
     fig.tight_layout()
     if path is not None:
@@ -215,7 +221,7 @@ def near_best_figure(
     ax.set_xticks(range(len(names)))
     ax.set_xticklabels(names, rotation=70, ha="right", fontsize=8)
     ax.set_ylim(0, 1.05)
-    ax.set_ylabel(ylabel, fontsize=8)
+    ax.set_ylabel(_fit(ylabel), fontsize=8)
     ax.set_title(title, fontsize=10)
     handles = [Patch(color=c, label=label) for label, sites, c in parts if sites]
     ax.legend(handles=handles, fontsize=7, loc="upper right")

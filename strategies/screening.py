@@ -105,7 +105,7 @@ class Screen:
         if len(candidates) <= keep or self.scorer is self.ctx.scorer:
             return self.ctx.objective(candidates)
         objective = self.scorer.objective
-        rows = self.scorer.per_window(candidates)
+        rows = self.scorer.per_window(candidates, metrics=(objective,))  # the rank needs no more
         means = [float(np.mean(r[objective], dtype=np.float64)) for r in rows]
         self._se += [float(np.std(r[objective], ddof=1)) / math.sqrt(self.n_windows) for r in rows]
         self.scorer.cost.evaluations += len(candidates)

@@ -20,7 +20,8 @@ def _identity_head(linear: nn.Linear) -> nn.Linear:
     nn.init.zeros_(linear.weight)
     with torch.no_grad():
         linear.bias.copy_(torch.tensor([1.0, 0, 0, 0, 1.0, 0]).repeat(24))
-    linear.weight.data.normal_(0.0, 1e-3)
+    if not linear.weight.is_meta:  # a meta tensor's normal_ would import torch._dynamo (below)
+        linear.weight.data.normal_(0.0, 1e-3)
     return linear
 
 
@@ -61,9 +62,12 @@ class BiRNN(nn.Module):
 class SinusoidalPositionalEncoding(nn.Module):
     def __init__(self, d_model: int, max_len: int = 4096):
         super().__init__()
-        pos = torch.arange(max_len).unsqueeze(1)
-        div = torch.exp(torch.arange(0, d_model, 2) * (-math.log(10000.0) / d_model))
-        pe = torch.zeros(max_len, d_model)
+        # computed on the CPU whatever the default device (moved with the module): on the
+        # "meta" device a run file's check builds networks on, exp and normal_ go through
+        # Python reference kernels whose first call imports torch._dynamo, 1.2 s a command
+        pos = torch.arange(max_len, device="cpu").unsqueeze(1)
+        div = torch.exp(torch.arange(0, d_model, 2, device="cpu") * (-math.log(10000.0) / d_model))
+        pe = torch.zeros(max_len, d_model, device="cpu")
         pe[:, 0::2] = torch.sin(pos * div)
         pe[:, 1::2] = torch.cos(pos * div)[:, : d_model // 2]
         self.register_buffer("pe", pe, persistent=False)

@@ -30,6 +30,7 @@ BAD_FIELDS = [
     ("data.stride", "-3", [], "data.stride"),
     ("data.split", "[0.6, 0.6]", [], "data.split: the validation and test fractions sum to 1.2"),
     ("data.split_by", '"window"', [], "data.split_by: must be one of subject, time"),
+    ("data.val_stride", "0", [], "data.val_stride"),
     ("data.normalization", "local", [], "data.normalization"),
     ("data.sensors", "fitbit", [], "data.sensors: unknown sensor profile 'fitbit'"),
     ("data.draws", "4", [], "data.draws: 4 draws of sensor errors need data.sensors"),

@@ -241,3 +241,21 @@ def test_resumed_training_and_synthesis_say_what_they_do(windows, tmp_path, caps
         warnings.simplefilter("error")
         fit(_tiny(windows), windows, windows, CFG, progress=True, checkpoint=ckpt)
     assert "resuming transformer training after epoch 1 of 2" in capsys.readouterr().out
+
+
+def test_the_importance_charts_axis_label_fits_a_small_chart(tmp_path):
+    """A strategy's long importance label (forward's) on a chart of three sites stays inside
+    the figure: it is wrapped, not clipped."""
+    from placement.plotting import importance_bars
+
+    label = "importance (loss decrease when added, degrees of local rotation error)"
+    fig = importance_bars({"head": 1.0, "pelvis": 0.5, "left_wrist": 0.2}, ["head"],
+                          tmp_path / "bars.png", ylabel=label)  # fmt: skip
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    renderer = FigureCanvasAgg(fig).get_renderer()
+    fig.draw(renderer)
+    box = fig.axes[0].yaxis.label.get_window_extent(renderer)
+    inside = fig.bbox
+    assert box.y0 >= inside.y0 and box.y1 <= inside.y1 and box.x0 >= inside.x0, (box, inside)
+    assert "\n" in fig.axes[0].get_ylabel()

@@ -205,12 +205,14 @@ class PoseDataset:
         seed: int = 0,
         store: str | Path | None = None,
         split_by: str = "subject",
+        val_stride: int | None = None,
     ) -> tuple[Windows, Windows, Windows, dict[str, list[str]]]:
         """Split by subject (the source's own split where it prescribes one, else
         ``split=(val, test)`` fractions drawn with ``seed``), or with ``split_by="time"``
         every recording in time (:meth:`split_in_time`), and cut each part into windows
-        (frame-backed under ``store/train``, ``store/val``, ``store/test`` when ``store`` is
-        given; see :meth:`windows`).
+        every ``stride`` frames, the validation part every ``val_stride`` (default:
+        ``stride``), frame-backed under ``store/train``, ``store/val``, ``store/test`` when
+        ``store`` is given (see :meth:`windows`).
 
         Returns
         -------
@@ -224,16 +226,17 @@ class PoseDataset:
             parts = self.split_by_subjects(self.preferred_split)
         else:
             parts = self.split(*split, seed=seed)
+        strides = (stride, val_stride or stride, stride)
         train_w, val_w, test_w = (
             p.windows(
                 length,
-                stride,
+                step,
                 normalization=normalization,
                 store=None if store is None else Path(store) / part,
             )
             if len(p)
             else None
-            for p, part in zip(parts, ("train", "val", "test"))
+            for p, part, step in zip(parts, ("train", "val", "test"), strides)
         )
         if test_w is None:  # no test subjects: the caller validates on the validation split
             test_w = val_w
