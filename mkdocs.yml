@@ -78,6 +78,7 @@ nav:
       - Benchmark results: results.md
       - Sim-to-real: sim-to-real.md
       - Reading a report: reading-the-report.md
+      - Scorer fidelity: scorer-fidelity.md
   - Developers:
       - Concepts and layers: concepts.md
       - "Internals: costs and workarounds": internals.md

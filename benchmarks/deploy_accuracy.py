@@ -88,7 +88,7 @@ def test_recordings(bundle) -> list[tuple[str, np.ndarray, np.ndarray]]:
 
     config = RunConfig.from_dict(bundle.run)
     seed = config.problem.seed
-    data = load_data(config.data, seed, False, config.problem.synthesised_pool)
+    data = load_data(config.data, seed, config.problem.synthesised_pool)
     if data.preferred_split:
         test = data.split_by_subjects(data.preferred_split)[2]
     else:

@@ -9,8 +9,8 @@ Three runs of the command, each its own process:
   trained);
 - **warm**: the same command again on that cache (the data and the surrogate read back);
 - **replaced, cold**: the defaults this release replaced (:data:`REPLACED`: the 0.66 M
-  parameter small Transformer trained at lr 1e-3, the exact forward search) on an empty
-  cache of its own.
+  parameter small Transformer trained at lr 1e-3, the exact forward search, validation
+  windows every 32 frames) on an empty cache of its own.
 
 Each phase comes from the run's own record (``cost`` and ``surrogate_training`` of the
 selection JSON): loading or generating the data, training, the search, the near-best analysis,
@@ -34,6 +34,7 @@ REPLACED = (
     "surrogate.network={d_model = 128, layers = 3, heads = 4, ff = 512}",
     "surrogate.train.lr=0.001",
     "strategy.params.screen=null",
+    "data.val_stride=32",
 )
 QUICK = ("data.params.n_subjects=5", "data.params.trials=1")
 PHASES = ("data", "training", "search", "near-best", "references and the rest", "process")

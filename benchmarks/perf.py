@@ -547,7 +547,7 @@ def amass_folder(table: Table, arrays, quick: bool) -> None:
             np.savez(
                 path, poses=poses, trans=trans, betas=rng.normal(size=16), mocap_framerate=120.0
             )
-        kw = dict(body=model, progress=False)
+        kw = dict(body=model)
         one, t1 = timed(lambda: amass_dataset(root, cache_dir=Path(tmp) / "c1", **kw))
         _, tc = timed(lambda: amass_dataset(root, cache_dir=Path(tmp) / "c2", n_jobs=jobs, **kw))
         # the same workers again (joblib keeps them): their start-up (importing torch, a few

@@ -14,6 +14,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
+from placement import runtime
 from placement.compute import command_threads, resolve_device
 from placement.config import (
     ComputeConfig,
@@ -42,7 +43,6 @@ def load_dataset(
     *,
     seed: int = 0,
     body: str | None = None,
-    progress: bool = False,
     cache_dir: Any = ...,
     **params: Any,
 ) -> PoseDataset:
@@ -61,7 +61,8 @@ def load_dataset(
         the 15 mocap clips shipped with pybullet (:mod:`placement.data.deepmimic`).
 
     A source is a callable; its first parameter, when it has no default, takes ``PATH``, and
-    it receives ``seed``, ``body`` and ``progress`` when it has parameters of those names, and
+    it receives ``seed``, ``body`` and ``progress`` (whether bars are on, :mod:`placement.runtime`)
+    when it has parameters of those names, and
     ``cache_dir`` (unless ``...``: the source's own default) when it has one and ``params``
     do not set it.  ``params`` go to it as keywords.
 
@@ -102,7 +103,7 @@ def load_dataset(
     if "seed" in sig.parameters:
         kwargs["seed"] = seed
     if "progress" in sig.parameters:
-        kwargs.setdefault("progress", progress)
+        kwargs.setdefault("progress", runtime.bars())
     if "cache_dir" in sig.parameters and cache_dir is not ...:
         kwargs.setdefault("cache_dir", cache_dir)
     body_value = parse_body(body)
@@ -208,14 +209,14 @@ def prepare(
     scorer_cfg = section(ScorerConfig, scorer, "kind")
     compute_cfg = section(ComputeConfig, compute)
     check_seed_value(seed)
-    dataset = load_data(data_cfg, seed, compute_cfg.progress, cache_dir=compute_cfg.cache_dir)
-    return _prepare_loaded(dataset, data_cfg, surrogate_cfg, scorer_cfg, seed, compute_cfg)
+    with runtime.settings(progress=compute_cfg.progress):
+        dataset = load_data(data_cfg, seed, cache_dir=compute_cfg.cache_dir)
+        return _prepare_loaded(dataset, data_cfg, surrogate_cfg, scorer_cfg, seed, compute_cfg)
 
 
 def load_data(
     data: DataConfig,
     seed: int = 0,
-    progress: bool = False,
     pool: str | None = None,
     *,
     cache_dir: Any = ...,
@@ -230,14 +231,8 @@ def load_data(
     params = dict(data.params)
     if pool is not None:
         params["pool"] = pool
-    return load_dataset(
-        data.source,
-        seed=seed,
-        body=data.body,
-        progress=params.pop("progress", progress),
-        cache_dir=cache_dir,
-        **params,
-    )
+    with runtime.settings(progress=params.pop("progress", None)):  # the loader's own bars
+        return load_dataset(data.source, seed=seed, body=data.body, cache_dir=cache_dir, **params)
 
 
 def generated_pool(data: DataConfig, pool: str | None = None):
@@ -499,18 +494,19 @@ def run(config: RunConfig | Mapping, *, workbench: Workbench | None = None) -> S
             if getattr(config, name) != value:
                 raise ConfigError(name, "differs from the workbench's; drop the workbench")
     # threads resolved as the CLI resolves them: the same count for the same run file
-    with command_threads(config.compute.threads):
+    compute = config.compute
+    with command_threads(compute.threads), runtime.settings(progress=compute.progress):
         return _run(config, workbench)
 
 
 def _run(config: RunConfig, workbench: Workbench | None) -> Selection:
     start = time.perf_counter()
-    problem, progress = config.problem, config.compute.progress
+    problem = config.problem
     if workbench is None:
         known = generated_pool(config.data, problem.synthesised_pool)
         if known is not None:  # the built-in data's pool is known before it is made
             _problem_on_pool(problem, known, required_sites(config.data.normalization))
-        dataset = load_data(config.data, problem.seed, progress, problem.synthesised_pool,
+        dataset = load_data(config.data, problem.seed, problem.synthesised_pool,
                             cache_dir=config.compute.cache_dir)  # fmt: skip
         data_seconds = time.perf_counter() - start
         full_pool = dataset.pool
@@ -531,7 +527,6 @@ def _run(config: RunConfig, workbench: Workbench | None) -> Selection:
         constraints=constraints,
         budget=Budget(**problem.budget) if problem.budget else None,
         seed=problem.seed,
-        progress=progress,
     )
     _score_references(sel, workbench.scorer, problem.references)
     _near_best_into(sel, workbench.scorer)
@@ -553,11 +548,10 @@ def _run(config: RunConfig, workbench: Workbench | None) -> Selection:
     sel.cost["data_seconds"] = round(data_seconds, 3)
     if config.nested:
         _nested_into(
-            sel, workbench, strat, the_pool, constraints, problem, progress,
-            config.compute.executor,
+            sel, workbench, strat, the_pool, constraints, problem, config.compute.executor,
         )  # fmt: skip
     if config.verify is not None:
-        _verify_into(sel, workbench, config.verify, constraints, progress)
+        _verify_into(sel, workbench, config.verify, constraints)
     sel.cost["total_seconds"] = round(time.perf_counter() - start, 3)
     return sel
 
@@ -651,7 +645,7 @@ def _score_references(sel: Selection, scorer: Scorer, references: Sequence[str])
             sel.references[name] = {"sites": list(cand.sites), "score": scorer.score_one(cand)}
 
 
-def _nested_into(sel, wb, strat, the_pool, constraints, problem, progress, executor) -> None:
+def _nested_into(sel, wb, strat, the_pool, constraints, problem, executor) -> None:
     from placement.nested import nested_path, runs_remotely
 
     before = wb.scorer.cost.evaluations
@@ -662,7 +656,6 @@ def _nested_into(sel, wb, strat, the_pool, constraints, problem, progress, execu
         pool=the_pool,
         constraints=constraints,
         seed=problem.seed,
-        progress=progress,
         executor=executor,
     )
     here = wb.scorer.cost.evaluations - before
@@ -695,7 +688,8 @@ def stability(
     strategy_cfg = section(StrategyConfig, strategy, "name")
     compute_cfg = section(ComputeConfig, compute)
     prob = _problem(k, seed, None, problem)
-    dataset = load_data(data_cfg, seed, compute_cfg.progress, cache_dir=compute_cfg.cache_dir)
+    with runtime.settings(progress=compute_cfg.progress):
+        dataset = load_data(data_cfg, seed, cache_dir=compute_cfg.cache_dir)
     train_w, val_w, _, _ = split_data(dataset, data_cfg, seed)
     return selection_stability(
         k,
@@ -747,7 +741,7 @@ def _with_zones(constraints: Constraints, full_pool, zones) -> Constraints:
     return Constraints.from_dict(d)
 
 
-def _verify_into(sel: Selection, wb: Workbench, config, constraints, progress: bool) -> None:
+def _verify_into(sel: Selection, wb: Workbench, config, constraints) -> None:
     from placement.verify import verify
 
     if wb.setup is None:
@@ -762,7 +756,7 @@ def _verify_into(sel: Selection, wb: Workbench, config, constraints, progress: b
     test, setup = wb.test, wb.setup
     if setup.sensors is not None:  # tested on real sensors' readings, like the search
         test = test.with_errors(setup.sensors, setup.draws, setup.seed + 1)
-    result = verify(sel, setup, wb.scorer, test, config, constraints=constraints, progress=progress)
+    result = verify(sel, setup, wb.scorer, test, config, constraints=constraints)
     result["test"]["sensors"] = setup.sensors
     result["test"]["draws"] = test.draws
     result["cost"]["seconds"] = round(time.perf_counter() - start, 3)

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from placement import runtime
 from placement.core.candidates import Candidate
 from placement.core.constraints import Constraints
 from placement.core.errors import InputError
@@ -28,7 +29,7 @@ def nested_path(
     pool=None,
     constraints: Constraints | None = None,
     seed: int = 0,
-    progress: bool = False,
+    progress: bool | None = None,
     executor: str = "local",
 ) -> list[dict[str, Any]]:
     """The upgrade path 1..k and, at each size, its loss against the best placement.
@@ -40,7 +41,8 @@ def nested_path(
     strategy : Strategy
         What finds the best placement of each size (any registered strategy).
     pool, constraints, seed, progress
-        As :meth:`strategies.base.Strategy.select`.
+        As :meth:`strategies.base.Strategy.select` (``progress``: the setting in force by
+        default, :mod:`placement.runtime`).
     executor : str
         Where the searches of each size run (:mod:`placement.executors`), one job per size,
         when the scorer holds one trained model (:func:`runs_remotely`); a scorer that trains
@@ -62,17 +64,17 @@ def nested_path(
     from strategies.greedy import ForwardStrategy
 
     remote = runs_remotely(scorer, check_executor(executor))
-    forward = ForwardStrategy().select(
-        scorer, k, pool=pool, constraints=constraints, seed=seed, progress=progress
-    )
-    order = forward.extra["added_order"]
-    n_required = len(constraints.required) if constraints is not None else 0
-    sizes = range(max(1, n_required), k + 1)
-    jobs = [(strategy, scorer, j, pool, constraints, seed, progress and not remote)
-            for j in sizes]  # fmt: skip
-    found = run_jobs(_best_of_size, jobs, executor=executor if remote else "local")
-    bar = tqdm(found, total=len(jobs), desc="nested", disable=not (progress and remote))
-    return [_step(scorer, order[:j], *best) for j, best in zip(sizes, bar)]
+    with runtime.settings(progress=progress):
+        forward = ForwardStrategy().select(scorer, k, pool=pool, constraints=constraints,
+                                           seed=seed)  # fmt: skip
+        order = forward.extra["added_order"]
+        n_required = len(constraints.required) if constraints is not None else 0
+        sizes = range(max(1, n_required), k + 1)
+        # each size's search shows its own bar here; sent away, one bar counts the sizes
+        jobs = [(strategy, scorer, j, pool, constraints, seed) for j in sizes]
+        found = run_jobs(_best_of_size, jobs, executor=executor if remote else "local")
+        bar = tqdm(found, total=len(jobs), desc="nested", disable=not (runtime.bars() and remote))
+        return [_step(scorer, order[:j], *best) for j, best in zip(sizes, bar)]
 
 
 def runs_remotely(scorer: Scorer, executor: str) -> bool:
@@ -84,14 +86,12 @@ def runs_remotely(scorer: Scorer, executor: str) -> bool:
     return not is_local(executor) and isinstance(scorer, ModelScorer)
 
 
-def _best_of_size(strategy, scorer: Scorer, j: int, pool, constraints, seed: int,
-                  progress: bool) -> tuple[list[str] | None, str | None, int]:  # fmt: skip
+def _best_of_size(strategy, scorer: Scorer, j: int, pool, constraints,
+                  seed: int) -> tuple[list[str] | None, str | None, int]:  # fmt: skip
     """The strategy's placement of ``j`` sensors, or why there is none, and the evaluations
     its search made (a module-level function: executors pickle it)."""
     try:
-        best = strategy.select(
-            scorer, j, pool=pool, constraints=constraints, seed=seed, progress=progress
-        )
+        best = strategy.select(scorer, j, pool=pool, constraints=constraints, seed=seed)
     except InputError as exc:  # e.g. a group minimum no placement of j sensors meets
         return None, str(exc), 0
     return list(best.sites), None, int(best.cost.get("evaluations", 0))

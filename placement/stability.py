@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 from tqdm.auto import tqdm
 
+from placement import runtime
 from placement.compute import resolve_device
 from placement.core import registry
 from placement.core.errors import InputError
@@ -124,7 +125,7 @@ def selection_stability(
     pool: Sequence[str] | None = None,
     constraints: Any = None,
     cache_dir: Any = None,
-    progress: bool = False,
+    progress: bool | None = None,
     device: str = "auto",
     executor: str = "local",
 ) -> StabilityResult:
@@ -144,9 +145,11 @@ def selection_stability(
     threshold : float
         Selection frequency that makes a site *core*.
     seed : int
-    surrogate, size, any_subset, surrogate_params, train_config, cache_dir, progress, device
+    surrogate, size, any_subset, surrogate_params, train_config, cache_dir, device
         How each resample's surrogate is trained (see :func:`surrogates.training.train_surrogate`)
         and where it scores.
+    progress : bool, optional
+        A bar over the resamples (default: the setting in force, :mod:`placement.runtime`).
     executor : str
         Where the resamples run (:mod:`placement.executors`: ``local``, ``dask://HOST:PORT``,
         ``submitit:FOLDER``); each is one job, and the answer is the same wherever they run.
@@ -173,7 +176,7 @@ def selection_stability(
     }  # fmt: skip
     jobs = [(b, k, strategy, train, val, options) for b in range(resamples)]
     found = run_jobs(_one_resample, jobs, executor=executor)
-    chosen = list(tqdm(found, total=resamples, desc="stability", disable=not progress,
+    chosen = list(tqdm(found, total=resamples, desc="stability", disable=not runtime.bars(progress),
                        leave=False))  # fmt: skip
     names = val.pool.names if pool is None else tuple(pool)
     config = {

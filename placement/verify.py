@@ -29,6 +29,7 @@ from typing import Any
 
 from tqdm.auto import tqdm
 
+from placement import runtime
 from placement.conventions import CONVENTIONS
 from placement.core.candidates import Candidate
 from placement.core.constraints import Constraints
@@ -57,7 +58,6 @@ def successive_halving(
     *,
     eta: float = 2.0,
     min_keep: int = 2,
-    progress: bool = False,
 ) -> tuple[list[Candidate], list[dict[str, Any]]]:
     """Score the survivors at each rung and keep the best ``ceil(n / eta)`` (>= ``min_keep``).
 
@@ -72,7 +72,7 @@ def successive_halving(
         raise InputError(f"eta must be > 1 (the fraction kept is 1/eta); got {eta}")
     alive = list(dict.fromkeys(candidates))  # distinct, order kept
     history = []
-    for i, rung in enumerate(tqdm(rungs, desc="verify", disable=not progress, leave=False)):
+    for i, rung in enumerate(tqdm(rungs, desc="verify", disable=not runtime.bars(), leave=False)):
         scores = rung.scorer.score(alive)
         obj = rung.scorer.objective
         order = sorted(range(len(alive)), key=lambda j: scores[j][obj])
@@ -201,7 +201,7 @@ def verify(
     config: VerifyConfig | None = None,
     *,
     constraints: Constraints | None = None,
-    progress: bool = False,
+    progress: bool | None = None,
 ) -> dict[str, Any]:
     """Promote a search's best placements through rising fidelities and compare the winner
     with references on held-out test windows.
@@ -220,7 +220,8 @@ def verify(
     config : VerifyConfig, optional
     constraints : Constraints, optional
         The search's constraints (top-up candidates keep them).
-    progress : bool
+    progress : bool, optional
+        Progress bars (default: the setting in force, :mod:`placement.runtime`).
 
     Returns
     -------
@@ -236,13 +237,13 @@ def verify(
     cands = candidates_from_selection(selection, cheap, config.n, constraints)
     rungs = _rungs(setup, config, test)
     retrain = rungs[-1].scorer
-    survivors, history = successive_halving(
-        cands, rungs, eta=config.eta, min_keep=2, progress=progress
-    )
+    with runtime.settings(progress=progress):
+        survivors, history = successive_halving(cands, rungs, eta=config.eta, min_keep=2)
     winner, runner_up = survivors[0], survivors[1] if len(survivors) > 1 else None
     final, skipped = _final_placements(pool, winner, runner_up, config.references)
     unique = list(dict.fromkeys(final.values()))
-    errors = dict(zip(unique, retrain.per_window(unique, test, seeds, progress=progress)))
+    with runtime.settings(progress=progress):
+        errors = dict(zip(unique, retrain.per_window(unique, test, seeds)))
     seqs = test.sequences
     placements, comparisons = _compare(final, errors, seqs)
     return {

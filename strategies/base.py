@@ -18,6 +18,7 @@ import numpy as np
 from sklearn.base import BaseEstimator
 from tqdm.auto import tqdm
 
+from placement import runtime
 from placement.core.candidates import Candidate
 from placement.core.constraints import Constraints
 from placement.core.errors import IncompatibleError, InputError
@@ -77,7 +78,6 @@ class SearchContext:
         constraints: Constraints,
         budget: Budget,
         seed: int,
-        progress: bool = False,
         reserve: int = 1,
     ):
         self.scorer = scorer
@@ -90,7 +90,8 @@ class SearchContext:
         self.trace: list[dict] = []
         self.start_cost = scorer.cost.copy()
         self.start_time = time.perf_counter()
-        self.progress = progress
+        #: whether the search shows bars (the setting in force, :mod:`placement.runtime`)
+        self.progress = runtime.bars()
         #: evaluations kept back for scoring the returned placement
         self.reserve = reserve
         self._bar: tqdm | None = None
@@ -256,7 +257,7 @@ class Strategy(BaseEstimator, ABC):
         constraints: Constraints | None = None,
         budget: Budget | None = None,
         seed: int = 0,
-        progress: bool = False,
+        progress: bool | None = None,
     ) -> Selection:
         """Choose ``k`` sites from ``pool``.
 
@@ -273,8 +274,9 @@ class Strategy(BaseEstimator, ABC):
             strategy ``returns_evaluated``).
         seed : int
             A non-negative integer.
-        progress : bool
-            Show a tqdm bar of scorer evaluations (or of the strategy's own work).
+        progress : bool, optional
+            Show a tqdm bar of scorer evaluations (or of the strategy's own work); default:
+            the setting in force (:mod:`placement.runtime`).
 
         Returns
         -------
@@ -294,11 +296,12 @@ class Strategy(BaseEstimator, ABC):
         inner = constraints_for_pool(constraints, scorer.pool, pool)
         inner.check_feasible(scorer.pool, k)
         reserve = 0 if self.returns_evaluated else 1
-        ctx = SearchContext(scorer, k, pool, inner, budget, seed, progress, reserve=reserve)
-        try:
-            result = self._checked_search(ctx)
-        finally:
-            ctx.close()
+        with runtime.settings(progress=progress):
+            ctx = SearchContext(scorer, k, pool, inner, budget, seed, reserve=reserve)
+            try:
+                result = self._checked_search(ctx)
+            finally:
+                ctx.close()
         return self._selection(ctx, result, constraints)
 
     def _checked_search(self, ctx: SearchContext) -> SearchResult:

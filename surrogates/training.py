@@ -18,6 +18,7 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
+from placement import runtime
 from placement.body.sensor_profiles import check_sensor_spec, sensor_models
 from placement.compute import (
     autocast,
@@ -233,7 +234,7 @@ def fit(
     val: Windows,
     config: TrainConfig = TrainConfig(),
     *,
-    progress: bool = True,
+    progress: bool | None = None,
     checkpoint: str | Path | None = None,
     callbacks: Sequence[Callable[[int, dict[str, float]], None]] = (),
 ) -> dict[str, Any]:
@@ -245,8 +246,8 @@ def fit(
     train, val : Windows
         Training and validation windows over the model's pool.
     config : TrainConfig
-    progress : bool
-        Show a tqdm bar.
+    progress : bool, optional
+        Show a tqdm bar (default: the setting in force, :mod:`placement.runtime`).
     checkpoint : path, optional
         Saved after every epoch (model, optimiser, random states, history) and resumed from
         when it exists, so an interrupted training continues where it stopped and ends with
@@ -266,11 +267,15 @@ def fit(
     # caller's random state is the same afterwards, and the result depends on the seed alone
     dev = resolve_device(config.device)
     rng_devices = [dev.index or 0] if dev.type == "cuda" else []
-    with torch.random.fork_rng(devices=rng_devices), torch_threads(config.threads):
-        return _fit(model.to(dev), train, val, config, progress, checkpoint, callbacks, dev)
+    with (
+        torch.random.fork_rng(devices=rng_devices),
+        torch_threads(config.threads),
+        runtime.settings(progress=progress),
+    ):
+        return _fit(model.to(dev), train, val, config, checkpoint, callbacks, dev)
 
 
-def _fit(model, train, val, config, progress, checkpoint, callbacks, dev) -> dict[str, Any]:
+def _fit(model, train, val, config, checkpoint, callbacks, dev) -> dict[str, Any]:
     torch.manual_seed(config.seed)
     # data order and site masks come from a CPU generator, so they are the same on any device
     gen = torch.Generator().manual_seed(config.seed)
@@ -289,7 +294,7 @@ def _fit(model, train, val, config, progress, checkpoint, callbacks, dev) -> dic
     saved = _read_checkpoint(checkpoint) if checkpoint is not None else None
     if saved is not None:
         state.update(_restore_checkpoint(saved, model, opt, gen, scaler, dev))
-        if progress:
+        if runtime.bars():
             tqdm.write(
                 f"resuming {model.arch} training after epoch {state['epoch'] + 1} of "
                 f"{config.epochs} from {checkpoint}"
@@ -299,7 +304,7 @@ def _fit(model, train, val, config, progress, checkpoint, callbacks, dev) -> dic
     models = sensor_models(config.sensors, train.pool.names) if config.sensors else None
     val_data = None if val.lazy else (val.flat.to(dev), val.y.to(dev))
     epochs = range(state["epoch"] + 1, config.epochs)
-    bar = tqdm(epochs, desc=f"train {model.arch}", disable=not progress, leave=False)
+    bar = tqdm(epochs, desc=f"train {model.arch}", disable=not runtime.bars(), leave=False)
     for epoch in bar:
         if state["stale"] >= config.patience:
             break
@@ -471,7 +476,6 @@ def train_cached(
     config: TrainConfig = TrainConfig(),
     *,
     cache_dir: str | Path | None = None,
-    progress: bool = True,
 ) -> tuple[PoseSurrogate, dict[str, Any]]:
     """Load the model from the cache if this exact training was done before, else fit it
     and store it.  ``cache_dir=""`` disables caching; ``None`` uses the default cache.
@@ -482,7 +486,7 @@ def train_cached(
     """
     root = resolve_cache_dir(cache_dir)
     if root is None:
-        info = fit(model, train, val, config, progress=progress)
+        info = fit(model, train, val, config)
         return model, {**info, "cached": False, "key": None}
     key = cache_key(model, train, val, config)
     path = root / "surrogates" / f"{model.arch}-{key}.pt"
@@ -490,7 +494,7 @@ def train_cached(
     # one training per entry: a run, thread or machine sharing the folder that finds the lock
     # held waits and then loads what the holder stored; the lock is the operating system's
     # (flock), so a holder that dies releases it and the next one takes over
-    with entry_lock(path, progress):
+    with entry_lock(path):
         loaded = load_checkpoint(path, device=config.device) if path.exists() else None
         if loaded is not None:
             model, extra = loaded
@@ -501,7 +505,6 @@ def train_cached(
             train,
             val,
             config,
-            progress=progress,
             checkpoint=path.with_name(path.stem + ".partial.pt"),
         )
         atomic_write(path, lambda tmp: model.save(tmp, info=_plain(info)))
@@ -509,7 +512,7 @@ def train_cached(
 
 
 @contextlib.contextmanager
-def entry_lock(path: Path, progress: bool = True):
+def entry_lock(path: Path):
     """Hold the lock of the cache entry ``path`` (``path.lock``, :mod:`filelock`), saying so
     when another holder makes this one wait."""
     from filelock import FileLock, Timeout
@@ -518,7 +521,7 @@ def entry_lock(path: Path, progress: bool = True):
     try:
         lock.acquire(timeout=0)
     except Timeout:
-        if progress:
+        if runtime.bars():
             print(f"waiting for another run that is training {path.name} (lock {lock.lock_file})",
                   file=sys.stderr)  # fmt: skip
         lock.acquire()
@@ -539,14 +542,15 @@ def train_surrogate(
     train: Mapping[str, Any] | None = None,
     seed: int = 0,
     cache_dir: str | Path | None = None,
-    progress: bool = True,
+    progress: bool | None = None,
     device: str = "auto",
 ) -> tuple[PoseSurrogate, dict[str, Any]]:
     """Build a registered surrogate over ``train``'s pool and train it (or load it cached).
 
     The one recipe the API, the scorers and the benchmark harness share.  ``train`` holds
     :class:`TrainConfig` fields; ``seed`` seeds initialisation and, unless ``train`` sets
-    its own, training; ``device`` is where it trains unless ``train`` names one.
+    its own, training; ``device`` is where it trains unless ``train`` names one; ``progress``
+    shows the training's bar (default: the setting in force, :mod:`placement.runtime`).
     """
     model = build_surrogate(
         arch,
@@ -557,9 +561,8 @@ def train_surrogate(
         **dict(surrogate_params or {}),
     )
     config = TrainConfig.from_dict(train, seed=seed, any_subset=any_subset, device=device)
-    return train_cached(
-        model, train_windows, val_windows, config, cache_dir=cache_dir, progress=progress
-    )
+    with runtime.settings(progress=progress):
+        return train_cached(model, train_windows, val_windows, config, cache_dir=cache_dir)
 
 
 def _plain(obj):

@@ -266,3 +266,23 @@ def test_the_docs_and_the_code_are_spelled_right(capsys):
              "surrogates", "benchmarks", "experiments"]  # fmt: skip
     found = codespell.main("--toml", str(ROOT / "pyproject.toml"), *(str(ROOT / p) for p in paths))
     assert found == 0, capsys.readouterr().out
+
+
+def test_the_outputs_a_page_shows_come_from_the_runs_it_describes():
+    """Every marked output block is what ``docs/outputs.py`` writes from the stored transcript
+    of its run (``docs/figures/outputs/NAME.txt``, the command on its first line), so no
+    page shows output typed by hand or left from an older run."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("outputs", ROOT / "docs" / "outputs.py")
+    outputs = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(outputs)
+    marked = 0
+    for page in outputs.pages():
+        text = page.read_text()
+        marked += len(outputs.MARKER.findall(text))
+        assert outputs.filled(page) == text, f"{page.name}: run `python docs/outputs.py --fill`"
+    for name, command in outputs.RUNS.items():
+        first = (outputs.TRANSCRIPTS / f"{name}.txt").read_text().splitlines()[0]
+        assert first == f"$ {command}", f"{name}: rerun `python docs/outputs.py --run {name}`"
+    assert marked >= 6

@@ -85,7 +85,7 @@ def test_amass_reading_conventions(amass_root):
 
 
 def test_amass_dataset_on_smpl_bodies(amass_root, smpl_file, tmp_path):
-    ds = amass_dataset(amass_root, body=smpl_file, cache_dir=tmp_path, progress=False)
+    ds = amass_dataset(amass_root, body=smpl_file, cache_dir=tmp_path)
     names = sorted(r.activity for r in ds.recordings)
     assert names == ["02_01_poses", "kick_poses", "walk_poses"]  # the 10-frame one dropped
     assert {r.source for r in ds.recordings} == {"ACCAD", "CMU"}
@@ -99,15 +99,15 @@ def test_amass_dataset_on_smpl_bodies(amass_root, smpl_file, tmp_path):
     assert acc[:, 4].max() > 1.0 and acc[:, 5].max() < acc[:, 4].max()
     cached = sorted(p for p in (tmp_path / "amass").iterdir() if p.is_dir())
     assert len(cached) == 3
-    again = amass_dataset(amass_root, body=smpl_file, cache_dir=tmp_path, progress=False)
+    again = amass_dataset(amass_root, body=smpl_file, cache_dir=tmp_path)
     for a, b in zip(ds.recordings, again.recordings):
         np.testing.assert_array_equal(a.imu.acceleration, b.imu.acceleration)
-    only = amass_dataset(amass_root, body=smpl_file, datasets=["CMU"], cache_dir="", progress=False)
+    only = amass_dataset(amass_root, body=smpl_file, datasets=["CMU"], cache_dir="")
     assert {r.source for r in only.recordings} == {"CMU"}
 
 
 def test_amass_on_the_builtin_skeleton_and_errors(amass_root, tmp_path):
-    ds = amass_dataset(amass_root, cache_dir="", progress=False)
+    ds = amass_dataset(amass_root, cache_dir="")
     assert len(ds) == 3
     with pytest.raises(FileNotFoundError, match="does not exist"):
         amass_dataset(tmp_path / "missing")
@@ -264,12 +264,10 @@ def test_surrogate_trained_on_synthetic_evaluates_on_real_imus(dip_root):
 
 
 def test_memory_mapped_and_parallel_synthesis_equal_in_memory(amass_root, smpl_file, tmp_path):
-    plain = amass_dataset(amass_root, body=smpl_file, cache_dir="", progress=False)
-    par = amass_dataset(amass_root, body=smpl_file, cache_dir=tmp_path, n_jobs=2, progress=False)
-    mapped = amass_dataset(amass_root, body=smpl_file, cache_dir=tmp_path, progress=False)
-    loaded = amass_dataset(
-        amass_root, body=smpl_file, cache_dir=tmp_path, mmap=False, progress=False
-    )
+    plain = amass_dataset(amass_root, body=smpl_file, cache_dir="")
+    par = amass_dataset(amass_root, body=smpl_file, cache_dir=tmp_path, n_jobs=2)
+    mapped = amass_dataset(amass_root, body=smpl_file, cache_dir=tmp_path)
+    loaded = amass_dataset(amass_root, body=smpl_file, cache_dir=tmp_path, mmap=False)
     assert isinstance(mapped.recordings[0].imu.acceleration, np.memmap)
     assert not isinstance(loaded.recordings[0].imu.acceleration, np.memmap)
     for a, b, c, d in zip(plain.recordings, par.recordings, mapped.recordings, loaded.recordings):
@@ -283,31 +281,29 @@ def test_memory_mapped_and_parallel_synthesis_equal_in_memory(amass_root, smpl_f
     wc, wd = mapped.windows(32, 16), loaded.windows(32, 16)
     assert torch.equal(wc.x, wd.x) and torch.equal(wc.y, wd.y)
     with pytest.raises(InputError, match="n_jobs"):
-        amass_dataset(amass_root, n_jobs=0, cache_dir="", progress=False)
+        amass_dataset(amass_root, n_jobs=0, cache_dir="")
 
 
 def test_a_damaged_cache_entry_is_rebuilt(amass_root, smpl_file, tmp_path):
-    first = amass_dataset(
-        amass_root, body=smpl_file, cache_dir=tmp_path, mmap=False, progress=False
-    )
+    first = amass_dataset(amass_root, body=smpl_file, cache_dir=tmp_path, mmap=False)
     entry = next(p for p in (tmp_path / "amass").iterdir() if p.is_dir())
     # damaged in place (a map of this file would fault; the library itself only ever writes
     # new files and renames them, so maps it handed out stay valid)
     (entry / "acc.npy").write_bytes(b"not an array")
     with pytest.warns(UserWarning, match="corrupt"):
-        again = amass_dataset(amass_root, body=smpl_file, cache_dir=tmp_path, progress=False)
+        again = amass_dataset(amass_root, body=smpl_file, cache_dir=tmp_path)
     for a, b in zip(first.recordings, again.recordings):
         np.testing.assert_array_equal(a.imu.acceleration, b.imu.acceleration)
 
 
 def test_amass_takes_named_pools_vertices_and_surface(amass_root, smpl_file):
-    ds = amass_dataset(amass_root, body=smpl_file, pool="vertices:30", cache_dir="", progress=False)
+    ds = amass_dataset(amass_root, body=smpl_file, pool="vertices:30", cache_dir="")
     assert len(ds.pool) == 30 and all(":v" in n for n in ds.pool.names)
     walk = next(r for r in ds.recordings if r.activity == "walk_poses")
     assert walk.imu.acceleration.shape[1] == 30 and np.isfinite(walk.imu.acceleration).all()
-    skel = amass_dataset(amass_root, pool="surface:40", cache_dir="", progress=False)
+    skel = amass_dataset(amass_root, pool="surface:40", cache_dir="")
     assert len(skel.pool) == 40 and all(n.count(":") == 2 for n in skel.pool.names)
     with pytest.raises(InputError, match="SMPL model"):
-        amass_dataset(amass_root, pool="vertices:30", cache_dir="", progress=False)
+        amass_dataset(amass_root, pool="vertices:30", cache_dir="")
     with pytest.raises(InputError, match="surface sites"):  # the mesh has no capsules
-        amass_dataset(amass_root, body=smpl_file, pool="surface:40", cache_dir="", progress=False)
+        amass_dataset(amass_root, body=smpl_file, pool="surface:40", cache_dir="")

@@ -214,10 +214,14 @@ def test_split_fractions_are_exposed_and_named_in_the_error():
 
 
 def test_resumed_training_and_synthesis_say_what_they_do(windows, tmp_path, capsys):
+    from placement import runtime
     from placement.data.synthetic import synthetic_dataset
 
-    synthetic_dataset(2, 1, 1.0, ["walk"], progress=True)
+    with runtime.settings(progress=True):
+        synthetic_dataset(2, 1, 1.0, ["walk"])
     assert "synthesise" in capsys.readouterr().err
+    synthetic_dataset(2, 1, 1.0, ["walk"])  # outside it, the library's default: no bars
+    assert "synthesise" not in capsys.readouterr().err
 
     class Stop(Exception):
         pass

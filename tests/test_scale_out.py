@@ -97,7 +97,7 @@ def test_a_lock_whose_holder_was_killed_is_taken_over(tmp_path):
         FileLock(f"{entry}.lock").acquire(timeout=0)
     os.kill(holder.pid, signal.SIGKILL)
     holder.wait()
-    with entry_lock(entry, progress=False):  # taken over at once, no wait
+    with entry_lock(entry):  # taken over at once, no wait
         pass
     # and a real training into that cache folder goes through
     wb = prepare({"params": {"n_subjects": 3, "trials": 1, "duration": 2.0,

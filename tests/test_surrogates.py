@@ -108,7 +108,6 @@ def test_training_cache_skips_the_second_training(transformer_workbench, tmp_pat
             wb.val,
             cfg,
             cache_dir=tmp_path,
-            progress=False,
         )  # fmt: skip
         for _ in range(2)
     )

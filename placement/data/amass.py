@@ -27,6 +27,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 from tqdm.auto import tqdm
 
+from placement import runtime
 from placement.body.base import BodyModel
 from placement.body.imu import IMU, synthesize
 from placement.body.motion import Motion
@@ -306,7 +307,6 @@ def amass_dataset(
     vertices: str = "max_weight",
     max_files: int | None = None,
     cache_dir: str | Path | None = None,
-    progress: bool = True,
     n_jobs: int = 1,
     mmap: bool = True,
 ) -> PoseDataset:
@@ -335,8 +335,6 @@ def amass_dataset(
     cache_dir : path, optional
         Where synthesised IMUs are cached (``$IMUOPT_CACHE/amass``, one folder of ``.npy``
         files per sequence); ``""`` disables it.
-    progress : bool
-        A bar over the sequences synthesised.
     n_jobs : int
         Worker processes synthesising sequences side by side (``-1``: one per core).  With
         the cache on, workers write their results there and send nothing large back.
@@ -364,7 +362,8 @@ def amass_dataset(
     # workers load the model file themselves, once each, rather than receive it per sequence
     model = model_ref if arrays is not None and n_jobs != 1 else arrays
     args = [(files[i], model, fixed_body, vertices, pool, smoothing, entries[i]) for i in todo]
-    bar = tqdm(total=len(files), initial=len(files) - len(todo), desc="AMASS", disable=not progress)
+    bar = tqdm(total=len(files), initial=len(files) - len(todo), desc="AMASS",
+               disable=not runtime.bars())  # fmt: skip
     for i, out in zip(todo, _synthesise_all(args, n_jobs)):
         bar.update(1)
         results[i] = _synthesised(out, entries[i], pool, mmap)

@@ -46,7 +46,6 @@ def arrays_dataset(
     pool: SitePool | str = SMPL_SITES,
     smoothing: int = 1,
     lowpass_hz: Lowpass = "auto",
-    progress: bool = False,
 ) -> PoseDataset:
     """The dataset an ``.npz`` of arrays holds (the module's table); ``pool``, ``smoothing``
     and ``lowpass_hz`` (as :func:`placement.data.bvh.bvh_dataset`'s, per sequence) apply to a
@@ -79,13 +78,13 @@ def arrays_dataset(
                 joints=arrays["joints"].tolist() if "joints" in arrays else None,
                 name=path.stem,
             )  # fmt: skip
-        return _motion_only(arrays, labels, fps, pool, smoothing, lowpass_hz, progress,
+        return _motion_only(arrays, labels, fps, pool, smoothing, lowpass_hz,
                             path.stem)  # fmt: skip
     except InputError as exc:
         raise InputError(f"{path}: {exc}") from None
 
 
-def _motion_only(arrays, labels, fps, pool, smoothing, lowpass_hz, progress, name) -> PoseDataset:
+def _motion_only(arrays, labels, fps, pool, smoothing, lowpass_hz, name) -> PoseDataset:
     """Poses (and root translation) only: IMUs synthesised on the built-in skeleton."""
     poses = np.asarray(arrays["poses"], dtype=np.float32)
     if poses.ndim != 5 or poses.shape[2:] != (24, 3, 3):
@@ -106,7 +105,6 @@ def _motion_only(arrays, labels, fps, pool, smoothing, lowpass_hz, progress, nam
     body = Skeleton()
     motions = [captured(m, lowpass_hz, body, f"sequence {i}").resample(TARGET_FPS)
                for i, m in enumerate(motions)]  # fmt: skip
-    dataset = from_motions(motions, body, pool_from_spec(pool), smoothing=smoothing, name=name,
-                           progress=progress)  # fmt: skip
+    dataset = from_motions(motions, body, pool_from_spec(pool), smoothing=smoothing, name=name)
     dataset.notes = capture_notes(motions)
     return dataset

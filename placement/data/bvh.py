@@ -173,7 +173,6 @@ def bvh_dataset(
     pool: SitePool | str = SMPL_SITES,
     smoothing: int = 1,
     lowpass_hz: Lowpass = "auto",
-    progress: bool = False,
 ) -> PoseDataset:
     """BVH motion capture retargeted onto the built-in skeleton, with IMUs synthesised.
 
@@ -198,7 +197,6 @@ def bvh_dataset(
         ``"auto"`` (default) filters at 10 Hz only a file whose motion is noise for its frame
         rate, a number always filters at that cutoff, ``"none"`` or ``None`` never
         (docs/howto/bvh.md).
-    progress : bool
 
     Returns
     -------
@@ -218,7 +216,7 @@ def bvh_dataset(
         motion, body = motion_of(src, match, units, subject, f.stem, "bvh", lowpass_hz)
         motions.append(motion)
         bodies.setdefault(subject, body)
-    return synthesised(motions, bodies, pool, smoothing, "bvh", progress, held)
+    return synthesised(motions, bodies, pool, smoothing, "bvh", held)
 
 
 def describe_matches(

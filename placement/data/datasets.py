@@ -20,6 +20,7 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
+from placement import runtime
 from placement.body.imu import FEATURES_PER_SITE, IMU, imu_features, synthesize
 from placement.body.motion import TARGET_FPS, Motion
 from placement.body.rotations import check_rotation_matrices
@@ -358,16 +359,15 @@ def from_motions(
     *,
     smoothing: int = 1,
     name: str = "motions",
-    progress: bool = False,
 ) -> PoseDataset:
     """Synthesise IMUs for ``motions`` and wrap them as a dataset.
 
-    ``bodies`` is one body model for all, or a dict subject -> body model.  ``progress``
-    shows a bar over the motions.
+    ``bodies`` is one body model for all, or a dict subject -> body model.  A bar over the
+    motions shows where progress bars are on (:mod:`placement.runtime`).
     """
     motions = list(motions)
     recs = []
-    for m in tqdm(motions, desc=f"synthesise {name}", disable=not progress, leave=False):
+    for m in tqdm(motions, desc=f"synthesise {name}", disable=not runtime.bars(), leave=False):
         body = bodies[m.subject] if isinstance(bodies, dict) else bodies
         imu = synthesize(m, body, pool, smoothing=smoothing)
         recs.append(Recording(imu, m.resample(imu.fps).rotations, m.subject, m.activity, m.source))

@@ -174,7 +174,6 @@ def mvnx_dataset(
     pool: SitePool | str = SMPL_SITES,
     smoothing: int = 1,
     lowpass_hz: Lowpass = "auto",
-    progress: bool = False,
 ) -> PoseDataset:
     """MVNX captures as a dataset (see the module's text).
 
@@ -184,7 +183,7 @@ def mvnx_dataset(
         An ``.mvnx`` file, a folder (searched recursively) or a glob.
     readings : {"synthesised", "sensors"}
         IMUs synthesised on the built-in skeleton at ``pool``, or the suit's own readings.
-    subjects, pool, smoothing, lowpass_hz, progress
+    subjects, pool, smoothing, lowpass_hz
         As :func:`placement.data.bvh.bvh_dataset`'s; ``pool`` and ``lowpass_hz`` act on
         synthesised readings only (the suit's own readings keep the file's poses).
     """
@@ -212,7 +211,7 @@ def mvnx_dataset(
         recs.append(Recording(IMU(imu.orientation[:t], imu.acceleration[:t], imu.sites, 60.0),
                               motion.rotations[:t], subject, f.stem, "mvnx"))  # fmt: skip
     if readings == "synthesised":
-        return synthesised(motions, bodies, pool, smoothing, "mvnx", progress, held)
+        return synthesised(motions, bodies, pool, smoothing, "mvnx", held)
     dataset = PoseDataset(recs, site_pool, "mvnx")
     dataset.notes = [f"held (no matching segment): {j} in {', '.join(w)}" for j, w in held.items()]
     return dataset

@@ -273,13 +273,11 @@ def motion_of(src: Skeletal, match: dict[int, int], units: str | None, subject: 
 
 
 def synthesised(motions: list[Motion], bodies: dict[str, Skeleton], pool: SitePool | str,
-                smoothing: int, name: str, progress: bool,
-                held: dict[str, list[str]]) -> PoseDataset:  # fmt: skip
+                smoothing: int, name: str, held: dict[str, list[str]]) -> PoseDataset:  # fmt: skip
     """IMUs synthesised for retargeted motions, each subject on its skeleton (``bodies``:
     subject -> the built-in skeleton at the subject's height and proportions); ``held``
     (joints -> files) and what the low-pass did become the dataset's notes."""
-    dataset = from_motions(motions, bodies, pool_from_spec(pool), smoothing=smoothing,
-                           name=name, progress=progress)  # fmt: skip
+    dataset = from_motions(motions, bodies, pool_from_spec(pool), smoothing=smoothing, name=name)
     dataset.notes = [f"held (no matching joint): {joints} in {', '.join(where)}"
                      for joints, where in held.items()]  # fmt: skip
     dataset.notes += capture_notes(motions)

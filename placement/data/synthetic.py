@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 from tqdm.auto import tqdm
 
+from placement import runtime
 from placement.body.pools import pool_from_spec
 from placement.body.skeleton import Skeleton
 from placement.core.errors import InputError
@@ -39,7 +40,6 @@ def synthetic_dataset(
     noise_deg: float = 4.0,
     pool: SitePool | str = SMPL_SITES,
     mirror: bool = False,
-    progress: bool = False,
     cache_dir: str | Path | None = "",
 ) -> PoseDataset:
     """Generate subjects performing activities, and synthesise their IMUs.
@@ -70,8 +70,6 @@ def synthetic_dataset(
     mirror : bool
         Also add every motion mirrored left/right (:meth:`placement.body.motion.Motion.mirrored`),
         as the same subject, so a split never separates a motion from its mirror image.
-    progress : bool
-        Show bars over motion generation and IMU synthesis.
     cache_dir : path, optional
         Keep the dataset under ``CACHE/datasets/synthetic/`` and read it from there next
         time, keyed by these parameters and the generating code
@@ -94,10 +92,8 @@ def synthetic_dataset(
 
     def make() -> PoseDataset:
         motions, bodies = _motions(n_subjects, trials, duration, activities, seed, noise_deg,
-                                   mirror, progress)  # fmt: skip
-        return from_motions(
-            motions, bodies, pool, smoothing=smoothing, name="synthetic", progress=progress
-        )
+                                   mirror)  # fmt: skip
+        return from_motions(motions, bodies, pool, smoothing=smoothing, name="synthetic")
 
     params = {"n_subjects": n_subjects, "trials": trials, "duration": duration,
               "activities": activities, "seed": seed, "smoothing": smoothing,
@@ -123,14 +119,16 @@ def activity_list(activities: Sequence[str] | str | None) -> list[str]:
     return activities
 
 
-def _motions(n_subjects, trials, duration, activities, seed, noise_deg, mirror, progress):
+def _motions(n_subjects, trials, duration, activities, seed, noise_deg, mirror):
     """The generated motions (mirrored too, with ``mirror``) and each subject's body."""
     rng = np.random.default_rng(seed)
     bodies = {f"s{i:02d}": Skeleton.random(rng) for i in range(n_subjects)}
     jobs = [(s, b, a) for s, b in bodies.items() for a in activities for _ in range(trials)]
     motions = [
         generate_motion(a, body, rng, duration=duration, subject=s, noise_deg=noise_deg)
-        for s, body, a in tqdm(jobs, desc="generate motion", disable=not progress, leave=False)
+        for s, body, a in tqdm(
+            jobs, desc="generate motion", disable=not runtime.bars(), leave=False
+        )
     ]
     if mirror:
         motions += [m.mirrored() for m in motions]

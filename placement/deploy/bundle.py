@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from placement import runtime
 from placement.core.errors import InputError
 from placement.core.io import atomic_write, atomic_write_text, content_hash
 from placement.core.sites import JOINT_NAMES, SitePool
@@ -313,7 +314,7 @@ def train_bundle(
     size: str | None = None,
     train: Mapping[str, Any] | None = None,
     causal: bool = False,
-    progress: bool = True,
+    progress: bool | None = None,
 ) -> Bundle:
     """Train, test and bundle the deployment model of a placement.
 
@@ -333,7 +334,8 @@ def train_bundle(
     causal : bool
         Train the architecture's causal form (a frame's pose from it and earlier frames:
         live use without waiting for future frames; docs/howto/deploy.md measures its cost).
-    progress : bool
+    progress : bool, optional
+        Progress bars (default: the setting in force, :mod:`placement.runtime`).
 
     Raises
     ------
@@ -352,8 +354,9 @@ def train_bundle(
         {**config.surrogate.train, **DEPLOY_TRAIN, **(train or {})},
         seed=seed, device=compute.device, precision=compute.precision,
     )  # fmt: skip
-    dataset = load_data(config.data, seed, progress, config.problem.synthesised_pool,
-                        cache_dir=compute.cache_dir)  # fmt: skip
+    with runtime.settings(progress=progress):
+        dataset = load_data(config.data, seed, config.problem.synthesised_pool,
+                            cache_dir=compute.cache_dir)  # fmt: skip
     missing = [s for s in sites if s not in dataset.pool.names]
     if missing or not sites:
         raise InputError(f"sites {missing or list(sites)} are not sites of {dataset.name}")
@@ -364,7 +367,7 @@ def train_bundle(
     placed = [w.with_sites(sites) for w in (train_w, val_w, test_w)]
     model = build_surrogate(arch, len(sites), seed=seed, size=size or config.surrogate.size,
                             causal=causal, **config.surrogate.network)  # fmt: skip
-    info = fit(model, placed[0], placed[1], tcfg, progress=progress)
+    info = fit(model, placed[0], placed[1], tcfg, progress=runtime.bars(progress))
     test = placed[2]
     summary = _test_summary(model, test, subjects["test"])
     return Bundle(

@@ -278,8 +278,6 @@ class RetrainScorer(Scorer):
         candidates: Sequence[Candidate],
         windows: Windows,
         seeds: Sequence[int],
-        *,
-        progress: bool = False,
     ) -> list[dict[str, np.ndarray]]:
         """Each candidate retrained once per seed and scored window by window.
 
@@ -290,7 +288,6 @@ class RetrainScorer(Scorer):
             Held-out windows over the scorer's pool (e.g. the test split).
         seeds : sequence of int
             Training seeds (initialisation and data order).
-        progress : bool
 
         Returns
         -------
@@ -314,8 +311,7 @@ class RetrainScorer(Scorer):
             [
                 (candidates[ci], replace(self.train_config, seed=seed), windows)
                 for ci, _, seed in jobs
-            ],
-            progress=progress,
+            ]
         )
         for (ci, si, seed), (_, errors) in zip(jobs, outs):
             results[ci, si] = errors
@@ -332,8 +328,6 @@ class RetrainScorer(Scorer):
     def _train_many(
         self,
         specs: Sequence[tuple[Candidate, TrainConfig, Windows | None]],
-        *,
-        progress: bool = False,
     ) -> Iterator[tuple[dict[str, float], dict[str, list[float]] | None]]:
         """Train one surrogate per (candidate, config, holdout): on the scorer's executor,
         in ``n_jobs`` local worker processes (threads split between them) or, for one job or
@@ -341,6 +335,7 @@ class RetrainScorer(Scorer):
         callers store it at once: a run stopped part way keeps the trainings that finished."""
         from tqdm.auto import tqdm
 
+        from placement import runtime
         from placement.executors import is_local, job_threads, run_jobs
 
         specs = _spread_over_gpus(specs)
@@ -372,7 +367,7 @@ class RetrainScorer(Scorer):
         elif parallel:
             outs = run_jobs(_train_and_score, args, n_jobs=n_jobs)
         else:
-            bar = tqdm(args, desc="retrain", disable=not progress, leave=False)
+            bar = tqdm(args, desc="retrain", disable=not runtime.bars(), leave=False)
             outs = (_train_and_score(*a) for a in bar)
         for metrics, errors, used in outs:
             self.threads_used.append(used)
