@@ -1,10 +1,13 @@
 """Validation windows every 64 frames (each frame scored once) against every 32 (each frame
 twice, the windows overlapping by half), on the main job's data and surrogate.
 
-    python -m experiments.val_stride [--cache-dir DIR] [--placements 20] [--retrain-epochs 12]
+    python -m experiments.val_stride [--data quick|main] [--placements 20] [--retrain-epochs 10]
 
-One process, one surrogate (the main job's) and two masked scorers on the same validation
-subjects, their windows every 32 and every 64 frames.  Prints:
+One process, one surrogate and two masked scorers on the same validation subjects, their
+windows every 32 and every 64 frames.  ``--data main`` is the main job's data and surrogate;
+``quick`` (the default) the fidelity benchmark's (:mod:`benchmarks.fidelity`: 6 subjects,
+6-second trials, the small network trained 8 epochs), where a retraining takes seconds, not
+minutes.  Prints:
 
 - forward selection (``screen="auto"``) with each: seconds, evaluations, the chosen six;
 - over ``--placements`` six-site placements (half from the search's trace, half random) the
@@ -22,7 +25,8 @@ import time
 import numpy as np
 from scipy import stats
 
-from benchmarks.fidelity import correlation_interval, spearman_difference
+from benchmarks.fidelity import DATA, correlation_interval, spearman_difference
+from benchmarks.setups import NET
 from placement.api import prepare
 from placement.core.candidates import Candidate
 from placement.scorers import MaskedScorer
@@ -35,9 +39,14 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--cache-dir", default=None)
     p.add_argument("--placements", type=int, default=20)
-    p.add_argument("--retrain-epochs", type=int, default=12)
+    p.add_argument("--retrain-epochs", type=int, default=10)
+    p.add_argument("--data", choices=("quick", "main"), default="quick")
     args = p.parse_args(argv)
-    wb = prepare(data={"val_stride": 32}, compute={"progress": False, "cache_dir": args.cache_dir})
+    quick = args.data == "quick"
+    data = {"val_stride": 32, **({"params": DATA} if quick else {})}
+    network = {"network": NET, "train": {"epochs": 8}} if quick else None
+    wb = prepare(data=data, surrogate=network,
+                 compute={"progress": False, "cache_dir": args.cache_dir})  # fmt: skip
     val_split = wb.dataset.subset(wb.config["split_subjects"]["val"])
     windows = {32: wb.scorer.windows, 64: val_split.windows(64, 64)}
     scorers = {s: MaskedScorer(wb.scorer.model, w) for s, w in windows.items()}
@@ -64,6 +73,7 @@ def main(argv: list[str] | None = None) -> int:
     metric = wb.scorer.objective
     masked = {s: [r[metric] for r in sc.score(seen)] for s, sc in scorers.items()}
     retrain = RetrainScorer(wb.train, windows[32], "transformer", cache_dir=args.cache_dir,
+                            surrogate_params=NET if quick else None,
                             train_config=TrainConfig(epochs=args.retrain_epochs))  # fmt: skip
     start = time.perf_counter()
     truth = [r[metric] for r in retrain.score(seen)]

@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import pytest
+import torch
 
 import placement.api as api
 from placement.cli import main
@@ -19,7 +20,11 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
-PAGES = sorted((DOCS / "howto").glob("*.md")) + [DOCS / "getting-started.md"]
+#: every user page and the README (a benchmark's generated report pages excepted)
+PAGES = [
+    *sorted(p for p in DOCS.rglob("*.md") if "results" not in p.parts),
+    DOCS.parent / "README.md",
+]
 #: the pages' placeholder paths, made to exist in the test's folder
 FOLDERS = (
     "~/data/AMASS",
@@ -74,6 +79,8 @@ def test_every_run_a_page_shows_is_valid_before_any_data(page, home, capsys, cou
                 del args[i : i + 2]
             if "--config" in args:  # a file the run before it wrote
                 continue
+            if "--device" in args and not torch.cuda.is_available():  # a GPU page's runs
+                args[args.index("--device") + 1] = "cpu"
             rc = main(["config", *args])
             err = capsys.readouterr().err
             assert rc == 0, f"{page.name}: imuopt {shlex.join(argv)}\n{err}"
