@@ -5,7 +5,8 @@
     python docs/outputs.py --fill           # fill the pages from the stored transcripts
 
 Each run's whole output (stdout and stderr, as a terminal shows them) is stored under
-``docs/figures/outputs/NAME.txt`` with its command on the first line.  A page shows part of a
+``docs/figures/outputs/NAME.txt`` with its command on the first line; the figures and run
+file of a run a page links (:data:`FIGURES`) go to ``docs/figures/FOLDER/``.  A page shows part of a
 transcript in a ``text`` block preceded by a marker::
 
     <!-- output: NAME; lines: chosen sites: | ... | core sites | placement * -->
@@ -24,6 +25,7 @@ import argparse
 import os
 import re
 import shlex
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -38,6 +40,10 @@ RUNS = {
     "--zones wrist,pocket,shoe --sensors watch --verify 4 --out gs-out",
     "bad-zone": "imuopt select --zones wrist,pocket,ankle_bracelet",
 }
+#: runs whose figures and run file a page shows: name -> folder under docs/figures/
+FIGURES = {"getting-started": "getting-started"}
+#: what a run writes -> the name the page links (the file names' common stem dropped)
+KEPT = ("-heatmap.png", "-importance.png", "-near-best.png", "-run.toml")
 MARKER = re.compile(
     r"<!-- output: (?P<name>[\w-]+); lines: (?P<lines>.*?) -->\n```text\n(?P<body>.*?)```", re.S
 )
@@ -53,14 +59,37 @@ def run(name: str, cache_dir: str | None) -> None:
             i = argv.index("--out") + 1
             argv[i] = str(Path(scratch) / argv[i])
         if argv[0] == "select":
-            argv += ["--quiet", "--cache-dir", cache_dir or str(Path(scratch) / "cache")]
+            argv.append("--quiet")
+        # the cache through the environment, so the run file it writes sets none
+        env = {**os.environ, "IMUOPT_CACHE": cache_dir or str(Path(scratch) / "cache")}
         code = "from placement.cli import main; raise SystemExit(main())"
-        done = subprocess.run([sys.executable, "-c", code, *argv], stdout=subprocess.PIPE,
-                              stderr=subprocess.STDOUT, text=True, cwd=scratch)  # fmt: skip
+        done = subprocess.run(
+            [sys.executable, "-c", code, *argv],
+            cwd=scratch,
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
         text = done.stdout.replace(scratch + os.sep, "")
+        if name in FIGURES and "--out" in argv:
+            keep(Path(argv[argv.index("--out") + 1]), DOCS / "figures" / FIGURES[name])
     TRANSCRIPTS.mkdir(parents=True, exist_ok=True)
     (TRANSCRIPTS / f"{name}.txt").write_text(f"$ {RUNS[name]}\n{text}")
     print(f"{name}: exit {done.returncode}, {len(text.splitlines())} lines")
+
+
+def keep(out: Path, folder: Path) -> None:
+    """The figures and run file a run wrote to ``out``, as ``folder/heatmap.png``, ..."""
+    folder.mkdir(parents=True, exist_ok=True)
+    for path in out.iterdir():
+        for suffix in KEPT:
+            if path.name.endswith(suffix):
+                shutil.copyfile(path, folder / suffix[1:])
+    run_file = folder / "run.toml"
+    if run_file.exists():  # the page's command shows bars: only the transcript's run is quiet
+        text = run_file.read_text().replace("\nprogress = false\n", "\nprogress = true\n")
+        run_file.write_text(text)
 
 
 def pick(transcript: str, items: str) -> str:
@@ -96,7 +125,9 @@ def filled(page: Path) -> str:
 
 
 def pages() -> list[Path]:
-    return sorted(p for p in DOCS.rglob("*.md") if "results" not in p.parts)
+    """The user pages (a benchmark's generated report pages excepted) and the README."""
+    return [*sorted(p for p in DOCS.rglob("*.md") if "results" not in p.parts),
+            DOCS.parent / "README.md"]  # fmt: skip
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -112,7 +143,7 @@ def main(argv: list[str] | None = None) -> int:
         text = filled(page)
         if text != page.read_text():
             page.write_text(text)
-            print(f"filled {page.relative_to(DOCS)}")
+            print(f"filled {page.relative_to(DOCS.parent)}")
     return 0
 
 

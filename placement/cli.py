@@ -149,7 +149,7 @@ def _print_selection(sel, config) -> None:
         from placement.verify import verification_table
 
         print()
-        print(verification_table(sel.verification))
+        print(verification_table(sel.verification, pool=sel.pool))
         if list(sel.verification["search_choice"]) != list(sel.sites):
             print(f"  (the search chose {', '.join(sel.verification['search_choice'])})")
     if sel.nested is not None:

@@ -37,6 +37,7 @@ from placement.core.errors import ConfigError, InputError
 from placement.core.metric_names import SUMMARY_METRICS, unit_symbol
 from placement.core.scoring import Scorer
 from placement.core.selection import Selection
+from placement.core.sites import site_list
 from placement.data.windows import Windows
 from placement.scorers.setup import ScorerSetup
 from placement.stats import PairedComparison, mean_interval, paired_difference
@@ -342,9 +343,12 @@ def _compare(final: dict[str, Candidate], errors, seqs):
     return placements, comparisons
 
 
-def verification_table(verification: dict[str, Any], metric: str | None = None) -> str:
-    """The verification as text: each placement's retrained test error with its interval,
-    then one line per comparison with the winner."""
+def verification_table(
+    verification: dict[str, Any], metric: str | None = None, pool: Sequence[str] | None = None
+) -> str:
+    """The verification as text: each placement's retrained test error with its interval
+    (a placement of the whole ``pool`` named as such), then one line per comparison with the
+    winner."""
     metric = metric or verification["objective"]
     unit = unit_symbol(metric)
     cfg, test = verification["config"], verification["test"]
@@ -357,7 +361,7 @@ def verification_table(verification: dict[str, Any], metric: str | None = None) 
         m = p["metrics"][metric]
         lines.append(
             f"  {label:<12} {m['mean']:8.2f} [{m['low']:.2f}, {m['high']:.2f}]  "
-            f"{', '.join(p['sites'])}"
+            f"{site_list(p['sites'], pool)}"
         )
     for label, comp in verification["comparisons"].items():
         c = PairedComparison.from_dict(comp[metric])

@@ -48,3 +48,12 @@ def test_duplicates_refused():
 def test_subset_keeps_pool_order():
     sub = SMPL_SITES.subset(["head", "pelvis"])
     assert sub.names == ("pelvis", "head") and sub.joints == (0, 15)
+
+
+def test_a_printed_site_list_names_the_whole_pool_and_cuts_long_lists():
+    from placement.core.sites import JOINT_NAMES, site_list
+
+    assert site_list(JOINT_NAMES, JOINT_NAMES) == "(all 24 sites of the pool)"
+    assert site_list(JOINT_NAMES[:3], JOINT_NAMES) == "pelvis, left_hip, right_hip"
+    cut = site_list(JOINT_NAMES[:20], JOINT_NAMES)
+    assert cut.endswith(", ... (8 more)") and cut.count(",") == 12

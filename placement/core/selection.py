@@ -10,6 +10,7 @@ from typing import Any
 
 from placement.core.io import atomic_write_text, json_default
 from placement.core.metric_names import SUMMARY_METRICS
+from placement.core.sites import site_list
 
 
 @dataclass
@@ -154,5 +155,5 @@ class Selection:
         lines = [head]
         for name, sites, score in rows:
             vals = " ".join(f"{score.get(m, float('nan')):>{width}.3f}" for m in metrics)
-            lines.append(f"{name:<12} {vals}  {', '.join(sites)}")
+            lines.append(f"{name:<12} {vals}  {site_list(sites, self.pool)}")
         return "\n".join(lines)

@@ -206,3 +206,15 @@ def preset(name: str) -> tuple[str, ...]:
 def joint_index(name_or_index: str | int) -> int:
     """SMPL joint index from a joint name or index, with a clear error for unknown names."""
     return SMPL_SITES.index(name_or_index)
+
+
+def site_list(sites: Sequence[str], pool: Sequence[str] | None = None, most: int = 12) -> str:
+    """Sites as a printed line: the whole of ``pool`` said as such (``all24``'s 24 names, or
+    a surface pool's hundred, say nothing the label does not), a longer list than ``most``
+    cut short with the count of the rest."""
+    sites = list(sites)
+    if pool is not None and len(sites) > most and set(sites) == set(pool):
+        return f"(all {len(sites)} sites of the pool)"
+    if len(sites) > most:
+        return ", ".join(sites[:most]) + f", ... ({len(sites) - most} more)"
+    return ", ".join(sites)
