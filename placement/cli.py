@@ -508,27 +508,21 @@ def _cmd_strategies(args: argparse.Namespace) -> int:
     return 0
 
 
-def _positive_int(text: str) -> int:
-    value = _int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be a positive integer; got {text}")
-    return value
+def _int_at_least(low: int, meaning: str):
+    """An argparse type: an integer of at least ``low``, refused as not ``meaning``."""
+
+    def parse(text: str) -> int:
+        value = _int(text)
+        if value < low:
+            raise argparse.ArgumentTypeError(f"must be {meaning}; got {text}")
+        return value
+
+    return parse
 
 
-def _at_least_two(text: str) -> int:
-    value = _int(text)
-    if value < 2:
-        raise argparse.ArgumentTypeError(
-            f"must be at least 2 (a winner and a runner-up); got {text}"
-        )
-    return value
-
-
-def _non_negative_int(text: str) -> int:
-    value = _int(text)
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be a non-negative integer; got {text}")
-    return value
+_positive_int = _int_at_least(1, "a positive integer")
+_at_least_two = _int_at_least(2, "at least 2 (a winner and a runner-up)")
+_non_negative_int = _int_at_least(0, "a non-negative integer")
 
 
 def _int(text: str) -> int:

@@ -491,8 +491,12 @@ def test_config_digest_ignores_later_fields_at_their_defaults():
     from dataclasses import replace
 
     quick = load_config("quick")
-    # the digest a config had before the sim-to-real fields existed (a finished run resumes)
-    assert quick.digest() == "ecb6be1e2858"
+    # validation windows every window length changed what a grid computes, so its digest
+    assert quick.digest() == "0ec8609f202f"
+    # with the earlier validation windows stated, the digest a config had before the
+    # sim-to-real fields existed (a finished run resumes)
+    earlier = [replace(e, data=replace(e.data, val_stride=e.data.stride)) for e in quick.datasets]
+    assert replace(quick, datasets=earlier).digest() == "ecb6be1e2858"
     real = replace(quick, datasets=[replace(quick.datasets[0], real_test="deepmimic")])
     assert real.digest() != quick.digest()
     # the grid built in Python from the run configuration's sections has the TOML's digest

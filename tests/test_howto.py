@@ -176,3 +176,14 @@ def test_the_own_arrays_walkthrough_runs(tmp_path, monkeypatch):
     assert len(sel.sites) == 4 and set(sel.sites) <= set(ns["sites"])
     assert sel.config["run"]["data"]["source"] == "arrays"
     assert "all24" in sel.references
+
+
+def test_the_api_pages_progress_example_runs():
+    """docs/api.md's block, with a loader in place of its ``...``: bars shown inside the
+    block, and the setting restored after it."""
+    from placement import runtime
+
+    (block,) = blocks(DOCS / "api.md", "python")
+    seen: list[bool] = []
+    exec(block.replace("...", "seen.append(runtime.bars())"), {"seen": seen})
+    assert seen == [True] and runtime.bars() is False
