@@ -51,6 +51,7 @@ nav:
       - Where sensors may go: howto/constraints-zones.md
       - Real sensors, robustly: howto/real-sensors.md
       - Verify a placement: howto/verify.md
+      - Choose how many sensors: howto/choose-k.md
       - Run a benchmark: howto/benchmarks.md
       - Train and export the pose model: howto/deploy.md
       - Run it on a cluster: howto/cluster.md

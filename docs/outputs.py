@@ -39,11 +39,15 @@ RUNS = {
     "getting-started": "imuopt select --k 4 --strategy forward --pool surface:100 "
     "--zones wrist,pocket,shoe --sensors watch --verify 4 --out gs-out",
     "bad-zone": "imuopt select --zones wrist,pocket,ankle_bracelet",
+    "nested-k8": "imuopt select --k 8 --nested --out choose-k",
 }
-#: runs whose figures and run file a page shows: name -> folder under docs/figures/
-FIGURES = {"getting-started": "getting-started"}
-#: what a run writes -> the name the page links (the file names' common stem dropped)
-KEPT = ("-heatmap.png", "-importance.png", "-near-best.png", "-run.toml")
+#: runs whose figures a page shows: name -> (folder under docs/figures/, the endings of the
+#: files kept, each kept as its ending: "...-heatmap.png" as "heatmap.png")
+FIGURES = {
+    "getting-started": ("getting-started",
+                        ("-heatmap.png", "-importance.png", "-near-best.png", "-run.toml")),
+    "nested-k8": ("choose-k", ("-nested.png",)),
+}  # fmt: skip
 MARKER = re.compile(
     r"<!-- output: (?P<name>[\w-]+); lines: (?P<lines>.*?) -->\n```text\n(?P<body>.*?)```", re.S
 )
@@ -73,17 +77,18 @@ def run(name: str, cache_dir: str | None) -> None:
         )
         text = done.stdout.replace(scratch + os.sep, "")
         if name in FIGURES and "--out" in argv:
-            keep(Path(argv[argv.index("--out") + 1]), DOCS / "figures" / FIGURES[name])
+            folder, endings = FIGURES[name]
+            keep(Path(argv[argv.index("--out") + 1]), DOCS / "figures" / folder, endings)
     TRANSCRIPTS.mkdir(parents=True, exist_ok=True)
     (TRANSCRIPTS / f"{name}.txt").write_text(f"$ {RUNS[name]}\n{text}")
     print(f"{name}: exit {done.returncode}, {len(text.splitlines())} lines")
 
 
-def keep(out: Path, folder: Path) -> None:
-    """The figures and run file a run wrote to ``out``, as ``folder/heatmap.png``, ..."""
+def keep(out: Path, folder: Path, endings: tuple[str, ...]) -> None:
+    """The files a run wrote to ``out`` that end in ``endings``, as ``folder/heatmap.png``."""
     folder.mkdir(parents=True, exist_ok=True)
     for path in out.iterdir():
-        for suffix in KEPT:
+        for suffix in endings:
             if path.name.endswith(suffix):
                 shutil.copyfile(path, folder / suffix[1:])
     run_file = folder / "run.toml"
