@@ -6,17 +6,17 @@
 
 Each run's whole output (stdout and stderr, as a terminal shows them) is stored under
 ``docs/figures/outputs/NAME.txt`` with its command on the first line; the figures and run
-file of a run a page links (:data:`FIGURES`) go to ``docs/figures/FOLDER/``.  A page shows part of a
-transcript in a ``text`` block preceded by a marker::
+file of a run a page links (:data:`FIGURES`) go to ``docs/figures/FOLDER/``.  A page shows
+part of a transcript in a ``text`` block preceded by a marker::
 
     <!-- output: NAME; lines: chosen sites: | ... | core sites | placement * -->
 
 Each ``|``-separated item picks the next line of the transcript that starts with it (after
 the line the item before it picked; ``$`` picks the command); an item ending in `` *`` picks
 that line and the lines after it up to the next blank one; ``...`` is written as is, for
-lines left out, and an empty item as a blank line.  The docs
-tests check that every marked block is what ``--fill`` writes, so a page never shows output
-that its transcript does not hold.
+lines left out, and an empty item as a blank line.  The docs tests check that every marked
+block is what ``--fill`` writes, so a page never shows output that its transcript does not
+hold.
 """
 
 from __future__ import annotations

@@ -315,3 +315,15 @@ def test_a_damaged_bvh_file_is_refused_naming_the_file_and_the_fault(walk, tmp_p
         with pytest.raises(InputError, match=fault) as err:
             bvh_dataset(path)
         assert str(path) in str(err.value), name
+
+
+def test_blenders_older_basic_metarig_takes_its_hips_for_the_pelvis():
+    """The basic metarig calls its pelvis ``hips`` and has a ``spine`` above it (Rigify's
+    ``spine`` is the pelvis itself): each is matched as its own rig."""
+    from placement.data.bvh import joint_matches
+
+    names = ["hips", "spine", "chest", "neck", "head", "thigh.L", "shin.L", "upper_arm.L"]
+    parents = [-1, 0, 1, 2, 3, 0, 5, 2]
+    found = {JOINT_NAMES[k]: names[v] for k, v in joint_matches(names, parents).items()}
+    assert found["pelvis"] == "hips" and found["spine1"] == "spine" and found["spine3"] == "chest"
+    assert found["left_hip"] == "thigh.L" and found["left_shoulder"] == "upper_arm.L"

@@ -65,8 +65,11 @@ LIMBS_BLENDER = {
     "thigh": "hip", "shin": "knee", "foot": "ankle", "toe": "foot", "shoulder": "collar",
     "upper_arm": "shoulder", "forearm": "elbow", "hand": "wrist", "f_middle.01": "hand",
 }  # fmt: skip
-#: the pelvis, neck and head of each rig family: (pelvis, neck, head) names, first found wins
-TRUNK_BLENDER = (("spine", "hips"), ("spine.004", "neck"), ("spine.006", "head"))
+#: the pelvis, neck and head of each rig family: (pelvis, neck, head) names, first found
+#: wins; Rigify's metarig calls its pelvis ``spine`` (then ``spine.001`` ...), the older basic
+#: metarig ``hips`` (with a ``spine`` above it)
+TRUNK_RIGIFY = (("spine",), ("spine.004", "neck"), ("spine.006", "head"))
+TRUNK_BASIC = (("hips",), ("neck",), ("head",))
 TRUNK_NAMED = (("Hips",), ("Neck",), ("Head",))
 
 
@@ -122,7 +125,7 @@ def joint_matches(
                 have.setdefault(n[4:], i)
         limbs = {f"{part}.{s[0].upper()}": f"{s}_{smpl}"
                  for s in ("left", "right") for part, smpl in LIMBS_BLENDER.items()}  # fmt: skip
-        trunk = TRUNK_BLENDER
+        trunk = TRUNK_RIGIFY if "spine.001" in have else TRUNK_BASIC
     else:
         table = LIMBS_XSENS if ("LeftCollar" in have or "Chest" in have) else LIMBS_ARM_NAMED
         limbs = {f"{s.title()}{part}": f"{s}_{smpl}"

@@ -152,7 +152,7 @@ class PoseDataset:
                 f"(the built-in data: --set data.params.n_subjects=N; files: more files, or "
                 f"data.params.subjects naming each file's subject), lower the split's "
                 f"fractions (--set data.split=[VAL,TEST]; a test share of 0 leaves the test "
-                f"part out), or split each recording in time (--set 'data.split_by=\"time\"')"
+                f"part out), or split each recording in time (--set data.split_by=time)"
             )
         order = list(np.random.default_rng(seed).permutation(subjects))
         test_s, val_s, train_s = (
