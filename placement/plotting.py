@@ -22,6 +22,16 @@ def new_figure(**kwargs):
     return Figure(**kwargs)
 
 
+def _saved(fig, path: str | Path | None, *, tight: bool = True):
+    """``fig`` laid out (unless ``tight`` is off: a figure with hand-placed axes) and written
+    to ``path`` when one is given, at the resolution every figure of the library uses."""
+    if tight:
+        fig.tight_layout()
+    if path is not None:
+        fig.savefig(path, dpi=110)
+    return fig
+
+
 def stick_figure_strip(
     motion: Motion,
     body: Skeleton | None = None,
@@ -82,10 +92,7 @@ def stick_figure_strip(
             if col == 0:
                 ax.set_ylabel(view)
     fig.suptitle(f"{motion.activity} ({motion.subject}; blue = left, red = right)", fontsize=10)
-    fig.tight_layout()
-    if path is not None:
-        fig.savefig(path, dpi=110)
-    return fig
+    return _saved(fig, path)
 
 
 def pose_animation(
@@ -184,10 +191,7 @@ def importance_bars(
     ax.set_xticklabels(names, rotation=70, ha="right", fontsize=8)
     ax.set_ylabel(_fit(ylabel), fontsize=8)
     ax.set_title(title + (f" (orange = {selected_label})" if selected else ""), fontsize=10)
-    fig.tight_layout()
-    if path is not None:
-        fig.savefig(path, dpi=110)
-    return fig
+    return _saved(fig, path)
 
 
 def near_best_figure(
@@ -225,10 +229,7 @@ def near_best_figure(
     ax.set_title(title, fontsize=10)
     handles = [Patch(color=c, label=label) for label, sites, c in parts if sites]
     ax.legend(handles=handles, fontsize=7, loc="upper right")
-    fig.tight_layout()
-    if path is not None:
-        fig.savefig(path, dpi=110)
-    return fig
+    return _saved(fig, path)
 
 
 def nested_path_figure(steps: Sequence[Mapping], objective: str, path: str | Path | None = None):
@@ -253,10 +254,7 @@ def nested_path_figure(steps: Sequence[Mapping], objective: str, path: str | Pat
     ax.set_ylabel(objective)
     ax.set_title("Upgrade path (bars: 95 % CI of nested - best)", fontsize=10)
     ax.legend(fontsize=7)
-    fig.tight_layout()
-    if path is not None:
-        fig.savefig(path, dpi=110)
-    return fig
+    return _saved(fig, path)
 
 
 def body_heat_map(
@@ -317,6 +315,4 @@ def body_heat_map(
     # its own axes: taking space from the panels would change the outline's scale
     fig.colorbar(sc, cax=fig.add_axes((0.88, 0.2, 0.02, 0.6)), label=label)
     fig.suptitle(title + (" (red rings: selected)" if chosen else ""), fontsize=10)
-    if path is not None:
-        fig.savefig(path, dpi=110)
-    return fig
+    return _saved(fig, path, tight=False)

@@ -148,3 +148,14 @@ def interrupt_after(n_complete: int):
             raise KeyboardInterrupt
 
     return interrupt
+
+
+#: ``imuopt`` options for a tiny surrogate trained one epoch, quietly: a command line's test
+#: checks the command, not the model
+TINY_MODEL_ARGS = [
+    "--set",
+    "surrogate.train=" + '{"epochs": 1, "batch_size": 16}',
+    "--set",
+    "surrogate.network=" + '{"d_model": 16, "layers": 1, "heads": 2, "ff": 32}',
+    "--quiet",
+]

@@ -11,6 +11,8 @@ pytest.importorskip("pybullet_data", reason="install the mocap extra: pip instal
 from placement.cli import main  # noqa: E402
 from placement.data.deepmimic import clip_names, deepmimic_dataset, deepmimic_motions  # noqa: E402
 
+from .helpers import TINY_MODEL_ARGS  # noqa: E402
+
 
 def test_all_fifteen_clips_load_as_valid_motions():
     names = clip_names()
@@ -76,11 +78,7 @@ def test_clips_as_a_dataset_and_from_the_cli(tmp_path):
             "2",
             "--dataset",
             "deepmimic",
-            "--set",
-            "surrogate.train=" + '{"epochs": 1}',
-            "--set",
-            "surrogate.network=" + '{"d_model": 16, "layers": 1, "heads": 2, "ff": 32}',
-            "--quiet",
+            *TINY_MODEL_ARGS,
             "--out",
             str(tmp_path),
             "--cache-dir",

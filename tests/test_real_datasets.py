@@ -22,7 +22,7 @@ from placement.data.realimu import (
     totalcapture_dataset,
 )
 
-from .helpers import make_smpl_arrays
+from .helpers import TINY_MODEL_ARGS, make_smpl_arrays
 
 
 def _amass_npz(path, n, fps, key="mocap_framerate", seed=0, hands=True):
@@ -129,11 +129,7 @@ def test_select_on_amass_with_smpl_from_the_cli(amass_root, smpl_file, tmp_path,
             f"smpl:{smpl_file}",
             "--set",
             "data.params=" + '{"progress": false}',
-            "--set",
-            "surrogate.train=" + '{"epochs": 1}',
-            "--set",
-            "surrogate.network=" + '{"d_model": 16, "layers": 1, "heads": 2, "ff": 32}',
-            "--quiet",
+            *TINY_MODEL_ARGS,
             "--out",
             str(tmp_path),
             "--cache-dir",
