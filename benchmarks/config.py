@@ -202,7 +202,7 @@ class DatasetEntry:
         later = {"normalization": (d.normalization, "global"), "split": (list(d.split), [0.2, 0.2]),
                  "split_by": (d.split_by, "subject"),
                  # validation windows every stride frames until they became every window
-                 "val_stride": (d.val_stride or d.window, d.stride)}  # fmt: skip
+                 "val_stride": (d.validation_stride, d.stride)}  # fmt: skip
         if self.train_extra is not None:
             later["train_extra"] = (_source_key(self.train_extra.source), None)
             later["train_extra_params"] = (self.train_extra.params, {})

@@ -336,7 +336,7 @@ def on_real_sites(ds, pool, windows, log):
             f"({', '.join(narrowed[-1].pool.names)}) unlike the entry "
             f"({', '.join(narrowed[0].pool.names)}); give both the same pool"
         )
-    return pool.subset(shared), narrowed
+    return narrowed[0].pool, narrowed
 
 
 def _validate(

@@ -256,7 +256,7 @@ def split_data(dataset: PoseDataset, data: DataConfig, seed: int = 0):
         seed=seed,
         store=data.window_store,
         split_by=data.split_by,
-        val_stride=data.val_stride or data.window,
+        val_stride=data.validation_stride,
     )
 
 
@@ -324,7 +324,7 @@ def _prepare_loaded(
         "train": asdict(tcfg),
         "window": data.window,
         "stride": data.stride,
-        "val_stride": data.val_stride or data.window,
+        "val_stride": data.validation_stride,
         "split": list(data.split),
         "split_by": data.split_by,
         "normalization": data.normalization,

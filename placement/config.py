@@ -222,6 +222,12 @@ class DataConfig:
                 )
             _set(self, "window_store", str(store))
 
+    @property
+    def validation_stride(self) -> int:
+        """Frames between the starts of the validation windows: ``val_stride``, else the
+        window length."""
+        return self.val_stride or self.window
+
     def _check_source(self) -> None:
         from placement.data.sources import dataset_source
 

@@ -240,10 +240,9 @@ def verify(
     retrain = rungs[-1].scorer
     with runtime.settings(progress=progress):
         survivors, history = successive_halving(cands, rungs, eta=config.eta, min_keep=2)
-    winner, runner_up = survivors[0], survivors[1] if len(survivors) > 1 else None
-    final, skipped = _final_placements(pool, winner, runner_up, config.references)
-    unique = list(dict.fromkeys(final.values()))
-    with runtime.settings(progress=progress):
+        winner, runner_up = survivors[0], survivors[1] if len(survivors) > 1 else None
+        final, skipped = _final_placements(pool, winner, runner_up, config.references)
+        unique = list(dict.fromkeys(final.values()))
         errors = dict(zip(unique, retrain.per_window(unique, test, seeds)))
     seqs = test.sequences
     placements, comparisons = _compare(final, errors, seqs)
@@ -260,20 +259,26 @@ def verify(
             "subjects": sorted(set(test.subjects.tolist())),
             "sequences": len(set(seqs.tolist())),
         },
-        "config": {
-            "n": config.n,
-            "eta": config.eta,
-            "finetune_epochs": config.finetune_epochs,
-            "supernet_epochs": config.supernet_epochs,
-            "retrain_epochs": config.retrain_epochs,
-            "seeds": seeds,
-            "references": list(config.references),
-            "references_skipped": skipped,
-        },
+        "config": _recorded(config, seeds, skipped),
         "cost": {
             "candidates": len(cands),
             "trainings": sum(r.scorer.cost.trainings for r in rungs),
         },
+    }
+
+
+def _recorded(config: VerifyConfig, seeds: list[int], skipped: list[str]) -> dict[str, Any]:
+    """The verification's settings as its result records them (seeds resolved, the
+    references the pool could not hold named)."""
+    return {
+        "n": config.n,
+        "eta": config.eta,
+        "finetune_epochs": config.finetune_epochs,
+        "supernet_epochs": config.supernet_epochs,
+        "retrain_epochs": config.retrain_epochs,
+        "seeds": seeds,
+        "references": list(config.references),
+        "references_skipped": skipped,
     }
 
 

@@ -363,9 +363,10 @@ def _train_epoch(model, train: Windows, config: TrainConfig, epoch: int, gen, op
     running = torch.zeros((), dtype=metric_dtype(dev), device=dev)
     per_epoch = -(-n // config.batch_size)
     for i in range(0, n, config.batch_size):
-        step = epoch * per_epoch + i // config.batch_size
-        for group in opt.param_groups:
-            group["lr"] = learning_rate(config, step, config.epochs * per_epoch)
+        if config.schedule != "constant":  # a constant rate stays as Adam was built with it
+            step = epoch * per_epoch + i // config.batch_size
+            for group in opt.param_groups:
+                group["lr"] = learning_rate(config, step, config.epochs * per_epoch)
         idx = order[i : i + config.batch_size]
         x, y = fetch(idx)
         if models is not None:  # augmentation: a fresh, seeded draw of real sensors

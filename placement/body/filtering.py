@@ -144,13 +144,13 @@ def captured(motion: Motion, lowpass_hz: Lowpass, body, label: str = "") -> Moti
         given and applied); ``meta["lowpass_hz"]`` the cutoff applied, if any.
     """
     check_lowpass(lowpass_hz)
-    fixed = lowpass_hz not in (None, "auto", "none")
-    out = lowpass(motion, float(lowpass_hz)) if fixed else motion
-    if out is motion:  # not filtered yet: measure the noise, for "auto" and for the notes
+    if lowpass_hz not in (None, "auto", "none"):  # a cutoff given: no measurement needed
+        out = lowpass(motion, float(lowpass_hz))
+    else:  # the noise measured, for "auto" and for the notes
         share = capture_noise(motion, body)
         if lowpass_hz == "auto" and share > NOISY_SHARE:
             out = lowpass(motion, CUTOFF_HZ)
-        if out is motion:  # a copy, so that the caller's motion keeps its meta
+        else:  # a copy, so that the caller's motion keeps its meta
             out = motion._replace(motion.rotations, motion.translation, motion.fps)
         out.meta["noise_share"] = share
     out.meta["label"] = label or motion.activity
