@@ -39,6 +39,7 @@ from placement import compute
 from placement.core.candidates import Candidate
 from placement.core.errors import InputError
 from placement.data.synthetic import synthetic_dataset
+from placement.runtime import Runtime
 from placement.scorers import MaskedScorer
 from placement.scorers.finetune import FinetuneScorer
 from placement.scorers.retrain import RetrainScorer
@@ -127,7 +128,7 @@ def precisions(dev: torch.device) -> dict[str, str | None]:
     out: dict[str, str | None] = {}
     for p in ("fp32", "bf16", "fp16"):
         try:
-            compute.check_precision(p, dev)
+            Runtime.resolve(dev, p)
             out[p] = None
         except InputError as exc:
             out[p] = str(exc).split(";")[0]

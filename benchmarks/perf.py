@@ -69,6 +69,7 @@ from placement.core import registry
 from placement.core.candidates import Candidate
 from placement.core.io import atomic_write_text, json_default
 from placement.core.sites import SMPL_SITES
+from placement.runtime import Runtime
 from placement.scorers import MaskedScorer
 from surrogates.evaluation import predict_batched
 from surrogates.layers import attention_as
@@ -105,7 +106,7 @@ def timed(fn: Callable[[], Any]) -> tuple[Any, float]:
 
 
 def machine(device: torch.device) -> dict[str, Any]:
-    return compute.host_signature(device)
+    return Runtime.resolve(device).host()
 
 
 class Table:
@@ -612,10 +613,12 @@ def trainer(
     y = torch.eye(3, device=device).expand(batch, 64, 24, 3, 3).contiguous()
     opt = torch.optim.Adam(model.parameters(), 1e-3, foreach=True)
 
+    where = Runtime.resolve(device, precision)
+
     def step() -> float:
         _sync(device)
         start = time.perf_counter()
-        with compute.autocast(device, precision):
+        with where.autocast():
             loss = model.loss_per_example(x, y).mean()
         opt.zero_grad(set_to_none=True)
         loss.backward()

@@ -15,7 +15,7 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 from placement import runtime
-from placement.compute import command_threads, resolve_device
+from placement.compute import command_threads
 from placement.config import (
     ComputeConfig,
     DataConfig,
@@ -209,7 +209,7 @@ def prepare(
     scorer_cfg = section(ScorerConfig, scorer, "kind")
     compute_cfg = section(ComputeConfig, compute)
     check_seed_value(seed)
-    with runtime.settings(progress=compute_cfg.progress):
+    with runtime.using(compute_cfg.resolve()):  # this machine checked before any data
         dataset = load_data(data_cfg, seed, cache_dir=compute_cfg.cache_dir)
         return _prepare_loaded(dataset, data_cfg, surrogate_cfg, scorer_cfg, seed, compute_cfg)
 
@@ -281,7 +281,7 @@ def _prepare_loaded(
     from placement.scorers.setup import ScorerSetup
     from surrogates.training import TrainConfig
 
-    device = str(resolve_device(compute.device))
+    device = str(compute.resolve().device)
     train_w, val_w, test_w, subjects = split_data(dataset, data, seed)
     if val_w is None:
         raise InputError(
@@ -495,7 +495,7 @@ def run(config: RunConfig | Mapping, *, workbench: Workbench | None = None) -> S
                 raise ConfigError(name, "differs from the workbench's; drop the workbench")
     # threads resolved as the CLI resolves them: the same count for the same run file
     compute = config.compute
-    with command_threads(compute.threads), runtime.settings(progress=compute.progress):
+    with command_threads(compute.threads), runtime.using(compute.resolve()):
         return _run(config, workbench)
 
 
@@ -540,7 +540,7 @@ def _run(config: RunConfig, workbench: Workbench | None) -> Selection:
             "nested": config.nested,
             "run": config.to_dict(),
             "scores_note": SCORES_NOTES.get(config.scorer.kind),
-            "host": _host_record(config.compute, workbench.config.get("device", "cpu")),
+            "host": _host_record(config.compute, workbench.config),
         }
     )
     if workbench.training and not workbench.training.get("cached", False):
@@ -589,14 +589,15 @@ def _sensitivity_into(sel: Selection, wb: Workbench, config: RunConfig, pool, co
     sel.cost["sensitivity_seconds"] = round(time.perf_counter() - start, 3)
 
 
-def _host_record(compute: ComputeConfig, device: str) -> dict[str, Any]:
+def _host_record(compute: ComputeConfig, main: Mapping[str, Any]) -> dict[str, Any]:
     """What the run computed on, beside its settings: the thread setting and the count it
-    resolved to, the CPU, torch's version and the device.  The same command, seed and run
-    file give the same sites and scores on a host with the same record
-    (docs/reproducibility.md)."""
-    from placement.compute import host_signature
+    resolved to, the CPU, torch's version and the device the scorer's record ``main`` names.
+    The same command, seed and run file give the same sites and scores on a host with the
+    same record (docs/reproducibility.md)."""
+    import torch
 
-    return {**host_signature(device), "threads_setting": compute.threads or "auto"}
+    host = runtime.Runtime(device=torch.device(main.get("device", "cpu"))).host()
+    return {**host, "threads_setting": compute.threads or "auto"}
 
 
 def _problem_on_pool(problem: SearchProblem, full_pool, needed: frozenset[str]):
@@ -688,7 +689,7 @@ def stability(
     strategy_cfg = section(StrategyConfig, strategy, "name")
     compute_cfg = section(ComputeConfig, compute)
     prob = _problem(k, seed, None, problem)
-    with runtime.settings(progress=compute_cfg.progress):
+    with runtime.using(compute_cfg.resolve()):
         dataset = load_data(data_cfg, seed, cache_dir=compute_cfg.cache_dir)
     train_w, val_w, _, _ = split_data(dataset, data_cfg, seed)
     return selection_stability(
@@ -704,12 +705,15 @@ def stability(
         size=surrogate_cfg.size,
         any_subset=surrogate_cfg.any_subset,
         surrogate_params=surrogate_cfg.network,
-        train_config={"precision": compute_cfg.precision, **surrogate_cfg.train},
+        train_config={
+            "precision": compute_cfg.precision,
+            "device": compute_cfg.device,
+            **surrogate_cfg.train,
+        },
         pool=prob.pool,
         constraints=Constraints.from_dict(prob.constraints),
         cache_dir=compute_cfg.cache_dir,
         progress=compute_cfg.progress,
-        device=compute_cfg.device,
         executor=compute_cfg.executor,
     )
 

@@ -1,16 +1,16 @@
-"""Where and how tensors are computed: device choice, CPU threads, mixed precision.
+"""Where and how tensors are computed: device names, CPU threads, precision names.
 
-Every model, tensor and loop in the library takes a ``device``; this module turns what a user
-writes (``"auto"``, ``"cpu"``, ``"cuda:1"``, ``"mps"``) into a :class:`torch.device` or a clear
-error, chooses how many CPU threads torch uses (a fixed count per machine unless asked to follow
-the load), and opens the autocast context a ``precision`` option asks for.  It sits below the
-body layer so that synthesis, the surrogates and the scorers all share it.
+This module turns what a user writes (``"auto"``, ``"cpu"``, ``"cuda:1"``, ``"mps"``) into a
+:class:`torch.device` or a clear error, and chooses how many CPU threads torch uses (a fixed
+count per machine unless asked to follow the load).  :class:`placement.runtime.Runtime`, just
+above it, holds a resolved device and precision for the code that computes (placing modules,
+autocast, the metrics' dtype).  It sits below the body layer so that synthesis, the surrogates
+and the scorers all share it.
 """
 
 from __future__ import annotations
 
 import contextlib
-import copy
 import os
 import platform
 import time
@@ -26,13 +26,13 @@ __all__ = [
     "THREADS_ENV",
     "THREAD_SETTINGS",
     "as_tensor",
-    "autocast",
     "available_devices",
+    "check_device",
     "check_precision",
     "check_threads",
     "command_threads",
+    "cpu_signature",
     "free_cores",
-    "host_signature",
     "metric_dtype",
     "resolve_device",
     "resolve_threads",
@@ -62,8 +62,32 @@ def available_devices() -> list[str]:
     return out
 
 
+def check_device(device: str | torch.device | None) -> torch.device | None:
+    """The device a ``device`` option names, without asking whether this machine has it
+    (``None`` for ``"auto"``), so that a run file for a GPU machine can be written here.
+
+    Raises
+    ------
+    InputError
+        When the option is not a device name, or names a kind torch cannot use here.
+    """
+    if device is None or (isinstance(device, str) and device.strip().lower() == "auto"):
+        return None
+    try:
+        dev = torch.device(device)
+    except (RuntimeError, TypeError) as exc:
+        raise InputError(
+            f"{device!r} is not a device: use 'auto', 'cpu', 'cuda', 'cuda:N' or 'mps'"
+        ) from exc
+    if dev.type not in ("cpu", "cuda", "mps"):
+        raise InputError(
+            f"device type {dev.type!r} is not supported; use 'auto', 'cpu', 'cuda' or 'mps'"
+        )
+    return dev
+
+
 def resolve_device(device: str | torch.device | None = "auto") -> torch.device:
-    """The :class:`torch.device` for a ``device`` option.
+    """The :class:`torch.device` for a ``device`` option, on this machine.
 
     Parameters
     ----------
@@ -77,18 +101,13 @@ def resolve_device(device: str | torch.device | None = "auto") -> torch.device:
         When the device is not a device name, or names one this machine does not have (the
         message lists those it has).
     """
-    if device is None or (isinstance(device, str) and device.strip().lower() == "auto"):
+    dev = check_device(device)
+    if dev is None:
         if torch.cuda.is_available():
             return torch.device("cuda")
         if _mps_available():
             return torch.device("mps")
         return torch.device("cpu")
-    try:
-        dev = torch.device(device)
-    except (RuntimeError, TypeError) as exc:
-        raise InputError(
-            f"{device!r} is not a device: use 'auto', 'cpu', 'cuda', 'cuda:N' or 'mps'"
-        ) from exc
     have = available_devices()
     if dev.type == "cuda":
         count = torch.cuda.device_count() if torch.cuda.is_available() else 0
@@ -103,28 +122,7 @@ def resolve_device(device: str | torch.device | None = "auto") -> torch.device:
             f"device 'mps' is not available here (devices: {', '.join(have)}); "
             f"use device='auto' or 'cpu'"
         )
-    elif dev.type not in ("cpu", "cuda", "mps"):
-        raise InputError(
-            f"device type {dev.type!r} is not supported; use 'auto', 'cpu', 'cuda' or 'mps'"
-        )
     return dev
-
-
-def on_device(module: Any, device: torch.device) -> Any:
-    """``module`` on ``device``: the module itself when every parameter and buffer is there
-    already, else a moved copy.  The caller's module is never moved, since another scorer (or
-    the caller) may be using it on its own device."""
-    if not isinstance(module, torch.nn.Module):
-        return module
-    tensors = [*module.parameters(), *module.buffers()]
-    device = torch.device(device)
-
-    def there(t: torch.Tensor) -> bool:
-        return t.device.type == device.type and device.index in (None, t.device.index)
-
-    if all(there(t) for t in tensors):
-        return module
-    return copy.deepcopy(module).to(device)
 
 
 @contextlib.contextmanager
@@ -137,42 +135,19 @@ def seeded_cpu_rng(seed: int) -> Iterator[None]:
         yield
 
 
-def metric_dtype(device: torch.device) -> torch.dtype:
-    """float64 for metrics and kinematics, except on MPS, which has no float64."""
-    return torch.float32 if torch.device(device).type == "mps" else torch.float64
+def metric_dtype(like: torch.Tensor) -> torch.dtype:
+    """The dtype for metrics and kinematics computed beside the tensor ``like``: float64,
+    except on MPS, which has no float64."""
+    return torch.float32 if like.device.type == "mps" else torch.float64
 
 
-def check_precision(precision: str, device: torch.device | str | None = None) -> str:
-    """Validate a ``precision`` option (one of :data:`PRECISIONS`), and, given the device it
-    will run on (``"auto"`` resolved), that the device supports it: fp16 needs a GPU."""
+def check_precision(precision: str) -> str:
+    """Validate a ``precision`` option: one of :data:`PRECISIONS`.  Whether the device runs
+    it is checked where the device is resolved
+    (:meth:`placement.runtime.Runtime.resolve`)."""
     if precision not in PRECISIONS:
         raise InputError(f"unknown precision {precision!r}; use one of {', '.join(PRECISIONS)}")
-    dev = resolve_device(device) if device is not None else None
-    if dev is not None and precision == "fp16" and dev.type == "cpu":
-        raise InputError("precision 'fp16' needs a GPU; on the CPU use 'bf16' or 'fp32'")
-    if dev is not None and precision == "bf16" and dev.type == "cuda":
-        if not torch.cuda.is_bf16_supported():  # before Ampere: it would fail mid-run
-            raise InputError(
-                f"precision 'bf16' is not supported by {torch.cuda.get_device_name(dev)}; use "
-                f"'fp16' or 'fp32' on this GPU"
-            )
     return precision
-
-
-def autocast(
-    device: torch.device | str, precision: str = "fp32"
-) -> contextlib.AbstractContextManager:
-    """The autocast context for ``precision`` on ``device`` (a no-op for ``"fp32"``).
-
-    bf16 works on CUDA and on CPUs with bf16 instructions (AVX-512 BF16, AMX); fp16 needs a
-    GPU (it is refused on the CPU, where torch does not autocast to it usefully).
-    """
-    dev = torch.device(device)
-    check_precision(precision, dev)
-    if precision == "fp32":
-        return contextlib.nullcontext()
-    dtype = torch.bfloat16 if precision == "bf16" else torch.float16
-    return torch.autocast(dev.type, dtype=dtype)
 
 
 _FREE_CACHE: dict[str, float] = {}
@@ -215,11 +190,9 @@ def usable_cores() -> int:
         return os.cpu_count() or 1
 
 
-def host_signature(device: torch.device | str = "cpu") -> dict[str, Any]:
-    """What this process computes on: the CPU's model name, usable cores, torch's version and
-    threads, the device (and the GPU's name).  Speed measurements are valid for one such
-    signature; two hosts of the same kind share it."""
-    device = torch.device(device)
+def cpu_signature() -> dict[str, Any]:
+    """The CPU this process computes on: its model name, usable cores, torch's version and
+    threads (:meth:`placement.runtime.Runtime.host` adds the device)."""
     cpu = platform.processor() or platform.machine()
     try:
         with open("/proc/cpuinfo") as f:
@@ -228,16 +201,12 @@ def host_signature(device: torch.device | str = "cpu") -> dict[str, Any]:
             )
     except OSError:
         pass
-    out: dict[str, Any] = {
+    return {
         "cpu": cpu,
         "cores": usable_cores(),
         "torch": torch.__version__,
         "threads": torch.get_num_threads(),
-        "device": str(device),
     }
-    if device.type == "cuda":
-        out["gpu"] = torch.cuda.get_device_name(device)
-    return out
 
 
 #: ``threads`` settings besides a count: ``auto`` (every usable core, the same on every run)

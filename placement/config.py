@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import Any, ClassVar
 
 from placement.core.errors import ConfigError, InputError
+from placement.runtime import Runtime
 
 #: TrainConfig fields another section owns: set there, not in ``surrogate.train``.
 _TRAIN_OWNED = {
@@ -726,18 +727,15 @@ class ComputeConfig:
     executor: str = "local"
 
     def __post_init__(self) -> None:
-        from placement.compute import check_precision, check_threads, resolve_device
-        from placement.core.cache import resolve_cache_dir
+        # the spelling only: whether this machine has the device, runs the precision and can
+        # write the cache is asked by resolve(), so a run file for another machine builds here
+        from placement.compute import check_device, check_threads
 
         try:
-            device = resolve_device(self.device)
+            check_device(self.device)
         except InputError as exc:
             _reraise("compute.device", exc)
         _choice("compute.precision", self.precision, ("fp32", "bf16", "fp16"))
-        try:
-            check_precision(self.precision, device)
-        except InputError as exc:
-            _reraise("compute.precision", exc)
         if self.threads is not None:
             try:
                 check_threads(self.threads)
@@ -745,10 +743,6 @@ class ComputeConfig:
                 _reraise("compute.threads", exc)
         if self.cache_dir is not None:
             _set(self, "cache_dir", str(self.cache_dir))
-        try:
-            resolve_cache_dir(self.cache_dir)
-        except InputError as exc:
-            _reraise("compute.cache_dir", exc)
         if not isinstance(self.progress, bool):
             raise ConfigError("compute.progress", f"must be true or false; got {self.progress!r}")
         from placement.executors import check_executor
@@ -757,6 +751,34 @@ class ComputeConfig:
             check_executor(self.executor)
         except InputError as exc:
             _reraise("compute.executor", exc)
+
+    def resolve(self) -> Runtime:
+        """The runtime these settings give on this machine: the device resolved (``"auto"``:
+        CUDA, then MPS, else the CPU), the precision checked against it, the cache folder
+        checked; called where a run starts, before any data.
+
+        Raises
+        ------
+        ConfigError
+            Naming ``compute.device``, ``compute.precision`` or ``compute.cache_dir``: a
+            device this machine lacks, fp16 on a CPU, a cache path that is not a folder.
+        """
+        from placement.compute import resolve_device
+        from placement.core.cache import resolve_cache_dir
+
+        try:
+            resolve_device(self.device)
+        except InputError as exc:
+            _reraise("compute.device", exc)
+        try:
+            rt = Runtime.resolve(self.device, self.precision)
+        except InputError as exc:
+            _reraise("compute.precision", exc)
+        try:
+            resolve_cache_dir(self.cache_dir)
+        except InputError as exc:
+            _reraise("compute.cache_dir", exc)
+        return replace(rt, progress=self.progress)
 
 
 def _verify_section(value: Any, references: Sequence[str]):

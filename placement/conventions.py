@@ -139,7 +139,7 @@ def convention_errors(
         )
     _, inverse = np.unique(seqs, return_inverse=True)
     index = torch.as_tensor(inverse, device=pred.device)
-    dtype = metric_dtype(pred.device)  # float64 but on MPS
+    dtype = metric_dtype(pred)  # float64 but on MPS
     counts = torch.bincount(index).to(dtype)
     out = {}
     for k, v in per.items():

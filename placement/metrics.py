@@ -116,7 +116,7 @@ def truth_kinematics(
     _check_shape(true, "true")
     if true.ndim != 5:
         raise ValueError(f"true must be (B, T, 24, 3, 3); got {tuple(true.shape)}")
-    local = _component_major(true, metric_dtype(true.device))
+    local = _component_major(true, metric_dtype(true))
     zero = torch.zeros(3, local.shape[-1], dtype=local.dtype, device=local.device)
     glob, _ = body.forward_kinematics_cm(local, zero)
     glob_i, joints_i = body.forward_kinematics_cm(

@@ -1,6 +1,15 @@
-"""What a run settles once at its entry point and every layer below reads, instead of a
-parameter threaded through each call: whether progress bars are shown.
+"""What a run settles once at its entry point and every layer below reads, instead of
+parameters threaded through each call: where tensors are computed, at which precision, and
+whether progress bars are shown.
 
+A :class:`Runtime` is resolved from what a user writes (``device="auto"``,
+``precision="bf16"``) once, by :meth:`Runtime.resolve`, which is where this machine is
+checked (a GPU it lacks, fp16 on a CPU).  Code that computes holds one and asks it:
+:meth:`~Runtime.place` a module there, open its :meth:`~Runtime.autocast`, the
+:attr:`~Runtime.metric_dtype` for kinematics, the :meth:`~Runtime.host` signature a timing is
+valid for.
+
+Whether bars are shown is held in a context, as scikit-learn's ``config_context``:
 ``placement.api.run`` and ``prepare`` set it from the run's ``compute`` section; the public
 entry points that take ``progress=`` (a strategy's ``select``, ``train_surrogate``, ``fit``,
 ``verify``, ``selection_stability``, ``nested_path``, ``train_bundle``) set it for their own
@@ -13,31 +22,120 @@ around it::
         dataset = bvh_dataset("captures/")
 
 The setting is a :class:`contextvars.ContextVar`, so it holds per thread and per task; work
-sent to other processes (executors) runs with the defaults, without bars.
+sent to other processes (executors) runs with the defaults, without bars.  The device is not
+taken from the context: an object that computes is given its runtime (a scorer, a training
+run), so where its tensors go is visible where it is made.
 """
 
 from __future__ import annotations
 
 import contextlib
+import copy
 from collections.abc import Iterator
 from contextvars import ContextVar
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, field, fields, replace
+from typing import Any
 
-__all__ = ["Runtime", "bars", "current", "settings"]
+import torch
+
+from placement import compute
+from placement.core.errors import InputError
+
+__all__ = ["Runtime", "bars", "current", "settings", "using"]
 
 
 @dataclass(frozen=True)
 class Runtime:
-    """The settings in force.
+    """The settings in force: a resolved device and precision, and whether bars show.
+
+    Build one with :meth:`resolve` (which checks the device and precision against this
+    machine); the bare constructor trusts its arguments.
 
     Parameters
     ----------
     progress : bool
         Show progress bars (tqdm) for long loops: data synthesis, training epochs, searches,
         verification rungs, resamples.
+    device : torch.device
+        Where tensors are computed.
+    precision : str
+        ``"fp32"``, or ``"bf16"`` / ``"fp16"`` autocast (:data:`placement.compute.PRECISIONS`).
     """
 
     progress: bool = False
+    device: torch.device = field(default_factory=lambda: torch.device("cpu"))
+    precision: str = "fp32"
+
+    @classmethod
+    def resolve(
+        cls,
+        device: str | torch.device | None = "auto",
+        precision: str = "fp32",
+    ) -> Runtime:
+        """The runtime for a ``device`` option (``"auto"``: CUDA, then MPS, else the CPU) and
+        a ``precision``, with the bar setting in force.
+
+        Raises
+        ------
+        InputError
+            For a device this machine lacks, an unknown precision, fp16 on the CPU, or bf16
+            on a GPU without it.
+        """
+        dev = compute.resolve_device(device)
+        compute.check_precision(precision)
+        if precision == "fp16" and dev.type == "cpu":
+            raise InputError("precision 'fp16' needs a GPU; on the CPU use 'bf16' or 'fp32'")
+        if precision == "bf16" and dev.type == "cuda" and not torch.cuda.is_bf16_supported():
+            raise InputError(  # before Ampere: it would fail mid-run
+                f"precision 'bf16' is not supported by {torch.cuda.get_device_name(dev)}; use "
+                f"'fp16' or 'fp32' on this GPU"
+            )
+        return replace(current(), device=dev, precision=precision)
+
+    @property
+    def accelerator(self) -> bool:
+        """Whether the device is a GPU (CUDA or MPS) rather than the CPU."""
+        return self.device.type != "cpu"
+
+    @property
+    def metric_dtype(self) -> torch.dtype:
+        """float64 for metrics and kinematics, except on MPS, which has no float64."""
+        return torch.float32 if self.device.type == "mps" else torch.float64
+
+    def autocast(self) -> contextlib.AbstractContextManager:
+        """The autocast context for the precision on the device (a no-op for ``"fp32"``).
+
+        bf16 works on CUDA and on CPUs with bf16 instructions (AVX-512 BF16, AMX); fp16
+        needs a GPU (refused by :meth:`resolve`).
+        """
+        if self.precision == "fp32":
+            return contextlib.nullcontext()
+        dtype = torch.bfloat16 if self.precision == "bf16" else torch.float16
+        return torch.autocast(self.device.type, dtype=dtype)
+
+    def place(self, module: Any) -> Any:
+        """``module`` on the device: the module itself when every parameter and buffer is
+        there already, else a moved copy.  The caller's module is never moved, since another
+        scorer (or the caller) may be using it on its own device."""
+        if not isinstance(module, torch.nn.Module):
+            return module
+        dev = self.device
+
+        def there(t: torch.Tensor) -> bool:
+            return t.device.type == dev.type and dev.index in (None, t.device.index)
+
+        if all(there(t) for t in [*module.parameters(), *module.buffers()]):
+            return module
+        return copy.deepcopy(module).to(dev)
+
+    def host(self) -> dict[str, Any]:
+        """What this process computes on: the CPU's model name, usable cores, torch's
+        version and threads, the device (and the GPU's name).  Speed measurements are valid
+        for one such signature; two hosts of the same kind share it."""
+        out = {**compute.cpu_signature(), "device": str(self.device)}
+        if self.device.type == "cuda":
+            out["gpu"] = torch.cuda.get_device_name(self.device)
+        return out
 
 
 _DEFAULT = Runtime()
@@ -65,6 +163,17 @@ def settings(**changes) -> Iterator[Runtime]:
     token = _CURRENT.set(replace(current(), **{k: v for k, v in changes.items() if v is not None}))
     try:
         yield current()
+    finally:
+        _CURRENT.reset(token)
+
+
+@contextlib.contextmanager
+def using(resolved: Runtime) -> Iterator[Runtime]:
+    """Put a resolved runtime in force for the block (an entry point's
+    :meth:`ComputeConfig.resolve <placement.config.ComputeConfig.resolve>`)."""
+    token = _CURRENT.set(resolved)
+    try:
+        yield resolved
     finally:
         _CURRENT.reset(token)
 

@@ -19,12 +19,13 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from placement import runtime
-from placement.compute import resolve_device
 from placement.core import registry
 from placement.core.errors import InputError
 from placement.data.windows import Windows
 from placement.scorers import MaskedScorer
 from strategies.refine import build_strategy
+from surrogates.evaluation import model_device
+from surrogates.training import TrainConfig, train_surrogate
 
 __all__ = ["StabilityResult", "bootstrap_subjects", "selection_stability"]
 
@@ -91,17 +92,14 @@ def bootstrap_subjects(windows: Windows, seed: int) -> Windows:
 def _one_resample(b: int, k: int, strategy: str, train: Windows, val: Windows, options: dict):
     """Resample ``b``'s placement: a surrogate trained on the b-th bootstrap of the training
     subjects, searched with the masked scorer (a module-level function: executors pickle it)."""
-    from surrogates.training import train_surrogate
-
     o, seed = options, options["seed"] + b
     model, _ = train_surrogate(
         o["surrogate"], bootstrap_subjects(train, seed), val, size=o["size"],
         any_subset=o["any_subset"], surrogate_params=o["surrogate_params"],
-        train=o["train_config"], seed=seed, cache_dir=o["cache_dir"], device=o["device"],
-        progress=False,
+        train=o["train_config"], seed=seed, cache_dir=o["cache_dir"], progress=False,
     )  # fmt: skip
     sel = build_strategy(registry.load("strategy", strategy), o["strategy_params"]).select(
-        MaskedScorer(model, val, device=o["device"]), k, pool=o["pool"],
+        MaskedScorer(model, val, device=model_device(model)), k, pool=o["pool"],
         constraints=o["constraints"], seed=seed,
     )  # fmt: skip
     return list(sel.sites)
@@ -126,7 +124,6 @@ def selection_stability(
     constraints: Any = None,
     cache_dir: Any = None,
     progress: bool | None = None,
-    device: str = "auto",
     executor: str = "local",
 ) -> StabilityResult:
     """Re-run a selection on ``resamples`` bootstrap resamples of the training subjects.
@@ -145,9 +142,9 @@ def selection_stability(
     threshold : float
         Selection frequency that makes a site *core*.
     seed : int
-    surrogate, size, any_subset, surrogate_params, train_config, cache_dir, device
-        How each resample's surrogate is trained (see :func:`surrogates.training.train_surrogate`)
-        and where it scores.
+    surrogate, size, any_subset, surrogate_params, train_config, cache_dir
+        How each resample's surrogate is trained (see :func:`surrogates.training.train_surrogate`);
+        it scores where it trained (``train_config["device"]``, ``"auto"`` unless given).
     progress : bool, optional
         A bar over the resamples (default: the setting in force, :mod:`placement.runtime`).
     executor : str
@@ -164,14 +161,14 @@ def selection_stability(
         raise InputError(f"resamples must be an integer >= 2; got {resamples!r}")
     if not 0 < threshold <= 1:
         raise InputError(f"threshold must lie in (0, 1]; got {threshold}")
-    resolve_device(device)  # refuse a missing device before the first training
+    TrainConfig.from_dict(train_config, seed=seed)  # a missing device, before the first training
     check_executor(executor)
     cls = registry.load("strategy", strategy)
     build_strategy(cls, strategy_params)  # refuse bad parameters before the first training
     options = {
         "seed": seed, "surrogate": surrogate, "size": size, "any_subset": any_subset,
         "surrogate_params": surrogate_params, "train_config": train_config,
-        "cache_dir": cache_dir, "device": device, "strategy_params": strategy_params,
+        "cache_dir": cache_dir, "strategy_params": strategy_params,
         "pool": pool, "constraints": constraints,
     }  # fmt: skip
     jobs = [(b, k, strategy, train, val, options) for b in range(resamples)]

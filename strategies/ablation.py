@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 from captum.attr import FeatureAblation
 
 from .attribution import AttributionStrategy, ceil_div
 from .base import check_positive_int
 
 
+@dataclass(eq=False, repr=False)
 class AblationStrategy(AttributionStrategy):
     """Rank sites by FeatureAblation importance on the validation windows; keep the top k.
 
@@ -28,9 +31,8 @@ class AblationStrategy(AttributionStrategy):
 
     method = FeatureAblation
 
-    def __init__(self, perturbations_per_eval: int = 4, batch_size: int = 64):
-        self.perturbations_per_eval = perturbations_per_eval
-        self.batch_size = batch_size
+    perturbations_per_eval: int = 4
+    batch_size: int = 64
 
     def check_params(self) -> None:
         check_positive_int(self.perturbations_per_eval, "perturbations_per_eval")

@@ -67,33 +67,34 @@ class SearchResult:
     extra_cost: dict[str, float] = field(default_factory=dict)
 
 
+@dataclass(eq=False)
 class SearchContext:
-    """A strategy's view of the problem: scorer, k, pool, constraints, budget, rng, trace."""
+    """A strategy's view of the problem: scorer, k, pool, constraints, budget, rng, trace.
 
-    def __init__(
-        self,
-        scorer: Scorer,
-        k: int,
-        pool: SitePool,
-        constraints: Constraints,
-        budget: Budget,
-        seed: int,
-        reserve: int = 1,
-    ):
-        self.scorer = scorer
-        self.k = k
-        self.pool = pool
-        self.constraints = constraints
-        self.budget = budget
-        self.seed = seed
-        self.rng = np.random.default_rng(seed)
-        self.trace: list[dict] = []
-        self.start_cost = scorer.cost.copy()
+    ``reserve`` evaluations are kept back for scoring the returned placement.  The rest is
+    set when the search starts: the seeded ``rng``, the ``trace`` of scored candidates, the
+    scorer's cost and the clock at the start, and whether the search shows bars (the
+    setting in force, :mod:`placement.runtime`).
+    """
+
+    scorer: Scorer
+    k: int
+    pool: SitePool
+    constraints: Constraints
+    budget: Budget
+    seed: int
+    reserve: int = 1
+    rng: np.random.Generator = field(init=False, repr=False)
+    trace: list[dict] = field(init=False, repr=False, default_factory=list)
+    start_cost: Any = field(init=False, repr=False)
+    start_time: float = field(init=False, repr=False)
+    progress: bool = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        self.rng = np.random.default_rng(self.seed)
+        self.start_cost = self.scorer.cost.copy()
         self.start_time = time.perf_counter()
-        #: whether the search shows bars (the setting in force, :mod:`placement.runtime`)
         self.progress = runtime.bars()
-        #: evaluations kept back for scoring the returned placement
-        self.reserve = reserve
         self._bar: tqdm | None = None
 
     @property
@@ -186,6 +187,9 @@ class Strategy(BaseEstimator, ABC):
     Parameters are scikit-learn style: every ``__init__`` argument is stored unchanged under
     its own name, so :meth:`get_params`, :meth:`set_params` and :func:`sklearn.base.clone`
     work; derived values are computed in :meth:`search`, and :meth:`check_params` validates.
+    The shipped strategies declare their parameters as fields of a
+    ``@dataclass(eq=False, repr=False)`` (the ``__init__`` it writes stores each unchanged;
+    equality and the printed form stay scikit-learn's).
 
     Class attributes
     ----------------

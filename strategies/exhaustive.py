@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from math import comb
 
 from placement.core.constraints import feasible_subsets
@@ -10,6 +11,7 @@ from placement.core.errors import InputError
 from .base import SearchContext, SearchResult, Strategy, check_positive_int
 
 
+@dataclass(eq=False, repr=False)
 class ExhaustiveStrategy(Strategy):
     """Score every feasible k-subset and return the best.
 
@@ -27,9 +29,8 @@ class ExhaustiveStrategy(Strategy):
     cost_hint = "C(N, k) scorer evaluations (refused above max_candidates)"
     returns_evaluated = True  # the winner is always among the scored: no evaluation held back
 
-    def __init__(self, max_candidates: int = 5000, batch: int = 64):
-        self.max_candidates = max_candidates
-        self.batch = batch
+    max_candidates: int = 5000
+    batch: int = 64
 
     def check_params(self) -> None:
         check_positive_int(self.max_candidates, "max_candidates")

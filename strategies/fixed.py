@@ -4,12 +4,14 @@ searches."""
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 from placement.core.errors import InputError
 
 from .base import SearchContext, SearchResult, Strategy
 
 
+@dataclass(eq=False, repr=False)
 class FixedStrategy(Strategy):
     """Return a given placement.
 
@@ -25,8 +27,7 @@ class FixedStrategy(Strategy):
     cost_hint = "1 scorer evaluation"
     searches = False
 
-    def __init__(self, sites: str | Sequence[str] = "dip6"):
-        self.sites = sites
+    sites: str | Sequence[str] = "dip6"
 
     def check_params(self) -> None:
         ok = isinstance(self.sites, str) or (

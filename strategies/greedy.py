@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 from placement.core.candidates import Candidate
 from placement.core.errors import InputError
@@ -25,6 +26,7 @@ class _Screened(Strategy):
         return screened_objective(ctx, self.screen, self.screen_keep)
 
 
+@dataclass(eq=False, repr=False)
 class BackwardStrategy(_Screened):
     """Greedy backward elimination: from every allowed site down to k.
 
@@ -53,15 +55,9 @@ class BackwardStrategy(_Screened):
     summary = "greedy backward elimination from the whole pool; records the elimination order"
     cost_hint = "about (N^2 - k^2)/2 + k scorer evaluations for a pool of N"
 
-    def __init__(
-        self,
-        rank_survivors: bool = True,
-        screen: int | None = None,
-        screen_keep: int = 3,
-    ):
-        self.rank_survivors = rank_survivors
-        self.screen = screen
-        self.screen_keep = screen_keep
+    rank_survivors: bool = True
+    screen: int | None = None
+    screen_keep: int = 3
 
     def search(self, ctx: SearchContext) -> SearchResult:
         c = ctx.constraints
@@ -129,6 +125,7 @@ class BackwardStrategy(_Screened):
         return SearchResult(current, importances or None, ranking, extra=extra)
 
 
+@dataclass(eq=False, repr=False)
 class ForwardStrategy(_Screened):
     """Greedy forward selection: from the required sites (or none) up to k.
 
@@ -153,9 +150,8 @@ class ForwardStrategy(_Screened):
     importance_label = "importance (loss decrease when added)"
     cost_hint = "about k*N - k^2/2 scorer evaluations for a pool of N"
 
-    def __init__(self, screen: int | str | None = "auto", screen_keep: int = 3):
-        self.screen = screen
-        self.screen_keep = screen_keep
+    screen: int | str | None = "auto"
+    screen_keep: int = 3
 
     def search(self, ctx: SearchContext) -> SearchResult:
         c = ctx.constraints

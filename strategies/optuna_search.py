@@ -19,6 +19,7 @@ from __future__ import annotations
 import os
 import warnings
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from math import comb
 from pathlib import Path
 
@@ -123,6 +124,7 @@ class _StopAtDistinct:
             study.stop()
 
 
+@dataclass(eq=False, repr=False)
 class OptunaStrategy(Strategy):
     """Optuna search for the best k-subset.
 
@@ -164,29 +166,16 @@ class OptunaStrategy(Strategy):
     summary = "Optuna over k-subsets (a subset sampler); resumable/shared studies, Pareto mode"
     cost_hint = "n_trials scorer evaluations (duplicate proposals are free)"
 
-    def __init__(
-        self,
-        n_trials: int = 60,
-        max_trials: int | None = None,
-        sampler: str | None = None,
-        warm_start: Sequence[str] = ("dip6",),
-        storage: str | None = None,
-        study_name: str | None = None,
-        multi_objective: str | None = None,
-        callbacks: Sequence[Callable] = (),
-        worker: int = 0,
-        heartbeat: float = HEARTBEAT_S,
-    ):
-        self.n_trials = n_trials
-        self.max_trials = max_trials
-        self.sampler = sampler
-        self.warm_start = warm_start
-        self.storage = storage
-        self.study_name = study_name
-        self.multi_objective = multi_objective
-        self.callbacks = callbacks
-        self.worker = worker
-        self.heartbeat = heartbeat
+    n_trials: int = 60
+    max_trials: int | None = None
+    sampler: str | None = None
+    warm_start: Sequence[str] = ("dip6",)
+    storage: str | None = None
+    study_name: str | None = None
+    multi_objective: str | None = None
+    callbacks: Sequence[Callable] = ()
+    worker: int = 0
+    heartbeat: float = HEARTBEAT_S
 
     def check_params(self) -> None:
         check_positive_int(self.n_trials, "n_trials")

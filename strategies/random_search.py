@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 from placement.core.candidates import Candidate
 from placement.core.errors import InputError
 
@@ -11,6 +13,7 @@ from .base import BudgetExhausted, SearchContext, SearchResult, Strategy, check_
 _BATCH = 64
 
 
+@dataclass(eq=False, repr=False)
 class RandomStrategy(Strategy):
     """Score distinct random feasible k-subsets; return the best.
 
@@ -25,8 +28,7 @@ class RandomStrategy(Strategy):
     cost_hint = "n_candidates scorer evaluations"
     recovers = False  # a baseline: it promises nothing on a planted problem
 
-    def __init__(self, n_candidates: int = 50):
-        self.n_candidates = n_candidates
+    n_candidates: int = 50
 
     def check_params(self) -> None:
         check_positive_int(self.n_candidates, "n_candidates")

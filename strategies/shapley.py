@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 from captum.attr import ShapleyValueSampling
 
 from placement.compute import seeded_cpu_rng
@@ -10,6 +12,7 @@ from .attribution import AttributionStrategy, ceil_div
 from .base import SearchContext, SearchResult, check_positive_int
 
 
+@dataclass(eq=False, repr=False)
 class ShapleyStrategy(AttributionStrategy):
     """Rank sites by sampled Shapley value of the surrogate's loss; keep the top k.
 
@@ -32,15 +35,9 @@ class ShapleyStrategy(AttributionStrategy):
     summary = "Captum Shapley value sampling over sites: credit shared among redundant sites"
     cost_hint = "n_samples * ceil(S / perturbations_per_eval) + 1 forward passes per batch"
 
-    def __init__(
-        self,
-        n_samples: int = 25,
-        perturbations_per_eval: int = 8,
-        batch_size: int = 64,
-    ):
-        self.n_samples = n_samples
-        self.perturbations_per_eval = perturbations_per_eval
-        self.batch_size = batch_size
+    n_samples: int = 25
+    perturbations_per_eval: int = 8
+    batch_size: int = 64
 
     method = ShapleyValueSampling
 

@@ -6,10 +6,10 @@ import copy
 
 import torch
 
-from placement.compute import autocast
 from placement.conventions import DEFAULT_CONVENTION, MetricConvention, convention_errors
 from placement.core.scoring import PoseModel
 from placement.data.windows import Windows
+from placement.runtime import Runtime
 
 __all__ = ["evaluate", "inference_copy", "model_device", "model_dtype", "predict_batched"]
 
@@ -61,7 +61,7 @@ def predict_batched(
     the result stays there, float32.
     """
     dev, dtype = model_device(model), model_dtype(model)
-    with autocast(dev, precision if dtype == torch.float32 else "fp32"):
+    with Runtime.resolve(dev, precision if dtype == torch.float32 else "fp32").autocast():
         out = [
             model.predict(x[i : i + batch_size].to(dev, dtype))
             for i in range(0, len(x), batch_size)

@@ -174,13 +174,12 @@ class PoseSurrogate(nn.Module):
         return model, {k: v for k, v in ckpt.items() if k not in ("config", "state")}
 
 
-def load_checkpoint(
-    path, device: str | torch.device = "cpu"
-) -> tuple[PoseSurrogate, dict[str, Any]] | None:
-    """:meth:`PoseSurrogate.load` for cache entries: a corrupt file is removed with a warning
-    and ``None`` returned, so the caller rebuilds it instead of failing every later run."""
+def load_checkpoint(path) -> tuple[PoseSurrogate, dict[str, Any]] | None:
+    """:meth:`PoseSurrogate.load` (on the CPU) for cache entries: a corrupt file is removed
+    with a warning and ``None`` returned, so the caller rebuilds it instead of failing every
+    later run."""
     try:
-        return PoseSurrogate.load(path, device)
+        return PoseSurrogate.load(path)
     except CorruptFileError as exc:
         warnings.warn(f"{exc}; removed it, rebuilding", stacklevel=2)
         Path(path).unlink(missing_ok=True)

@@ -20,15 +20,7 @@ from tqdm.auto import tqdm
 
 from placement import runtime
 from placement.body.sensor_profiles import check_sensor_spec, sensor_models
-from placement.compute import (
-    autocast,
-    check_precision,
-    check_threads,
-    metric_dtype,
-    resolve_device,
-    resolve_threads,
-    torch_threads,
-)
+from placement.compute import check_threads, resolve_device, resolve_threads, torch_threads
 from placement.core.cache import resolve_cache_dir
 from placement.core.errors import InputError
 from placement.core.io import atomic_write, content_hash
@@ -137,7 +129,7 @@ class TrainConfig:
                 f"training schedule must be one of {', '.join(SCHEDULES)}; got {self.schedule!r}"
             )
         # a device this machine lacks, or one that cannot run the precision, is refused here
-        check_precision(self.precision, resolve_device(self.device))
+        runtime.Runtime.resolve(self.device, self.precision)
         check_threads(self.threads)
         if self.sensors is not None:
             check_sensor_spec(self.sensors)  # refused here, not mid-training
@@ -221,8 +213,9 @@ def evaluate_loss(
         parts = (
             (x[i : i + batch_size], y[i : i + batch_size]) for i in range(0, len(x), batch_size)
         )
-    total = torch.zeros((), dtype=metric_dtype(dev), device=dev)
-    with autocast(dev, precision):
+    rt = runtime.Runtime.resolve(dev, precision)
+    total = torch.zeros((), dtype=rt.metric_dtype, device=dev)
+    with rt.autocast():
         for xb, yb in parts:
             total += model.loss_per_example(xb, yb).sum()
     return float(total) / len(windows)
@@ -265,17 +258,19 @@ def fit(
         raise InputError("training and validation windows must not be empty")
     # training draws dropout and shuffles from torch's global generator: fork it, so the
     # caller's random state is the same afterwards, and the result depends on the seed alone
-    dev = resolve_device(config.device)
+    rt = runtime.Runtime.resolve(config.device, config.precision)
+    dev = rt.device
     rng_devices = [dev.index or 0] if dev.type == "cuda" else []
     with (
         torch.random.fork_rng(devices=rng_devices),
         torch_threads(config.threads),
         runtime.settings(progress=progress),
     ):
-        return _fit(model.to(dev), train, val, config, checkpoint, callbacks, dev)
+        return _fit(model.to(dev), train, val, config, checkpoint, callbacks, rt)
 
 
-def _fit(model, train, val, config, checkpoint, callbacks, dev) -> dict[str, Any]:
+def _fit(model, train, val, config, checkpoint, callbacks, rt: runtime.Runtime) -> dict[str, Any]:
+    dev = rt.device
     torch.manual_seed(config.seed)
     # data order and site masks come from a CPU generator, so they are the same on any device
     gen = torch.Generator().manual_seed(config.seed)
@@ -308,7 +303,7 @@ def _fit(model, train, val, config, checkpoint, callbacks, dev) -> dict[str, Any
     for epoch in bar:
         if state["stale"] >= config.patience:
             break
-        train_loss = _train_epoch(model, train, config, epoch, gen, opt, scaler, fetch, models, dev)
+        train_loss = _train_epoch(model, train, config, epoch, gen, opt, scaler, fetch, models, rt)
         val_loss = evaluate_loss(model, val, precision=config.precision, data=val_data)
         losses = {"train_loss": train_loss, "val_loss": val_loss}
         state["history"].append({"epoch": epoch, **losses})
@@ -343,10 +338,11 @@ def _fit(model, train, val, config, checkpoint, callbacks, dev) -> dict[str, Any
 
 
 def _train_epoch(model, train: Windows, config: TrainConfig, epoch: int, gen, opt, scaler,
-                 fetch, models, dev: torch.device) -> float:  # fmt: skip
+                 fetch, models, rt: runtime.Runtime) -> float:  # fmt: skip
     """One pass over the training windows in a seeded order; the mean training loss.
     ``fetch`` reads a batch (:func:`_batch_reader`, made once: it holds the windows on the
     device), ``models`` are the sensor error models to train on (or ``None``)."""
+    dev = rt.device
     n, s = len(train), len(train.pool)
     # sites every placement holds (root-relative features: the pelvis) stay in every mask
     always = sorted(train.pool.index(name) for name in train.required_sites)
@@ -360,7 +356,7 @@ def _train_epoch(model, train: Windows, config: TrainConfig, epoch: int, gen, op
         order = order.to(dev)
     if masks is not None:
         masks = masks.to(dev)
-    running = torch.zeros((), dtype=metric_dtype(dev), device=dev)
+    running = torch.zeros((), dtype=rt.metric_dtype, device=dev)
     per_epoch = -(-n // config.batch_size)
     for i in range(0, n, config.batch_size):
         if config.schedule != "constant":  # a constant rate stays as Adam was built with it
@@ -375,7 +371,7 @@ def _train_epoch(model, train: Windows, config: TrainConfig, epoch: int, gen, op
         if masks is not None:
             mask = masks[i : i + config.batch_size].to(dtype=x.dtype)
             x = x * mask[:, None, :, None]
-        with autocast(dev, config.precision):
+        with rt.autocast():
             loss = model.loss_per_example(x.flatten(-2), y).mean()
         opt.zero_grad(set_to_none=True)
         scaler.scale(loss).backward()
@@ -496,9 +492,10 @@ def train_cached(
     # held waits and then loads what the holder stored; the lock is the operating system's
     # (flock), so a holder that dies releases it and the next one takes over
     with entry_lock(path):
-        loaded = load_checkpoint(path, device=config.device) if path.exists() else None
+        loaded = load_checkpoint(path) if path.exists() else None
         if loaded is not None:
             model, extra = loaded
+            model.to(resolve_device(config.device))  # the checkpoint loads on the CPU
             return model, {**extra.get("info", {}), "cached": True, "key": key, "path": str(path)}
         # an interrupted training resumes from its per-epoch checkpoint
         info = fit(

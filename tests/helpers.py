@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from collections.abc import Mapping, Sequence
+from pathlib import Path
 
 import numpy as np
 
@@ -10,6 +13,19 @@ from placement.core.scoring import Scorer
 from placement.core.sites import SitePool
 from placement.metrics import METRICS
 from placement.testing import SIGNAL_POOL, signal_dataset  # noqa: F401 (re-exported)
+
+#: The repository's root folder.
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def run_module(module: str, *args: str, tail: int = 4000) -> subprocess.CompletedProcess:
+    """``python -m module args...`` in the repository's root, asserted to succeed (its last
+    ``tail`` characters of stderr in the failure)."""
+    done = subprocess.run(
+        [sys.executable, "-m", module, *args], cwd=ROOT, capture_output=True, text=True
+    )
+    assert done.returncode == 0, done.stderr[-tail:]
+    return done
 
 
 class AdditiveScorer(Scorer):

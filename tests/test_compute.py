@@ -13,6 +13,7 @@ from placement.api import prepare, select_sensors
 from placement.cli import main
 from placement.core.candidates import Candidate
 from placement.core.errors import InputError
+from placement.runtime import Runtime
 from placement.scorers import MaskedScorer
 from placement.scorers.finetune import FinetuneScorer
 from placement.scorers.retrain import RetrainScorer
@@ -67,7 +68,7 @@ def test_precision_checks():
     with pytest.raises(InputError, match="unknown precision"):
         compute.check_precision("fp8")
     with pytest.raises(InputError, match="needs a GPU"):
-        compute.autocast("cpu", "fp16")
+        Runtime.resolve("cpu", "fp16")
     with pytest.raises(InputError, match="unknown precision"):
         TrainConfig(precision="half")
 
@@ -232,7 +233,7 @@ def test_a_scorer_never_moves_the_model_it_was_given(transformer_workbench):
     assert MaskedScorer(model, transformer_workbench.val, device="cpu").model is model
     # elsewhere it gets a moved copy: the caller's model stays where it was, for the other
     # scorers that use it (the meta device stands in for a GPU the CPU cannot show)
-    moved = compute.on_device(model, torch.device("meta"))
+    moved = Runtime(device=torch.device("meta")).place(model)
     assert moved is not model and next(moved.parameters()).device.type == "meta"
     assert {p.device.type for p in model.parameters()} == {"cpu"}
 

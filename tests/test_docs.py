@@ -10,6 +10,8 @@ from pathlib import Path
 
 import pytest
 
+from .helpers import run_module
+
 ROOT = Path(__file__).resolve().parents[1]
 LINK = re.compile(r"\]\(([^)#\s]+)(?:#[^)]*)?\)")
 
@@ -87,13 +89,7 @@ def test_the_generated_reference_pages_are_current():
 def site(tmp_path_factory):
     """The docs site, built strictly (a warning fails the build)."""
     out = tmp_path_factory.mktemp("site")
-    build = subprocess.run(
-        [sys.executable, "-m", "mkdocs", "build", "--strict", "--site-dir", str(out)],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-    )
-    assert build.returncode == 0, build.stderr[-4000:]
+    run_module("mkdocs", "build", "--strict", "--site-dir", str(out))
     return out
 
 

@@ -11,6 +11,8 @@ from pathlib import Path
 
 import pytest
 
+from .helpers import run_module
+
 pytestmark = pytest.mark.slow
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -19,13 +21,7 @@ ROOT = Path(__file__).resolve().parents[1]
 def test_the_built_wheel_ships_the_benchmark_configs(tmp_path):
     # setuptools copies into build/lib without removing what a moved file left there
     shutil.rmtree(ROOT / "build", ignore_errors=True)
-    build = subprocess.run(
-        [sys.executable, "-m", "build", "--wheel", "--no-isolation", "--outdir", str(tmp_path)],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-    )
-    assert build.returncode == 0, build.stderr[-3000:]
+    run_module("build", "--wheel", "--no-isolation", "--outdir", str(tmp_path), tail=3000)
     (wheel,) = tmp_path.glob("imuoptimize-*.whl")
     with zipfile.ZipFile(wheel) as z:
         names = set(z.namelist())

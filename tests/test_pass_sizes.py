@@ -10,6 +10,7 @@ import pytest
 import torch
 
 from placement.core.candidates import Candidate
+from placement.runtime import Runtime
 from placement.scorers import MaskedScorer, pass_sizes
 from placement.scorers.pass_sizes import PassSizeTuner, candidate_sizes
 
@@ -69,12 +70,13 @@ def test_short_and_unplanned_passes_are_not_counted():
 
 
 def test_one_size_leaves_nothing_to_tune():
-    assert candidate_sizes(5000, torch.device("cpu")) == [1]
+    assert candidate_sizes(5000, Runtime()) == [1]
     assert PassSizeTuner({"w": 1}, [1]).chosen_ == 1
 
 
 def test_the_sizes_tried_keep_a_pass_within_its_bound():
-    cpu, gpu = torch.device("cpu"), torch.device("cuda")
+    # a runtime made without resolve: this machine need not have the GPU it names
+    cpu, gpu = Runtime(), Runtime(device=torch.device("cuda"))
     assert candidate_sizes(520, cpu) == [1, 2, 4]  # 8 x 520 > 4,096 windows
     assert candidate_sizes(260, cpu) == [1, 2, 4, 8]
     assert candidate_sizes(256, gpu) == [1, 2, 4, 8, 16, 32]  # 8,192 on an accelerator

@@ -28,14 +28,8 @@ def test_presets_are_valid_distinct_sites():
         assert len(set(sites)) == len(sites), name
         assert SMPL_SITES.resolve(name) == tuple(sites)
     assert len(preset("dip6")) == 6 and "pelvis" in preset("dip6")
-    assert set(preset("paper_transformer6")) == {
-        "pelvis",
-        "spine3",
-        "spine2",
-        "left_foot",
-        "right_hip",
-        "left_knee",
-    }
+    paper = "pelvis spine3 spine2 left_foot right_hip left_knee"  # the paper's Transformer six
+    assert set(preset("paper_transformer6")) == set(paper.split())
     with pytest.raises(KeyError, match="presets"):
         preset("dip7")
 

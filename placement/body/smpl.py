@@ -268,20 +268,16 @@ class SMPLBody(BodyModel):
     def mount_vertex(self, site) -> int:
         return site.vertex if site.vertex is not None else self._default_vertex[site.joint]
 
-    def _mount_arrays(self, idx: tuple[int, ...], device: torch.device):
+    def _mount_arrays(self, idx: tuple[int, ...]):
         """For mounting vertices ``idx``: pose blend shapes as an ``(n*3, 207)`` matrix, rest
-        positions ``(n*3, 1)`` and skinning weights ``(n, 24)``, gathered once per set and
-        device (gathering them from the 6,890-vertex arrays measured 8 % of every call)."""
-        key, cache = (idx, str(device)), self._mount_cache
-        if key not in cache:
-            m, sel = self._model, torch.tensor(idx)
-            posedirs = m.posedirs.view(-1, m.v_template.shape[0], 3)[:, sel]  # (207, n, 3)
-            cache[key] = (
-                posedirs.reshape(posedirs.shape[0], -1).T.contiguous().to(device),
-                self._v_shaped[sel].reshape(-1, 1).to(device),
-                m.lbs_weights[sel].contiguous().to(device),
-            )
-        return cache[key]
+        positions ``(n*3, 1)`` and skinning weights ``(n, 24)``, on the CPU."""
+        m, sel = self._model, torch.tensor(idx)
+        posedirs = m.posedirs.view(-1, m.v_template.shape[0], 3)[:, sel]  # (207, n, 3)
+        return (
+            posedirs.reshape(posedirs.shape[0], -1).T.contiguous(),
+            self._v_shaped[sel].reshape(-1, 1),
+            m.lbs_weights[sel].contiguous(),
+        )
 
     def forward_kinematics_cm(self, local, root):
         rest_root = self._joints_rest[0].to(device=local.device, dtype=local.dtype)
@@ -299,7 +295,12 @@ class SMPLBody(BodyModel):
         mounts = None
         if sites is not None:
             idx = tuple(self.mount_vertex(s) for s in sites)
-            posedirs, v_rest, w = self._mount_arrays(idx, dev)
+            # gathered once per set and device: from the 6,890-vertex arrays it measured 8 % of
+            # every call
+            key = (idx, str(dev))
+            if key not in self._mount_cache:
+                self._mount_cache[key] = tuple(a.to(dev) for a in self._mount_arrays(idx))
+            posedirs, v_rest, w = self._mount_cache[key]
             n, frames = len(idx), local.shape[-1]
             eye = torch.eye(3, dtype=dt, device=dev)[..., None]
             pose_feature = (local[1:] - eye).reshape(-1, frames)  # (207, N)

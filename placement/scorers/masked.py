@@ -10,7 +10,6 @@ from typing import Any
 import numpy as np
 import torch
 
-from placement.compute import check_precision, on_device, resolve_device
 from placement.core.cache import resolve_cache_dir
 from placement.core.candidates import Candidate
 from placement.core.errors import InputError
@@ -18,6 +17,7 @@ from placement.core.metric_names import METRICS, split_objective
 from placement.core.scoring import ModelScorer, PoseModel
 from placement.data.windows import Windows
 from placement.metrics import needs_kinematics, per_window_errors, truth_kinematics
+from placement.runtime import Runtime
 from placement.scorers import pass_sizes
 from placement.scorers.robust import CVAR_TAIL, tail_weights
 from placement.scorers.setup import ScorerSetup
@@ -102,9 +102,9 @@ class MaskedScorer(ModelScorer):
         if sensors is not None:
             windows = windows.with_errors(sensors, draws, seed)
         self.sensors = sensors
-        self.device = resolve_device(device)
-        self.precision = check_precision(precision, self.device)  # fp16 on the CPU refused
-        self.model = on_device(model, self.device)  # a copy there, never the caller's moved
+        #: where and at which precision it scores (fp16 on the CPU refused here)
+        self.runtime = Runtime.resolve(device, precision)
+        self.model = self.runtime.place(model)  # a copy there, never the caller's moved
         self.windows = windows
         self.batch_size = batch_size
         if windows_per_pass is not None and windows_per_pass < 1:
@@ -118,6 +118,16 @@ class MaskedScorer(ModelScorer):
         self.training: dict[str, Any] = {}
         # members -> (objective, its (N,) per-window values), the best few evaluated
         self._window_errors: dict[frozenset[str], tuple[float, np.ndarray]] = {}
+
+    @property
+    def device(self) -> torch.device:
+        """Where the scorer computes."""
+        return self.runtime.device
+
+    @property
+    def precision(self) -> str:
+        """The inference precision (``"fp32"``, ``"bf16"``, ``"fp16"``)."""
+        return self.runtime.precision
 
     def __getstate__(self) -> dict[str, Any]:
         # what derives from the model and the windows is rebuilt where the scorer lands (a
@@ -275,7 +285,7 @@ class MaskedScorer(ModelScorer):
             folder = resolve_cache_dir(self.cache_dir)
         except InputError:  # a bad cache path is the model cache's error to raise
             folder = None
-        return pass_sizes.tuner(workload, x.shape[0], self.device, folder)
+        return pass_sizes.tuner(workload, x.shape[0], self.runtime, folder)
 
     def _evaluate(self, candidates):
         return self._evaluate_some(candidates, None)

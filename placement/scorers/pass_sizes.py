@@ -11,7 +11,7 @@ by one with every metric, and 105 against 103 ms with the objective alone
 in turn *on the real work* (no extra candidate is scored), the fastest per candidate (paired
 with one by one round by round, and only where it gains :data:`MARGIN` or more) is kept for
 the rest of the process and written to the cache for the next run, keyed by the host's
-signature (:func:`~placement.compute.host_signature`) and the workload.
+signature (:meth:`~placement.runtime.Runtime.host`) and the workload.
 
 Scores do not depend on the choice: every window's prediction and metrics are computed on
 their own, so a pass of one candidate and a pass of eight give the same numbers (bit for bit on
@@ -26,14 +26,15 @@ import statistics
 import threading
 from collections import deque
 from collections.abc import Mapping, Sequence
+from dataclasses import replace
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
 import torch
 
-from placement.compute import host_signature
 from placement.core.io import atomic_write_text, content_hash, json_default, read_json
+from placement.runtime import Runtime
 
 #: Candidates per pass the tuner tries (those whose windows fit the bound below).
 SIZES = (1, 2, 4, 8, 16, 32)
@@ -55,9 +56,9 @@ FILE = "pass_sizes.json"
 _TUNERS: dict[str, PassSizeTuner] = {}
 
 
-def candidate_sizes(windows: int, device: torch.device) -> list[int]:
+def candidate_sizes(windows: int, runtime: Runtime) -> list[int]:
     """The sizes worth trying for passes of ``windows`` windows per candidate (1 always)."""
-    bound = CPU_MAX_WINDOWS if device.type == "cpu" else ACCELERATOR_MAX_WINDOWS
+    bound = ACCELERATOR_MAX_WINDOWS if runtime.accelerator else CPU_MAX_WINDOWS
     return [s for s in SIZES if s == 1 or s * windows <= bound]
 
 
@@ -165,19 +166,20 @@ class PassSizeTuner:
 
 
 @lru_cache(maxsize=8)
-def _host(device: str) -> tuple[tuple[str, Any], ...]:
-    sig = host_signature(device)
+def _host(runtime: Runtime) -> tuple[tuple[str, Any], ...]:
+    sig = runtime.host()
     sig.pop("threads")  # read per pass: a command's thread count can change under load
     return tuple(sig.items())
 
 
 def tuner(
-    workload: Mapping[str, Any], windows: int, device: torch.device, cache_dir: Path | None
+    workload: Mapping[str, Any], windows: int, runtime: Runtime, cache_dir: Path | None
 ) -> PassSizeTuner:
     """The process's tuner for this host and ``workload`` (made on first use)."""
-    full = {**dict(_host(str(device))), "threads": torch.get_num_threads(), **workload}
+    full = {**dict(_host(replace(runtime, progress=False))), "threads": torch.get_num_threads()}
+    full.update(workload)
     path = cache_dir / FILE if cache_dir is not None else None
     key = f"{content_hash(full)}:{path}"
     if key not in _TUNERS:
-        _TUNERS[key] = PassSizeTuner(full, candidate_sizes(windows, device), path)
+        _TUNERS[key] = PassSizeTuner(full, candidate_sizes(windows, runtime), path)
     return _TUNERS[key]

@@ -101,11 +101,12 @@ def gpu_lanes(devices: Sequence[str]) -> dict[str, list[int]] | None:
     return lanes
 
 
-def _train_lane(device: str, jobs: Sequence[tuple]) -> list[tuple]:
-    """A worker's trainings on its own GPU, made current so that every allocation and
-    library handle lands there."""
+def _train_lane(jobs: Sequence[tuple]) -> list[tuple]:
+    """A worker's trainings, all on one GPU (their training configurations name it), made
+    current so that every allocation and library handle lands there."""
     import torch
 
+    (device,) = {job[3].device for job in jobs}  # job[3]: the TrainConfig
     torch.cuda.set_device(torch.device(device))
     return [_train_and_score(*job) for job in jobs]
 
@@ -358,7 +359,7 @@ class RetrainScorer(Scorer):
             from joblib import Parallel, delayed
 
             ran = Parallel(n_jobs=len(lanes), backend="loky")(
-                delayed(_train_lane)(dev, [args[i] for i in idx]) for dev, idx in lanes.items()
+                delayed(_train_lane)([args[i] for i in idx]) for idx in lanes.values()
             )
             outs = [None] * len(args)
             for idx, results in zip(lanes.values(), ran):
