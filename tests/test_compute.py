@@ -125,6 +125,22 @@ def test_a_missing_device_is_refused_before_any_work(tiny_dataset, tmp_path, cap
     assert not list(tmp_path.glob("*.json"))  # refused before anything was written
 
 
+def test_a_run_file_for_another_machine_builds_here_and_is_refused_where_it_runs():
+    from placement.config import ComputeConfig, RunConfig
+    from placement.core.errors import ConfigError
+
+    run = RunConfig.from_dict({"compute": {"device": MISSING, "precision": "fp16"}})
+    assert run.compute.device == MISSING  # written here for a GPU machine
+    with pytest.raises(ConfigError, match="compute.device: .*not available"):
+        run.compute.resolve()
+    with pytest.raises(ConfigError, match="compute.precision: .*needs a GPU"):
+        ComputeConfig(device="cpu", precision="fp16").resolve()
+    with pytest.raises(ConfigError, match="compute.device: .*not a device"):
+        ComputeConfig(device="toaster")  # a misspelling is refused when built
+    resolved = ComputeConfig(device="cpu", precision="bf16", progress=False).resolve()
+    assert resolved == Runtime(progress=False, device=torch.device("cpu"), precision="bf16")
+
+
 def test_a_checkpoint_loads_on_the_device_asked_for(tmp_path):
     w = signal_dataset(n=12, t=12).windows(12, 12)
     m = build_surrogate("transformer", len(w.pool), **TINY_NET["transformer"])

@@ -8,7 +8,6 @@ import sys
 from pathlib import Path
 
 import pytest
-import torch
 
 import placement.api as api
 from placement.cli import main
@@ -69,7 +68,8 @@ def home(tmp_path, monkeypatch):
 @pytest.mark.parametrize("page", PAGES, ids=[p.stem for p in PAGES])
 def test_every_run_a_page_shows_is_valid_before_any_data(page, home, capsys, count_loads):
     """Each ``imuopt select``/``config`` line, run as ``imuopt config`` (every check, no data),
-    is accepted; each grid it names exists."""
+    is accepted; each grid it names exists.  A GPU page's runs build here without a GPU: the
+    device is checked where a run starts, not where its configuration is written."""
     shown = commands(page)
     for argv in shown:
         if argv[0] in ("select", "config"):
@@ -79,8 +79,6 @@ def test_every_run_a_page_shows_is_valid_before_any_data(page, home, capsys, cou
                 del args[i : i + 2]
             if "--config" in args:  # a file the run before it wrote
                 continue
-            if "--device" in args and not torch.cuda.is_available():  # a GPU page's runs
-                args[args.index("--device") + 1] = "cpu"
             rc = main(["config", *args])
             err = capsys.readouterr().err
             assert rc == 0, f"{page.name}: imuopt {shlex.join(argv)}\n{err}"
