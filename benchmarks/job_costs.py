@@ -35,24 +35,24 @@ def job_costs(wb, sites: list[str], epochs: int) -> list[tuple[str, float, float
     """``(kind, seconds, MB carried whole, MB carried shared)`` for one job of each kind on
     ``wb``'s data, trainings of ``epochs`` epochs, placements of ``sites`` (six of them) and
     searches for ``K`` sites."""
-    setup = wb.setup
-    retrain = RetrainScorer.from_setup(setup, epochs=epochs)
+    s = wb.setup.surrogate
+    arch, net = s.architecture, dict(s.network)
+    retrain = RetrainScorer.from_setup(wb.setup, epochs=epochs)
     options = {
-        "seed": 0, "surrogate": setup.arch, "size": setup.size, "any_subset": setup.any_subset,
-        "surrogate_params": setup.surrogate_params, "train_config": {"epochs": epochs},
-        "cache_dir": "", "device": "cpu", "strategy_params": None, "pool": None,
-        "constraints": None,
+        "seed": 0, "surrogate": arch, "size": s.size, "any_subset": s.any_subset,
+        "surrogate_params": net, "train_config": {"epochs": epochs, "device": "cpu"},
+        "cache_dir": "", "strategy_params": None, "pool": None, "constraints": None,
     }  # fmt: skip
     grid = from_dict({
-        "name": "job-costs", "architectures": [setup.arch], "strategies": ["ablation"], "k": [K],
-        "retrain": {"epochs": epochs}, "surrogate_params": {setup.arch: setup.surrogate_params},
+        "name": "job-costs", "architectures": [arch], "strategies": ["ablation"], "k": [K],
+        "retrain": {"epochs": epochs}, "surrogate_params": {arch: net},
         "datasets": [{"name": "synthetic", "source": "synthetic"}],
     })  # fmt: skip
     wb.scorer.clear_cache()
     wb.scorer.truth()  # derived by the nested path's forward search before its jobs go
     kinds: list[tuple[str, Callable[..., Any], tuple]] = [
         (f"a retraining (the retrain scorer, a verification rung): {K} sites, {epochs} epochs",
-         _train_and_score, (setup.arch, setup.size, setup.surrogate_params,
+         _train_and_score, (arch, s.size, net,
                             retrain.train_config, retrain.train, retrain.val, 1, None,
                             retrain.objective, sites)),
         (f"a stability resample: a bootstrap training of {epochs} epochs, then ablation for "
@@ -60,7 +60,7 @@ def job_costs(wb, sites: list[str], epochs: int) -> list[tuple[str, float, float
         (f"a nested path's size: ablation for k={K} on the masked scorer", _best_of_size,
          (AblationStrategy(), wb.scorer, K, None, None, 0, False)),
         (f"a benchmark grid's validation retraining: {K} sites, {epochs} epochs, tested per "
-         "group", _validate_job, (grid, grid.datasets[0], setup.arch, tuple(sites), 0, 1,
+         "group", _validate_job, (grid, grid.datasets[0], arch, tuple(sites), 0, 1,
                                   wb.train, wb.val, wb.test, None)),
         (f"a strategy-quality run: forward + swap for k={K} on the interacting oracle",
          _one_run, (interacting_scorer(), "forward", "swap", K, 0, 450)),

@@ -999,8 +999,12 @@ def executors(table: Table, quick: bool) -> None:
         secs = {}
         for label, kw in (("one after another", {"n_jobs": 1}), ("2 local", {"n_jobs": 2}),
                           ("2 Dask", {"executor": dask})):  # fmt: skip
-            setup = replace(wb.setup, cache_dir="", **({"executor": kw.pop("executor")}
-                                                        if "executor" in kw else {}))  # fmt: skip
+            compute = replace(
+                wb.setup.compute,
+                cache_dir="",
+                **({"executor": kw.pop("executor")} if "executor" in kw else {}),
+            )
+            setup = replace(wb.setup, compute=compute)
             scorer = RetrainScorer.from_setup(setup, epochs=epochs, **kw)
             _, secs[label] = timed(lambda scorer=scorer: scorer.score(cands))
         for label in ("2 local", "2 Dask"):

@@ -281,31 +281,14 @@ def _prepare_loaded(
     from placement.scorers.setup import ScorerSetup
     from surrogates.training import TrainConfig
 
-    device = str(compute.resolve().device)
     train_w, val_w, test_w, subjects = split_data(dataset, data, seed)
     if val_w is None:
         raise InputError(
             f"no validation windows: the search scores placements on them; give the validation "
             f"split a share (--set data.split=[0.2,{data.split[1]:g}])"
         )
-    setup = ScorerSetup(
-        train_w,
-        val_w,
-        arch=surrogate.architecture,
-        size=surrogate.size,
-        any_subset=surrogate.any_subset,
-        surrogate_params=dict(surrogate.network),
-        train_config={"precision": compute.precision, **surrogate.train},
-        objective=scorer.objective,
-        seed=seed,
-        cache_dir=compute.cache_dir,
-        progress=compute.progress,
-        device=device,
-        precision=compute.precision,
-        sensors=data.sensors,
-        draws=data.draws,
-        executor=compute.executor,
-    )
+    setup = ScorerSetup(train_w, val_w, data, surrogate, scorer, compute, seed)
+    device = setup.device
     the_scorer = registry.load("scorer", scorer.kind).from_setup(setup, **scorer.options)
     model = getattr(the_scorer, "model", None)
     info = getattr(the_scorer, "training", {}) or {}
@@ -758,10 +741,11 @@ def _verify_into(sel: Selection, wb: Workbench, config, constraints) -> None:
         )
     start = time.perf_counter()
     test, setup = wb.test, wb.setup
-    if setup.sensors is not None:  # tested on real sensors' readings, like the search
-        test = test.with_errors(setup.sensors, setup.draws, setup.seed + 1)
+    sensors = setup.data.sensors
+    if sensors is not None:  # tested on real sensors' readings, like the search
+        test = test.with_errors(sensors, setup.data.draws, setup.seed + 1)
     result = verify(sel, setup, wb.scorer, test, config, constraints=constraints)
-    result["test"]["sensors"] = setup.sensors
+    result["test"]["sensors"] = sensors
     result["test"]["draws"] = test.draws
     result["cost"]["seconds"] = round(time.perf_counter() - start, 3)
     winner = Candidate.from_sites(wb.scorer.pool, result["winner"])

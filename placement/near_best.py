@@ -246,10 +246,7 @@ def _sensitivity_job(setup, windows, strategy, k, search: Mapping[str, Any]) -> 
     from placement.scorers import MaskedScorer
 
     model, info = setup.train_surrogate()
-    scorer = MaskedScorer(
-        model, windows, objective=setup.objective, device=setup.device,
-        precision=setup.precision, cache_dir=setup.cache_dir,
-    )  # fmt: skip
+    scorer = MaskedScorer(model, windows, **setup.masked_options())
     sel = strategy.select(scorer, k, progress=False, **search)
     found = near_best(sel, scorer)
     return {
@@ -314,7 +311,8 @@ def surrogate_sensitivity(
         "cached": None,
     }
     jobs = [
-        (replace(setup, seed=setup.seed + i, progress=False), windows, strategy_factory(),
+        (replace(setup, seed=setup.seed + i, compute=replace(setup.compute, progress=False)),
+         windows, strategy_factory(),
          selection.k, dict(search))
         for i in range(1, n)
     ]  # fmt: skip

@@ -48,6 +48,7 @@ from placement.data.datasets import PoseDataset, from_arrays
 from placement.data.windows import Windows
 from placement.scorers.masked import MaskedScorer
 from placement.scorers.setup import ScorerSetup
+from placement.sections import ComputeConfig, SurrogateConfig
 from strategies.base import Budget, BudgetExhausted, Strategy
 from strategies.refine import build_strategy
 from surrogates.model import PoseSurrogate, build_surrogate
@@ -845,12 +846,12 @@ def scorer_setup() -> ScorerSetup:
     """What a registered scorer is built from in the checks: :func:`signal_dataset`'s windows,
     a tiny transformer trained for one epoch, no cache, on the CPU."""
     w = signal_dataset(n=30, t=12).windows(12, 12)
-    return ScorerSetup(
-        w, w, arch="transformer",
-        surrogate_params={"d_model": 16, "layers": 1, "heads": 2, "ff": 32},
-        train_config={"epochs": 1, "batch_size": 16}, cache_dir="", progress=False,
-        device="cpu",
+    surrogate = SurrogateConfig(
+        "transformer", network={"d_model": 16, "layers": 1, "heads": 2, "ff": 32},
+        train={"epochs": 1, "batch_size": 16},
     )  # fmt: skip
+    compute = ComputeConfig(device="cpu", cache_dir="", progress=False)
+    return ScorerSetup(w, w, surrogate=surrogate, compute=compute)
 
 
 def _scorer_factory(scorer, params: dict | None) -> Callable[[], Scorer]:

@@ -292,9 +292,8 @@ def _rungs(setup: ScorerSetup, config: VerifyConfig, test: Windows) -> list[Rung
     if config.finetune_epochs:
         supernet = setup
         if config.supernet_epochs is not None:
-            supernet = replace(
-                setup, train_config={**setup.train_config, "epochs": config.supernet_epochs}
-            )
+            train = {**setup.surrogate.train, "epochs": config.supernet_epochs}
+            supernet = replace(setup, surrogate=replace(setup.surrogate, train=train))
         rungs.append(
             Rung("finetune", FinetuneScorer.from_setup(supernet, epochs=config.finetune_epochs))
         )

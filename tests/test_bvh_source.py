@@ -17,30 +17,35 @@ from placement.data.generator import generate_motion
 
 pytest.importorskip("bvhio", reason="needs the mocap extra")
 
-#: SMPL joint -> the joint names of a Mixamo/CMU-style rig and of the Xsens MVN export
-HIPS_STYLE = {
-    "pelvis": "Hips", "spine1": "Spine", "spine2": "Spine1", "spine3": "Spine2",
-    "neck": "Neck", "head": "Head", "left_collar": "LeftShoulder",
-    "left_shoulder": "LeftArm", "left_elbow": "LeftForeArm", "left_wrist": "LeftHand",
-    "left_hand": "LeftHandIndex1", "left_hip": "LeftUpLeg", "left_knee": "LeftLeg",
-    "left_ankle": "LeftFoot", "left_foot": "LeftToeBase",
-}  # fmt: skip
-XSENS = {
-    "pelvis": "Hips", "spine1": "Chest", "spine2": "Chest2", "spine3": "Chest4",
-    "neck": "Neck", "head": "Head", "left_collar": "LeftCollar",
-    "left_shoulder": "LeftShoulder", "left_elbow": "LeftElbow", "left_wrist": "LeftWrist",
-    "left_hip": "LeftHip", "left_knee": "LeftKnee", "left_ankle": "LeftAnkle",
-    "left_foot": "LeftToe",
-}  # fmt: skip
+#: The SMPL joints the rigs below name, in the order of their names (the right side follows
+#: from each ``left_`` joint)
+RIG_JOINTS = (
+    "pelvis spine1 spine2 spine3 neck head left_collar left_shoulder left_elbow left_wrist "
+    "left_hand left_hip left_knee left_ankle left_foot"
+).split()
+
+
+def _rig(names: str) -> dict[str, str]:
+    """SMPL joint -> a rig's name, from its names in :data:`RIG_JOINTS`' order ("-": none)."""
+    return {j: n for j, n in zip(RIG_JOINTS, names.split(), strict=True) if n != "-"}
+
+
+#: a Mixamo/CMU-style rig
+HIPS_STYLE = _rig(
+    "Hips Spine Spine1 Spine2 Neck Head LeftShoulder LeftArm LeftForeArm LeftHand "
+    "LeftHandIndex1 LeftUpLeg LeftLeg LeftFoot LeftToeBase"
+)
+#: the Xsens MVN export (no hand segment)
+XSENS = _rig(
+    "Hips Chest Chest2 Chest4 Neck Head LeftCollar LeftShoulder LeftElbow LeftWrist - "
+    "LeftHip LeftKnee LeftAnkle LeftToe"
+)
 #: Blender's human metarig (a generated rig's deform bones add "DEF-"); spine.005, the upper
 #: neck, is left out so that the head's parent is the neck, as in SMPL
-BLENDER = {
-    "pelvis": "spine", "spine1": "spine.001", "spine2": "spine.002", "spine3": "spine.003",
-    "neck": "spine.004", "head": "spine.006", "left_collar": "shoulder.L",
-    "left_shoulder": "upper_arm.L", "left_elbow": "forearm.L", "left_wrist": "hand.L",
-    "left_hand": "f_middle.01.L", "left_hip": "thigh.L", "left_knee": "shin.L",
-    "left_ankle": "foot.L", "left_foot": "toe.L",
-}  # fmt: skip
+BLENDER = _rig(
+    "spine spine.001 spine.002 spine.003 spine.004 spine.006 shoulder.L upper_arm.L forearm.L "
+    "hand.L f_middle.01.L thigh.L shin.L foot.L toe.L"
+)
 ORDERS = ("ZXY", "XYZ", "YZX", "ZYX", "XZY", "YXZ")
 ARM = {16: -45.0, 18: -45.0, 20: -45.0, 22: -45.0, 17: 45.0, 19: 45.0, 21: 45.0, 23: 45.0}
 

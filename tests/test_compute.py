@@ -306,11 +306,28 @@ def test_precision_reaches_every_scorer_or_is_refused(transformer_workbench):
     setup = transformer_workbench.setup
     with pytest.raises(InputError, match="'fp16' needs a GPU"):  # fp16 on the CPU, refused
         MaskedScorer(transformer_workbench.surrogate, transformer_workbench.val, precision="fp16")
-    bf16 = dataclasses.replace(setup, precision="bf16")
+    bf16 = dataclasses.replace(setup, compute=dataclasses.replace(setup.compute, precision="bf16"))
     assert RetrainScorer.from_setup(bf16, epochs=1).train_config.precision == "bf16"
     assert RetrainScorer.from_setup(setup, epochs=1).train_config.precision == "fp32"
-    anys = dataclasses.replace(bf16, any_subset=True, train_config={"epochs": 1})
+    supernet = dataclasses.replace(setup.surrogate, any_subset=True, train={"epochs": 1})
+    anys = dataclasses.replace(bf16, surrogate=supernet)
     assert FinetuneScorer.from_setup(anys, epochs=1).train_config.precision == "bf16"
+
+
+def test_a_scorer_setup_holds_the_runs_sections_and_reads_its_old_names(transformer_workbench):
+    import pickle
+
+    setup = transformer_workbench.setup
+    assert setup.surrogate is transformer_workbench.sections["surrogate"]
+    assert setup.compute is transformer_workbench.sections["compute"]
+    with pytest.warns(DeprecationWarning, match="ScorerSetup.arch is ScorerSetup.surrogate"):
+        assert setup.arch == setup.surrogate.architecture
+    with pytest.warns(DeprecationWarning, match="compute.cache_dir"):
+        assert setup.cache_dir == setup.compute.cache_dir
+    with pytest.raises(AttributeError, match="no attribute 'archh'"):
+        setup.archh  # noqa: B018
+    again = pickle.loads(pickle.dumps(setup))  # as executors send it
+    assert again.surrogate == setup.surrogate and again.device == setup.device == "cpu"
 
 
 def test_the_device_type_joins_training_cache_keys_only_off_the_cpu(monkeypatch):

@@ -213,9 +213,7 @@ def bvh_dataset(
     for f, subject in zip(files, subjects_of(path, files, subjects)):
         src = read_skeletal(f)
         match = joint_matches(src.names, src.parents, joint_map)
-        missing = check_matches(match, src.names, str(f))
-        if missing:
-            held.setdefault(", ".join(missing), []).append(f.name)
+        check_matches(match, src.names, f, held)
         motion, body = motion_of(src, match, units, subject, f.stem, "bvh", lowpass_hz)
         motions.append(motion)
         bodies.setdefault(subject, body)

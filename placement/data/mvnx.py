@@ -197,9 +197,7 @@ def mvnx_dataset(
         data = read_mvnx(f, with_sensors=readings == "sensors")
         src = skeletal(data)
         match = _match(data["labels"])
-        missing = check_matches(match, src.names, str(f))
-        if missing:
-            held.setdefault(", ".join(missing), []).append(f.name)
+        check_matches(match, src.names, f, held)
         motion, body = motion_of(src, match, "m", subject, f.stem, "mvnx",
                                    lowpass_hz if readings == "synthesised" else None)  # fmt: skip
         if readings == "synthesised":

@@ -228,9 +228,15 @@ def source_files(path: str | Path, suffix: str, what: str) -> list[Path]:
     return found
 
 
-def check_matches(match: dict[int, int], names: Sequence[str], where: str) -> list[str]:
+def check_matches(
+    match: dict[int, int],
+    names: Sequence[str],
+    where: str | Path,
+    held: dict[str, list[str]] | None = None,
+) -> list[str]:
     """The SMPL joints ``match`` lacks (to be held), refusing a match without the
-    :data:`REQUIRED` ones, naming the source's joints and ``joint_map``."""
+    :data:`REQUIRED` ones, naming the source's joints and ``joint_map``.  With ``held``, the
+    file ``where`` is noted there under the joints it lacks (what a dataset's notes say)."""
     missing = [JOINT_NAMES[j] for j in range(24) if j not in match]
     lacking = [j for j in REQUIRED if j in missing]
     if lacking:
@@ -238,6 +244,8 @@ def check_matches(match: dict[int, int], names: Sequence[str], where: str) -> li
             f"{where}: no joint matches {', '.join(lacking)} (its joints: {', '.join(names)}); "
             f'map them with data.params.joint_map = {{ "their_name" = "smpl_joint" }}'
         )
+    if missing and held is not None:
+        held.setdefault(", ".join(missing), []).append(Path(where).name)
     return missing
 
 

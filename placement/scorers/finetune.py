@@ -101,21 +101,13 @@ class FinetuneScorer(Scorer):
         """Train (or load) the any-subset supernet, then fine-tune per candidate
         (``train_options``: the fine-tuning TrainConfig, 2 epochs unless given)."""
         base, info = setup.train_surrogate(any_subset=True)
-        config = TrainConfig.from_dict(
-            train_options,
-            epochs=2,
-            patience=2,
-            seed=setup.seed,
-            device=setup.device,
-            precision=setup.precision,  # fine-tunes at the run's precision
-        )
         scorer = cls(
             base,
             setup.train,
             setup.scoring_windows(),
-            train_config=config,
+            train_config=setup.training(train_options, epochs=2, patience=2),  # run's precision
             objective=setup.objective,
-            cache_dir=setup.cache_dir,
+            cache_dir=setup.compute.cache_dir,
             base_key=info.get("key"),
         )
         scorer.training = info

@@ -139,15 +139,9 @@ class MaskedScorer(ModelScorer):
         """Train (or load from the cache) one surrogate on the whole pool and score with it."""
         model, info = setup.train_surrogate()
         scorer = cls(
-            model,
-            setup.scoring_windows(),
-            objective=setup.objective,
-            batch_size=batch_size,
-            device=setup.device,
-            precision=setup.precision,
-            cache_dir=setup.cache_dir,
+            model, setup.scoring_windows(), batch_size=batch_size, **setup.masked_options()
         )
-        scorer.sensors = setup.sensors
+        scorer.sensors = setup.data.sensors
         scorer.training = info
         if not info.get("cached"):
             scorer.cost.trainings += 1

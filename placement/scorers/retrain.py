@@ -190,25 +190,19 @@ class RetrainScorer(Scorer):
     ) -> RetrainScorer:
         """From the main path's windows; ``train_options`` are each candidate's
         :class:`TrainConfig` fields (5 epochs unless given)."""
-        config = TrainConfig.from_dict(
-            train_options,
-            epochs=5,
-            seed=setup.seed,
-            device=setup.device,
-            precision=setup.precision,  # each candidate trains at the run's precision
-        )
+        s, c = setup.surrogate, setup.compute
         return cls(
             setup.train,
             setup.scoring_windows(),
-            setup.arch,
-            size=setup.size,
-            surrogate_params=setup.surrogate_params,
-            train_config=config,
+            s.architecture,
+            size=s.size,
+            surrogate_params=dict(s.network),
+            train_config=setup.training(train_options, epochs=5),  # at the run's precision
             objective=setup.objective,
-            cache_dir=setup.cache_dir,
+            cache_dir=c.cache_dir,
             n_jobs=n_jobs,
             holdout=holdout,
-            executor=setup.executor,
+            executor=c.executor,
         )
 
     def describe(self) -> dict:
