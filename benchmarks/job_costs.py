@@ -14,6 +14,7 @@ import pickle
 import tempfile
 import time
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -21,6 +22,7 @@ from benchmarks.config import from_dict
 from benchmarks.harness import _validate_job
 from benchmarks.strategy_quality import _one_run
 from placement.compute import torch_threads
+from placement.config import ComputeConfig, RunConfig, SearchProblem, StrategyConfig
 from placement.executors import _store_shared
 from placement.nested import _best_of_size
 from placement.scorers.retrain import RetrainScorer, _train_and_score
@@ -38,11 +40,10 @@ def job_costs(wb, sites: list[str], epochs: int) -> list[tuple[str, float, float
     s = wb.setup.surrogate
     arch, net = s.architecture, dict(s.network)
     retrain = RetrainScorer.from_setup(wb.setup, epochs=epochs)
-    options = {
-        "seed": 0, "surrogate": arch, "size": s.size, "any_subset": s.any_subset,
-        "surrogate_params": net, "train_config": {"epochs": epochs, "device": "cpu"},
-        "cache_dir": "", "strategy_params": None, "pool": None, "constraints": None,
-    }  # fmt: skip
+    run = RunConfig(
+        surrogate=replace(s, train={"epochs": epochs}), problem=SearchProblem(k=K),
+        strategy=StrategyConfig("ablation"), compute=ComputeConfig(device="cpu", cache_dir=""),
+    )  # fmt: skip
     grid = from_dict({
         "name": "job-costs", "architectures": [arch], "strategies": ["ablation"], "k": [K],
         "retrain": {"epochs": epochs}, "surrogate_params": {arch: net},
@@ -56,7 +57,7 @@ def job_costs(wb, sites: list[str], epochs: int) -> list[tuple[str, float, float
                             retrain.train_config, retrain.train, retrain.val, 1, None,
                             retrain.objective, sites)),
         (f"a stability resample: a bootstrap training of {epochs} epochs, then ablation for "
-         f"k={K}", _one_resample, (0, K, "ablation", wb.train, wb.val, options)),
+         f"k={K}", _one_resample, (0, run, wb.train, wb.val)),
         (f"a nested path's size: ablation for k={K} on the masked scorer", _best_of_size,
          (AblationStrategy(), wb.scorer, K, None, None, 0, False)),
         (f"a benchmark grid's validation retraining: {K} sites, {epochs} epochs, tested per "

@@ -667,38 +667,17 @@ def stability(
     :class:`~placement.stability.StabilityResult`."""
     from placement.stability import selection_stability
 
-    data_cfg = section(DataConfig, data, "source")
-    surrogate_cfg = section(SurrogateConfig, surrogate, "architecture")
-    strategy_cfg = section(StrategyConfig, strategy, "name")
-    compute_cfg = section(ComputeConfig, compute)
-    prob = _problem(k, seed, None, problem)
-    with runtime.using(compute_cfg.resolve()):
-        dataset = load_data(data_cfg, seed, cache_dir=compute_cfg.cache_dir)
-    train_w, val_w, _, _ = split_data(dataset, data_cfg, seed)
-    return selection_stability(
-        k,
-        strategy_cfg.name,
-        train_w,
-        val_w,
-        surrogate=surrogate_cfg.architecture,
-        resamples=resamples,
-        threshold=threshold,
-        seed=seed,
-        strategy_params=strategy_cfg.params,
-        size=surrogate_cfg.size,
-        any_subset=surrogate_cfg.any_subset,
-        surrogate_params=surrogate_cfg.network,
-        train_config={
-            "precision": compute_cfg.precision,
-            "device": compute_cfg.device,
-            **surrogate_cfg.train,
-        },
-        pool=prob.pool,
-        constraints=Constraints.from_dict(prob.constraints),
-        cache_dir=compute_cfg.cache_dir,
-        progress=compute_cfg.progress,
-        executor=compute_cfg.executor,
+    run = RunConfig(
+        data=section(DataConfig, data, "source"),
+        surrogate=section(SurrogateConfig, surrogate, "architecture"),
+        problem=_problem(k, seed, None, problem),
+        strategy=section(StrategyConfig, strategy, "name"),
+        compute=section(ComputeConfig, compute),
     )
+    with runtime.using(run.compute.resolve()):
+        dataset = load_data(run.data, seed, cache_dir=run.compute.cache_dir)
+        train_w, val_w, _, _ = split_data(dataset, run.data, seed)
+        return selection_stability(run, train_w, val_w, resamples=resamples, threshold=threshold)
 
 
 def _check_references(pool, references: Sequence[str], needed: frozenset[str]) -> None:

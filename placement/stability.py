@@ -12,20 +12,18 @@ from __future__ import annotations
 
 from collections import Counter
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 import numpy as np
 from tqdm.auto import tqdm
 
 from placement import runtime
-from placement.core import registry
+from placement.config import RunConfig
+from placement.core.constraints import Constraints
 from placement.core.errors import InputError
 from placement.data.windows import Windows
-from placement.scorers import MaskedScorer
-from strategies.refine import build_strategy
-from surrogates.evaluation import model_device
-from surrogates.training import TrainConfig, train_surrogate
+from placement.scorers import MaskedScorer, ScorerSetup
 
 __all__ = ["StabilityResult", "bootstrap_subjects", "selection_stability"]
 
@@ -89,98 +87,75 @@ def bootstrap_subjects(windows: Windows, seed: int) -> Windows:
     return windows.select(idx)
 
 
-def _one_resample(b: int, k: int, strategy: str, train: Windows, val: Windows, options: dict):
+def _one_resample(b: int, run: RunConfig, train: Windows, val: Windows) -> list[str]:
     """Resample ``b``'s placement: a surrogate trained on the b-th bootstrap of the training
     subjects, searched with the masked scorer (a module-level function: executors pickle it)."""
-    o, seed = options, options["seed"] + b
-    model, _ = train_surrogate(
-        o["surrogate"], bootstrap_subjects(train, seed), val, size=o["size"],
-        any_subset=o["any_subset"], surrogate_params=o["surrogate_params"],
-        train=o["train_config"], seed=seed, cache_dir=o["cache_dir"], progress=False,
+    seed = run.problem.seed + b
+    setup = ScorerSetup(
+        bootstrap_subjects(train, seed), val, surrogate=run.surrogate, scorer=run.scorer,
+        compute=replace(run.compute, progress=False), seed=seed,
     )  # fmt: skip
-    sel = build_strategy(registry.load("strategy", strategy), o["strategy_params"]).select(
-        MaskedScorer(model, val, device=model_device(model)), k, pool=o["pool"],
-        constraints=o["constraints"], seed=seed,
+    model, _ = setup.train_surrogate()
+    problem = run.problem
+    sel = run.strategy_instance().select(
+        MaskedScorer(model, val, **setup.masked_options()), problem.k, pool=problem.pool,
+        constraints=Constraints.from_dict(problem.constraints), seed=seed,
     )  # fmt: skip
     return list(sel.sites)
 
 
 def selection_stability(
-    k: int,
-    strategy: str,
+    run: RunConfig | Mapping[str, Any],
     train: Windows,
     val: Windows,
     *,
-    surrogate: str = "transformer",
     resamples: int = 10,
     threshold: float = 0.8,
-    seed: int = 0,
-    strategy_params: Mapping[str, Any] | None = None,
-    size: str = "small",
-    any_subset: bool = False,
-    surrogate_params: Mapping[str, Any] | None = None,
-    train_config: Mapping[str, Any] | None = None,
-    pool: Sequence[str] | None = None,
-    constraints: Any = None,
-    cache_dir: Any = None,
     progress: bool | None = None,
-    executor: str = "local",
 ) -> StabilityResult:
-    """Re-run a selection on ``resamples`` bootstrap resamples of the training subjects.
+    """Re-run a run's selection on ``resamples`` bootstrap resamples of the training subjects.
 
-    Each resample trains its own surrogate (seed ``seed + b``; cached like any training) and
-    searches with the masked scorer on the fixed validation windows.
+    Each resample trains its own surrogate (seed ``problem.seed + b``; cached like any
+    training) and searches with the masked scorer on the fixed validation windows.
 
     Parameters
     ----------
-    k, strategy, strategy_params, pool, constraints
-        The selection to repeat.
+    run : RunConfig or mapping
+        The selection to repeat: its ``problem`` (k, pool, constraints, seed), ``strategy``,
+        ``surrogate`` (how each resample's surrogate is trained) and ``compute`` (where: the
+        device, the cache, the executor each resample is one job of; the answer is the same
+        wherever they run).
     train, val : Windows
         The main path's training and validation windows.
     resamples : int
         B, at least 2.
     threshold : float
         Selection frequency that makes a site *core*.
-    seed : int
-    surrogate, size, any_subset, surrogate_params, train_config, cache_dir
-        How each resample's surrogate is trained (see :func:`surrogates.training.train_surrogate`);
-        it scores where it trained (``train_config["device"]``, ``"auto"`` unless given).
     progress : bool, optional
         A bar over the resamples (default: the setting in force, :mod:`placement.runtime`).
-    executor : str
-        Where the resamples run (:mod:`placement.executors`: ``local``, ``dask://HOST:PORT``,
-        ``submitit:FOLDER``); each is one job, and the answer is the same wherever they run.
 
     Returns
     -------
     StabilityResult
+        Its ``config`` records the run (``RunConfig.to_dict()``), ``resamples`` and
+        ``threshold``.
     """
-    from placement.executors import check_executor, run_jobs
+    from placement.executors import run_jobs
 
+    if not isinstance(run, RunConfig):
+        run = RunConfig.from_dict(run)
     if isinstance(resamples, bool) or not isinstance(resamples, int) or resamples < 2:
         raise InputError(f"resamples must be an integer >= 2; got {resamples!r}")
     if not 0 < threshold <= 1:
         raise InputError(f"threshold must lie in (0, 1]; got {threshold}")
-    TrainConfig.from_dict(train_config, seed=seed)  # a missing device, before the first training
-    check_executor(executor)
-    cls = registry.load("strategy", strategy)
-    build_strategy(cls, strategy_params)  # refuse bad parameters before the first training
-    options = {
-        "seed": seed, "surrogate": surrogate, "size": size, "any_subset": any_subset,
-        "surrogate_params": surrogate_params, "train_config": train_config,
-        "cache_dir": cache_dir, "strategy_params": strategy_params,
-        "pool": pool, "constraints": constraints,
-    }  # fmt: skip
-    jobs = [(b, k, strategy, train, val, options) for b in range(resamples)]
-    found = run_jobs(_one_resample, jobs, executor=executor)
+    run.compute.resolve()  # a missing device, before the first training
+    jobs = [(b, run, train, val) for b in range(resamples)]
+    found = run_jobs(_one_resample, jobs, executor=run.compute.executor)
     chosen = list(tqdm(found, total=resamples, desc="stability", disable=not runtime.bars(progress),
                        leave=False))  # fmt: skip
+    pool = run.problem.pool
     names = val.pool.names if pool is None else tuple(pool)
-    config = {
-        "k": k, "strategy": strategy, "strategy_params": dict(strategy_params or {}),
-        "resamples": resamples, "seed": seed, "surrogate": surrogate, "size": size,
-        "train": dict(train_config or {}),
-    }  # fmt: skip
+    config = {"run": run.to_dict(), "resamples": resamples, "threshold": threshold}
     return _summarise(chosen, names, threshold, config)
 
 

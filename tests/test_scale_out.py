@@ -274,9 +274,10 @@ def test_stability_resamples_on_a_dask_cluster_are_the_local_ones(scheduler, mon
     train = {**SIGNAL_TRAIN, "epochs": 4}  # the same answer either way is the point, not a good one
     found = {}
     for executor in ("local", f"dask://{scheduler}"):
-        res = selection_stability(2, "forward", train_w, val_w, resamples=2,
-                                  surrogate_params=SIGNAL_NET, train_config=train,
-                                  cache_dir="", executor=executor)  # fmt: skip
+        run = {"problem": {"k": 2}, "strategy": {"name": "forward"},
+               "surrogate": {"network": SIGNAL_NET, "train": train},
+               "compute": {"cache_dir": "", "executor": executor}}  # fmt: skip
+        res = selection_stability(run, train_w, val_w, resamples=2)
         found[executor.split(":")[0]] = (res.placements, res.frequencies)
     assert found["dask"] == found["local"]
 

@@ -260,20 +260,20 @@ def test_stability_where_two_sites_carry_the_pose():
     from .conftest import SIGNAL_NET, SIGNAL_TRAIN
 
     train_w, val_w, _, _ = signal_dataset().split_windows(24, 24, seed=0)
-    res = selection_stability(
-        2,
-        "forward",
-        train_w,
-        val_w,
-        resamples=3,
-        surrogate_params=SIGNAL_NET,
-        train_config=SIGNAL_TRAIN,
-        cache_dir="",
-    )
+    run = {
+        "problem": {"k": 2},
+        "strategy": {"name": "forward"},
+        "surrogate": {"network": SIGNAL_NET, "train": SIGNAL_TRAIN},
+        "compute": {"cache_dir": ""},
+    }
+    res = selection_stability(run, train_w, val_w, resamples=3)
     assert res.frequencies["left_wrist"] == res.frequencies["right_knee"] == 1.0
     assert sorted(res.core) == ["left_wrist", "right_knee"] and res.stable
     assert sum(res.frequencies.values()) == pytest.approx(2.0)
     assert "the same placement every time" in res.summary()
+    recorded = res.config["run"]  # the run once, as a selection records it
+    assert recorded["problem"]["k"] == 2 and recorded["surrogate"]["network"] == SIGNAL_NET
+    assert (res.config["resamples"], res.config["threshold"]) == (3, 0.8)
 
 
 def test_bootstrap_resamples_subjects_not_windows():
