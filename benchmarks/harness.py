@@ -271,10 +271,9 @@ def _surrogate(config, arch, train_w, val_w, train_cfg, cache, progress, any_sub
         size=s.size,
         any_subset=s.any_subset,
         surrogate_params=dict(s.network),
-        train=train_cfg,
+        train={**train_cfg, "device": config.device},
         cache_dir=cache,
         progress=progress,
-        device=config.device,
     )
     return model
 

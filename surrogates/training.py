@@ -541,14 +541,13 @@ def train_surrogate(
     seed: int = 0,
     cache_dir: str | Path | None = None,
     progress: bool | None = None,
-    device: str = "auto",
 ) -> tuple[PoseSurrogate, dict[str, Any]]:
     """Build a registered surrogate over ``train``'s pool and train it (or load it cached).
 
     The one recipe the API, the scorers and the benchmark harness share.  ``train`` holds
-    :class:`TrainConfig` fields; ``seed`` seeds initialisation and, unless ``train`` sets
-    its own, training; ``device`` is where it trains unless ``train`` names one; ``progress``
-    shows the training's bar (default: the setting in force, :mod:`placement.runtime`).
+    :class:`TrainConfig` fields, the device among them (``"auto"`` unless given); ``seed``
+    seeds initialisation and, unless ``train`` sets its own, training; ``progress`` shows the
+    training's bar (default: the setting in force, :mod:`placement.runtime`).
     """
     model = build_surrogate(
         arch,
@@ -558,7 +557,7 @@ def train_surrogate(
         any_subset=any_subset,
         **dict(surrogate_params or {}),
     )
-    config = TrainConfig.from_dict(train, seed=seed, any_subset=any_subset, device=device)
+    config = TrainConfig.from_dict(train, seed=seed, any_subset=any_subset)
     with runtime.settings(progress=progress):
         return train_cached(model, train_windows, val_windows, config, cache_dir=cache_dir)
 

@@ -145,9 +145,8 @@ class ScorerSetup:
             size=s.size,
             any_subset=s.any_subset if any_subset is None else any_subset,
             surrogate_params=dict(s.network),
-            train=self.train_config,
+            train={**self.train_config, "device": self.device},
             seed=self.seed,
             cache_dir=self.compute.cache_dir,
             progress=self.compute.progress,
-            device=self.device,
         )
