@@ -30,9 +30,9 @@ from placement.core.candidates import Candidate
 from placement.core.constraints import Constraints
 from placement.core.io import atomic_write_text, json_default
 from placement.data.windows import Windows
+from placement.evaluation.near_best import near_best
 from placement.executors import job_threads, run_jobs
 from placement.metrics import per_window_errors
-from placement.near_best import near_best
 from placement.scorers import MaskedScorer
 from placement.scorers.retrain import RetrainScorer
 from surrogates.evaluation import model_device, predict_batched
@@ -52,7 +52,7 @@ from .store import ResultStore, run_id
 
 #: metrics whose per-window test errors validation records keep (for paired statistics)
 PAIRED_METRICS = ("loc_rot_err", "ang_err", "pos_err", "sip_err")
-#: what a search record keeps of its near-best analysis (placement.near_best)
+#: what a search record keeps of its near-best analysis (placement.evaluation.near_best)
 NEAR_BEST_KEYS = ("placements", "core", "interchangeable", "alternatives", "tie", "n_sequences")
 
 

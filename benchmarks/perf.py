@@ -352,9 +352,9 @@ def strategies(table: Table, wb, device, quick: bool) -> dict[str, Any]:
 
 
 def _near_best_rows(table: Table, wb, device, k: int, sub) -> None:
-    """The near-best analysis (:mod:`placement.near_best`) against the forward search it
+    """The near-best analysis (:mod:`placement.evaluation.near_best`) against the forward search it
     follows: from the per-window errors the scorer kept, and with all of them scored again."""
-    from placement.near_best import near_best
+    from placement.evaluation.near_best import near_best
 
     scorer = MaskedScorer(wb.scorer.model, wb.scorer.windows, device=device)
     strat = registry.load("strategy", "forward").from_params({})

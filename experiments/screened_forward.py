@@ -16,7 +16,7 @@ import time
 
 from placement.api import prepare
 from placement.core.candidates import Candidate
-from placement.near_best import near_best
+from placement.evaluation.near_best import near_best
 from placement.scorers import MaskedScorer
 from strategies.greedy import ForwardStrategy
 

@@ -4,7 +4,8 @@ Subpackages: :mod:`placement.core` (sites, candidates, constraints, selection, t
 contract, the registry), :mod:`placement.body` (body models, motion, IMU synthesis),
 :mod:`placement.data` (datasets and sources), :mod:`placement.scorers`; at the top,
 :mod:`placement.metrics`, :mod:`placement.stats`, :mod:`placement.plotting`,
-:mod:`placement.verify`, :mod:`placement.stability`, :mod:`placement.testing` and the API.
+:mod:`placement.evaluation` (verification, stability, near-best, nested), :mod:`placement.testing`
+and the API.
 
 Heavy pieces are imported lazily so ``import placement`` stays cheap.
 """

@@ -380,15 +380,16 @@ def select_sensors(
         The rest of the search problem: ``pool``, ``zones``, ``budget``, ``references``
         (its ``k`` and ``seed`` are this call's).
     verify : int, mapping or VerifyConfig, optional
-        Verify by retraining (:func:`placement.verify.verify`): successive halving over the
-        ``verify`` best placements, then the winner against the runner-up and the references
-        on the test subjects, with statistics.  The returned placement is the verified one.
+        Verify by retraining (:func:`placement.evaluation.verify.verify`): successive halving
+        over the ``verify`` best placements, then the winner against the runner-up and the
+        references on the test subjects, with statistics.  The returned placement is the
+        verified one.
     nested : bool
         Also build the upgrade path of 1..k sensors, each step adding one site
-        (:func:`placement.nested.nested_path`).
+        (:func:`placement.evaluation.nested.nested_path`).
     surrogates : int
         Surrogates (seeds from ``seed`` on) the search is repeated on; ``sensitivity`` then
-        gives each site's share of their choices (:mod:`placement.near_best`).
+        gives each site's share of their choices (:mod:`placement.evaluation.near_best`).
     compute : ComputeConfig or mapping, optional
         Device, precision, threads, cache and progress bars.
     seed : int
@@ -540,9 +541,10 @@ def _run(config: RunConfig, workbench: Workbench | None) -> Selection:
 
 
 def _near_best_into(sel: Selection, scorer: Scorer) -> None:
-    """The near-best placements, core and interchangeable sites (:mod:`placement.near_best`),
-    from the search's own scores; its time joins the cost."""
-    from placement.near_best import near_best
+    """The near-best placements, core and interchangeable sites
+    (:mod:`placement.evaluation.near_best`), from the search's own scores; its time joins the
+    cost."""
+    from placement.evaluation.near_best import near_best
 
     sel.near_best = near_best(sel, scorer)
     sel.cost["near_best_seconds"] = sel.near_best["seconds"]
@@ -550,8 +552,9 @@ def _near_best_into(sel: Selection, scorer: Scorer) -> None:
 
 def _sensitivity_into(sel: Selection, wb: Workbench, config: RunConfig, pool, constraints):
     """The search repeated on ``config.surrogates - 1`` more surrogates
-    (:func:`placement.near_best.surrogate_sensitivity`); their trainings join the cost."""
-    from placement.near_best import surrogate_sensitivity
+    (:func:`placement.evaluation.near_best.surrogate_sensitivity`); their trainings join the
+    cost."""
+    from placement.evaluation.near_best import surrogate_sensitivity
 
     if wb.setup is None:
         raise InputError("surrogates > 1 needs a workbench made by prepare() (it holds the setup)")
@@ -630,7 +633,7 @@ def _score_references(sel: Selection, scorer: Scorer, references: Sequence[str])
 
 
 def _nested_into(sel, wb, strat, the_pool, constraints, problem, executor) -> None:
-    from placement.nested import nested_path, runs_remotely
+    from placement.evaluation.nested import nested_path, runs_remotely
 
     before = wb.scorer.cost.evaluations
     sel.nested = nested_path(
@@ -661,11 +664,11 @@ def stability(
     compute: ComputeConfig | Mapping | None = None,
 ):
     """How often each site is chosen when the training subjects are resampled
-    (:func:`placement.stability.selection_stability`): ``resamples`` surrogates, one search
-    each, on the same validation subjects.  The sections are those of :func:`select_sensors`
+    (:func:`placement.evaluation.stability.selection_stability`): ``resamples`` surrogates, one
+    search each, on the same validation subjects.  The sections are those of :func:`select_sensors`
     (``problem`` gives the ``pool`` and ``constraints``).  Returns a
-    :class:`~placement.stability.StabilityResult`."""
-    from placement.stability import selection_stability
+    :class:`~placement.evaluation.stability.StabilityResult`."""
+    from placement.evaluation.stability import selection_stability
 
     run = RunConfig(
         data=section(DataConfig, data, "source"),
@@ -708,7 +711,7 @@ def _with_zones(constraints: Constraints, full_pool, zones) -> Constraints:
 
 
 def _verify_into(sel: Selection, wb: Workbench, config, constraints) -> None:
-    from placement.verify import verify
+    from placement.evaluation.verify import verify
 
     if wb.setup is None:
         raise InputError("verification needs a workbench made by prepare() (it holds the setup)")

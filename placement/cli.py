@@ -132,7 +132,7 @@ def _print_selection(sel, config) -> None:
     if sel.config.get("scores_note"):
         print(sel.config["scores_note"])
     if sel.near_best is not None:
-        from placement.near_best import near_best_summary
+        from placement.evaluation.near_best import near_best_summary
 
         print()
         print(near_best_summary(sel.near_best, sel.k))
@@ -141,19 +141,19 @@ def _print_selection(sel, config) -> None:
             print(f"  (these compare with the search's choice, {', '.join(searched)}; the "
                   f"verification then chose the sites above)")  # fmt: skip
     if sel.sensitivity is not None:
-        from placement.near_best import sensitivity_summary
+        from placement.evaluation.near_best import sensitivity_summary
 
         print()
         print(sensitivity_summary(sel.sensitivity))
     if sel.verification is not None:
-        from placement.verify import verification_table
+        from placement.evaluation.verify import verification_table
 
         print()
         print(verification_table(sel.verification, pool=sel.pool))
         if list(sel.verification["search_choice"]) != list(sel.sites):
             print(f"  (the search chose {', '.join(sel.verification['search_choice'])})")
     if sel.nested is not None:
-        from placement.nested import format_path
+        from placement.evaluation.nested import format_path
 
         print(f"\nupgrade path (each step adds one sensor; loss = nested - best {sel.strategy}):")
         print(format_path(sel.nested, sel.objective))
@@ -197,7 +197,7 @@ def _write_figures(sel, out: Path, stem: str, arch: str) -> None:
 
 
 def _near_best_figure(sel, png: Path, arch: str) -> None:
-    from placement.near_best import describe_sites, site_shares
+    from placement.evaluation.near_best import describe_sites, site_shares
     from placement.plotting import near_best_figure
 
     nb, sens = sel.near_best, sel.sensitivity

@@ -377,14 +377,14 @@ class RunConfig:
         A registered name with parameters, or a strategy instance (API only; recorded by
         its name and parameters).
     verify : VerifyConfig, optional
-        Verification by retraining (:mod:`placement.verify`); ``None``: none.
+        Verification by retraining (:mod:`placement.evaluation.verify`); ``None``: none.
     nested : bool
-        Also build the upgrade path 1..k (:func:`placement.nested.nested_path`).
+        Also build the upgrade path 1..k (:func:`placement.evaluation.nested.nested_path`).
     surrogates : int
         Surrogates the search is repeated on (1: only the run's own).  With N > 1, N - 1 more
         are trained with the seeds after the run's, on the same windows, and each site's share
         of the chosen and near-best placements over all N is reported
-        (:func:`placement.near_best.surrogate_sensitivity`).
+        (:func:`placement.evaluation.near_best.surrogate_sensitivity`).
     compute : ComputeConfig
     """
 

@@ -148,7 +148,7 @@ def resolved_toml(config: RunConfig) -> str:
 
 
 def _verify_table(doc, verify: Mapping[str, Any] | None) -> None:
-    from placement.verify import VerifyConfig
+    from placement.evaluation.verify import VerifyConfig
 
     docs = field_docs(VerifyConfig)
     if verify is None:

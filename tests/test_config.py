@@ -13,8 +13,8 @@ import placement.api as api
 from placement.cli import main
 from placement.config import SECTIONS, DataConfig, RunConfig, StrategyConfig
 from placement.core.errors import ConfigError, InputError
+from placement.evaluation.verify import VerifyConfig
 from placement.runfile import apply_override, parse_value
-from placement.verify import VerifyConfig
 
 from .test_cli import TINY
 

@@ -12,8 +12,8 @@ from placement.core.candidates import Candidate
 from placement.core.scoring import Scorer
 from placement.core.selection import Selection
 from placement.core.sites import SMPL_SITES
+from placement.evaluation.near_best import describe_sites, near_best, near_best_summary, site_shares
 from placement.metrics import METRICS
-from placement.near_best import describe_sites, near_best, near_best_summary, site_shares
 from surrogates.training import TrainConfig
 
 from .conftest import TINY_NET, TINY_TRAIN

@@ -12,8 +12,8 @@ from placement.core import registry
 from placement.core.constraints import Constraints
 from placement.core.scoring import Scorer
 from placement.core.sites import SMPL_SITES
+from placement.evaluation.nested import format_path, nested_path
 from placement.metrics import METRICS
-from placement.nested import format_path, nested_path
 
 from .test_cli import TINY
 

@@ -264,7 +264,7 @@ def test_a_verification_on_a_dask_cluster_is_the_local_one(scheduler, tmp_path, 
 
 
 def test_stability_resamples_on_a_dask_cluster_are_the_local_ones(scheduler, monkeypatch):
-    from placement.stability import selection_stability
+    from placement.evaluation.stability import selection_stability
     from placement.testing import signal_dataset
 
     from .conftest import SIGNAL_NET, SIGNAL_TRAIN
@@ -327,7 +327,7 @@ def test_a_nested_path_searched_on_a_dask_cluster_is_the_local_one(
 ):
     """Each size's search is a job (the scorer sent once); the path and its scores are those
     of the searches run here."""
-    from placement.nested import nested_path
+    from placement.evaluation.nested import nested_path
     from strategies.greedy import ForwardStrategy
 
     monkeypatch.setenv("IMUOPT_THREADS", "1")

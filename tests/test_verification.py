@@ -14,10 +14,10 @@ from placement.core.candidates import Candidate
 from placement.core.errors import InputError
 from placement.core.scoring import Scorer
 from placement.core.sites import SMPL_SITES
+from placement.evaluation.verify import Rung, successive_halving
 from placement.scorers.finetune import FinetuneScorer
 from placement.stats import PairedComparison, mean_interval, min_sequences, paired_difference
 from placement.testing import check_scorer, signal_dataset
-from placement.verify import Rung, successive_halving
 from surrogates.training import TrainConfig, train_surrogate
 
 from .conftest import TINY_DATA, TINY_NET
@@ -255,7 +255,7 @@ def test_verify_from_the_command_line(tmp_path, capsys):
 
 
 def test_stability_where_two_sites_carry_the_pose():
-    from placement.stability import selection_stability
+    from placement.evaluation.stability import selection_stability
 
     from .conftest import SIGNAL_NET, SIGNAL_TRAIN
 
@@ -277,7 +277,7 @@ def test_stability_where_two_sites_carry_the_pose():
 
 
 def test_bootstrap_resamples_subjects_not_windows():
-    from placement.stability import bootstrap_subjects
+    from placement.evaluation.stability import bootstrap_subjects
 
     w = signal_dataset(n=30, t=12).windows(12, 12)
     b = bootstrap_subjects(w, seed=1)
@@ -335,7 +335,7 @@ def test_verification_on_real_sensors_with_a_robust_objective(tmp_path):
 
 
 def test_a_runner_up_better_on_the_test_subjects_is_said_plainly():
-    from placement.verify import verification_table
+    from placement.evaluation.verify import verification_table
 
     a, b, seqs = _paired(0.5)  # the winner 0.5 worse than the runner-up on the test subjects
     comp = paired_difference(a, b, seqs)
@@ -359,7 +359,7 @@ def test_a_runner_up_better_on_the_test_subjects_is_said_plainly():
 def test_a_reference_the_pool_cannot_hold_is_named_as_not_compared():
     """dip6 needs its six joints: on a pool without them the final round leaves it out, and
     the verification says so instead of dropping the row silently."""
-    from placement.verify import _final_placements
+    from placement.evaluation.verify import _final_placements
 
     pool = SMPL_SITES.subset(["pelvis", "left_wrist", "right_wrist", "head", "left_hip"])
     winner = Candidate.from_sites(pool, ["pelvis", "head"])

@@ -185,7 +185,7 @@ class Scorer(ABC):
     def window_errors(self, candidates: Sequence[Candidate]) -> list[Any] | None:
         """The objective per validation window, ``(N,)`` arrays whose mean is the objective,
         one per candidate; ``None`` when this scorer has no per-window errors (the near-best
-        analysis, :mod:`placement.near_best`, then says so).  Windows are labelled by
+        analysis, :mod:`placement.evaluation.near_best`, then says so).  Windows are labelled by
         :attr:`window_sequences`."""
         return None
 

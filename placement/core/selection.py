@@ -50,21 +50,21 @@ class Selection:
     verification : dict or None
         With ``select_sensors(verify=N)``: the successive-halving rungs, each verified
         placement's retrained test metrics with intervals, and the paired comparisons of the
-        winner with the runner-up and the references (see :mod:`placement.verify`).
+        winner with the runner-up and the references (see :mod:`placement.evaluation.verify`).
     near_best : dict or None
         The placements of ``k`` sites the search scored that are not shown worse than the
         chosen one (paired intervals on the validation sequences), and the sites that are
         ``core`` (in every near-best placement) and ``interchangeable`` (with their
         ``alternatives``); ``tie`` says whether any runner-up is near-best (see
-        :mod:`placement.near_best`).  ``select_sensors`` fills it in.
+        :mod:`placement.evaluation.near_best`).  ``select_sensors`` fills it in.
     sensitivity : dict or None
         With ``select_sensors(surrogates=N)``: each site's share of the chosen and of the
         near-best placements over N surrogates trained with different seeds (see
-        :func:`placement.near_best.surrogate_sensitivity`).
+        :func:`placement.evaluation.near_best.surrogate_sensitivity`).
     nested : list of dict or None
         With ``select_sensors(nested=True)``: the upgrade path of 1..k sensors, each step
         adding one site, with each step's loss against the best placement of that size (see
-        :func:`placement.nested.nested_path`).
+        :func:`placement.evaluation.nested.nested_path`).
     """
 
     sites: tuple[str, ...]
