@@ -15,7 +15,7 @@ signature (:meth:`~placement.runtime.Runtime.host`) and the workload.
 
 Scores do not depend on the choice: every window's prediction and metrics are computed on
 their own, so a pass of one candidate and a pass of eight give the same numbers (bit for bit on
-the CPU; tests/test_pass_sizes.py).  Only the speed does.
+the CPU; tests/placement/scorers/test_pass_sizes.py).  Only the speed does.
 """
 
 from __future__ import annotations
