@@ -228,6 +228,7 @@ def load_data(
     ``data.params`` sets its own; ``...`` leaves the source's default."""
     if isinstance(data.source, PoseDataset):
         return data.source
+    data.resolve()  # its files exist here
     params = dict(data.params)
     if pool is not None:
         params["pool"] = pool
@@ -479,7 +480,7 @@ def run(config: RunConfig | Mapping, *, workbench: Workbench | None = None) -> S
                 raise ConfigError(name, "differs from the workbench's; drop the workbench")
     # threads resolved as the CLI resolves them: the same count for the same run file
     compute = config.compute
-    with command_threads(compute.threads), runtime.using(compute.resolve()):
+    with command_threads(compute.threads), runtime.using(config.resolve()):
         return _run(config, workbench)
 
 
@@ -677,7 +678,7 @@ def stability(
         strategy=section(StrategyConfig, strategy, "name"),
         compute=section(ComputeConfig, compute),
     )
-    with runtime.using(run.compute.resolve()):
+    with runtime.using(run.resolve()):
         dataset = load_data(run.data, seed, cache_dir=run.compute.cache_dir)
         train_w, val_w, _, _ = split_data(dataset, run.data, seed)
         return selection_stability(run, train_w, val_w, resamples=resamples, threshold=threshold)

@@ -2,11 +2,13 @@
 
 A run is a :class:`RunConfig` of seven sections, each a frozen dataclass whose fields are
 documented on it and whose ``__post_init__`` checks every value that can be checked without
-the data: a wrong value is refused with its field path and the fix
-(``data.params.n_subjectz: unknown field; did you mean n_subjects?``) before anything is
-synthesised, loaded or trained.  What needs the data (site names against the dataset's pool, k
-against its size) is checked right after loading, before training
-(:func:`placement.api.run`).
+the data or this machine: a wrong value is refused with its field path and the fix
+(``data.params.n_subjectz: unknown field; did you mean n_subjects?``).  What this machine
+decides (the files the data names exist, the device is here and runs the precision, the cache
+is a folder) is checked by :meth:`RunConfig.resolve` where the run starts, before anything is
+synthesised, loaded or trained; so a run file for a cluster is written on a laptop.  What needs
+the data (site names against the dataset's pool, k against its size) is checked right after
+loading, before training (:func:`placement.api.run`).
 
 Plain mappings are accepted wherever a section is expected (:meth:`RunConfig.from_dict`,
 ``select_sensors(data={...})``) and validated the same way; unknown keys are never ignored.
@@ -25,6 +27,7 @@ from dataclasses import MISSING, asdict, dataclass, field, fields, is_dataclass,
 from typing import Any, ClassVar
 
 from placement.core.errors import ConfigError, InputError
+from placement.runtime import Runtime
 from placement.sections import (
     ComputeConfig,
     DataConfig,
@@ -481,6 +484,21 @@ class RunConfig:
             if key not in known:
                 raise unknown_field("", key, known)
         return cls(**d)
+
+    def resolve(self) -> Runtime:
+        """Check the run against this machine before any work: the files its data section
+        names (:meth:`DataConfig.resolve`), then the device, precision and cache
+        (:meth:`ComputeConfig.resolve`, whose runtime it returns).  Building a run checks
+        only what can be checked anywhere, so a run file for a GPU machine or a cluster's
+        paths is written here.
+
+        Raises
+        ------
+        ConfigError
+            Naming the field, as building does.
+        """
+        self.data.resolve()
+        return self.compute.resolve()
 
     def to_dict(self) -> dict[str, Any]:
         """Every field, resolved, as plain values (JSON- and TOML-friendly but for ``None``)."""

@@ -212,12 +212,39 @@ class DataConfig:
                 f"name the sensors or drop the draws",
             )
         if self.window_store is not None:
-            store = Path(self.window_store)
-            if store.exists() and not store.is_dir():
+            _set(self, "window_store", str(Path(self.window_store)))
+
+    def resolve(self) -> None:
+        """Check the section against this machine, where a run starts, before any data: the
+        files it names exist (the source's path, the SMPL model), and the window store is a
+        folder.  Building the section checks only its spelling, so a run file for another
+        machine builds here.
+
+        Raises
+        ------
+        ConfigError
+            Naming ``data.source``, ``data.body`` or ``data.window_store``, and the fix.
+        """
+        if isinstance(self.source, str):
+            from placement.data.sources import dataset_source
+
+            _, path = dataset_source(self.source)
+            if path and not Path(path).exists():
                 raise ConfigError(
-                    "data.window_store", f"{str(store)!r} is a file; name a folder for the windows"
+                    "data.source", f"{path!r} does not exist; point {self.source!r} at your copy"
                 )
-            _set(self, "window_store", str(store))
+        path = os.path.expanduser(self.body.partition(":")[2])
+        if path and not Path(path).exists():
+            raise ConfigError(
+                "data.body",
+                f"no SMPL model at {path!r}: download SMPL_NEUTRAL.pkl from smpl.is.tue.mpg.de "
+                f"(registration needed), convert it with `imuopt convert-smpl`, and give its path",
+            )
+        store = self.window_store
+        if store is not None and Path(store).exists() and not Path(store).is_dir():
+            raise ConfigError(
+                "data.window_store", f"{store!r} is a file; name a folder for the windows"
+            )
 
     @property
     def validation_stride(self) -> int:
@@ -236,10 +263,6 @@ class DataConfig:
             loader, path = dataset_source(self.source)
         except InputError as exc:
             _reraise("data.source", exc)
-        if path and not Path(path).exists():
-            raise ConfigError(
-                "data.source", f"{path!r} does not exist; point {self.source!r} at your copy"
-            )
         skip = ("seed", "body", "progress") + ((next(iter(inspect.signature(loader).parameters)),)
                                                if path else ())  # fmt: skip
         params = dict(self.params)
@@ -256,19 +279,12 @@ class DataConfig:
             raise ConfigError("data.body", f"must be 'skeleton' or 'smpl:PATH'; got {self.body!r}")
         from placement.core import registry
 
-        kind, _, path = self.body.partition(":")
-        path = os.path.expanduser(path) if path else path
+        kind = self.body.partition(":")[0]
         if kind not in registry.names("body"):
             raise ConfigError(
                 "data.body",
                 f"unknown body {self.body!r}; registered: {', '.join(registry.names('body'))} "
                 f"(e.g. 'skeleton' or 'smpl:PATH')",
-            )
-        if path and not Path(path).exists():
-            raise ConfigError(
-                "data.body",
-                f"no SMPL model at {path!r}: download SMPL_NEUTRAL.pkl from smpl.is.tue.mpg.de "
-                f"(registration needed), convert it with `imuopt convert-smpl`, and give its path",
             )
         if not self._source_takes_body():
             name = self.source if isinstance(self.source, str) else "a PoseDataset"

@@ -136,6 +136,9 @@ def test_a_run_file_for_another_machine_builds_here_and_is_refused_where_it_runs
         ComputeConfig(device="cpu", precision="fp16").resolve()
     with pytest.raises(ConfigError, match="compute.device: .*not a device"):
         ComputeConfig(device="toaster")  # a misspelling is refused when built
+    on_the_cluster = RunConfig.from_dict({"data": {"source": "bvh:/cluster/captures"}})
+    with pytest.raises(ConfigError, match="data.source: '/cluster/captures' does not exist"):
+        on_the_cluster.resolve()
     resolved = ComputeConfig(device="cpu", precision="bf16", progress=False).resolve()
     assert resolved == Runtime(progress=False, device=torch.device("cpu"), precision="bf16")
 

@@ -21,10 +21,27 @@ from tests.placement.test_cli import TINY
 #: error); "{tmp}" is the test's folder.  Every field of every section has a row.
 BAD_FIELDS = [
     ("data.source", "mocapx", [], "data.source"),
-    ("data.source", "amass:{tmp}/nowhere", [], "data.source"),
+    (  # a missing folder is this machine's: refused where the run starts, before any data
+        "data.source",
+        None,
+        ["--set", "data.source=amass:{tmp}/nowhere", "--set", "data.params={}"],
+        "data.source: '{tmp}/nowhere' does not exist",
+    ),
     ("data.params", "{n_subjectz = 4}", [], "data.params.n_subjectz: unknown field; did you mean"),
     ("data.params", "{n_subjects = 'four'}", [], "data.params.n_subjects: must be an integer"),
-    ("data.body", "smpl:{tmp}/SMPL_NEUTRAL.npz", [], "data.body: no SMPL model"),
+    (
+        "data.body",
+        None,
+        [
+            "--set",
+            "data.source=amass:{tmp}",
+            "--set",
+            "data.params={}",
+            "--body",
+            "smpl:{tmp}/SMPL_NEUTRAL.npz",
+        ],
+        "data.body: no SMPL model",
+    ),  # fmt: skip
     ("data.window", "0", [], "data.window"),
     ("data.stride", "-3", [], "data.stride"),
     ("data.split", "[0.6, 0.6]", [], "data.split: the validation and test fractions sum to 1.2"),
