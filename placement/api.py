@@ -517,17 +517,12 @@ def _run(config: RunConfig, workbench: Workbench | None) -> Selection:
     _near_best_into(sel, workbench.scorer)
     if config.surrogates > 1:
         _sensitivity_into(sel, workbench, config, the_pool, constraints)
-    sel.config.update(
-        {
-            "main": workbench.config,
-            "surrogate_training": _training_summary(workbench.training),
-            "zones": problem.zones,
-            "nested": config.nested,
-            "run": config.to_dict(),
-            "scores_note": SCORES_NOTES.get(config.scorer.kind),
-            "host": _host_record(config.compute, workbench.config),
-        }
-    )
+    sel.config = {
+        "run": config.to_dict(),
+        "resolved": _resolved(sel.config, workbench, config.compute),
+        "surrogate_training": _training_summary(workbench.training),
+        "scores_note": SCORES_NOTES.get(config.scorer.kind),
+    }
     if workbench.training and not workbench.training.get("cached", False):
         sel.cost["trainings"] = sel.cost.get("trainings", 0) + 1  # the surrogate it trained
     sel.cost["data_seconds"] = round(data_seconds, 3)
@@ -574,6 +569,26 @@ def _sensitivity_into(sel: Selection, wb: Workbench, config: RunConfig, pool, co
     trained = sum(r["cached"] is False for r in sel.sensitivity["surrogates"])
     sel.cost["trainings"] = sel.cost.get("trainings", 0) + trained
     sel.cost["sensitivity_seconds"] = round(time.perf_counter() - start, 3)
+
+
+#: what a workbench's record adds to the run configuration: resolved here, from the data
+_RESOLVED_DATA = ("dataset", "split_subjects", "val_stride", "data_notes")
+
+
+def _resolved(search: Mapping[str, Any], wb: Workbench, compute: ComputeConfig) -> dict:
+    """What a run resolved its configuration to, beside ``RunConfig.to_dict()`` (which holds
+    what was asked, once): the search's parameters with their defaults, pool, constraints
+    (zones applied) and budget; the scorer; the dataset's label, splits and notes; the
+    surrogate's network and training; the device and host."""
+    main = wb.config
+    return {
+        "search": {k: search[k] for k in ("params", "pool", "constraints", "budget", "progress")},
+        "scorer": search["scorer"],
+        "data": {k: main[k] for k in _RESOLVED_DATA},
+        "surrogate": {"network": main["surrogate_config"], "train": main["train"]},
+        "device": main["device"],
+        "host": _host_record(compute, main),
+    }
 
 
 def _host_record(compute: ComputeConfig, main: Mapping[str, Any]) -> dict[str, Any]:

@@ -116,7 +116,7 @@ def _print_selection(sel, config) -> None:
 
     training = sel.config["surrogate_training"]
     arch = config.surrogate.architecture
-    for note in sel.config.get("main", {}).get("data_notes", []):
+    for note in sel.config.get("resolved", {}).get("data", {}).get("data_notes", []):
         print(f"data: {note}")
     if training["val_loss"] is not None:
         how = "loaded from cache" if training["cached"] else "trained"

@@ -46,10 +46,11 @@ def test_select_end_to_end(tmp_path, capsys):
     assert f"{stem}.json" in files and f"{stem}-importance.png" in files
     saved = json.loads((tmp_path / f"{stem}.json").read_text())
     assert len(saved["sites"]) == 4 and saved["seed"] == 3
-    assert saved["config"]["main"]["dataset_params"]["n_subjects"] == 4
-    assert saved["config"]["main"]["device"] == "cpu"
+    run, resolved = saved["config"]["run"], saved["config"]["resolved"]
+    assert run["data"]["params"]["n_subjects"] == 4 and resolved["device"] == "cpu"
+    assert run["problem"]["seed"] == 3 and "seed" not in resolved  # recorded once
     assert saved["config"]["surrogate_training"]["threads"] == 1  # --threads reached training
-    assert saved["config"]["host"]["threads_setting"] == 1 and saved["config"]["host"]["cpu"]
+    assert resolved["host"]["threads_setting"] == 1 and resolved["host"]["cpu"]
     # one-shot ablation scores no other placement of k sites: said, not hidden
     assert "near-best: the search scored no other placement of 4 sites" in out
     assert saved["near_best"]["placements"] == [saved["sites"]]
@@ -143,7 +144,7 @@ def test_every_strategy_from_the_command_line(strategy, tmp_path, capsys):
     assert "chosen sites:" in out
     saved = json.loads(next(tmp_path.glob("selection-*.json")).read_text())
     assert saved["strategy"] == strategy and len(saved["sites"]) == 2
-    assert saved["config"]["params"]["refine"] == "swap"
+    assert saved["config"]["resolved"]["search"]["params"]["refine"] == "swap"
     assert saved["extra"]["refine"]["start"]  # the refinement ran and reported
 
 
@@ -467,7 +468,7 @@ def test_select_reports_cost_params_and_summary_honestly(tmp_path, capsys):
     assert "no importance chart" not in out  # forward has importances: the chart is written
     saved = json.loads(next(tmp_path.glob("selection-*.json")).read_text())
     assert saved["cost"]["trainings"] == 1  # this run trained the surrogate
-    assert saved["config"]["progress"] is False  # --quiet: no bars were shown
+    assert saved["config"]["resolved"]["search"]["progress"] is False  # --quiet: no bars shown
     for metric in ("loc_rot_err", "global_rot_err", "sip_err", "ang_err", "pos_err"):
         assert metric in out
     rc = main(

@@ -99,7 +99,7 @@ def test_every_scorer_and_the_api_take_device_cpu(tiny_dataset, cache_dir):
     sel = select_sensors(
         3, "ablation", data=data, surrogate=net, compute=compute, problem={"references": ()}
     )
-    assert sel.config["main"]["device"] == "cpu" and len(sel.sites) == 3
+    assert sel.config["resolved"]["device"] == "cpu" and len(sel.sites) == 3
     retrain = RetrainScorer.from_setup(wb.setup, epochs=1)
     assert retrain.train_config.device == "cpu"
     anys = prepare(data, {**net, "any_subset": True}, compute=compute)

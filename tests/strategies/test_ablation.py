@@ -71,8 +71,8 @@ def test_select_sensors_reports_and_records(tiny_dataset, cache_dir):
     )
     assert len(set(sel.sites)) == 3 and set(sel.sites) <= set(sel.pool)
     assert set(sel.references) == {"dip6", "all24"}
-    assert sel.config["main"]["surrogate"] == "birnn" and sel.seed == 1
-    assert sel.config["main"]["split_subjects"]["val"]
+    assert sel.config["run"]["surrogate"]["architecture"] == "birnn" and sel.seed == 1
+    assert sel.config["resolved"]["data"]["split_subjects"]["val"]
     assert sel.config["surrogate_training"]["epochs"] == 1
     frame = sel.to_frame()
     assert frame["selected"].sum() == 3 and list(frame.index[:3]) == sel.ranking[:3]

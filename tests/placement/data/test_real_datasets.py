@@ -137,7 +137,7 @@ def test_select_on_amass_with_smpl_from_the_cli(amass_root, smpl_file, tmp_path,
     )
     assert rc == 0, capsys.readouterr().err
     saved = json.loads(next(tmp_path.glob("selection-*.json")).read_text())
-    assert saved["config"]["main"]["body"].startswith("smpl:")
+    assert saved["config"]["run"]["data"]["body"].startswith("smpl:")
     assert len(saved["sites"]) == 2
 
 
@@ -199,7 +199,7 @@ def test_placement_among_the_17_real_sensors(dip_root, tmp_path):
     )  # fmt: skip
     assert set(sel.sites) <= set(DIP_POOL.names) and len(sel.sites) == 3
     assert "dip6" in sel.references and "all17" in sel.references
-    split = sel.config["main"]["split_subjects"]
+    split = sel.config["resolved"]["data"]["split_subjects"]
     assert split["test"] == ["s_09", "s_10"] and split["val"] == ["s_08"]
 
 

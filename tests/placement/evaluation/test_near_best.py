@@ -169,7 +169,7 @@ def test_the_default_threads_give_the_same_answer_whatever_the_load(
     assert not busy_t["cached"] and not idle_t["cached"]  # each trained its own surrogate
     assert busy_t["key"] == idle_t["key"] and busy_t["key"] is not None
     assert busy_t["threads"] == idle_t["threads"] == compute.usable_cores()
-    assert busy.config["host"]["threads_setting"] == "auto"
+    assert busy.config["resolved"]["host"]["threads_setting"] == "auto"
 
 
 def test_free_threads_follow_the_load_and_join_the_cache_key(monkeypatch):
