@@ -359,12 +359,15 @@ def _cmd_train(args: argparse.Namespace) -> int:
     compute = dict(run.get("compute", {}), progress=not args.quiet)
     if args.device is not None:
         compute["device"] = args.device
-    config = RunConfig.from_dict({**run, "compute": compute})
+    surrogate = dict(run.get("surrogate", {}))
+    for key, value in (("architecture", args.surrogate), ("size", args.size)):
+        if value is not None:
+            surrogate[key] = value
+    config = RunConfig.from_dict({**run, "compute": compute, "surrogate": surrogate})
     pairs = (("epochs", args.epochs), ("sensors", args.train_sensors))
     train = {k: v for k, v in pairs if v is not None}
     out = _writable_folder(args.out)
-    bundle = train_bundle(sites, config, architecture=args.surrogate, size=args.size,
-                          train=train, causal=args.causal, progress=not args.quiet)  # fmt: skip
+    bundle = train_bundle(sites, config, train=train, causal=args.causal, progress=not args.quiet)
     bundle.save(out)
     t = bundle.test
     e = t["loc_rot_err"]

@@ -310,8 +310,6 @@ def train_bundle(
     sites: Sequence[str],
     run: Any = None,
     *,
-    architecture: str | None = None,
-    size: str | None = None,
     train: Mapping[str, Any] | None = None,
     causal: bool = False,
     progress: bool | None = None,
@@ -323,10 +321,9 @@ def train_bundle(
     sites : sequence of str
         The placement (a selection's ``sites``).
     run : RunConfig or mapping, optional
-        Where the data, features and network come from (a selection's ``config["run"]``);
-        defaults: the built-in data and the Transformer.
-    architecture, size : str, optional
-        Another registered architecture or size than the run's.
+        Where the data, features and network come from (a selection's ``config["run"]``;
+        another architecture or size: change its ``surrogate`` section); defaults: the
+        built-in data and the Transformer.  The bundle records it as it was trained.
     train : mapping, optional
         TrainConfig fields of the deployment training (``epochs``, ``sensors`` to train on a
         profile's errors, ...); unset fields: the run's surrogate training with 60 epochs and
@@ -348,8 +345,7 @@ def train_bundle(
     from surrogates.training import TrainConfig, fit
 
     config = run if isinstance(run, RunConfig) else RunConfig.from_dict(dict(run or {}))
-    arch = architecture or config.surrogate.architecture
-    seed, compute = config.problem.seed, config.compute
+    seed, compute, net = config.problem.seed, config.compute, config.surrogate
     tcfg = TrainConfig.from_dict(
         {**config.surrogate.train, **DEPLOY_TRAIN, **(train or {})},
         seed=seed, device=compute.device, precision=compute.precision,
@@ -365,8 +361,8 @@ def train_bundle(
         raise InputError("the deployment model is tested on held-out subjects: give data.split "
                          "a test share")  # fmt: skip
     placed = [w.with_sites(sites) for w in (train_w, val_w, test_w)]
-    model = build_surrogate(arch, len(sites), seed=seed, size=size or config.surrogate.size,
-                            causal=causal, **config.surrogate.network)  # fmt: skip
+    model = build_surrogate(net.architecture, len(sites), seed=seed, size=net.size,
+                            causal=causal, **net.network)  # fmt: skip
     info = fit(model, placed[0], placed[1], tcfg, progress=runtime.bars(progress))
     test = placed[2]
     summary = _test_summary(model, test, subjects["test"])

@@ -55,6 +55,8 @@ def test_a_bundle_records_what_running_and_trusting_the_model_need(bundle_dir):
     e = meta["test"]["loc_rot_err"]
     assert e["low"] <= e["mean"] <= e["high"] and meta["test"]["windows"] > 0
     assert meta["run"]["data"]["params"] == DATA and len(meta["data_fingerprint"]) == 16
+    # the run it records is the one it was trained with: its architecture is the model's
+    assert meta["run"]["surrogate"]["architecture"] == meta["model"]["arch"]
 
 
 def test_a_reloaded_bundle_predicts_what_was_saved(bundle_dir):
