@@ -438,14 +438,14 @@ def test_argument_ranges_name_the_field(argv, field, tmp_path, capsys):
 
 def test_a_bug_keeps_its_traceback(monkeypatch):
     """Only input errors become one line; a TypeError from a programming mistake propagates."""
-    import placement.cli as cli
+    import placement.cli.search as commands
 
     def broken(args):
         raise TypeError("unsupported operand type(s) for +: 'int' and 'str'")
 
-    monkeypatch.setattr(cli, "_cmd_strategies", broken)
+    monkeypatch.setattr(commands, "_cmd_strategies", broken)
     with pytest.raises(TypeError, match="unsupported operand"):
-        cli.main(["strategies"])
+        main(["strategies"])
 
 
 def test_select_reports_cost_params_and_summary_honestly(tmp_path, capsys):

@@ -126,4 +126,5 @@ def test_select_sensors_on_root_relative_features_keeps_the_pelvis(cache_dir, ti
             **{**common, "data": {**data, "source": tiny_dataset}},
         )  # fmt: skip
     sel = select_sensors(2, "backward", problem={"references": ("all",)}, **common)
-    assert "pelvis" in sel.sites and sel.config["constraints"]["required"] == ["pelvis"]
+    assert "pelvis" in sel.sites
+    assert sel.config["resolved"]["search"]["constraints"]["required"] == ["pelvis"]
