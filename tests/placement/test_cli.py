@@ -1,6 +1,14 @@
 import json
+import shlex
+import sys
+from pathlib import Path
 
 import pytest
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
 
 from placement.cli import main
 
@@ -17,26 +25,9 @@ TINY = [
 
 
 def test_select_end_to_end(tmp_path, capsys):
-    rc = main(
-        [
-            "select",
-            "--k",
-            "4",
-            "--strategy",
-            "ablation",
-            "--seed",
-            "3",
-            "--out",
-            str(tmp_path),
-            "--cache-dir",
-            str(tmp_path / "cache"),
-            "--device",
-            "cpu",
-            "--threads",
-            "1",
-            *TINY,
-        ]
-    )
+    argv = ["select", "--k", "4", "--strategy", "ablation", "--seed", "3", "--out", str(tmp_path),
+            "--cache-dir", str(tmp_path / "cache"), "--threads", "1", *TINY]  # fmt: skip
+    rc = main([*argv, "--device", "cpu"])
     assert rc == 0
     out = capsys.readouterr().out
     assert "chosen sites:" in out and "dip6" in out and "all24" in out
@@ -58,27 +49,10 @@ def test_select_end_to_end(tmp_path, capsys):
     png = (tmp_path / f"{stem}-importance.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 5000
     # a second run loads the trained surrogate from the cache, though its windows are
-    # frame-backed files now (the same contents, so the same cache key and the same answer)
-    main(
-        [
-            "select",
-            "--k",
-            "4",
-            "--strategy",
-            "ablation",
-            "--seed",
-            "3",
-            "--out",
-            str(tmp_path),
-            "--cache-dir",
-            str(tmp_path / "cache"),
-            "--set",
-            "data.window_store=" + str(tmp_path / "frames"),
-            "--threads",  # the thread count is part of the cache key: a CPU training's bits
-            "1",  # depend on it
-            *TINY,
-        ]
-    )
+    # frame-backed files now (the same contents, so the same cache key and the same answer;
+    # the same --threads too: the thread count is part of the key, a CPU training's bits
+    # depend on it)
+    main([*argv, "--set", "data.window_store=" + str(tmp_path / "frames")])
     assert "loaded from cache" in capsys.readouterr().out
     assert (tmp_path / "frames" / "train" / "x.npy").exists()
     again = json.loads((tmp_path / f"{stem}.json").read_text())
@@ -181,165 +155,18 @@ def _garbage(path, data=b"this is not the format you are looking for\n" * 4):
     return path
 
 
-#: (name, extra argv, expected fragment of the one-line error, files to create first)
+#: (name, extra argv as a shell splits it, a fragment of the one-line error, files to create)
 BAD_INPUT = [
-    ("k out of range", ["--k", "40"], "1 <= k <= 24", {}),
-    (
-        "unknown pool site",
-        ["--k", "2", "--pool", "pelvis", "hed", "left_knee"],
-        "unknown site 'hed'",
-        {},
-    ),
-    ("duplicate pool sites", ["--pool", "pelvis", "pelvis", "head"], "duplicate sites", {}),
-    ("k above the pool", ["--k", "4", "--pool", "pelvis", "head"], "more than the 2 sites", {}),
-    (
-        "required outside pool",
-        ["--k", "2", "--required", "head", "--pool", "pelvis", "spine3", "left_knee"],
-        "not in the search pool",
-        {},
-    ),
-    ("unknown required site", ["--required", "nose"], "unknown site 'nose'", {}),
-    (
-        "infeasible constraints",
-        ["--k", "2", "--required", "pelvis", "head", "left_knee"],
-        "3 required sites do not fit in k=2",
-        {},
-    ),
-    ("constraints list", ["--set", "problem.constraints=[1, 2]"], "must be a table", {}),
-    ("constraints number", ["--set", "problem.constraints=5"], "must be a table", {}),
-    (
-        "constraints bad json",
-        ["--set", "problem.constraints=" + "{required: head}"],
-        "neither a TOML nor a JSON value",
-        {},
-    ),
-    (
-        "constraints unknown key",
-        ["--set", "problem.constraints=" + '{"bogus": 1}'],
-        "unknown constraint keys",
-        {},
-    ),
-    (
-        "non-numeric site cost",
-        ["--set", "problem.constraints=" + '{"site_cost": {"head": "x"}}'],
-        "must be a finite number",
-        {},
-    ),
-    (
-        "non-numeric max cost",
-        ["--set", "problem.constraints=" + '{"max_cost": "x"}'],
-        "max_cost must be",
-        {},
-    ),
-    (
-        "group without a name",
-        ["--set", "problem.constraints=" + '{"groups": [{"sites": ["head"], "min": 1}]}'],
-        "has no 'name'",
-        {},
-    ),
-    ("unknown strategy", ["--strategy", "annealing"], "unknown strategy 'annealing'", {}),
-    (
-        "bad strategy parameter",
-        ["--strategy", "optuna", "--set", "strategy.params=" + '{"n_trials": 0}'],
-        "n_trials must be a positive integer",
-        {},
-    ),
-    (
-        "unknown strategy parameter",
-        ["--strategy", "random", "--set", "strategy.params=" + '{"n_cands": 3}'],
-        "strategy.params.n_cands: unknown field; did you mean n_candidates?",
-        {},
-    ),
-    (
-        "unknown refinement",
-        ["--strategy", "forward", "--set", "strategy.params.refine=anneal"],
-        "refine must be None or one of 'swap'",
-        {},
-    ),
-    (
-        "attribution needs a model scorer",
-        ["--strategy", "ablation", "--scorer", "retrain"],
-        "needs a ModelScorer",
-        {},
-    ),
-    ("unknown scorer", ["--scorer", "oracle"], "unknown scorer 'oracle'", {}),
-    ("unknown dataset", ["--dataset", "mocapx"], "unknown dataset 'mocapx'", {}),
-    (
-        "dataset without its path",
-        ["--dataset", "amass", "--set", "data.params=" + "{}"],
-        "needs a path",
-        {},
-    ),
-    (
-        "missing AMASS folder",
-        ["--dataset", "amass:{tmp}/nowhere", "--set", "data.params=" + "{}"],
-        "does not exist",
-        {},
-    ),
-    (
-        "body the dataset does not use",
-        ["--body", "smpl:{tmp}/SMPL_NEUTRAL.npz"],
-        "does not use it",
-        {"SMPL_NEUTRAL.npz": b"x"},
-    ),
-    (
-        "corrupt AMASS npz",
-        ["--dataset", "amass:{tmp}/amass", "--set", "data.params=" + "{}"],
-        "not a readable AMASS .npz",
-        {"amass/CMU/01/01_01_poses.npz": None},
-    ),
-    (
-        "garbage DIP pickle",
-        ["--dataset", "dip:{tmp}/dip", "--set", "data.params=" + "{}"],
-        "not a readable pickle",
-        {"dip/s_01/01.pkl": None},
-    ),
-    (
-        "garbage TotalCapture pickle",
-        ["--dataset", "totalcapture:{tmp}/tc", "--set", "data.params=" + "{}"],
-        "not a readable pickle",
-        {"tc/s1_acting1.pkl": None},
-    ),
-    (
-        "garbage SMPL pickle",
-        [
-            "--dataset",
-            "amass:{tmp}/amass_ok",
-            "--body",
-            "smpl:{tmp}/SMPL_NEUTRAL.pkl",
-            "--set",
-            "data.params=" + "{}",
-        ],
-        "not a readable pickle",
-        {"SMPL_NEUTRAL.pkl": None, "amass_ok/CMU/01/01_01_poses.npz": None},
-    ),
-    ("--out is a file", ["--out", "{tmp}/taken"], "is a file, not a folder", {"taken": b"x"}),
-    (
-        "Dask port out of range",
-        ["--executor", "dask://127.0.0.1:99999"],
-        "port 99999 is out of range",
-        {},
-    ),
-    (
-        "submitit folder is a file",
-        ["--executor", "submitit:{tmp}/afile/jobs"],
-        "is a file; submitit needs a folder",
-        {"afile": b"x"},
-    ),
-    (
-        "a selection whose config is not a table",
-        ["--config", "{tmp}/sel.json"],
-        "is not a selection imuoptimize wrote",
-        {"sel.json": b'{"sites": ["pelvis"], "config": "oops"}'},
-    ),
-    ("--cache-dir is a file", ["--cache-dir", "{tmp}/cachefile"], "is a file", {"cachefile": b"x"}),
+    (c["name"], c["argv"], c["error"], c.get("files", {}))
+    for c in tomllib.loads((Path(__file__).parent / "cli_bad_input.toml").read_text())["case"]
 ]
 
 
 @pytest.mark.parametrize("name, argv, fragment, files", BAD_INPUT, ids=[c[0] for c in BAD_INPUT])
 def test_bad_input_is_one_clear_line_before_any_work(name, argv, fragment, files, tmp_path, capsys):
+    argv = shlex.split(argv)
     for rel, data in files.items():
-        _garbage(tmp_path / rel, *([] if data is None else [data]))
+        _garbage(tmp_path / rel, *([data.encode()] if data else []))
     cache = tmp_path / "cache"
     cache.mkdir()
     (cache / "keep.txt").write_text("an earlier result")
