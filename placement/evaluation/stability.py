@@ -19,7 +19,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from placement import runtime
-from placement.config import RunConfig
+from placement.config import DataConfig, RunConfig
 from placement.core.constraints import Constraints
 from placement.core.errors import InputError
 from placement.data.windows import Windows
@@ -149,7 +149,10 @@ def selection_stability(
     if not 0 < threshold <= 1:
         raise InputError(f"threshold must lie in (0, 1]; got {threshold}")
     run.compute.resolve()  # a missing device, before the first training
-    jobs = [(b, run, train, val) for b in range(resamples)]
+    # each job carries what its search needs, not the data it was split from (the windows go
+    # with it, stored once where the executor shares them)
+    job = replace(run, data=DataConfig())
+    jobs = [(b, job, train, val) for b in range(resamples)]
     found = run_jobs(_one_resample, jobs, executor=run.compute.executor)
     chosen = list(tqdm(found, total=resamples, desc="stability", disable=not runtime.bars(progress),
                        leave=False))  # fmt: skip
