@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 import torch
 
+import placement.scorers.pass_sizes as pass_sizes
 from placement.core.cache import resolve_cache_dir
 from placement.core.candidates import Candidate
 from placement.core.errors import InputError
@@ -18,7 +19,6 @@ from placement.core.scoring import ModelScorer, PoseModel
 from placement.data.windows import Windows
 from placement.metrics import needs_kinematics, per_window_errors, truth_kinematics
 from placement.runtime import Runtime
-from placement.scorers import pass_sizes
 from placement.scorers.robust import CVAR_TAIL, tail_weights
 from placement.scorers.setup import ScorerSetup
 from surrogates.evaluation import inference_copy, predict_batched

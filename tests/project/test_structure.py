@@ -1,5 +1,5 @@
-"""Structure rules the import-linter contract cannot state: no import circles inside the body
-layer (function-local imports included), and no function too long to read."""
+"""Structure rules the import-linter contract cannot state: no import circles anywhere
+(function-local imports included), and no function too long to read."""
 
 from __future__ import annotations
 
@@ -9,14 +9,42 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def _imports(path: Path, package: str) -> set[str]:
-    """Modules of ``package`` that ``path`` imports anywhere (in functions too)."""
+PACKAGES = ("placement", "strategies", "surrogates", "benchmarks")
+
+
+def _modules() -> dict[str, Path]:
+    """Every module of the four packages by dotted name (a package by its own name)."""
+    out = {}
+    for package in PACKAGES:
+        for path in (ROOT / package).rglob("*.py"):
+            out[
+                ".".join(path.relative_to(ROOT).with_suffix("").parts).removesuffix(".__init__")
+            ] = path
+    return out
+
+
+def _imports(name: str, path: Path, known: set[str]) -> set[str]:
+    """The modules of ``known`` that module ``name`` imports anywhere (in functions too;
+    relative imports resolved; ``from a import b`` is module ``a.b`` where that is one)."""
+    here = name if path.name == "__init__.py" else name.rpartition(".")[0]
     out = set()
     for node in ast.walk(ast.parse(path.read_text())):
-        if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith(package):
-            out.add(node.module)
+        if isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                parts = here.split(".")[: len(here.split(".")) - node.level + 1]
+                base = ".".join([*parts, *([node.module] if node.module else [])])
+            targets = [f"{base}.{a.name}" if f"{base}.{a.name}" in known else base
+                       for a in node.names]  # fmt: skip
         elif isinstance(node, ast.Import):
-            out |= {a.name for a in node.names if a.name.startswith(package)}
+            targets = [a.name for a in node.names]
+        else:
+            continue
+        for target in targets:
+            while target and target not in known:  # a name inside a module: the module
+                target = target.rpartition(".")[0]
+            if target and target != name:
+                out.add(target)
     return out
 
 
@@ -39,10 +67,12 @@ def _cycle(graph: dict[str, set[str]]) -> list[str] | None:
     return None
 
 
-def test_the_body_layer_has_no_import_circles():
-    package = "placement.body"
-    folder = ROOT / "placement" / "body"
-    graph = {f"{package}.{p.stem}": _imports(p, package) for p in folder.glob("*.py")}
+def test_no_import_circles_anywhere():
+    """No module of the four packages reaches itself through imports, the function-local
+    ones included (import-linter checks the layers, not the order inside one)."""
+    modules = _modules()
+    graph = {name: _imports(name, path, set(modules)) for name, path in modules.items()}
+    assert "strategies.base" in graph["strategies.refine"]  # relative imports are seen
     assert _cycle(graph) is None, " -> ".join(_cycle(graph))
 
 
