@@ -581,11 +581,14 @@ def _resolved(search: Mapping[str, Any], wb: Workbench, compute: ComputeConfig) 
     (zones applied) and budget; the scorer; the dataset's label, splits and notes; the
     surrogate's network and training; the device and host."""
     main = wb.config
+    # the training's seed, device and any-subset flag are the run's (problem.seed, the
+    # device below, surrogate.any_subset): recorded there, once
+    train = {k: v for k, v in main["train"].items() if k not in ("seed", "device", "any_subset")}
     return {
         "search": {k: search[k] for k in ("params", "pool", "constraints", "budget", "progress")},
         "scorer": search["scorer"],
         "data": {k: main[k] for k in _RESOLVED_DATA},
-        "surrogate": {"network": main["surrogate_config"], "train": main["train"]},
+        "surrogate": {"network": main["surrogate_config"], "train": train},
         "device": main["device"],
         "host": _host_record(compute, main),
     }

@@ -39,7 +39,7 @@ def test_select_end_to_end(tmp_path, capsys):
     assert len(saved["sites"]) == 4 and saved["seed"] == 3
     run, resolved = saved["config"]["run"], saved["config"]["resolved"]
     assert run["data"]["params"]["n_subjects"] == 4 and resolved["device"] == "cpu"
-    assert run["problem"]["seed"] == 3 and "seed" not in resolved  # recorded once
+    assert run["problem"]["seed"] == 3 and "seed" not in resolved["surrogate"]["train"]  # once
     assert saved["config"]["surrogate_training"]["threads"] == 1  # --threads reached training
     assert resolved["host"]["threads_setting"] == 1 and resolved["host"]["cpu"]
     # one-shot ablation scores no other placement of k sites: said, not hidden
