@@ -57,7 +57,7 @@ nav:
       - Run it on a cluster: howto/cluster.md
       - Run on a GPU: gpu.md
       - Write a strategy plug-in: howto/strategy-plugin.md
-      - Add an executor or export format: howto/other-plugins.md
+      - Add an executor, export format or objective: howto/other-plugins.md
   - Reference:
       - Run files: run-files.md
       - Benchmark files: benchmark-files.md

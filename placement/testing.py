@@ -926,6 +926,51 @@ def check_executor_plugin(spec: str, params: dict | None = None) -> None:
         check(spec, params)
 
 
+# -- objectives ------------------------------------------------------------------------------
+
+
+def check_objective_describes_itself(name: str, params: dict | None = None) -> None:
+    """Registered under its own ``name`` (the registry refuses another), an
+    :class:`~placement.scorers.objectives.Objective` with a summary and a boolean ``drops``."""
+    from placement.scorers.objectives import Objective
+
+    cls = registry.load("objective", name)
+    assert isinstance(cls, type) and issubclass(cls, Objective), f"{name}: not an Objective"
+    assert cls.summary.strip(), f"{name}: no summary (imuopt select --help shows it)"
+    assert isinstance(cls.drops, bool), f"{name}: drops must be True or False"
+
+
+def check_objective_gives_per_window_values(name: str, params: dict | None = None) -> None:
+    """``per_window`` gives one finite value per window, the same for the same errors, and
+    the masked scorer searches on it: its objective is those values' mean."""
+    from placement.scorers import objectives
+
+    objective = objectives.load(name)
+    rng = np.random.default_rng(0)
+    whole = rng.gamma(2.0, 5.0, 40)
+    dropped = [whole + rng.gamma(1.0, 3.0, 40) for _ in range(3)] if objective.drops else []
+    values = np.asarray(objective.per_window(whole, dropped), dtype=np.float64)
+    assert values.shape == whole.shape and np.isfinite(values).all(), f"{name}: {values.shape}"
+    again = objective.per_window(whole.copy(), [d.copy() for d in dropped])
+    assert np.array_equal(values, again), f"{name}: per_window differs on the same errors"
+    oracle = oracle_scorer()
+    scorer = MaskedScorer(oracle.model, oracle.windows, objective=f"{name}:loc_rot_err")
+    c = Candidate.from_sites(scorer.pool, scorer.pool.names[:3])
+    mean = float(scorer.per_window([c])[0][scorer.objective].mean(dtype=np.float64))
+    got = scorer.score_one(c)[scorer.objective]
+    assert math.isclose(got, mean, rel_tol=1e-9), f"{name}: {got} is not its per-window mean"
+
+
+def objective_checks() -> list[Callable]:
+    return [check_objective_describes_itself, check_objective_gives_per_window_values]
+
+
+def check_objective_plugin(name: str, params: dict | None = None) -> None:
+    """Run every objective check on the registered robust objective ``name``."""
+    for check in objective_checks():
+        check(name, params)
+
+
 # -- pytest ----------------------------------------------------------------------------------
 
 _CHECKS = {
@@ -933,12 +978,14 @@ _CHECKS = {
     "surrogate": surrogate_checks,
     "scorer": scorer_checks,
     "executor": executor_checks,
+    "objective": objective_checks,
 }
 
 
 def parametrize_with_checks(kind: str, names: Iterable[str] | None = None):
     """A ``pytest.mark.parametrize("name, check", ...)`` over every (plug-in, check) pair of
-    ``kind`` (``"strategy"``, ``"surrogate"``, ``"scorer"``, ``"executor"``); all
+    ``kind`` (``"strategy"``, ``"surrogate"``, ``"scorer"``, ``"executor"``,
+    ``"objective"``); all
     registered plug-ins by default (executors: give the specs to check, such as ``local``).
     Exporters have theirs in :mod:`placement.deploy.checks`.  Test ids read
     ``ablation-check_strategy_budget``.

@@ -29,13 +29,17 @@ SUMMARY_METRICS: tuple[str, ...] = (
 )
 
 
-#: robust forms of an objective, written ``"KIND:metric"`` (e.g. ``"cvar:loc_rot_err"``):
-#: what each scorer computes is in docs/sensors.md
-ROBUST_KINDS: dict[str, str] = {
-    "cvar": "mean of the worst 10 % of windows (over every error-model draw)",
-    "drop_mean": "mean over the placement's sensors of the error when that one sensor drops",
-    "drop_worst": "the error when the placement's most needed sensor drops",
-}
+#: a scorer's ``robust`` when it drives every registered robust objective
+EVERY_ROBUST = "all"
+
+
+def robust_kinds() -> dict[str, str]:
+    """The robust forms of an objective, written ``"KIND:metric"`` (``"cvar:loc_rot_err"``):
+    the objectives registered under ``imuoptimize.objectives``
+    (:mod:`placement.scorers.objectives`), name -> summary."""
+    from placement.core import registry
+
+    return {n: registry.load("objective", n).summary for n in registry.names("objective")}
 
 
 def split_objective(objective: str) -> tuple[str | None, str]:
@@ -44,17 +48,19 @@ def split_objective(objective: str) -> tuple[str | None, str]:
     return (kind if sep else None), metric
 
 
-def check_objective(objective: str, robust: frozenset[str] | set[str] = frozenset()) -> None:
-    """Refuse an objective that is neither a metric nor a robust form this scorer supports."""
+def check_objective(objective: str, robust: frozenset[str] | set[str] | str = frozenset()) -> None:
+    """Refuse an objective that is neither a metric nor a robust form this scorer supports
+    (``robust``: the forms it computes, or :data:`EVERY_ROBUST`)."""
     from placement.core.errors import InputError
 
     kind, metric = split_objective(objective)
-    if metric not in METRICS or (kind is not None and kind not in ROBUST_KINDS):
-        forms = ", ".join(f"{k}:METRIC" for k in ROBUST_KINDS)
+    kinds = robust_kinds() if kind is not None else {}
+    if metric not in METRICS or (kind is not None and kind not in kinds):
+        forms = ", ".join(f"{k}:METRIC" for k in (kinds or robust_kinds()))
         raise InputError(
             f"unknown objective {objective!r}; metrics: {', '.join(METRICS)}; robust forms: {forms}"
         )
-    if kind is not None and kind not in robust:
+    if kind is not None and robust != EVERY_ROBUST and kind not in robust:
         can = f"it computes {', '.join(sorted(robust))}" if robust else "it computes none"
         raise InputError(
             f"this scorer cannot compute the robust objective {objective!r} ({can}); the "

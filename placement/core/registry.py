@@ -1,5 +1,5 @@
-"""Plug-in registry: strategies, surrogates, scorers, datasets, bodies, executors and
-exporters are found by name through entry points.
+"""Plug-in registry: strategies, surrogates, scorers, datasets, bodies, executors,
+exporters and robust objectives are found by name through entry points.
 
 The built-in plug-ins are registered in ``pyproject.toml`` exactly as a third party would
 register theirs::
@@ -28,6 +28,7 @@ GROUPS = {
     "body": "imuoptimize.bodies",
     "executor": "imuoptimize.executors",
     "exporter": "imuoptimize.exporters",
+    "objective": "imuoptimize.objectives",
 }
 
 #: the class attribute that must equal the registered name, per kind (checkpoints and
@@ -38,6 +39,7 @@ NAME_ATTRIBUTE = {
     "scorer": "name",
     "executor": "name",
     "exporter": "name",
+    "objective": "name",
 }
 
 

@@ -83,8 +83,9 @@ class Scorer(ABC):
 
     #: short name used in configs and reports
     name: str = "scorer"
-    #: robust objective kinds (:data:`~placement.core.metric_names.ROBUST_KINDS`) it computes
-    robust: frozenset[str] = frozenset()
+    #: robust objective kinds it computes, or ``"all"`` (every registered one,
+    #: :func:`~placement.core.metric_names.robust_kinds`)
+    robust: frozenset[str] | str = frozenset()
     #: whether :meth:`_evaluate_some` computes a subset of the metrics for less than all
     partial_metrics: bool = False
 

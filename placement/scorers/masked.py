@@ -14,12 +14,12 @@ import placement.scorers.pass_sizes as pass_sizes
 from placement.core.cache import resolve_cache_dir
 from placement.core.candidates import Candidate
 from placement.core.errors import InputError
-from placement.core.metric_names import METRICS, split_objective
+from placement.core.metric_names import EVERY_ROBUST, METRICS, split_objective
 from placement.core.scoring import ModelScorer, PoseModel
 from placement.data.windows import Windows
 from placement.metrics import needs_kinematics, per_window_errors, truth_kinematics
 from placement.runtime import Runtime
-from placement.scorers.robust import CVAR_TAIL, tail_weights
+from placement.scorers import objectives
 from placement.scorers.setup import ScorerSetup
 from surrogates.evaluation import inference_copy, predict_batched
 
@@ -78,10 +78,8 @@ class MaskedScorer(ModelScorer):
     #: how many candidates' per-window objectives are kept per placement size (the best
     #: ones): the near-best analysis reads them instead of scoring its placements again
     keep_window_errors = 32
-    robust = frozenset({"cvar", "drop_mean", "drop_worst"})
+    robust = EVERY_ROBUST  # drives any registered objective (placement.scorers.objectives)
     partial_metrics = True  # the local-rotation metrics need no forward kinematics
-    #: share of windows CVaR averages over (the worst ones)
-    cvar_tail = CVAR_TAIL
 
     def __init__(
         self,
@@ -206,11 +204,12 @@ class MaskedScorer(ModelScorer):
         if metrics is not None:  # the base metric of a robust objective, and plain metrics
             names = {split_objective(m)[1] for m in metrics} | ({metric} if kind else set())
             metrics = [m for m in METRICS if m in names]
-        if kind not in ("drop_mean", "drop_worst"):
+        robust = objectives.load(kind) if kind is not None else None
+        if robust is None or not robust.drops:
             rows = self._per_window_masks(np.stack([c.mask for c in candidates]), metrics)
-            if kind == "cvar":
+            if robust is not None:
                 for row in rows:
-                    row[self.objective] = tail_weights(row[metric], self.cvar_tail)
+                    row[self.objective] = robust.per_window(row[metric], [])
             return rows
         # each candidate with each of its sensors dropped, all in one batched stream
         masks, owners = [c.mask for c in candidates], []
@@ -224,11 +223,8 @@ class MaskedScorer(ModelScorer):
         out, dropped = rows[: len(candidates)], rows[len(candidates) :]
         owners = np.array(owners)
         for i, row in enumerate(out):
-            subs = np.stack([dropped[k][metric] for k in np.flatnonzero(owners == i)])
-            if kind == "drop_mean":
-                row[self.objective] = subs.mean(axis=0)
-            else:  # the drop that hurts most on average, window by window
-                row[self.objective] = subs[int(np.argmax(subs.mean(axis=1)))]
+            subs = [dropped[k][metric] for k in np.flatnonzero(owners == i)]
+            row[self.objective] = robust.per_window(row[metric], subs)
         return out
 
     def _per_window_masks(

@@ -20,7 +20,7 @@ from placement.core.cache import resolve_cache_dir
 from placement.core.candidates import Candidate
 from placement.core.errors import InputError
 from placement.core.io import atomic_write_text, content_hash, read_json
-from placement.core.metric_names import ROBUST_KINDS
+from placement.core.metric_names import EVERY_ROBUST
 from placement.core.scoring import Scorer
 from placement.data.windows import Windows
 from placement.metrics import per_window_errors
@@ -141,7 +141,7 @@ class RetrainScorer(Scorer):
     """
 
     name = "retrain"
-    robust = frozenset(ROBUST_KINDS)
+    robust = EVERY_ROBUST
 
     def __init__(
         self,

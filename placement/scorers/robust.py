@@ -1,5 +1,6 @@
-"""Robust objectives (``"cvar:M"``, ``"drop_mean:M"``, ``"drop_worst:M"``) of one trained
-model on its windows: what the retrain and fine-tune scorers add to their metrics.
+"""Robust objectives (``"cvar:M"``, ``"drop_mean:M"``, ``"drop_worst:M"``, or any registered
+one, :mod:`placement.scorers.objectives`) of one trained model on its windows: what the retrain
+and fine-tune scorers add to their metrics.
 
 The masked scorer computes the same quantities in its own batched pass
 (:meth:`placement.scorers.masked.MaskedScorer.per_window`).
@@ -16,21 +17,8 @@ from placement.core.metric_names import split_objective
 from placement.core.scoring import PoseModel
 from placement.data.windows import Windows
 from placement.metrics import per_window_errors
+from placement.scorers import objectives
 from surrogates.evaluation import predict_batched
-
-#: share of windows CVaR averages over (the worst ones)
-CVAR_TAIL = 0.1
-
-
-def tail_weights(values: np.ndarray, tail: float = CVAR_TAIL) -> np.ndarray:
-    """Per-window values whose mean is the mean of the worst ``tail`` share of ``values`` (the
-    empirical CVaR): the worst windows scaled by N / m, the others zero."""
-    n = len(values)
-    m = max(1, int(np.ceil(tail * n)))
-    out = np.zeros_like(values, dtype=np.float64)
-    worst = np.argsort(values)[n - m :]
-    out[worst] = values[worst] * (n / m)
-    return out
 
 
 @torch.no_grad()
@@ -56,19 +44,18 @@ def robust_objective(
         objective removes one at a time).
     """
     kind, metric = split_objective(objective)
+    if kind is None:
+        raise ValueError(f"{objective!r} is not a robust objective")
+    robust = objectives.load(kind)
     x, y = windows.x, windows.y
 
     def errors(features: torch.Tensor) -> np.ndarray:
         pred = predict_batched(model, features.flatten(-2), batch_size)
         return per_window_errors(pred, y.to(pred.device), fps=windows.fps)[metric].cpu().numpy()
 
-    if kind == "cvar":
-        return float(tail_weights(errors(x)).mean())
-    if kind not in ("drop_mean", "drop_worst"):
-        raise ValueError(f"{objective!r} is not a robust objective")
-    means = []
-    for p in sensors:
-        dropped = x.clone()
-        dropped[:, :, p] = 0.0
-        means.append(float(errors(dropped).mean(dtype=np.float64)))
-    return float(np.mean(means)) if kind == "drop_mean" else float(np.max(means))
+    dropped = []
+    for p in sensors if robust.drops else ():
+        without = x.clone()
+        without[:, :, p] = 0.0
+        dropped.append(errors(without))
+    return float(robust.per_window(errors(x), dropped).mean(dtype=np.float64))

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import textwrap
 
+import numpy as np
 import pytest
 
 from placement.cli import main
@@ -123,5 +124,40 @@ def test_the_plugin_howto_registers_and_passes_its_checks(tmp_path, monkeypatch)
     try:
         install(tmp_path, "howto_plugins", "\n\n".join(python[:2]), toml, monkeypatch)
         exec(python[2], {})
+    finally:
+        registry.available.cache_clear()
+
+
+@parametrize_with_checks("objective")
+def test_the_built_in_objectives_keep_their_contract(name, check):
+    check(name, None)
+
+
+def test_the_howtos_objective_registered_by_entry_point_is_searched_on(tmp_path, monkeypatch):
+    """docs/howto/other-plugins.md's robust objective, installed under its entry point, passes
+    the checks, and the masked scorer searches on it: its score is the tail's mean."""
+    from pathlib import Path
+
+    from placement.core.candidates import Candidate
+    from placement.scorers import MaskedScorer
+    from placement.testing import check_objective_plugin, oracle_scorer
+    from tests.project.test_howto import blocks
+
+    page = Path(__file__).resolve().parents[2] / "docs" / "howto" / "other-plugins.md"
+    source = blocks(page, "python")[3]
+    toml = blocks(page, "toml")[1].replace('"my_package.objectives:', '"howto_objective:')
+    toml = toml.replace('[project.entry-points."', "[").replace('"]', "]").replace('"', "")
+    try:
+        install(tmp_path, "howto_objective", source, toml, monkeypatch)
+        check_objective_plugin("p90")
+        oracle = oracle_scorer()
+        scorer = MaskedScorer(oracle.model, oracle.windows, objective="p90:loc_rot_err")
+        sel = registry.load("strategy", "forward")().select(scorer, 2, seed=0)
+        errors = scorer.per_window([Candidate.from_sites(scorer.pool, sel.sites)])[0]
+        tail = errors["loc_rot_err"][
+            errors["loc_rot_err"] >= np.quantile(errors["loc_rot_err"], 0.9)
+        ]
+        assert sel.score["p90:loc_rot_err"] == pytest.approx(tail.mean(dtype=np.float64))
+        assert main(["config", "--objective", "p90:loc_rot_err"]) == 0  # a run file takes it
     finally:
         registry.available.cache_clear()
