@@ -381,10 +381,9 @@ def select_sensors(
         The rest of the search problem: ``pool``, ``zones``, ``budget``, ``references``
         (its ``k`` and ``seed`` are this call's).
     verify : int, mapping or VerifyConfig, optional
-        Verify by retraining (:func:`placement.evaluation.verify.verify`): successive halving
-        over the ``verify`` best placements, then the winner against the runner-up and the
-        references on the test subjects, with statistics.  The returned placement is the
-        verified one.
+        Verify by retraining (:mod:`placement.evaluation.verify`): successive halving over the
+        ``verify`` best placements, then the winner against the runner-up and the references
+        on the test subjects, with statistics; the verified placement is returned.
     nested : bool
         Also build the upgrade path of 1..k sensors, each step adding one site
         (:func:`placement.evaluation.nested.nested_path`).

@@ -204,7 +204,7 @@ class MaskedScorer(ModelScorer):
         if metrics is not None:  # the base metric of a robust objective, and plain metrics
             names = {split_objective(m)[1] for m in metrics} | ({metric} if kind else set())
             metrics = [m for m in METRICS if m in names]
-        robust = objectives.load(kind) if kind is not None else None
+        robust = self._robust_objective(kind)
         if robust is None or not robust.drops:
             rows = self._per_window_masks(np.stack([c.mask for c in candidates]), metrics)
             if robust is not None:
@@ -226,6 +226,16 @@ class MaskedScorer(ModelScorer):
             subs = [dropped[k][metric] for k in np.flatnonzero(owners == i)]
             row[self.objective] = robust.per_window(row[metric], subs)
         return out
+
+    def _robust_objective(self, kind: str | None) -> objectives.Objective | None:
+        """The registered objective ``kind`` (``None`` for a plain metric), looked up once:
+        a search asks for it on every pass."""
+        if kind is None:
+            return None
+        cached = self.__dict__.get("_robust")
+        if cached is None or cached.name != kind:
+            cached = self.__dict__["_robust"] = objectives.load(kind)
+        return cached
 
     def _per_window_masks(
         self, site_masks: np.ndarray, metrics: Sequence[str] | None = None
