@@ -13,7 +13,7 @@ Sections (each row: the figure, its baseline, the ratio):
 2. **Strategies**: wall time of each strategy on the same scorer; exact backward elimination
    computing every metric per candidate (the path before objective-only scoring) against
    the objective alone, in fp32 and with the bf16 network, and against screened
-   (:mod:`strategies.screening`), with each variant's effect on the answer; the near-best
+   (:mod:`strategies.helpers.screening`), with each variant's effect on the answer; the near-best
    analysis against the forward search it follows.
 3. **Synthesis**: frames/s of the skeleton's one-pass kinematics (rotations, joints, mounting
    points) against two separate passes (forward kinematics, then the mounting points), and

@@ -43,7 +43,7 @@ from placement.scorers import MaskedScorer, RetrainScorer
 from placement.stats import mean_interval, paired_difference
 from placement.testing import INTERACTING_SIGNAL, interacting_scorer
 from strategies.base import Budget
-from strategies.refine import build_strategy
+from strategies.helpers.refine import build_strategy
 from surrogates.training import TrainConfig
 
 from .setups import DATA, NET, workbenches

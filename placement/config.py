@@ -206,7 +206,7 @@ class StrategyConfig:
     params : dict
         Its constructor arguments (``{"n_trials": 100}`` for optuna), and ``refine``
         (``"swap"``) to end any strategy with the swap refinement
-        (:class:`strategies.refine.Refined`).
+        (:class:`strategies.helpers.refine.Refined`).
     """
 
     SECTION: ClassVar[str] = "strategy"
@@ -231,7 +231,7 @@ class StrategyConfig:
     def build(self):
         """A fresh strategy instance with these parameters."""
         from placement.core import registry
-        from strategies.refine import build_strategy
+        from strategies.helpers.refine import build_strategy
 
         cls = registry.load("strategy", self.name)
         known = [*cls._get_param_names(), "refine"]

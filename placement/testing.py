@@ -50,7 +50,7 @@ from placement.scorers.masked import MaskedScorer
 from placement.scorers.setup import ScorerSetup
 from placement.sections import ComputeConfig, SurrogateConfig
 from strategies.base import Budget, BudgetExhausted, Strategy
-from strategies.refine import build_strategy
+from strategies.helpers.refine import build_strategy
 from surrogates.model import PoseSurrogate, build_surrogate
 
 __all__ = [
@@ -495,7 +495,7 @@ def check_strategy_k_range(strategy, params=None, scorer_factory=None) -> None:
 
 
 def check_strategy_refine(strategy, params=None, scorer_factory=None) -> None:
-    """Wrapped in the swap refinement (:class:`~strategies.refine.Refined`, what
+    """Wrapped in the swap refinement (:class:`~strategies.helpers.refine.Refined`, what
     ``params.refine = "swap"`` builds), the strategy keeps its name and parameters in the
     record, never gets a worse placement, starts from its own, and honours every constraint
     (zones included) and a small budget."""

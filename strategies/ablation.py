@@ -6,8 +6,8 @@ from dataclasses import dataclass
 
 from captum.attr import FeatureAblation
 
-from .attribution import AttributionStrategy, ceil_div
 from .base import check_positive_int
+from .helpers.attribution import AttributionStrategy, ceil_div
 
 
 @dataclass(eq=False, repr=False)

@@ -9,7 +9,7 @@ from placement.core.candidates import Candidate
 from placement.core.errors import InputError
 
 from .base import BudgetExhausted, SearchContext, SearchResult, Strategy
-from .screening import check_screen_params, screened_objective
+from .helpers.screening import check_screen_params, screened_objective
 
 
 class _Screened(Strategy):
@@ -22,7 +22,7 @@ class _Screened(Strategy):
         check_screen_params(self.screen, self.screen_keep)
 
     def step_objective(self, ctx: SearchContext):
-        """``(Screen or None, objective)`` of each step (:mod:`strategies.screening`)."""
+        """``(Screen or None, objective)`` of each step (:mod:`strategies.helpers.screening`)."""
         return screened_objective(ctx, self.screen, self.screen_keep)
 
 
@@ -45,7 +45,7 @@ class BackwardStrategy(_Screened):
         Rank the k survivors by the cost of removing each (k more evaluations).
     screen : int, "auto" or None
         Screen each step on a seeded subset of this many validation windows and score only the
-        ``screen_keep`` best on all of them (:mod:`strategies.screening`; needs the masked
+        ``screen_keep`` best on all of them (:mod:`strategies.helpers.screening`; needs the masked
         scorer; ``"auto"``: a quarter of the windows where there are 256 or more).
         ``extra["screening"]`` reports the subset's standard error.
     screen_keep : int
@@ -139,7 +139,7 @@ class ForwardStrategy(_Screened):
     screen : int, "auto" or None
         As :class:`BackwardStrategy`'s: screen each step on a seeded subset of this many
         validation windows, score the ``screen_keep`` best on all of them (the last step at
-        least :data:`~strategies.screening.FINAL_KEEP`).  ``"auto"`` (default): a quarter of
+        least :data:`~strategies.helpers.screening.FINAL_KEEP`).  ``"auto"`` (default): a quarter of
         the windows where the masked scorer holds 256 or more, else no screening; ``None``:
         every candidate on every window.
     screen_keep : int

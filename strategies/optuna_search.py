@@ -8,7 +8,7 @@ whose placement was already evaluated is repaired to its best unseen single-swap
 (weakest member out, strongest outsider in), and pruned when it has none, so every scored
 trial is a new placement.
 
-The default sampler is :class:`~strategies.subset_sampler.SubsetSampler` (Thompson sampling
+The default sampler is :class:`~strategies.helpers.subset_sampler.SubsetSampler` (Thompson sampling
 on a linear model of the sites, proposing swaps of the best placement): TPE, which models each
 weight on its own, found 3 to 5 of six jointly acting sites in 60 trials, where it finds all
 six in 10 of 10 seeds (docs/strategies.md).
@@ -30,7 +30,7 @@ from placement.core.errors import InputError
 from placement.core.io import content_hash
 
 from .base import SearchContext, SearchResult, Strategy, check_positive_int
-from .subset_sampler import SubsetSampler
+from .helpers.subset_sampler import SubsetSampler
 
 SAMPLERS = ("subset", "tpe", "random", "qmc", "gp", "nsgaii")
 
@@ -138,9 +138,9 @@ class OptunaStrategy(Strategy):
     max_trials : int or None
         Upper bound on all trials, duplicates included (default ``10 * n_trials``).
     sampler : str
-        ``"subset"`` (default: :class:`~strategies.subset_sampler.SubsetSampler`), ``"tpe"``,
-        ``"random"``, ``"qmc"``, ``"gp"``; ``"nsgaii"`` for multi-objective (the default
-        there; ``"subset"`` is single-objective).
+        ``"subset"`` (default: :class:`~strategies.helpers.subset_sampler.SubsetSampler`),
+        ``"tpe"``, ``"random"``, ``"qmc"``, ``"gp"``; ``"nsgaii"`` for multi-objective (the
+        default there; ``"subset"`` is single-objective).
     warm_start : sequence of str
         Presets or site lists enqueued as the first trials (skipped when they do not fit).
     storage : str or None

@@ -8,8 +8,8 @@ from captum.attr import ShapleyValueSampling
 
 from placement.compute import seeded_cpu_rng
 
-from .attribution import AttributionStrategy, ceil_div
 from .base import SearchContext, SearchResult, check_positive_int
+from .helpers.attribution import AttributionStrategy, ceil_div
 
 
 @dataclass(eq=False, repr=False)

@@ -72,7 +72,7 @@ def test_no_import_circles_anywhere():
     ones included (import-linter checks the layers, not the order inside one)."""
     modules = _modules()
     graph = {name: _imports(name, path, set(modules)) for name, path in modules.items()}
-    assert "strategies.base" in graph["strategies.refine"]  # relative imports are seen
+    assert "strategies.helpers.screening" in graph["strategies.greedy"]  # relative imports are seen
     assert _cycle(graph) is None, " -> ".join(_cycle(graph))
 
 

@@ -10,8 +10,8 @@ from placement.core.errors import InputError
 from placement.testing import DISTRACTORS, INTERACTING_SIGNAL, interacting_scorer
 from strategies.base import Budget
 from strategies.fixed import FixedStrategy
+from strategies.helpers.refine import Refined
 from strategies.optuna_search import OptunaStrategy
-from strategies.refine import Refined
 from tests.helpers import interrupt_after
 
 SIX = frozenset(INTERACTING_SIGNAL)
@@ -89,3 +89,12 @@ def test_the_subset_sampler_resumes_from_the_study_alone(tmp_path):
     sel = OptunaStrategy(storage=journal, study_name="s").select(second, 6)
     assert frozenset(sel.sites) == SIX and sel.extra["n_complete"] <= 60
     assert second.cost.evaluations <= 60 - 20 + 1  # nothing finished was run again
+
+
+def test_the_refinements_old_import_path_still_works_with_a_warning():
+    import strategies.refine as old
+
+    with pytest.warns(DeprecationWarning, match="strategies.helpers.refine.Refined"):
+        assert old.Refined is Refined
+    with pytest.raises(AttributeError):
+        old.no_such_name  # noqa: B018

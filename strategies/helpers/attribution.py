@@ -16,9 +16,8 @@ from tqdm.auto import tqdm
 
 from placement.body.imu import FEATURES_PER_SITE
 from placement.core.scoring import ModelScorer
+from strategies.base import SearchContext, SearchResult, Strategy, choose_from_ranking
 from surrogates.evaluation import model_device
-
-from .base import SearchContext, SearchResult, Strategy, choose_from_ranking
 
 
 def site_attributions(

@@ -24,8 +24,7 @@ import numpy as np
 
 from placement.core.candidates import Candidate
 from placement.core.errors import IncompatibleError, InputError
-
-from .base import SearchContext, check_positive_int
+from strategies.base import SearchContext, check_positive_int
 
 #: candidates of a search's last step (k-site placements) scored on every window, at least
 FINAL_KEEP = 18
