@@ -18,14 +18,15 @@ from __future__ import annotations
 
 import json
 import sys
+import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
 from placement.config import (
-    ComputeConfig,
     DataConfig,
+    RunConfig,
     ScorerConfig,
     StrategyConfig,
     SurrogateConfig,
@@ -135,21 +136,26 @@ class DatasetEntry:
         return extra
 
     @classmethod
-    def from_table(cls, table: Any, window: int = 64, stride: int = 32) -> DatasetEntry:
-        """An entry from its TOML table (the data fields flat beside the entry's own)."""
+    def from_table(cls, table: Any, base: DataConfig | None = None) -> DatasetEntry:
+        """An entry from its TOML table (the data fields flat beside the entry's own), taking
+        every field of the grid's ``base`` data section it does not set."""
+        base = base or DataConfig()
+        window, stride = base.window, base.stride
         if not isinstance(table, Mapping):
             raise ConfigError("", "must be a table ([[datasets]])")
         own = [f.name for f in fields(cls) if f.name != "data"]
         known = own + list(ENTRY_DATA_FIELDS)
         for key in table:
             if key in ("window", "stride"):
-                raise ConfigError(key, f"is shared by every entry: set {key} at the top")
+                raise ConfigError(
+                    key, "is shared by every entry: set it in the grid's base run, [base.data]"
+                )
             if key not in known:
                 raise unknown_field("", key, known)
         if "name" not in table:
             raise ConfigError("", "has no name; give every entry a name")
-        data = {k: table[k] for k in ENTRY_DATA_FIELDS if k in table}
-        data.update(window=window, stride=stride)
+        data = {f.name: getattr(base, f.name) for f in fields(DataConfig) if f.name != "SECTION"}
+        data.update({k: table[k] for k in ENTRY_DATA_FIELDS if k in table})
         entry = {k: table[k] for k in own if k in table}
         norm = data.get("normalization", "global")
         for name, allowed in EXTRA_FIELDS.items():
@@ -215,19 +221,49 @@ class DatasetEntry:
         return out
 
 
+#: what a grid's base run may set beyond its data: the rest of a run is an axis of the grid
+#: (named here) or not used by it
+BASE_FIELDS = {"surrogate": ("size", "train"), "problem": ("constraints",),
+               "compute": ("device", "executor")}  # fmt: skip
+BASE_CONSTRAINTS = ("required", "site_cost")
+AXES = {"surrogate.architecture": "architectures", "surrogate.network": "surrogate_params",
+        "surrogate.any_subset": "architectures", "problem.k": "k", "problem.seed": "seeds",
+        "strategy": "strategies", "problem.references": "references"}  # fmt: skip
+#: top-level keys of a grid file that are its base run's fields (the form before ``[base]``)
+FLAT_BASE = {"window": ("data", "window"), "stride": ("data", "stride"),
+             "size": ("surrogate", "size"), "train": ("surrogate", "train"),
+             "required": ("problem", "constraints", "required"),
+             "site_cost": ("problem", "constraints", "site_cost"),
+             "device": ("compute", "device"), "executor": ("compute", "executor")}  # fmt: skip
+
+
 @dataclass
 class BenchmarkConfig:
-    """A benchmark grid: datasets × groups × architectures × strategies × k × seeds.
+    """A benchmark grid: a base run, and the axes it varies (datasets × groups ×
+    architectures × strategies × k × seeds).
+
+    Each search of the grid is the ``base`` run with the axes' values put in: an entry's data,
+    an architecture with its ``surrogate_params``, a strategy, a k and a seed.
 
     Parameters
     ----------
     name : str
         The grid's label (``imuopt benchmark`` writes to ``results/NAME`` by default).
     datasets : list of DatasetEntry
-        The dataset entries (mappings of an entry's fields are accepted).
+        The dataset entries (mappings of an entry's fields are accepted).  In TOML, an entry
+        takes every ``base.data`` field it does not set itself.
+    base : RunConfig
+        What every run of the grid shares (a mapping of run-file sections is accepted): the
+        data's ``window`` and ``stride`` (every entry's), the surrogate's ``size`` and
+        ``train`` (TrainConfig fields of the search surrogates), the problem's
+        ``constraints.required`` (sites every search and random reference holds: the pelvis
+        for root-relative entries) and ``constraints.site_cost`` (per-site deployment costs
+        the validation records report), and the compute section's ``device`` and
+        ``executor`` (where it trains and scores, and where the validation retrainings run;
+        neither is part of the digest).  What the axes set is refused here, naming the axis.
     architectures : list of str
-        Surrogate architectures; each trains with ``size``, its ``surrogate_params`` entry
-        and ``train`` (:meth:`surrogate`).
+        Surrogate architectures; each trains as the base surrogate with its
+        ``surrogate_params`` entry (:meth:`surrogate`).
     strategies : list
         Strategy names, ``{"name": ..., "params": {...}}`` tables, StrategyConfig objects or
         strategy instances (API only); their names label the records and must differ.
@@ -242,29 +278,17 @@ class BenchmarkConfig:
         Seeds of the retrained validation surrogates.
     fidelity_candidates : int
         Random candidates the fidelity phase scores with every scorer (0: no fidelity phase).
-    size : {"small", "paper"}
-        Surrogate size: small for these machines, the paper's behind ``"paper"``.
     surrogate_params : dict of str to dict
         Network overrides per architecture.
-    train : dict
-        :class:`~surrogates.training.TrainConfig` fields of the search surrogates.
     retrain : dict
         TrainConfig fields of every validation retraining.
-    site_cost : dict of str to float
-        Per-site deployment costs the validation records report.
-    required : list of str
-        Sites every search and random reference holds (the pelvis for root-relative entries).
-    device : str
-        Where it trains and scores (``"auto"``, ``"cpu"``, ``"cuda"``); not part of the digest.
-    executor : str
-        Where the validation retrainings run (:mod:`placement.executors`: ``"local"``,
-        ``"dask://HOST:PORT"``, ``"submitit:FOLDER"``); not part of the digest.
     jobs : int
         Local worker processes for the validation retrainings (1: one after another, here).
     """
 
     name: str
     datasets: list[DatasetEntry]
+    base: RunConfig = field(default_factory=RunConfig)
     architectures: list[str] = field(default_factory=lambda: ["transformer", "birnn"])
     strategies: list[Any] = field(default_factory=lambda: ["ablation", "backward", "random"])
     k: list[int] = field(default_factory=lambda: [6])
@@ -274,26 +298,27 @@ class BenchmarkConfig:
     )
     validation_seeds: list[int] = field(default_factory=lambda: [0, 1])
     fidelity_candidates: int = 0
-    size: str = "small"
     surrogate_params: dict[str, dict[str, Any]] = field(default_factory=dict)
-    train: dict[str, Any] = field(default_factory=dict)
     retrain: dict[str, Any] = field(default_factory=lambda: {"epochs": 5})
-    site_cost: dict[str, float] = field(default_factory=dict)
-    required: list[str] = field(default_factory=list)
-    device: str = "auto"
-    executor: str = "local"
     jobs: int = 1
 
     def __post_init__(self) -> None:
+        self.base = _base_run(self.base)
         if not self.datasets:
             raise ConfigError("datasets", "at least one [[datasets]] table is needed")
         self.datasets = [_under(f"datasets[{i}].", _entry, d) for i, d in enumerate(self.datasets)]
         names = [d.name for d in self.datasets]
         if len(set(names)) < len(names):
             raise ConfigError("datasets", f"entry names must differ; got {names}")
-        windows = {(d.data.window, d.data.stride) for d in self.datasets}
-        if len(windows) > 1:
-            raise ConfigError("window", f"every entry shares one window and stride; got {windows}")
+        for i, d in enumerate(self.datasets):
+            for attr in ("window", "stride"):
+                mine, shared = getattr(d.data, attr), getattr(self.base.data, attr)
+                if mine != shared:
+                    raise ConfigError(
+                        f"datasets[{i}].{attr}",
+                        f"is {mine} but the grid's is {shared}: every entry shares the base "
+                        f"run's data.{attr}",
+                    )
         self.strategies = [
             _under(f"strategies[{i}].", _strategy, s) for i, s in enumerate(self.strategies)
         ]
@@ -309,14 +334,30 @@ class BenchmarkConfig:
             )
         try:
             ScorerConfig("retrain", options=self.retrain)
-            ComputeConfig(device=self.device, executor=self.executor)
         except ConfigError as exc:
-            field_ = exc.field.replace("scorer.options", "retrain").replace("compute.", "")
-            raise ConfigError(field_, exc.problem) from None
+            raise ConfigError(exc.field.replace("scorer.options", "retrain"), exc.problem) from None
         if isinstance(self.jobs, bool) or not isinstance(self.jobs, int) or self.jobs < 1:
             raise ConfigError("jobs", f"must be a positive integer; got {self.jobs!r}")
         self._check_grid_values()
         self._check_required()
+
+    # what the base run holds, by the names the harness and the records use
+    window = property(lambda self: self.base.data.window)
+    stride = property(lambda self: self.base.data.stride)
+    size = property(lambda self: self.base.surrogate.size)
+    train = property(lambda self: dict(self.base.surrogate.train))
+    required = property(lambda self: list(self.base.problem.constraints.get("required", [])))
+    site_cost = property(lambda self: dict(self.base.problem.constraints.get("site_cost", {})))
+    device = property(lambda self: self.base.compute.device)
+    executor = property(lambda self: self.base.compute.executor)
+
+    def with_compute(self, **changes: Any) -> BenchmarkConfig:
+        """The grid with its base run's compute section changed (``device``, ``executor``)."""
+        try:
+            compute = replace(self.base.compute, **changes)
+        except ConfigError as exc:
+            raise exc.under("base.", "") from None
+        return replace(self, base=replace(self.base, compute=compute))
 
     def _check_grid_values(self) -> None:
         """The grid's own values, before any data is loaded or surrogate trained (what needs
@@ -337,7 +378,10 @@ class BenchmarkConfig:
                 )
         for site, cost in self.site_cost.items():
             if isinstance(cost, bool) or not isinstance(cost, (int, float)) or not cost >= 0:
-                raise ConfigError(f"site_cost.{site}", f"must be a number >= 0; got {cost!r}")
+                raise ConfigError(
+                    f"base.problem.constraints.site_cost.{site}",
+                    f"must be a number >= 0; got {cost!r}",
+                )
 
     def _check_required(self) -> None:
         # root-relative features are relative to the pelvis sensor: a placement without it
@@ -347,34 +391,25 @@ class BenchmarkConfig:
         if missing:
             rooted = [name for name, sites in needs.items() if sites]
             raise ConfigError(
-                "required",
+                "base.problem.constraints.required",
                 f"datasets {rooted} use root-relative features, which need the pelvis sensor "
-                f"in every placement; add required = {json.dumps(missing)} at the top of the "
-                f"config",
+                f"in every placement; add [base.problem] constraints = {{ required = "
+                f"{json.dumps(missing)} }} to the grid",
             )
 
-    @property
-    def window(self) -> int:
-        return self.datasets[0].data.window
-
-    @property
-    def stride(self) -> int:
-        return self.datasets[0].data.stride
-
     def surrogate(self, arch: str, any_subset: bool = False) -> SurrogateConfig:
-        """Architecture ``arch`` of the grid as the run configuration's surrogate section."""
+        """Architecture ``arch`` of the grid as the run configuration's surrogate section:
+        the base run's, with ``arch`` and its ``surrogate_params`` entry."""
         try:
             return SurrogateConfig(
                 arch, size=self.size, any_subset=any_subset,
                 network=self.surrogate_params.get(arch, {}), train=self.train,
             )  # fmt: skip
         except ConfigError as exc:
-            field_ = {"surrogate.architecture": "architectures", "surrogate.size": "size"}.get(
-                exc.field
-            )
+            field_ = {"surrogate.architecture": "architectures"}.get(exc.field)
             if field_ is None and exc.field.startswith("surrogate.network"):
                 field_ = f"surrogate_params.{arch}" + exc.field.removeprefix("surrogate.network")
-            raise ConfigError(field_ or exc.field.removeprefix("surrogate."), exc.problem) from None
+            raise ConfigError(field_ or f"base.{exc.field}", exc.problem) from None
 
     def strategy_params(self, strategy: Any) -> dict[str, Any]:
         """The parameters a strategy entry is recorded with."""
@@ -382,10 +417,25 @@ class BenchmarkConfig:
             return dict(strategy.params)
         return strategy.recorded_params()
 
+    def base_tables(self) -> dict[str, Any]:
+        """The base run as the grid file's ``[base]`` tables: the fields a grid uses (the
+        data fields its entries do not carry themselves, the surrogate's size and training,
+        the constraints, the device and executor)."""
+        data = {k: _plain(getattr(self.base.data, k)) for k in ("window", "stride")}
+        out: dict[str, Any] = {"data": data}
+        for section_name, names in BASE_FIELDS.items():
+            section_ = getattr(self.base, section_name)
+            out[section_name] = {n: _plain(getattr(section_, n)) for n in names}
+        if not out["problem"]["constraints"]:
+            del out["problem"]
+        return out
+
     def to_dict(self) -> dict[str, Any]:
         """The grid as its TOML tables (``config.json`` beside the results)."""
-        out: dict[str, Any] = {"name": self.name, "window": self.window, "stride": self.stride}
+        out: dict[str, Any] = {"name": self.name, "base": self.base_tables()}
         for f in fields(self):
+            if f.name in ("name", "base"):
+                continue
             value = getattr(self, f.name)
             if f.name == "datasets":
                 value = [d.to_table() for d in value]
@@ -401,24 +451,68 @@ class BenchmarkConfig:
     def digest(self) -> str:
         """Hash of everything that changes results (not the name, not the device).
 
-        It is computed on the fields as the first release named them, and fields added since
-        count only when set, so a config that does not use them keeps its digest (and a
-        finished run still resumes)."""
-        d = {f.name: getattr(self, f.name) for f in fields(self)}
-        d.pop("name")
-        for where in ("device", "executor", "jobs"):  # where it runs, not what it computes
-            d.pop(where)
-        d["datasets"] = [e._legacy() for e in self.datasets]
-        d["strategies"] = [strategy_name(s) for s in self.strategies]
-        d["strategy_params"] = {
-            strategy_name(s): self.strategy_params(s)
-            for s in self.strategies
-            if self.strategy_params(s)
+        It is computed on the fields as the first release named them (before the base run
+        held the shared ones), and fields added since count only when set, so a config that
+        does not use them keeps its digest (and a finished run still resumes)."""
+        d = {
+            "datasets": [e._legacy() for e in self.datasets],
+            "strategies": [strategy_name(s) for s in self.strategies],
+            "strategy_params": {
+                strategy_name(s): self.strategy_params(s)
+                for s in self.strategies
+                if self.strategy_params(s)
+            },
+            "window": self.window,
+            "stride": self.stride,
+            "size": self.size,
+            "train": self.train,
+            "site_cost": self.site_cost,
         }
-        d.update(window=self.window, stride=self.stride)
-        if not d["required"]:
-            d.pop("required")
+        for name in ("architectures", "k", "seeds", "references", "validation_seeds",
+                     "fidelity_candidates", "surrogate_params", "retrain"):  # fmt: skip
+            d[name] = getattr(self, name)
+        if self.required:
+            d["required"] = self.required
         return content_hash(_plain(d), 12)
+
+
+def _base_run(value: Any) -> RunConfig:
+    """The grid's base run from itself or a mapping of run-file sections, refusing what the
+    grid varies or does not use (errors named under ``base.``)."""
+    if not isinstance(value, RunConfig):
+        if not isinstance(value, Mapping):
+            raise ConfigError("base", "must be a RunConfig or a mapping of run-file sections")
+        value = _under("base.", RunConfig.from_dict, value)
+    got, default = value.to_dict(), RunConfig().to_dict()
+    for section_name, fields_ in got.items():
+        if section_name == "data":
+            continue  # every field: the entries' defaults
+        if not isinstance(fields_, Mapping):
+            fields_, defaults = {"": fields_}, {"": default[section_name]}
+        else:
+            defaults = default[section_name]
+        allowed = BASE_FIELDS.get(section_name, ())
+        for key, v in fields_.items():
+            where = f"{section_name}.{key}".rstrip(".")
+            if key in allowed or v == defaults[key]:
+                continue
+            axis = AXES.get(where) or AXES.get(section_name)
+            if axis is not None:
+                raise ConfigError(
+                    f"base.{where}", f"is an axis of the grid: set {axis} at the top instead"
+                )
+            raise ConfigError(
+                f"base.{where}",
+                "is not used by a benchmark grid (it searches with the masked scorer, in fp32, "
+                "without a budget, and validates by retraining); drop it",
+            )
+    extra = sorted(set(value.problem.constraints) - set(BASE_CONSTRAINTS))
+    if extra:
+        raise ConfigError(
+            f"base.problem.constraints.{extra[0]}",
+            f"is not used by a benchmark grid (its constraints are {', '.join(BASE_CONSTRAINTS)})",
+        )
+    return value
 
 
 def _reference_form(ref: str) -> bool:
@@ -440,7 +534,10 @@ def check_against_pool(config: BenchmarkConfig, entry: Any, pool: Any) -> list[s
     unknown = sorted(set(config.site_cost) - set(pool.names))
     if unknown:
         some = ", ".join(pool.names[:8])
-        raise ConfigError(f"site_cost.{unknown[0]}", f"is not a site of {where} ({some}, ...)")
+        raise ConfigError(
+            f"base.problem.constraints.site_cost.{unknown[0]}",
+            f"is not a site of {where} ({some}, ...)",
+        )
     named = pool.named_presets()
     return [
         f"reference {r!r} is not made of sites of {where}: left out for it"
@@ -485,27 +582,57 @@ def load_config(path_or_name: str | Path) -> BenchmarkConfig:
 
 
 def from_dict(raw: Mapping[str, Any]) -> BenchmarkConfig:
-    """A grid from its TOML tables (as :meth:`BenchmarkConfig.to_dict` writes them)."""
+    """A grid from its TOML tables (as :meth:`BenchmarkConfig.to_dict` writes them).
+
+    The base run's fields may also stand at the top under their first names (``window``,
+    ``stride``, ``size``, ``train``, ``required``, ``site_cost``, ``device``,
+    ``executor``): read into ``[base]``, with a :class:`DeprecationWarning`."""
     raw = dict(raw)
-    known = [f.name for f in fields(BenchmarkConfig)] + ["window", "stride"]
+    known = [f.name for f in fields(BenchmarkConfig)]
     for key in raw:
-        if key not in known:
+        if key not in known and key not in FLAT_BASE:
             raise unknown_field("", key, known)
-    window, stride = raw.pop("window", 64), raw.pop("stride", 32)
+    base = _copy_tables(raw.pop("base", {}))
+    if not isinstance(base, Mapping):
+        raise ConfigError("base", "must be a table of run-file sections ([base.data], ...)")
+    flat = [key for key in FLAT_BASE if key in raw]
+    for key in flat:
+        *path, last = FLAT_BASE[key]
+        where = base
+        for part in path:
+            where = where.setdefault(part, {})
+            if not isinstance(where, Mapping):
+                raise ConfigError(f"base.{part}", "must be a table")
+        if last in where:
+            raise ConfigError(key, f"is also set as base.{'.'.join(FLAT_BASE[key])}; set it once")
+        where[last] = raw.pop(key)
+    if flat:
+        warnings.warn(
+            f"benchmark grid {raw.get('name', '')!r}: {', '.join(flat)} at the top are the base "
+            f"run's fields now; write them under [base] ("
+            + ", ".join(f"{k} as base.{'.'.join(FLAT_BASE[k])}" for k in flat)
+            + ")",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+    run = _base_run(base)
     tables = raw.pop("datasets", None)
     if not tables:
         raise ConfigError("datasets", "at least one [[datasets]] table is needed")
     if not isinstance(tables, list):
         raise ConfigError("datasets", "must be [[datasets]] tables")
-    try:
-        DataConfig(window=window, stride=stride)
-    except ConfigError as exc:
-        raise ConfigError(exc.field.removeprefix("data."), exc.problem) from None
     entries = [
-        _under(f"datasets[{i}].", DatasetEntry.from_table, t, window, stride, flat=True)
+        _under(f"datasets[{i}].", DatasetEntry.from_table, t, run.data, flat=True)
         for i, t in enumerate(tables)
     ]
-    return BenchmarkConfig(datasets=entries, **raw)
+    return BenchmarkConfig(datasets=entries, base=run, **raw)
+
+
+def _copy_tables(value: Any) -> Any:
+    """Nested tables copied (the parsed file is the caller's)."""
+    if isinstance(value, Mapping):
+        return {k: _copy_tables(v) for k, v in value.items()}
+    return value
 
 
 def _entry(value: Any) -> DatasetEntry:

@@ -18,6 +18,7 @@ import time
 import numpy as np
 from scipy import stats
 
+from placement import runtime
 from placement.core.candidates import Candidate
 from placement.scorers import MaskedScorer
 from placement.scorers.retrain import RetrainScorer
@@ -85,18 +86,18 @@ def main(argv=None) -> int:
         c = Candidate(pool, frozenset(rng.choice(pool.names, k, replace=False)))
         if c not in seen:
             seen.append(c)
-    scorers = {
-        "masked full-pool": MaskedScorer(full.surrogate, full.val),
-        "masked any-subset": MaskedScorer(anys.surrogate, anys.val),
-        "fine-tune": finetune_scorer(anys, args.finetune_epochs, args.cache_dir),
-        "retrain": RetrainScorer(
-            full.train,
-            full.val,
-            surrogate_params=NET,
-            train_config=TrainConfig(epochs=args.retrain_epochs),
-            cache_dir=args.cache_dir,
-        ),
-    }
+    with runtime.settings(cache_dir=args.cache_dir):
+        scorers = {
+            "masked full-pool": MaskedScorer(full.surrogate, full.val),
+            "masked any-subset": MaskedScorer(anys.surrogate, anys.val),
+            "fine-tune": finetune_scorer(anys, args.finetune_epochs),
+            "retrain": RetrainScorer(
+                full.train,
+                full.val,
+                surrogate_params=NET,
+                train_config=TrainConfig(epochs=args.retrain_epochs),
+            ),
+        }
     values, seconds = {}, {}
     for name, scorer in scorers.items():
         start = time.perf_counter()

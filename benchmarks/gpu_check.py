@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from placement import compute
+from placement import compute, runtime
 from placement.core.candidates import Candidate
 from placement.core.errors import InputError
 from placement.data.synthetic import synthetic_dataset
@@ -227,17 +227,15 @@ def check_scorers(t: Checks, setup, base, train, val, dev) -> None:
     net = setup["net"]["transformer"]
 
     def retrain() -> str:
-        with tempfile.TemporaryDirectory() as cache:
+        with tempfile.TemporaryDirectory() as cache, runtime.settings(cache_dir=cache):
             two = Candidate.from_sites(val.pool, val.pool.names[4:8])
-            scorer = RetrainScorer(train, val, surrogate_params=net, train_config=cfg,
-                                   cache_dir=cache, n_jobs=2)  # fmt: skip
+            scorer = RetrainScorer(train, val, surrogate_params=net, train_config=cfg, n_jobs=2)
             got = scorer.score([*cand, two])
         return f"ok, {got[0]['loc_rot_err']:.4g}° and {got[1]['loc_rot_err']:.4g}°"
 
     def finetune() -> str:
-        with tempfile.TemporaryDirectory() as cache:
-            scorer = FinetuneScorer(copy.deepcopy(base), train, val, train_config=cfg,
-                                    cache_dir=cache)  # fmt: skip
+        with tempfile.TemporaryDirectory() as cache, runtime.settings(cache_dir=cache):
+            scorer = FinetuneScorer(copy.deepcopy(base), train, val, train_config=cfg)
             return f"ok, {scorer.score(cand)[0]['loc_rot_err']:.4g}°"
 
     t.run("retrain scorer", "2 workers", retrain)

@@ -25,6 +25,7 @@ import torch
 from tqdm.auto import tqdm
 
 import placement
+from placement import runtime
 from placement.api import load_data, split_data
 from placement.core.candidates import Candidate
 from placement.core.constraints import Constraints
@@ -141,61 +142,62 @@ def run_benchmark(
         Path(out) / "config.json",
         json.dumps({**config.to_dict(), "digest": config.digest()}, indent=1, default=json_default),
     )
-    cache = Path(out) / "cache"
-    start = time.perf_counter()
-    counts = {"done": 0, "skipped": 0}
-    for ds in config.datasets:
-        data, (train_w, val_w, test_w) = entry_windows(config, ds)
-        train_w, val_w, real_w = extra_and_real_windows(config, ds, train_w, val_w, log)
-        pool = data.pool
-        if real_w is not None and real_w.pool.names != pool.names:
-            pool, (train_w, val_w, test_w, real_w) = on_real_sites(
-                ds, pool, (train_w, val_w, test_w, real_w), log
+    # the grid's cache holds its surrogates and retrainings; its executor runs the
+    # validation retrainings
+    with runtime.settings(cache_dir=Path(out) / "cache", executor=config.executor):
+        start = time.perf_counter()
+        counts = {"done": 0, "skipped": 0}
+        for ds in config.datasets:
+            data, (train_w, val_w, test_w) = entry_windows(config, ds)
+            train_w, val_w, real_w = extra_and_real_windows(config, ds, train_w, val_w, log)
+            pool = data.pool
+            if real_w is not None and real_w.pool.names != pool.names:
+                pool, (train_w, val_w, test_w, real_w) = on_real_sites(
+                    ds, pool, (train_w, val_w, test_w, real_w), log
+                )
+            for note in check_against_pool(config, ds, pool):  # before anything trains on it
+                log(f"[{ds.name}] note: {note}")
+            if ds.data.sensors is not None:  # real sensors' readings to search and test on
+                val_w = val_w.with_errors(ds.data.sensors, ds.data.draws, seed=0)
+                test_w = test_w.with_errors(ds.data.sensors, ds.data.draws, seed=1)
+            train_cfg = dict(config.train)
+            if ds.train_sensors is not None:
+                train_cfg["sensors"] = ds.train_sensors
+            log(
+                f"[{ds.name}] {len(data)} recordings; windows train/val/test "
+                f"{len(train_w)}/{len(val_w)}/{len(test_w)}"
             )
-        for note in check_against_pool(config, ds, pool):  # before anything trains on it
-            log(f"[{ds.name}] note: {note}")
-        if ds.data.sensors is not None:  # real sensors' readings to search and test on
-            val_w = val_w.with_errors(ds.data.sensors, ds.data.draws, seed=0)
-            test_w = test_w.with_errors(ds.data.sensors, ds.data.draws, seed=1)
-        train_cfg = dict(config.train)
-        if ds.train_sensors is not None:
-            train_cfg["sensors"] = ds.train_sensors
-        log(
-            f"[{ds.name}] {len(data)} recordings; windows train/val/test "
-            f"{len(train_w)}/{len(val_w)}/{len(test_w)}"
-        )
-        for arch in config.architectures:
-            model = _surrogate(config, arch, train_w, val_w, train_cfg, cache, progress)
-            common = {"dataset": ds.name, "arch": arch, "config": config.digest()}
-            _search(config, ds, store, model, val_w, arch, common, counts, progress)
-            _validate(
-                config,
-                ds,
-                store,
-                pool,
-                train_w,
-                val_w,
-                test_w,
-                arch,
-                common,
-                counts,
-                progress,
-                real_w=real_w,
-            )
-            if config.fidelity_candidates:
-                _fidelity(
+            for arch in config.architectures:
+                model = _surrogate(config, arch, train_w, val_w, train_cfg, progress)
+                common = {"dataset": ds.name, "arch": arch, "config": config.digest()}
+                _search(config, ds, store, model, val_w, arch, common, counts, progress)
+                _validate(
                     config,
+                    ds,
                     store,
                     pool,
                     train_w,
                     val_w,
+                    test_w,
                     arch,
-                    model,
                     common,
-                    cache,
                     counts,
                     progress,
+                    real_w=real_w,
                 )
+                if config.fidelity_candidates:
+                    _fidelity(
+                        config,
+                        store,
+                        pool,
+                        train_w,
+                        val_w,
+                        arch,
+                        model,
+                        common,
+                        counts,
+                        progress,
+                    )
     log(
         f"benchmark {config.name!r}: {counts['done']} runs done, {counts['skipped']} already "
         f"finished, {time.perf_counter() - start:.0f} s"
@@ -261,8 +263,8 @@ def _search(config, ds, store, model, val_w, arch, common, counts, progress):
         counts["done"] += 1
 
 
-def _surrogate(config, arch, train_w, val_w, train_cfg, cache, progress, any_subset=False):
-    """The search surrogate of ``arch`` (from the cache when trained before)."""
+def _surrogate(config, arch, train_w, val_w, train_cfg, progress, any_subset=False):
+    """The search surrogate of ``arch`` (from the grid's cache when trained before)."""
     s = config.surrogate(arch, any_subset=any_subset)
     model, _ = train_surrogate(
         s.architecture,
@@ -272,16 +274,22 @@ def _surrogate(config, arch, train_w, val_w, train_cfg, cache, progress, any_sub
         any_subset=s.any_subset,
         surrogate_params=dict(s.network),
         train={**train_cfg, "device": config.device},
-        cache_dir=cache,
         progress=progress,
     )
     return model
 
 
+def _entry_data(data):
+    """The dataset of a data section, made afresh: the grid's cache holds what trained on it
+    (a grid refused once its data shows a problem leaves no data behind)."""
+    with runtime.settings(cache_dir=""):
+        return load_data(data, seed=0)
+
+
 def entry_windows(config: BenchmarkConfig, ds: DatasetEntry):
     """``(dataset, (train, val, test) windows)`` of dataset entry ``ds``: its own data split
     by subject as every phase of a run sees it (extra and real data: below)."""
-    data = load_data(ds.data, seed=0)
+    data = _entry_data(ds.data)
     train_w, val_w, test_w, _ = split_data(data, ds.data, seed=0)
     return data, (train_w, val_w, test_w)
 
@@ -290,7 +298,7 @@ def extra_and_real_windows(config, ds, train_w, val_w, log):
     """Training windows with ``ds.train_extra``'s added, and ``ds.real_test``'s windows."""
     seen = set(train_w.subjects) | set(val_w.subjects)
     if ds.train_extra is not None:
-        extra = load_data(ds.train_extra, seed=0)
+        extra = _entry_data(ds.train_extra)
         e_train, e_val, _, parts = split_data(extra, ds.train_extra, seed=0)
         train_w = Windows.concat([train_w, e_train])
         if e_val is not None:
@@ -300,7 +308,7 @@ def extra_and_real_windows(config, ds, train_w, val_w, log):
     real_w = None
     if ds.real_test is not None:
         r = ds.real_test
-        real = load_data(r, seed=0)
+        real = _entry_data(r)
         real_w = real.windows(r.window, r.stride, normalization=r.normalization)
         leaked = sorted(seen & set(real_w.subjects))
         if leaked:
@@ -364,7 +372,7 @@ def _validate(
         (config, ds, arch, sites, vseed, threads, train_w, val_w, test_w, real_w)
         for _, sites, vseed in pending
     ]
-    done = run_jobs(_validate_job, jobs, executor=config.executor, n_jobs=config.jobs)
+    done = run_jobs(_validate_job, jobs, n_jobs=config.jobs)  # the grid's executor
     bar = tqdm(total=len(jobs), desc=f"validate {ds.name}/{arch}", disable=not progress,
                leave=False)  # fmt: skip
     for (rid, sites, vseed), record in zip(pending, done):
@@ -410,13 +418,13 @@ def _validate_job(config, ds, arch, sites, vseed, threads, train_w, val_w, test_
     }
 
 
-def _fidelity(config, store, pool, train_w, val_w, arch, model, common, cache, counts, progress):
+def _fidelity(config, store, pool, train_w, val_w, arch, model, common, counts, progress):
     rid = run_id("fidelity", {**common, "n": config.fidelity_candidates, "retrain": config.retrain})
     if store.has(rid):
         counts["skipped"] += 1
         return
     params = config.surrogate_params.get(arch, {})
-    anys = _surrogate(config, arch, train_w, val_w, config.train, cache, progress, True)
+    anys = _surrogate(config, arch, train_w, val_w, config.train, progress, True)
     rng = np.random.default_rng(0)
     cands = []
     while len(cands) < config.fidelity_candidates:
@@ -433,7 +441,6 @@ def _fidelity(config, store, pool, train_w, val_w, arch, model, common, cache, c
         size=config.size,
         surrogate_params=params,
         train_config=TrainConfig(**{"seed": 0, "device": config.device, **config.retrain}),
-        cache_dir=cache,
     ).score(cands)
     out = {}
     for metric in ("loc_rot_err", "ang_err", "pos_err"):

@@ -63,7 +63,7 @@ import numpy as np
 import torch
 from scipy.spatial.transform import Rotation
 
-from placement import compute
+from placement import compute, runtime
 from placement.api import prepare
 from placement.core import registry
 from placement.core.candidates import Candidate
@@ -163,7 +163,8 @@ def scoring(table: Table, wb, device, quick: bool) -> None:
     table.add("scoring", "raw inference, full pool (passes/s)", raw, "/s")
 
     def scorer(cls=MaskedScorer, **kw):  # pass sizes tuned in this process, not the cache's
-        s = cls(sc.model, sc.windows, device=device, cache_dir="", **kw)
+        with runtime.settings(cache_dir=""):
+            s = cls(sc.model, sc.windows, device=device, **kw)
         s.truth()
         return s
 
@@ -513,7 +514,8 @@ def data_cache(table: Table, quick: bool) -> None:
     with tempfile.TemporaryDirectory() as tmp:
 
         def windows(cache_dir: str) -> None:
-            split_data(load_data(data, 0, cache_dir=cache_dir), data, 0)
+            with runtime.settings(cache_dir=cache_dir):
+                split_data(load_data(data, 0), data, 0)
 
         _, made = timed(lambda: windows(tmp))  # generates it and fills the cache
         _, fresh = timed(lambda: windows(""))

@@ -29,14 +29,14 @@ def workbenches(dataset_params: dict, cache_dir) -> tuple[Workbench, Workbench]:
     )
 
 
-def finetune_scorer(anys: Workbench, epochs: int, cache_dir) -> FinetuneScorer:
-    """A fresh fine-tune scorer from an any-subset workbench's surrogate."""
+def finetune_scorer(anys: Workbench, epochs: int) -> FinetuneScorer:
+    """A fresh fine-tune scorer from an any-subset workbench's surrogate (caching in the
+    cache in force, :mod:`placement.runtime`)."""
     return FinetuneScorer(
         anys.surrogate,
         anys.train,
         anys.val,
         train_config=TrainConfig(epochs=epochs, patience=epochs),
-        cache_dir=cache_dir,
     )
 
 

@@ -35,6 +35,7 @@ import time
 
 import numpy as np
 
+from placement import runtime
 from placement.core import registry
 from placement.core.candidates import Candidate
 from placement.core.scoring import Scorer
@@ -144,8 +145,8 @@ def retrained(
     cands = {key: Candidate.from_sites(pool, sites) for key, sites in named.items()}
     unique = list(dict.fromkeys(cands.values()))
     config = TrainConfig(epochs=epochs)
-    retrain = RetrainScorer(wb.train, wb.val, surrogate_params=NET, train_config=config,
-                            cache_dir=cache_dir, executor=executor)  # fmt: skip
+    with runtime.settings(cache_dir=cache_dir, executor=executor):
+        retrain = RetrainScorer(wb.train, wb.val, surrogate_params=NET, train_config=config)
     errors = dict(zip(unique, retrain.per_window(unique, wb.test, list(range(n_seeds)))))
     obj, seqs = wb.scorer.objective, wb.test.sequences
     out: dict = {"placements": {}, "comparisons": {}}

@@ -132,21 +132,42 @@ def benchmark_files_page() -> str:
 
     out = [HEADER, "# Benchmark-file reference\n\n"]
     out.append(
-        "A benchmark grid is TOML: top-level fields, then one `[[datasets]]` table per dataset "
-        "entry. `imuopt benchmark FILE --out DIR` runs it (or resumes it: finished runs are "
+        "A benchmark grid is a base run and the axes it varies. In TOML: top-level fields, a "
+        "`[base]` table of run-file sections, then one `[[datasets]]` table per dataset entry. "
+        "`imuopt benchmark FILE --out DIR` runs it (or resumes it: finished runs are "
         "skipped), and `benchmarks.harness.run_benchmark` takes the same grid built in Python "
-        "(`benchmarks.config.BenchmarkConfig`). Its sections are the run file's: a dataset "
-        "entry holds a [`[data]`](run-files.md) table's fields, a strategy entry is a "
+        "(`benchmarks.config.BenchmarkConfig`, whose `base` is a `RunConfig`). Its sections "
+        "are the run file's: a dataset entry holds a [`[data]`](run-files.md) table's fields "
+        "(those it leaves out it takes from `[base.data]`), a strategy entry is a "
         '`[strategy]` table (`{ name = "optuna", params = { n_trials = 40 } }`, or just the '
-        "name), and each architecture trains as a `[surrogate]` section with `size`, its "
-        "`surrogate_params` entry and `train`. Unknown fields are refused with the nearest "
-        "known name, before the first run. How-to: [Run a benchmark](howto/benchmarks.md).\n\n"
+        "name), and each architecture trains as the base's `[surrogate]` section with its "
+        "`surrogate_params` entry. Unknown fields are refused with the nearest known name, "
+        "before the first run. How-to: [Run a benchmark](howto/benchmarks.md).\n\n"
         "## Top-level fields\n\n" + TABLE_HEAD
     )
-    out.extend(_field_rows(BenchmarkConfig))
+    out.extend(
+        row if not row.startswith("| `base` ") else
+        "| `base` | a run's defaults | The run every search of the grid starts from: "
+        "[below](#base-what-every-run-shares). |\n"
+        for row in _field_rows(BenchmarkConfig)
+    )  # fmt: skip
+    out.append("\n## `[base]`: what every run shares\n\n" + TABLE_HEAD)
     out.append(
-        "| `window` | `64` | Window length in frames, shared by every entry (`data.window`). |\n"
-        "| `stride` | `32` | Window stride in frames, shared by every entry (`data.stride`). |\n"
+        "| `data` | `{ window = 64, stride = 32 }` | Every entry's window and stride, and the "
+        "`[data]` fields an entry does not set. |\n"
+        '| `surrogate` | `{ size = "small", train = {} }` | The search surrogates\' size and '
+        "TrainConfig fields (`architecture` and `network` are the axes `architectures` and "
+        "`surrogate_params`). |\n"
+        "| `problem` | `{ constraints = {} }` | `constraints.required`: sites every search and "
+        "random reference holds (the pelvis for root-relative entries); "
+        "`constraints.site_cost`: per-site costs the validation records report (`k` and `seed` "
+        "are the axes). |\n"
+        '| `compute` | `{ device = "auto", executor = "local" }` | Where it trains and '
+        "scores, and where the validation retrainings run; not part of the digest. |\n\n"
+        "A field the axes set (`base.problem.k`) is refused naming the axis; one a grid does "
+        "not use (a budget, another scorer, bf16) is refused too. The shared fields' first "
+        "names at the top (`window`, `stride`, `size`, `train`, `required`, `site_cost`, "
+        "`device`, `executor`) are still read into `[base]`, with a deprecation warning.\n"
     )
     out.append("\n## `[[datasets]]` entries\n\n" + TABLE_HEAD)
     docs = field_docs(DatasetEntry)

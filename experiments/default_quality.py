@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 
+from placement import runtime
 from placement.api import load_data, split_data
 from placement.config import DataConfig
 from placement.core.candidates import Candidate
@@ -33,9 +34,10 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--metric", default="loc_rot_err")
     args = parser.parse_args(argv)
     data = DataConfig()
-    train, val, test, _ = split_data(load_data(data, seed=0, cache_dir=None), data, seed=0)
-    scorer = RetrainScorer(train, val, "transformer", train_config=TrainConfig(epochs=args.epochs),
-                           cache_dir="")  # fmt: skip
+    train, val, test, _ = split_data(load_data(data, seed=0), data, seed=0)
+    with runtime.settings(cache_dir=""):
+        scorer = RetrainScorer(train, val, "transformer",
+                               train_config=TrainConfig(epochs=args.epochs))  # fmt: skip
     placements = [Candidate.from_sites(scorer.pool, s.split(",")) for s in (args.a, args.b)]
     seeds = [int(s) for s in args.seeds.split(",")]
     a, b = (r[args.metric] for r in scorer.per_window(placements, test, seeds))

@@ -124,7 +124,7 @@ def quality(k: int, seeds: int) -> dict:
         sel = strategy.select(wb.scorer, k, constraints=constraints, seed=0)
         retrain = RetrainScorer(
             wb.train, wb.val, "transformer", surrogate_params=NET,
-            train_config=TrainConfig(epochs=3), cache_dir=None,
+            train_config=TrainConfig(epochs=3),
         )  # fmt: skip
         cand = Candidate.from_sites(wb.scorer.pool, sel.sites)
         errors = retrain.per_window([cand], wb.test, list(range(seeds)))[0]["loc_rot_err"]

@@ -50,7 +50,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--seeds", default="0")
     args = parser.parse_args(argv)
     data = DataConfig()
-    train, val, test, _ = split_data(load_data(data, seed=0, cache_dir=None), data, seed=0)
+    train, val, test, _ = split_data(load_data(data, seed=0), data, seed=0)
     print(f"{len(train)} training, {len(val)} validation, {len(test)} test windows\n")
     print("| recipe | seed | val loss | test loss | epochs (best) | seconds |")
     print("|---|---|---|---|---|---|")

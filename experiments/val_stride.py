@@ -27,6 +27,7 @@ from scipy import stats
 
 from benchmarks.fidelity import DATA, correlation_interval, spearman_difference
 from benchmarks.setups import NET
+from placement import runtime
 from placement.api import prepare
 from placement.core.candidates import Candidate
 from placement.scorers import MaskedScorer
@@ -72,9 +73,10 @@ def main(argv: list[str] | None = None) -> int:
             seen.append(c)
     metric = wb.scorer.objective
     masked = {s: [r[metric] for r in sc.score(seen)] for s, sc in scorers.items()}
-    retrain = RetrainScorer(wb.train, windows[32], "transformer", cache_dir=args.cache_dir,
-                            surrogate_params=NET if quick else None,
-                            train_config=TrainConfig(epochs=args.retrain_epochs))  # fmt: skip
+    with runtime.settings(cache_dir=args.cache_dir):
+        retrain = RetrainScorer(wb.train, windows[32], "transformer",
+                                surrogate_params=NET if quick else None,
+                                train_config=TrainConfig(epochs=args.retrain_epochs))  # fmt: skip
     start = time.perf_counter()
     truth = [r[metric] for r in retrain.score(seen)]
     print(f"\n{len(seen)} six-site placements retrained ({args.retrain_epochs} epochs) in "

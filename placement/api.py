@@ -210,7 +210,7 @@ def prepare(
     compute_cfg = section(ComputeConfig, compute)
     check_seed_value(seed)
     with runtime.using(compute_cfg.resolve()):  # this machine checked before any data
-        dataset = load_data(data_cfg, seed, cache_dir=compute_cfg.cache_dir)
+        dataset = load_data(data_cfg, seed)
         return _prepare_loaded(dataset, data_cfg, surrogate_cfg, scorer_cfg, seed, compute_cfg)
 
 
@@ -218,14 +218,12 @@ def load_data(
     data: DataConfig,
     seed: int = 0,
     pool: str | None = None,
-    *,
-    cache_dir: Any = ...,
 ) -> PoseDataset:
     """The dataset a data section names (a synthesised ``pool`` name joins its parameters).
 
-    ``cache_dir`` (a run's ``compute.cache_dir``: ``None`` the default cache, ``""`` none)
-    goes to a source that caches what it makes (the built-in data, AMASS's synthesis) unless
-    ``data.params`` sets its own; ``...`` leaves the source's default."""
+    The cache in force (:mod:`placement.runtime`: a run's ``compute.cache_dir``, ``None`` the
+    default cache, ``""`` none) goes to a source that caches what it makes (the built-in
+    data, AMASS's synthesis) unless ``data.params`` sets its own."""
     if isinstance(data.source, PoseDataset):
         return data.source
     data.resolve()  # its files exist here
@@ -233,7 +231,8 @@ def load_data(
     if pool is not None:
         params["pool"] = pool
     with runtime.settings(progress=params.pop("progress", None)):  # the loader's own bars
-        return load_dataset(data.source, seed=seed, body=data.body, cache_dir=cache_dir, **params)
+        return load_dataset(data.source, seed=seed, body=data.body,
+                            cache_dir=runtime.current().cache_dir, **params)  # fmt: skip
 
 
 def generated_pool(data: DataConfig, pool: str | None = None):
@@ -490,8 +489,7 @@ def _run(config: RunConfig, workbench: Workbench | None) -> Selection:
         known = generated_pool(config.data, problem.synthesised_pool)
         if known is not None:  # the built-in data's pool is known before it is made
             _problem_on_pool(problem, known, required_sites(config.data.normalization))
-        dataset = load_data(config.data, problem.seed, problem.synthesised_pool,
-                            cache_dir=config.compute.cache_dir)  # fmt: skip
+        dataset = load_data(config.data, problem.seed, problem.synthesised_pool)
         data_seconds = time.perf_counter() - start
         full_pool = dataset.pool
         needed = required_sites(config.data.normalization)
@@ -526,9 +524,7 @@ def _run(config: RunConfig, workbench: Workbench | None) -> Selection:
         sel.cost["trainings"] = sel.cost.get("trainings", 0) + 1  # the surrogate it trained
     sel.cost["data_seconds"] = round(data_seconds, 3)
     if config.nested:
-        _nested_into(
-            sel, workbench, strat, the_pool, constraints, problem, config.compute.executor,
-        )  # fmt: skip
+        _nested_into(sel, workbench, strat, the_pool, constraints, problem)
     if config.verify is not None:
         _verify_into(sel, workbench, config.verify, constraints)
     sel.cost["total_seconds"] = round(time.perf_counter() - start, 3)
@@ -563,7 +559,7 @@ def _sensitivity_into(sel: Selection, wb: Workbench, config: RunConfig, pool, co
     start = time.perf_counter()
     sel.sensitivity = surrogate_sensitivity(
         sel, wb.setup, wb.scorer.windows, config.strategy_instance, config.surrogates,
-        search=search, executor=config.compute.executor,
+        search=search,
     )  # fmt: skip
     trained = sum(r["cached"] is False for r in sel.sensitivity["surrogates"])
     sel.cost["trainings"] = sel.cost.get("trainings", 0) + trained
@@ -650,7 +646,7 @@ def _score_references(sel: Selection, scorer: Scorer, references: Sequence[str])
             sel.references[name] = {"sites": list(cand.sites), "score": scorer.score_one(cand)}
 
 
-def _nested_into(sel, wb, strat, the_pool, constraints, problem, executor) -> None:
+def _nested_into(sel, wb, strat, the_pool, constraints, problem) -> None:
     from placement.evaluation.nested import nested_path, runs_remotely
 
     before = wb.scorer.cost.evaluations
@@ -661,12 +657,11 @@ def _nested_into(sel, wb, strat, the_pool, constraints, problem, executor) -> No
         pool=the_pool,
         constraints=constraints,
         seed=problem.seed,
-        executor=executor,
     )
     here = wb.scorer.cost.evaluations - before
     # searches on a cluster evaluated on their own copies of the scorer
     away = sum(s["search_evaluations"] for s in sel.nested)
-    sel.cost["nested_evaluations"] = here + (away if runs_remotely(wb.scorer, executor) else 0)
+    sel.cost["nested_evaluations"] = here + (away if runs_remotely(wb.scorer) else 0)
 
 
 def stability(
@@ -696,7 +691,7 @@ def stability(
         compute=section(ComputeConfig, compute),
     )
     with runtime.using(run.resolve()):
-        dataset = load_data(run.data, seed, cache_dir=run.compute.cache_dir)
+        dataset = load_data(run.data, seed)
         train_w, val_w, _, _ = split_data(dataset, run.data, seed)
         return selection_stability(run, train_w, val_w, resamples=resamples, threshold=threshold)
 

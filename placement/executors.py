@@ -214,7 +214,7 @@ def run_jobs(
     fn: Callable[..., Any],
     jobs: Sequence[tuple],
     *,
-    executor: str = "local",
+    executor: str | None = None,
     n_jobs: int = 1,
     share: bool = True,
 ) -> Iterator[Any]:
@@ -226,8 +226,9 @@ def run_jobs(
         A module-level function (it is pickled to the workers).
     jobs : sequence of tuple
         Its arguments, one tuple per job.
-    executor : str
-        A registered executor's spec (:func:`executor_for`).
+    executor : str, optional
+        A registered executor's spec (:func:`executor_for`); by default the one in force
+        (:mod:`placement.runtime`: a run's ``compute.executor``, else ``"local"``).
     n_jobs : int
         Worker processes of the local executor (1: run here, one after another).
     share : bool
@@ -238,6 +239,10 @@ def run_jobs(
         held by a shared argument, a scorer's) are written once to a store the jobs read
         (see the module's text).
     """
+    if executor is None:
+        from placement import runtime  # torch: not at import (the CLI's help lists executors)
+
+        executor = runtime.current().executor
     runner = executor_for(executor)
     if not jobs:
         return iter(())

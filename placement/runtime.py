@@ -1,6 +1,7 @@
 """What a run settles once at its entry point and every layer below reads, instead of
-parameters threaded through each call: where tensors are computed, at which precision, and
-whether progress bars are shown.
+parameters threaded through each call: where tensors are computed, at which precision,
+whether progress bars are shown, where trained models and made datasets are cached, and where
+batches of independent jobs run.
 
 A :class:`Runtime` is resolved from what a user writes (``device="auto"``,
 ``precision="bf16"``) once, by :meth:`Runtime.resolve`, which is where this machine is
@@ -9,17 +10,20 @@ checked (a GPU it lacks, fp16 on a CPU).  Code that computes holds one and asks 
 :attr:`~Runtime.metric_dtype` for kinematics, the :meth:`~Runtime.host` signature a timing is
 valid for.
 
-Whether bars are shown is held in a context, as scikit-learn's ``config_context``:
-``placement.api.run`` and ``prepare`` set it from the run's ``compute`` section; the public
-entry points that take ``progress=`` (a strategy's ``select``, ``train_surrogate``, ``fit``,
-``verify``, ``selection_stability``, ``nested_path``, ``train_bundle``) set it for their own
-call.  Anything else, a dataset loader called on its own for instance, follows the setting
-around it::
+The bars, the cache and the executor are held in a context, as scikit-learn's
+``config_context``: ``placement.api.run`` and ``prepare`` set them from the run's ``compute``
+section.  The public entry points that take ``progress=`` (a strategy's ``select``,
+``train_surrogate``, ``fit``, ``verify``, ``selection_stability``, ``nested_path``,
+``train_bundle``) or ``cache_dir=`` (``train_surrogate``, ``load_dataset`` and the built-in
+and AMASS loaders) set it for their own call.  Anything else follows the settings around it:
+a scorer made on its own, a loader, a nested path::
 
     from placement import runtime
 
-    with runtime.settings(progress=True):
+    with runtime.settings(progress=True, cache_dir="/scratch/imuopt",
+                          executor="dask://10.0.0.5:8786"):
         dataset = bvh_dataset("captures/")
+        scorer = RetrainScorer(train, val)  # caches there, trains on the Dask cluster
 
 The setting is a :class:`contextvars.ContextVar`, so it holds per thread and per task; work
 sent to other processes (executors) runs with the defaults, without bars.  The device is not
@@ -34,6 +38,7 @@ import copy
 from collections.abc import Iterator
 from contextvars import ContextVar
 from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
 from typing import Any
 
 import torch
@@ -46,7 +51,8 @@ __all__ = ["Runtime", "bars", "current", "settings", "using"]
 
 @dataclass(frozen=True)
 class Runtime:
-    """The settings in force: a resolved device and precision, and whether bars show.
+    """The settings in force: a resolved device and precision, whether bars show, the
+    cache and the executor.
 
     Build one with :meth:`resolve` (which checks the device and precision against this
     machine); the bare constructor trusts its arguments.
@@ -60,11 +66,20 @@ class Runtime:
         Where tensors are computed.
     precision : str
         ``"fp32"``, or ``"bf16"`` / ``"fp16"`` autocast (:data:`placement.compute.PRECISIONS`).
+    cache_dir : str or None
+        Where trained models, made datasets and pass sizes are cached: ``None`` the default
+        (``$IMUOPT_CACHE`` or ``~/.cache/imuoptimize``), ``""`` nowhere
+        (:func:`placement.core.cache.resolve_cache_dir`).
+    executor : str
+        Where batches of independent jobs run (:mod:`placement.executors`): ``"local"``,
+        ``"dask://HOST:PORT"``, ``"submitit:FOLDER"`` or a registered plug-in's spec.
     """
 
     progress: bool = False
     device: torch.device = field(default_factory=lambda: torch.device("cpu"))
     precision: str = "fp32"
+    cache_dir: str | Path | None = None
+    executor: str = "local"
 
     @classmethod
     def resolve(

@@ -566,7 +566,7 @@ class ComputeConfig:
     def resolve(self) -> Runtime:
         """The runtime these settings give on this machine: the device resolved (``"auto"``:
         CUDA, then MPS, else the CPU), the precision checked against it, the cache folder
-        checked; called where a run starts, before any data.
+        checked, with the bars and the executor; called where a run starts, before any data.
 
         Raises
         ------
@@ -589,4 +589,4 @@ class ComputeConfig:
             resolve_cache_dir(self.cache_dir)
         except InputError as exc:
             _reraise("compute.cache_dir", exc)
-        return replace(rt, progress=self.progress)
+        return replace(rt, progress=self.progress, cache_dir=self.cache_dir, executor=self.executor)

@@ -471,17 +471,15 @@ def train_cached(
     train: Windows,
     val: Windows,
     config: TrainConfig = TrainConfig(),
-    *,
-    cache_dir: str | Path | None = None,
 ) -> tuple[PoseSurrogate, dict[str, Any]]:
-    """Load the model from the cache if this exact training was done before, else fit it
-    and store it.  ``cache_dir=""`` disables caching; ``None`` uses the default cache.
+    """Load the model from the cache in force (:mod:`placement.runtime`; ``""``: none) if
+    this exact training was done before, else fit it and store it there.
 
     A cached model that cannot be read (truncated, corrupt) is removed with a warning and
     trained again.  Returns the trained model and its training info (``cached`` tells which
     happened).
     """
-    root = resolve_cache_dir(cache_dir)
+    root = resolve_cache_dir(runtime.current().cache_dir)
     if root is None:
         info = fit(model, train, val, config)
         return model, {**info, "cached": False, "key": None}
@@ -546,8 +544,9 @@ def train_surrogate(
 
     The one recipe the API, the scorers and the benchmark harness share.  ``train`` holds
     :class:`TrainConfig` fields, the device among them (``"auto"`` unless given); ``seed``
-    seeds initialisation and, unless ``train`` sets its own, training; ``progress`` shows the
-    training's bar (default: the setting in force, :mod:`placement.runtime`).
+    seeds initialisation and, unless ``train`` sets its own, training; ``cache_dir`` is where
+    the trained model is kept (``""``: nowhere) and ``progress`` shows the training's bar
+    (each by default the setting in force, :mod:`placement.runtime`).
     """
     model = build_surrogate(
         arch,
@@ -558,8 +557,8 @@ def train_surrogate(
         **dict(surrogate_params or {}),
     )
     config = TrainConfig.from_dict(train, seed=seed, any_subset=any_subset)
-    with runtime.settings(progress=progress):
-        return train_cached(model, train_windows, val_windows, config, cache_dir=cache_dir)
+    with runtime.settings(progress=progress, cache_dir=cache_dir):
+        return train_cached(model, train_windows, val_windows, config)
 
 
 def _plain(obj):

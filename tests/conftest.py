@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import torch
 
+from placement import runtime
 from placement.api import prepare
 from placement.data.synthetic import synthetic_dataset
 
@@ -34,6 +35,14 @@ TINY_TRAIN = {"epochs": 3, "batch_size": 16}
 #: bit-for-bit comparisons hold (CUDA's attention and cuDNN LSTM backward passes are not
 #: deterministic)
 NO_CACHE = {"cache_dir": "", "progress": False, "device": "cpu"}
+
+
+@pytest.fixture
+def tmp_cache(tmp_path):
+    """``tmp_path``, the cache in force for the test (:mod:`placement.runtime`): what a scorer,
+    a training or a loader made inside it caches goes there."""
+    with runtime.settings(cache_dir=tmp_path):
+        yield tmp_path
 
 
 @pytest.fixture(scope="session")

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from placement import runtime
 from placement.core.scoring import Scorer
 from placement.core.sites import SitePool
 from placement.metrics import METRICS
@@ -175,3 +176,10 @@ TINY_MODEL_ARGS = [
     "surrogate.network=" + '{"d_model": 16, "layers": 1, "heads": 2, "ff": 32}',
     "--quiet",
 ]
+
+
+def uncached(make):
+    """``make()`` with no cache in force (:mod:`placement.runtime`): the scorer or training it
+    makes keeps nothing on disk, whatever the machine's default cache holds."""
+    with runtime.settings(cache_dir=""):
+        return make()

@@ -250,8 +250,6 @@ def _cmd_convert(args: argparse.Namespace) -> int:
 
 
 def _cmd_benchmark(args: argparse.Namespace) -> int:
-    from dataclasses import replace
-
     from benchmarks.config import load_config
     from benchmarks.harness import run_benchmark
     from benchmarks.report import write_results
@@ -261,9 +259,9 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
         from placement.compute import resolve_device
 
         resolve_device(args.device)  # refused before the grid starts
-        config = replace(config, device=args.device)
+        config = config.with_compute(device=args.device)
     if args.executor is not None:
-        config = replace(config, executor=args.executor)
+        config = config.with_compute(executor=args.executor)
     out = str(_writable_folder(args.out or f"results/{config.name}"))
     run_benchmark(config, out, progress=not args.quiet)
     paths = write_results(out)

@@ -333,8 +333,9 @@ def amass_dataset(
     max_files : int, optional
         Stop after this many sequences (quick looks).
     cache_dir : path, optional
-        Where synthesised IMUs are cached (``$IMUOPT_CACHE/amass``, one folder of ``.npy``
-        files per sequence); ``""`` disables it.
+        Where synthesised IMUs are cached (``CACHE/amass``, one folder of ``.npy`` files per
+        sequence); ``None``: the cache in force (:mod:`placement.runtime`: a run's
+        ``compute.cache_dir``, else ``$IMUOPT_CACHE``), ``""`` disables it.
     n_jobs : int
         Worker processes synthesising sequences side by side (``-1``: one per core).  With
         the cache on, workers write their results there and send nothing large back.
@@ -351,7 +352,7 @@ def amass_dataset(
     files = _sequence_files(root, datasets, max_files)
     fixed_body, model_ref, arrays = _body_model(body)
     pool = _resolve_pool(pool, arrays)
-    cache_root = resolve_cache_dir(cache_dir)
+    cache_root = resolve_cache_dir(runtime.current().cache_dir if cache_dir is None else cache_dir)
     cache = cache_root / "amass" if cache_root is not None else None
     body_id = _body_id(fixed_body, arrays)
     entries: list[Path | None] = [

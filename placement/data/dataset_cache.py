@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from placement import runtime
 from placement.body.imu import IMU
 from placement.core.cache import resolve_cache_dir
 from placement.core.io import atomic_write_arrays, content_hash
@@ -68,11 +69,11 @@ def cached(
     params: dict[str, Any],
     pool: SitePool,
     make: Callable[[], PoseDataset],
-    cache_dir: str | Path | None,
 ) -> PoseDataset:
-    """``make()``'s dataset, from the cache when an entry for ``params`` (JSON values) and
-    ``pool`` exists, else made and stored there (``cache_dir=""``: never cached)."""
-    root = resolve_cache_dir(cache_dir)
+    """``make()``'s dataset, from the cache in force (:mod:`placement.runtime`) when an entry
+    for ``params`` (JSON values) and ``pool`` exists, else made and stored there (a cache of
+    ``""``: never cached)."""
+    root = resolve_cache_dir(runtime.current().cache_dir)
     if root is None:
         return make()
     key = content_hash({"params": params, "pool": pool_key(pool), "code": code_version()})

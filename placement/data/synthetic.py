@@ -73,8 +73,9 @@ def synthetic_dataset(
     cache_dir : path, optional
         Keep the dataset under ``CACHE/datasets/synthetic/`` and read it from there next
         time, keyed by these parameters and the generating code
-        (:mod:`placement.data.dataset_cache`); ``None``: the default cache folder, ``""``
-        (the default here; a run passes its ``compute.cache_dir``): no cache.
+        (:mod:`placement.data.dataset_cache`); ``None``: the cache in force
+        (:mod:`placement.runtime`: a run's ``compute.cache_dir``, else the default folder),
+        ``""`` (the default here): no cache.
 
     Returns
     -------
@@ -98,7 +99,8 @@ def synthetic_dataset(
     params = {"n_subjects": n_subjects, "trials": trials, "duration": duration,
               "activities": activities, "seed": seed, "smoothing": smoothing,
               "noise_deg": noise_deg, "mirror": mirror}  # fmt: skip
-    return cached("synthetic", params, pool, make, cache_dir)
+    with runtime.settings(cache_dir=cache_dir):
+        return cached("synthetic", params, pool, make)
 
 
 def activity_list(activities: Sequence[str] | str | None) -> list[str]:

@@ -350,9 +350,8 @@ def train_bundle(
         {**config.surrogate.train, **DEPLOY_TRAIN, **(train or {})},
         seed=seed, device=compute.device, precision=compute.precision,
     )  # fmt: skip
-    with runtime.settings(progress=progress):
-        dataset = load_data(config.data, seed, config.problem.synthesised_pool,
-                            cache_dir=compute.cache_dir)  # fmt: skip
+    with runtime.settings(progress=progress, cache_dir=compute.cache_dir):
+        dataset = load_data(config.data, seed, config.problem.synthesised_pool)
     missing = [s for s in sites if s not in dataset.pool.names]
     if missing or not sites:
         raise InputError(f"sites {missing or list(sites)} are not sites of {dataset.name}")

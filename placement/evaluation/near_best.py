@@ -243,12 +243,14 @@ def site_shares(placements: Sequence[Sequence[str]], pool: Sequence[str]) -> dic
 def _sensitivity_job(setup, windows, strategy, k, search: Mapping[str, Any]) -> dict[str, Any]:
     """One more surrogate (the setup's seed), the same search on it, and its near-best
     placements (a module-level function: executors pickle it)."""
+    from placement import runtime
     from placement.scorers import MaskedScorer
 
-    model, info = setup.train_surrogate()
-    scorer = MaskedScorer(model, windows, **setup.masked_options())
-    sel = strategy.select(scorer, k, progress=False, **search)
-    found = near_best(sel, scorer)
+    with runtime.using(setup.runtime):  # the run's cache and device in this job's process
+        model, info = setup.train_surrogate()
+        scorer = MaskedScorer(model, windows, **setup.masked_options())
+        sel = strategy.select(scorer, k, progress=False, **search)
+        found = near_best(sel, scorer)
     return {
         "seed": setup.seed,
         "sites": list(sel.sites),
@@ -267,7 +269,6 @@ def surrogate_sensitivity(
     n: int,
     *,
     search: Mapping[str, Any],
-    executor: str = "local",
 ) -> dict[str, Any]:
     """Repeat a search on ``n - 1`` more surrogates and say which sites survive a new model.
 
@@ -276,7 +277,8 @@ def surrogate_sensitivity(
     selection : Selection
         The run's own result, with :attr:`~placement.core.selection.Selection.near_best`.
     setup : ScorerSetup
-        How the run's surrogate was trained; the others take the seeds after its own.
+        How the run's surrogate was trained; the others take the seeds after its own, each
+        one job on its compute section's executor (:mod:`placement.executors`).
     windows : Windows
         The validation windows the run scored on (the same for every surrogate).
     strategy_factory : callable
@@ -286,8 +288,6 @@ def surrogate_sensitivity(
     search : mapping
         ``pool``, ``constraints``, ``budget`` and ``seed`` of the run's search (the search
         seed stays the run's: only the surrogate changes).
-    executor : str
-        Where the trainings run (:mod:`placement.executors`); each is one job.
 
     Returns
     -------
@@ -316,7 +316,7 @@ def surrogate_sensitivity(
          selection.k, dict(search))
         for i in range(1, n)
     ]  # fmt: skip
-    runs = [first, *run_jobs(_sensitivity_job, jobs, executor=executor)]
+    runs = [first, *run_jobs(_sensitivity_job, jobs, executor=setup.compute.executor)]
     pool = selection.pool
     pooled = [p for r in runs for p in r["placements"]]
     modal, count = Counter(frozenset(r["sites"]) for r in runs).most_common(1)[0]

@@ -30,7 +30,6 @@ def nested_path(
     constraints: Constraints | None = None,
     seed: int = 0,
     progress: bool | None = None,
-    executor: str = "local",
 ) -> list[dict[str, Any]]:
     """The upgrade path 1..k and, at each size, its loss against the best placement.
 
@@ -43,10 +42,11 @@ def nested_path(
     pool, constraints, seed, progress
         As :meth:`strategies.base.Strategy.select` (``progress``: the setting in force by
         default, :mod:`placement.runtime`).
-    executor : str
-        Where the searches of each size run (:mod:`placement.executors`), one job per size,
-        when the scorer holds one trained model (:func:`runs_remotely`); a scorer that trains
-        per candidate searches here and sends its trainings to its own executor.
+
+    The searches of each size run on the executor in force (:mod:`placement.runtime`; a
+    run's ``compute.executor``), one job per size, when the scorer holds one trained model
+    (:func:`runs_remotely`); a scorer that trains per candidate searches here and sends its
+    trainings to its own executor.
 
     Returns
     -------
@@ -60,10 +60,10 @@ def nested_path(
     """
     from tqdm.auto import tqdm
 
-    from placement.executors import check_executor, run_jobs
+    from placement.executors import run_jobs
     from strategies.greedy import ForwardStrategy
 
-    remote = runs_remotely(scorer, check_executor(executor))
+    remote = runs_remotely(scorer)
     with runtime.settings(progress=progress):
         forward = ForwardStrategy().select(scorer, k, pool=pool, constraints=constraints,
                                            seed=seed)  # fmt: skip
@@ -72,18 +72,18 @@ def nested_path(
         sizes = range(max(1, n_required), k + 1)
         # each size's search shows its own bar here; sent away, one bar counts the sizes
         jobs = [(strategy, scorer, j, pool, constraints, seed) for j in sizes]
-        found = run_jobs(_best_of_size, jobs, executor=executor if remote else "local")
+        found = run_jobs(_best_of_size, jobs, executor=None if remote else "local")
         bar = tqdm(found, total=len(jobs), desc="nested", disable=not (runtime.bars() and remote))
         return [_step(scorer, order[:j], *best) for j, best in zip(sizes, bar)]
 
 
-def runs_remotely(scorer: Scorer, executor: str) -> bool:
-    """Whether :func:`nested_path` sends its searches to ``executor``: a non-local one, and a
-    scorer of one trained model (whose placements score quickly here again)."""
+def runs_remotely(scorer: Scorer) -> bool:
+    """Whether :func:`nested_path` sends its searches to the executor in force: a non-local
+    one, and a scorer of one trained model (whose placements score quickly here again)."""
     from placement.core.scoring import ModelScorer
     from placement.executors import is_local
 
-    return not is_local(executor) and isinstance(scorer, ModelScorer)
+    return not is_local(runtime.current().executor) and isinstance(scorer, ModelScorer)
 
 
 def _best_of_size(strategy, scorer: Scorer, j: int, pool, constraints,

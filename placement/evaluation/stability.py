@@ -95,12 +95,13 @@ def _one_resample(b: int, run: RunConfig, train: Windows, val: Windows) -> list[
         bootstrap_subjects(train, seed), val, surrogate=run.surrogate, scorer=run.scorer,
         compute=replace(run.compute, progress=False), seed=seed,
     )  # fmt: skip
-    model, _ = setup.train_surrogate()
     problem = run.problem
-    sel = run.strategy_instance().select(
-        MaskedScorer(model, val, **setup.masked_options()), problem.k, pool=problem.pool,
-        constraints=Constraints.from_dict(problem.constraints), seed=seed,
-    )  # fmt: skip
+    with runtime.using(setup.runtime):  # the run's cache and device in this job's process
+        model, _ = setup.train_surrogate()
+        sel = run.strategy_instance().select(
+            MaskedScorer(model, val, **setup.masked_options()), problem.k, pool=problem.pool,
+            constraints=Constraints.from_dict(problem.constraints), seed=seed,
+        )  # fmt: skip
     return list(sel.sites)
 
 

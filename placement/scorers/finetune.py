@@ -18,6 +18,7 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
+from placement import runtime
 from placement.compute import resolve_device
 from placement.core.cache import resolve_cache_dir
 from placement.core.candidates import Candidate
@@ -52,11 +53,12 @@ class FinetuneScorer(Scorer):
     train_config : TrainConfig
         The fine-tuning budget (a few epochs; ``patience`` keeps the best epoch).
     objective : str
-    cache_dir : path, optional
-        Metrics cache (``$IMUOPT_CACHE/finetune``); ``""`` disables it.
     base_key : str, optional
         Identifies the base model in cache keys (its training cache key); computed from its
         weights when omitted.
+
+    Metrics are cached under ``CACHE/finetune`` of the cache in force where the scorer is
+    made (:mod:`placement.runtime`; ``""``: nowhere).
     """
 
     name = "finetune"
@@ -70,7 +72,6 @@ class FinetuneScorer(Scorer):
         *,
         train_config: TrainConfig = TrainConfig(epochs=2, patience=2),
         objective: str = "loc_rot_err",
-        cache_dir: str | Path | None = None,
         base_key: str | None = None,
     ):
         super().__init__(val.pool, objective, required_sites=val.required_sites)
@@ -83,7 +84,7 @@ class FinetuneScorer(Scorer):
             raise InputError("train and validation windows must cover the same pool")
         self.base, self.train, self.val = base, train, val
         self.train_config = train_config
-        root = resolve_cache_dir(cache_dir)
+        root = resolve_cache_dir(runtime.current().cache_dir)  # the cache in force here
         self.cache_root = root / "finetune" if root is not None else None
         self._key = content_hash(
             {
@@ -101,15 +102,15 @@ class FinetuneScorer(Scorer):
         """Train (or load) the any-subset supernet, then fine-tune per candidate
         (``train_options``: the fine-tuning TrainConfig, 2 epochs unless given)."""
         base, info = setup.train_surrogate(any_subset=True)
-        scorer = cls(
-            base,
-            setup.train,
-            setup.scoring_windows(),
-            train_config=setup.training(train_options, epochs=2, patience=2),  # run's precision
-            objective=setup.objective,
-            cache_dir=setup.compute.cache_dir,
-            base_key=info.get("key"),
-        )
+        with runtime.using(setup.runtime):  # the setup's cache
+            scorer = cls(
+                base,
+                setup.train,
+                setup.scoring_windows(),
+                train_config=setup.training(train_options, epochs=2, patience=2),
+                objective=setup.objective,
+                base_key=info.get("key"),
+            )
         scorer.training = info
         if not info.get("cached"):
             scorer.cost.trainings += 1

@@ -4,14 +4,13 @@ from __future__ import annotations
 
 import time
 from collections.abc import Collection, Sequence
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
 
 import placement.scorers.pass_sizes as pass_sizes
-from placement.core.cache import resolve_cache_dir
+from placement import runtime
 from placement.core.candidates import Candidate
 from placement.core.errors import InputError
 from placement.core.metric_names import EVERY_ROBUST, METRICS, split_objective
@@ -61,9 +60,9 @@ class MaskedScorer(ModelScorer):
         Error-model draws R; metrics average over all of them.
     seed : int
         Seeds the draws.
-    cache_dir : path, optional
-        Where the chosen pass sizes are kept (default: the model cache; ``""``: in this
-        process only).
+
+    The chosen pass sizes are kept in the cache in force where the scorer is made
+    (:mod:`placement.runtime`; a cache of ``""``: in this process only).
 
     Notes
     -----
@@ -94,13 +93,13 @@ class MaskedScorer(ModelScorer):
         sensors=None,
         draws: int = 1,
         seed: int = 0,
-        cache_dir: str | Path | None = None,
     ):
         super().__init__(windows.pool, objective, required_sites=windows.required_sites)
         if sensors is not None:
             windows = windows.with_errors(sensors, draws, seed)
         self.sensors = sensors
-        #: where and at which precision it scores (fp16 on the CPU refused here)
+        #: where and at which precision it scores (fp16 on the CPU refused here), and the
+        #: cache of its pass sizes: the runtime in force with this device and precision
         self.runtime = Runtime.resolve(device, precision)
         self.model = self.runtime.place(model)  # a copy there, never the caller's moved
         self.windows = windows
@@ -108,7 +107,6 @@ class MaskedScorer(ModelScorer):
         if windows_per_pass is not None and windows_per_pass < 1:
             raise InputError(f"windows_per_pass must be a positive integer; got {windows_per_pass}")
         self.windows_per_pass = None if windows_per_pass is None else int(windows_per_pass)
-        self.cache_dir = cache_dir
         self._x: torch.Tensor | None = None  # the windows' features on the device
         self._truth = None  # ground-truth kinematics on the device, computed on first use
         self._infer: PoseModel | None = None  # the model at the scorer's precision
@@ -136,9 +134,10 @@ class MaskedScorer(ModelScorer):
     def from_setup(cls, setup: ScorerSetup, batch_size: int = 64) -> MaskedScorer:
         """Train (or load from the cache) one surrogate on the whole pool and score with it."""
         model, info = setup.train_surrogate()
-        scorer = cls(
-            model, setup.scoring_windows(), batch_size=batch_size, **setup.masked_options()
-        )
+        with runtime.using(setup.runtime):  # the setup's cache for the pass sizes
+            scorer = cls(
+                model, setup.scoring_windows(), batch_size=batch_size, **setup.masked_options()
+            )
         scorer.sensors = setup.data.sensors
         scorer.training = info
         if not info.get("cached"):
@@ -281,11 +280,7 @@ class MaskedScorer(ModelScorer):
             "windows": tuple(x.shape[:3]),
             "kinematics": needs_kinematics(metrics),
         }
-        try:
-            folder = resolve_cache_dir(self.cache_dir)
-        except InputError:  # a bad cache path is the model cache's error to raise
-            folder = None
-        return pass_sizes.tuner(workload, x.shape[0], self.runtime, folder)
+        return pass_sizes.tuner(workload, x.shape[0], self.runtime)
 
     def _evaluate(self, candidates):
         return self._evaluate_some(candidates, None)
@@ -356,8 +351,8 @@ class MaskedScorer(ModelScorer):
             device=self.device,
             precision=self.precision,
             windows_per_pass=self.windows_per_pass,
-            cache_dir=self.cache_dir,
         )
+        sub.runtime = self.runtime  # its cache too, whatever is in force now
         sub.training, sub.sensors, sub._infer = self.training, self.sensors, self.inference_model
         return sub
 

@@ -33,6 +33,8 @@ from typing import Any
 
 import torch
 
+from placement.core.cache import resolve_cache_dir
+from placement.core.errors import InputError
 from placement.core.io import atomic_write_text, content_hash, json_default, read_json
 from placement.runtime import Runtime
 
@@ -172,10 +174,13 @@ def _host(runtime: Runtime) -> tuple[tuple[str, Any], ...]:
     return tuple(sig.items())
 
 
-def tuner(
-    workload: Mapping[str, Any], windows: int, runtime: Runtime, cache_dir: Path | None
-) -> PassSizeTuner:
-    """The process's tuner for this host and ``workload`` (made on first use)."""
+def tuner(workload: Mapping[str, Any], windows: int, runtime: Runtime) -> PassSizeTuner:
+    """The process's tuner for this host and ``workload`` (made on first use), kept in the
+    runtime's cache folder."""
+    try:
+        cache_dir = resolve_cache_dir(runtime.cache_dir)
+    except InputError:  # a bad cache path is the model cache's error to raise
+        cache_dir = None
     full = {**dict(_host(replace(runtime, progress=False))), "threads": torch.get_num_threads()}
     full.update(workload)
     path = cache_dir / FILE if cache_dir is not None else None

@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from placement import runtime
 from placement.core import registry
 from placement.core.cache import resolve_cache_dir
 from placement.core.candidates import Candidate
@@ -127,17 +128,17 @@ class RetrainScorer(Scorer):
     train_config : TrainConfig
         The same fixed training budget for every candidate.
     objective : str
-    cache_dir : path, optional
-        Where metrics are cached (``$IMUOPT_CACHE/retrain`` by default); ``""`` disables it.
     n_jobs : int
         Candidates trained in parallel processes.
-    executor : str
-        Where the trainings run (:mod:`placement.executors`: ``"local"``,
-        ``"dask://HOST:PORT"``, ``"submitit:FOLDER"``).
     holdout : Windows, optional
         Held-out windows each trained model is also scored on, window by window, and cached
         as :meth:`per_window` would for the training seed (never used to rank: the
         verification's final comparison reads them instead of training the model again).
+
+    Where metrics are cached (``CACHE/retrain``; a cache of ``""``: nowhere) and where the
+    trainings run (:mod:`placement.executors`: ``"local"``, ``"dask://HOST:PORT"``,
+    ``"submitit:FOLDER"``) are the cache and executor in force where the scorer is made
+    (:mod:`placement.runtime`; a run's ``compute`` section).
     """
 
     name = "retrain"
@@ -153,10 +154,8 @@ class RetrainScorer(Scorer):
         surrogate_params: Mapping[str, Any] | None = None,
         train_config: TrainConfig = TrainConfig(epochs=5),
         objective: str = "loc_rot_err",
-        cache_dir: str | Path | None = None,
         n_jobs: int = 1,
         holdout: Windows | None = None,
-        executor: str = "local",
     ):
         from placement.executors import check_executor
 
@@ -170,11 +169,12 @@ class RetrainScorer(Scorer):
         self.surrogate_params = dict(surrogate_params or {})
         self.train_config = train_config
         self.n_jobs = n_jobs
-        self.executor = check_executor(executor)
+        here = runtime.current()  # the cache and executor in force where it is made
+        self.executor = check_executor(here.executor)
         self.holdout = holdout
         #: torch threads each training of this scorer used, in order
         self.threads_used: list[int] = []
-        root = resolve_cache_dir(cache_dir)
+        root = resolve_cache_dir(here.cache_dir)
         self.cache_root = root / "retrain" if root is not None else None
         registry.load("surrogate", arch)  # fail early on an unknown name
         self._data_key = content_hash([train.fingerprint(), val.fingerprint()])
@@ -190,20 +190,19 @@ class RetrainScorer(Scorer):
     ) -> RetrainScorer:
         """From the main path's windows; ``train_options`` are each candidate's
         :class:`TrainConfig` fields (5 epochs unless given)."""
-        s, c = setup.surrogate, setup.compute
-        return cls(
-            setup.train,
-            setup.scoring_windows(),
-            s.architecture,
-            size=s.size,
-            surrogate_params=dict(s.network),
-            train_config=setup.training(train_options, epochs=5),  # at the run's precision
-            objective=setup.objective,
-            cache_dir=c.cache_dir,
-            n_jobs=n_jobs,
-            holdout=holdout,
-            executor=c.executor,
-        )
+        s = setup.surrogate
+        with runtime.using(setup.runtime):  # the setup's cache and executor
+            return cls(
+                setup.train,
+                setup.scoring_windows(),
+                s.architecture,
+                size=s.size,
+                surrogate_params=dict(s.network),
+                train_config=setup.training(train_options, epochs=5),  # at the run's precision
+                objective=setup.objective,
+                n_jobs=n_jobs,
+                holdout=holdout,
+            )
 
     def describe(self) -> dict:
         return {

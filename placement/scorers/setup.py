@@ -111,10 +111,10 @@ class ScorerSetup:
 
     def masked_options(self) -> dict[str, Any]:
         """The keyword arguments of a :class:`~placement.scorers.MaskedScorer` over these
-        settings: objective, device, precision and the cache of its pass sizes."""
-        c = self.compute
-        return {"objective": self.objective, "device": self.device, "precision": c.precision,
-                "cache_dir": c.cache_dir}  # fmt: skip
+        settings: objective, device and precision (make it inside ``runtime.using(setup.runtime)``
+        for the cache of its pass sizes)."""
+        return {"objective": self.objective, "device": self.device,
+                "precision": self.compute.precision}  # fmt: skip
 
     def scoring_windows(self) -> Windows:
         """The validation windows as the scorer sees them: with ``data.draws`` error-model

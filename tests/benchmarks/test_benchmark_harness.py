@@ -501,15 +501,16 @@ def test_config_digest_ignores_later_fields_at_their_defaults():
     assert real.digest() != quick.digest()
     # the grid built in Python from the run configuration's sections has the TOML's digest
     from benchmarks.config import BenchmarkConfig, DatasetEntry
-    from placement.config import DataConfig, StrategyConfig
+    from placement.config import DataConfig, RunConfig, StrategyConfig, SurrogateConfig
 
     entry = quick.datasets[0]
     built = BenchmarkConfig(
         "mine",
         datasets=[DatasetEntry("synthetic", DataConfig(params=entry.data.params),
                                groups=entry.groups)],
+        base=RunConfig(surrogate=SurrogateConfig(train={"epochs": 8})),
         strategies=["ablation", {"name": "backward"}, StrategyConfig("optuna", {"n_trials": 40})],
-        k=[3, 6], validation_seeds=[0, 1, 2], fidelity_candidates=12, train={"epochs": 8},
+        k=[3, 6], validation_seeds=[0, 1, 2], fidelity_candidates=12,
         retrain={"epochs": 3}, surrogate_params=quick.surrogate_params,
     )  # fmt: skip
     assert built.digest() == quick.digest()
@@ -578,3 +579,57 @@ def test_sim_to_real_dev_table_pairs_variants_by_clip():
     ]
     assert [c[0] for c in per_clip] == clips
     assert all(abs(float(c[1]) - 12) < 0.2 and abs(float(c[2]) - 9) < 0.2 for c in per_clip)
+
+
+def test_a_grid_is_a_base_run_and_its_axes(tmp_path):
+    """The shared fields live in the base run; a file with them at the top still reads (with
+    a warning) into the same grid, digest included; entries take the base data's fields they
+    leave out; the grid's tables read back to the same grid."""
+    import warnings
+
+    from benchmarks.config import from_dict
+
+    entry = '[[datasets]]\nname = "s"\n[[datasets]]\nname = "r"\nnormalization = "global"\n'
+    new = tmp_path / "new.toml"
+    new.write_text(
+        'name = "g"\nk = [3]\n[base]\ndata = { window = 32, stride = 16, normalization = '
+        '"root_relative" }\nsurrogate = { train = { epochs = 2 } }\nproblem = { constraints = '
+        '{ required = ["pelvis"], site_cost = { head = 2.0 } } }\ncompute = { device = "cpu" }\n'
+        + entry
+    )
+    old = tmp_path / "old.toml"
+    old.write_text(
+        'name = "g"\nk = [3]\nwindow = 32\nstride = 16\ntrain = { epochs = 2 }\nrequired = '
+        '["pelvis"]\nsite_cost = { head = 2.0 }\ndevice = "cpu"\n'
+        + entry.replace('name = "s"\n', 'name = "s"\nnormalization = "root_relative"\n')
+    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        grid = load_config(new)
+    with pytest.warns(DeprecationWarning, match="window as base.data.window"):
+        flat = load_config(old)
+    assert grid.digest() == flat.digest() and grid.to_dict() == flat.to_dict()
+    assert (grid.window, grid.stride, grid.train, grid.device) == (32, 16, {"epochs": 2}, "cpu")
+    assert grid.required == ["pelvis"] and grid.site_cost == {"head": 2.0}
+    # the first entry took the base's normalization; the second set its own
+    assert [d.data.normalization for d in grid.datasets] == ["root_relative", "global"]
+    assert [d.data.window for d in grid.datasets] == [32, 32]
+    assert grid.surrogate("birnn").train == {"epochs": 2}
+    again = from_dict(grid.to_dict())
+    assert again.digest() == grid.digest() and again.to_dict() == grid.to_dict()
+    moved = grid.with_compute(device="cpu", executor="dask://127.0.0.1:8786")
+    assert moved.executor == "dask://127.0.0.1:8786" and moved.digest() == grid.digest()
+
+
+def test_a_python_grid_refuses_an_entry_off_the_base_window():
+    from benchmarks.config import BenchmarkConfig, DatasetEntry
+    from placement.config import DataConfig, RunConfig
+    from placement.core.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=r"datasets\[0\].window: is 32 but the grid's is 64"):
+        BenchmarkConfig("g", datasets=[DatasetEntry("s", DataConfig(window=32))])
+    grid = BenchmarkConfig("g", datasets=[DatasetEntry("s", DataConfig(window=32))],
+                           base=RunConfig(data=DataConfig(window=32)))  # fmt: skip
+    assert grid.window == 32
+    with pytest.raises(ConfigError, match="base.problem.k: is an axis of the grid"):
+        BenchmarkConfig("g", datasets=[DatasetEntry("s")], base={"problem": {"k": 4}})

@@ -189,7 +189,8 @@ strategies = ["ablation"]
 k = [2]
 references = ["all"]
 validation_seeds = [0]
-train = { epochs = 1, batch_size = 16 }
+[base]
+surrogate = { train = { epochs = 1, batch_size = 16 } }
 [surrogate_params]
 transformer = { d_model = 16, layers = 1, heads = 2, ff = 32 }
 [[datasets]]
@@ -214,8 +215,9 @@ OTHER_BAD_INPUT = [
      {"grid.toml": GRID.replace('["all"]', '["nosuch_preset"]').encode()}),
     ("grid site cost of an unknown site", ["benchmark", "{tmp}/grid.toml", "--out",
      "{tmp}/res"], "site_cost.nosuch_site: is not a site of datasets[0]",
-     {"grid.toml": (GRID.replace("[surrogate_params]", "site_cost = { nosuch_site = 1.0 }\n"
-                                                       "[surrogate_params]")).encode()}),
+     {"grid.toml": (GRID.replace("[surrogate_params]",
+                                 "problem = { constraints = { site_cost = { nosuch_site = 1.0 } } }"
+                                 "\n[surrogate_params]")).encode()}),
 ]  # fmt: skip
 
 

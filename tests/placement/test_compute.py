@@ -21,6 +21,7 @@ from placement.testing import oracle_scorer, signal_dataset
 from surrogates.model import PoseSurrogate, build_surrogate
 from surrogates.training import TrainConfig, cache_key, fit
 from tests.conftest import TINY_NET, TINY_TRAIN
+from tests.helpers import uncached
 
 MISSING = f"cuda:{torch.cuda.device_count() + 7}"  # no machine has this one
 needs_cuda = pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA GPU")
@@ -234,12 +235,10 @@ def test_retrain_candidates_are_dealt_to_the_gpus_in_turn(monkeypatch):
 
 
 def test_benchmark_device_is_not_part_of_the_results_digest(tmp_path, capsys):
-    from dataclasses import replace
-
     from benchmarks.config import load_config
 
     cfg = load_config("quick")
-    assert replace(cfg, device="cpu").digest() == cfg.digest()  # resumes on another device
+    assert cfg.with_compute(device="cpu").digest() == cfg.digest()  # resumes on another device
     code = main(["benchmark", "quick", "--device", MISSING, "--out", str(tmp_path / "r")])
     assert code == 2
     assert "not available" in capsys.readouterr().err
@@ -260,10 +259,10 @@ def test_a_scorer_never_moves_the_model_it_was_given(transformer_workbench):
 def test_each_retrain_worker_trains_on_its_share_of_the_threads(monkeypatch):
     w = signal_dataset(n=12, t=12).windows(12, 12)
     monkeypatch.setenv("IMUOPT_THREADS", str(compute.usable_cores()))  # as the CLI sets it
-    scorer = RetrainScorer(
+    scorer = uncached(lambda: RetrainScorer(
         w, w, "transformer", surrogate_params=TINY_NET["transformer"],
-        train_config=TrainConfig(epochs=1, batch_size=8), cache_dir="", n_jobs=2,
-    )  # fmt: skip
+        train_config=TrainConfig(epochs=1, batch_size=8), n_jobs=2,
+    ))  # fmt: skip
     pool = scorer.pool
     scorer.score([Candidate(pool, frozenset(pool.names[i : i + 2])) for i in (0, 2)])
     share = max(1, compute.usable_cores() // 2)

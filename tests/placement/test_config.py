@@ -250,7 +250,7 @@ BAD_GRIDS = [
         "datasets[0].real_test.normalization: is the entry's; real_test takes source, params",
     ),
     ('train_extra = "deepmimic"', "datasets[0].train_extra: must be a table"),
-    ("window = 32", "datasets[0].window: is shared by every entry: set window at the top"),
+    ("window = 32", "datasets[0].window: is shared by every entry: set it in the grid's base run"),
     ('sensors = "fitbit"', "datasets[0].sensors: unknown sensor profile"),
 ]
 
@@ -277,6 +277,18 @@ def test_a_bad_benchmark_entry_is_refused_by_name(entry, fragment, tmp_path, cap
         ("[surrogate_params]\ntransformer = { layers = -1 }",
          "surrogate_params.transformer.layers"),
         ("retrain = { epochz = 3 }", "retrain.epochz: unknown field"),
+        # the base run: what the axes set, what a grid does not use, a field set twice
+        ("[base]\nproblem = { k = 4 }", "base.problem.k: is an axis of the grid: set k at"),
+        ('[base]\nstrategy = { name = "ablation" }', "base.strategy.name: is an axis of the "
+         "grid: set strategies"),
+        ("[base]\nproblem = { budget = { evaluations = 9 } }",
+         "base.problem.budget: is not used by a benchmark grid"),
+        ('[base]\ncompute = { precision = "bf16" }', "base.compute.precision: is not used"),
+        ("[base]\nproblem = { constraints = { max_cost = 2.0 } }",
+         "base.problem.constraints.max_cost: is not used by a benchmark grid"),
+        ("[base]\ndata = { windw = 32 }", "base.data.windw: unknown field; did you mean window?"),
+        ("train = { epochs = 2 }\n[base]\nsurrogate = { train = { epochs = 3 } }",
+         "train: is also set as base.surrogate.train; set it once"),
     ],
 )  # fmt: skip
 def test_a_bad_grid_is_refused_before_its_first_run(top, fragment, tmp_path, capsys, count_loads):

@@ -21,6 +21,7 @@ from placement.testing import (
 )
 from surrogates.training import TrainConfig
 from tests.conftest import TINY_NET
+from tests.helpers import uncached
 
 
 @parametrize_with_checks("surrogate")
@@ -61,14 +62,15 @@ SCORERS = {
     "masked-oracle": oracle_scorer,
     "masked-trained": None,  # filled from the session fixture
     # robust objectives keep the contract (the objective is among the metrics, cached, ...)
-    "retrain-drop-worst": lambda: RetrainScorer(
-        _signal_windows(),
-        _signal_windows(),
-        "transformer",
-        surrogate_params=TINY_NET["transformer"],
-        train_config=TrainConfig(epochs=1, batch_size=16),
-        cache_dir="",
-        objective="drop_worst:loc_rot_err",
+    "retrain-drop-worst": lambda: uncached(
+        lambda: RetrainScorer(
+            _signal_windows(),
+            _signal_windows(),
+            "transformer",
+            surrogate_params=TINY_NET["transformer"],
+            train_config=TrainConfig(epochs=1, batch_size=16),
+            objective="drop_worst:loc_rot_err",
+        )
     ),
     "masked-oracle-cvar": lambda: MaskedScorer(
         oracle_scorer().model, _signal_windows(), objective="cvar:loc_rot_err"

@@ -13,6 +13,7 @@ import pytest
 import torch
 
 from benchmarks.store import ResultStore
+from placement import runtime
 from placement.api import prepare
 from placement.core.candidates import Candidate
 from placement.core.errors import InputError
@@ -42,13 +43,14 @@ CFG = TrainConfig(epochs=2, batch_size=16)
 
 
 def test_corrupt_cached_surrogate_is_rebuilt(windows, tmp_path):
-    model, info = train_cached(_tiny(windows), windows, windows, CFG, cache_dir=tmp_path)
-    path = tmp_path / "surrogates" / f"transformer-{info['key']}.pt"
-    path.write_bytes(path.read_bytes()[:100])  # truncated, as by a full disk
-    with pytest.warns(UserWarning, match="rebuilding"):
-        again, info2 = train_cached(_tiny(windows), windows, windows, CFG, cache_dir=tmp_path)
-    assert not info2["cached"] and path.exists()
-    _, info3 = train_cached(_tiny(windows), windows, windows, CFG, cache_dir=tmp_path)
+    with runtime.settings(cache_dir=tmp_path):
+        model, info = train_cached(_tiny(windows), windows, windows, CFG)
+        path = tmp_path / "surrogates" / f"transformer-{info['key']}.pt"
+        path.write_bytes(path.read_bytes()[:100])  # truncated, as by a full disk
+        with pytest.warns(UserWarning, match="rebuilding"):
+            again, info2 = train_cached(_tiny(windows), windows, windows, CFG)
+        assert not info2["cached"] and path.exists()
+        _, info3 = train_cached(_tiny(windows), windows, windows, CFG)
     assert info3["cached"]  # the rebuilt entry is whole again
     x = windows.flat[:4]
     torch.testing.assert_close(model.predict(x), again.predict(x))
@@ -68,14 +70,14 @@ def test_corrupt_training_checkpoint_starts_over(windows, tmp_path):
 
 def test_corrupt_retrain_metrics_are_recomputed(windows, tmp_path):
     def scorer():
-        return RetrainScorer(
-            windows,
-            windows,
-            "transformer",
-            surrogate_params=TINY_NET["transformer"],
-            train_config=TrainConfig(epochs=1, batch_size=16),
-            cache_dir=tmp_path,
-        )
+        with runtime.settings(cache_dir=tmp_path):
+            return RetrainScorer(
+                windows,
+                windows,
+                "transformer",
+                surrogate_params=TINY_NET["transformer"],
+                train_config=TrainConfig(epochs=1, batch_size=16),
+            )
 
     cand = Candidate.from_sites(windows.pool, ["left_wrist", "right_knee"])
     first = scorer().score_one(cand)
@@ -109,14 +111,15 @@ def test_training_leaves_the_callers_random_state_and_threads(windows):
 def test_retrain_in_process_leaves_the_thread_count(windows):
     torch.set_num_threads(1)
     try:
-        RetrainScorer(
-            windows,
-            windows,
-            "transformer",
-            surrogate_params=TINY_NET["transformer"],
-            train_config=TrainConfig(epochs=1, batch_size=16),
-            cache_dir="",
-        ).score_one(Candidate.from_sites(windows.pool, ["head"]))
+        with runtime.settings(cache_dir=""):
+            scorer = RetrainScorer(
+                windows,
+                windows,
+                "transformer",
+                surrogate_params=TINY_NET["transformer"],
+                train_config=TrainConfig(epochs=1, batch_size=16),
+            )
+        scorer.score_one(Candidate.from_sites(windows.pool, ["head"]))
         assert torch.get_num_threads() == 1
     finally:
         torch.set_num_threads(2)

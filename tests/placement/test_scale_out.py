@@ -14,6 +14,9 @@ from pathlib import Path
 
 import pytest
 
+from placement import runtime
+from tests.helpers import uncached
+
 pytestmark = [pytest.mark.slow, pytest.mark.integration]
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -332,7 +335,8 @@ def test_a_nested_path_searched_on_a_dask_cluster_is_the_local_one(
     monkeypatch.setenv("IMUOPT_THREADS", "1")
     found = {}
     for executor in ("local", f"dask://{scheduler}"):
-        steps = nested_path(nested_workbench.scorer, 3, ForwardStrategy(), executor=executor)
+        with runtime.settings(executor=executor):
+            steps = nested_path(nested_workbench.scorer, 3, ForwardStrategy())
         found[executor.split(":")[0]] = [
             {k: v for k, v in s.items() if k != "search_evaluations"} for s in steps
         ]
@@ -540,7 +544,7 @@ def test_a_shared_masked_scorer_travels_without_its_windows_and_what_it_derived(
     from placement.scorers import MaskedScorer
 
     wb = transformer_workbench
-    scorer = MaskedScorer(wb.surrogate, wb.val, device="cpu", cache_dir="")
+    scorer = uncached(lambda: MaskedScorer(wb.surrogate, wb.val, device="cpu"))
     fresh = len(pickle.dumps(scorer))
     sites = tuple(wb.scorer.pool.names[:5])
     here = scorer.score_one(Candidate.from_sites(scorer.pool, sites))

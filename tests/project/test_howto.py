@@ -181,7 +181,23 @@ def test_the_api_pages_progress_example_runs():
     block, and the setting restored after it."""
     from placement import runtime
 
-    (block,) = blocks(DOCS / "api.md", "python")
+    (block,) = [b for b in blocks(DOCS / "api.md", "python") if "progress=True" in b]
     seen: list[bool] = []
     exec(block.replace("...", "seen.append(runtime.bars())"), {"seen": seen})
     assert seen == [True] and runtime.bars() is False
+
+
+def test_the_api_pages_runtime_example_makes_a_scorer_that_keeps_both(tmp_path):
+    """docs/api.md's runtime block: the retrain scorer made inside it caches under the
+    folder and sends its trainings to the executor named, after the block too."""
+    from placement import runtime
+    from tests.helpers import signal_dataset
+
+    (block,) = [b for b in blocks(DOCS / "api.md", "python") if "executor=" in b]
+    w = signal_dataset(n=8, t=12).windows(12, 12)
+    space: dict = {"train": w, "val": w}
+    exec(block.replace("/scratch/imuopt", str(tmp_path)), space)
+    scorer = space["scorer"]
+    assert scorer.executor == "dask://10.0.0.5:8786"
+    assert scorer.cache_root == tmp_path / "retrain"
+    assert runtime.current().executor == "local"  # the setting ended with the block

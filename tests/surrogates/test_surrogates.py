@@ -97,7 +97,7 @@ def test_checkpoint_round_trip_is_weights_only(tmp_path):
     assert torch.equal(loaded.predict(x), m.predict(x))
 
 
-def test_training_cache_skips_the_second_training(transformer_workbench, tmp_path):
+def test_training_cache_skips_the_second_training(transformer_workbench, tmp_cache):
     wb = transformer_workbench
     cfg = TrainConfig(epochs=1, batch_size=16)
     (m1, info1), (m2, info2) = (
@@ -106,7 +106,6 @@ def test_training_cache_skips_the_second_training(transformer_workbench, tmp_pat
             wb.train,
             wb.val,
             cfg,
-            cache_dir=tmp_path,
         )  # fmt: skip
         for _ in range(2)
     )

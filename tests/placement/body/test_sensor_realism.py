@@ -28,6 +28,7 @@ from placement.testing import SIGNAL_POOL
 from surrogates.model import TransformerSurrogate
 from surrogates.training import TrainConfig, cache_key, fit
 from tests.conftest import SIGNAL_NET, TINY_NET
+from tests.helpers import uncached
 from tests.strategies.test_strategy_correctness import SEARCHES
 
 TWINS = ("left_wrist", "right_wrist")
@@ -340,10 +341,10 @@ def test_the_retrain_scorer_computes_robust_objectives_of_its_own_model(
     params = TINY_NET["transformer"]
     val = wb.val.with_errors("watch", draws=2, seed=0)
     objective = f"{kind}:loc_rot_err"
-    scorer = RetrainScorer(
+    scorer = uncached(lambda: RetrainScorer(
         wb.train, val, "transformer", surrogate_params=params, train_config=config,
-        cache_dir="", objective=objective,
-    )  # fmt: skip
+        objective=objective,
+    ))  # fmt: skip
     sites = ["pelvis", "head", "left_wrist"]
     got = scorer.score_one(Candidate.from_sites(scorer.pool, sites))[objective]
     # the same recipe by hand: the candidate's model, then the definition
@@ -363,8 +364,10 @@ def test_the_finetune_scorer_computes_robust_objectives_of_its_fine_tuned_model(
     wb = twins_workbench  # its surrogate was trained with random site masks
     config = TrainConfig(epochs=1, batch_size=8, seed=1)
     objective = "drop_worst:loc_rot_err"
-    scorer = FinetuneScorer(
-        wb.surrogate, wb.train, wb.val, train_config=config, objective=objective, cache_dir=""
+    scorer = uncached(
+        lambda: FinetuneScorer(
+            wb.surrogate, wb.train, wb.val, train_config=config, objective=objective
+        )
     )
     sites = ["head", "left_wrist"]
     got = scorer.score_one(Candidate.from_sites(scorer.pool, sites))[objective]

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from placement import runtime
 from placement.api import load_data
 from placement.config import DataConfig
 from placement.data.dataset_cache import code_version
@@ -51,8 +52,10 @@ def test_a_damaged_entry_is_generated_again_with_a_warning(tmp_path):
 
 def test_a_run_caches_its_data_in_its_cache_folder_and_honours_no_cache(tmp_path):
     data = DataConfig(params=SMALL)
-    first = load_data(data, seed=0, cache_dir=tmp_path)
-    assert len(_entries(tmp_path)) == 1
-    assert load_data(data, seed=0, cache_dir=tmp_path).fingerprint() == first.fingerprint()
-    assert load_data(data, seed=0, cache_dir="").fingerprint() == first.fingerprint()
+    with runtime.settings(cache_dir=tmp_path):  # as a run puts its compute.cache_dir in force
+        first = load_data(data, seed=0)
+        assert len(_entries(tmp_path)) == 1
+        assert load_data(data, seed=0).fingerprint() == first.fingerprint()
+    with runtime.settings(cache_dir=""):
+        assert load_data(data, seed=0).fingerprint() == first.fingerprint()
     assert len(_entries(tmp_path)) == 1

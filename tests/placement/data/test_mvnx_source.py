@@ -167,11 +167,12 @@ strategies = [{{ name = "random", params = {{ n_candidates = 2 }} }}]
 k = [3]
 references = ["dip6"]
 validation_seeds = [0]
-window = 32
-stride = 32
-train = {{ epochs = 1, batch_size = 16 }}
 retrain = {{ epochs = 1, batch_size = 16 }}
 surrogate_params = {{ transformer = {{ d_model = 16, layers = 1, heads = 2, ff = 32 }} }}
+
+[base]
+data = {{ window = 32, stride = 32 }}
+surrogate = {{ train = {{ epochs = 1, batch_size = 16 }} }}
 
 [[datasets]]
 name = "synthetic"

@@ -88,10 +88,10 @@ def test_a_root_relative_benchmark_entry_needs_the_pelvis_required(tmp_path):
     entry = '[[datasets]]\nname = "rooted"\nnormalization = "root_relative"\n'
     bad = tmp_path / "bad.toml"
     bad.write_text(entry)
-    with pytest.raises(ValueError, match=r'add required = \["pelvis"\]'):
+    with pytest.raises(ValueError, match=r'constraints = \{ required = \["pelvis"\] \}'):
         load_config(bad)
     good = tmp_path / "good.toml"
-    good.write_text('required = ["pelvis"]\n' + entry)
+    good.write_text('[base]\nproblem = { constraints = { required = ["pelvis"] } }\n' + entry)
     assert load_config(good).required == ["pelvis"]
     # every shipped root-relative config requires it
     from experiments.common import experiment_config

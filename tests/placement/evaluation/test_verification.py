@@ -20,6 +20,7 @@ from placement.stats import PairedComparison, mean_interval, min_sequences, pair
 from placement.testing import check_scorer, signal_dataset
 from surrogates.training import TrainConfig, train_surrogate
 from tests.conftest import TINY_DATA, TINY_NET
+from tests.helpers import uncached
 
 
 def _paired(delta: float, n_seq=12, per_seq=8, n_seeds=3, seed=0):
@@ -155,7 +156,7 @@ def test_finetune_scorer_keeps_the_scorer_contract(tmp_path):
         progress=False,
     )
     cfg = TrainConfig(epochs=1, batch_size=16)
-    check_scorer(lambda: FinetuneScorer(base, w, w, train_config=cfg, cache_dir=""))
+    check_scorer(lambda: uncached(lambda: FinetuneScorer(base, w, w, train_config=cfg)))
     plain, _ = train_surrogate(
         "transformer",
         w,

@@ -263,7 +263,7 @@ def test_a_screened_searchs_last_step_leaves_the_near_best_analysis_its_runners_
     runners-up as an exact search's; "auto" screens on a quarter of the windows where there
     are enough of them, and not at all where there are few."""
     from placement.evaluation.near_best import near_best
-    from strategies import screening
+    from strategies.helpers import screening
 
     exact_scorer = oracle_scorer()
     exact = ForwardStrategy().select(exact_scorer, 3, seed=0)

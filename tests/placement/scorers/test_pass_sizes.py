@@ -13,6 +13,7 @@ from placement.core.candidates import Candidate
 from placement.runtime import Runtime
 from placement.scorers import MaskedScorer, pass_sizes
 from placement.scorers.pass_sizes import PassSizeTuner, candidate_sizes
+from tests.helpers import uncached
 
 #: seconds per candidate by pass size: 2 is fastest
 COST = {1: 3.0, 2: 1.0, 4: 2.0}
@@ -125,7 +126,7 @@ def test_scores_do_not_depend_on_the_pass_size(workbench):
     wb = workbench
     cands = _candidates(wb.scorer.pool, 40)
     one = MaskedScorer(wb.surrogate, wb.val, device="cpu", windows_per_pass=1)
-    tuned = _Passes(wb.surrogate, wb.val, device="cpu", cache_dir="")
+    tuned = uncached(lambda: _Passes(wb.surrogate, wb.val, device="cpu"))
     tuned.passes = []
     n = len(wb.val)
     for metrics in (None, (wb.scorer.objective,)):
@@ -140,10 +141,12 @@ def test_scores_do_not_depend_on_the_pass_size(workbench):
     assert len(kinds) == 2  # every metric and the objective alone are tuned apart
 
 
-def test_the_scorer_runs_the_size_chosen_and_finds_it_in_the_cache(transformer_workbench, tmp_path):
+def test_the_scorer_runs_the_size_chosen_and_finds_it_in_the_cache(
+    transformer_workbench, tmp_cache
+):
     wb = transformer_workbench
     n = len(wb.val)
-    scorer = _Passes(wb.surrogate, wb.val, device="cpu", cache_dir=tmp_path)
+    scorer = _Passes(wb.surrogate, wb.val, device="cpu")
     tuner = scorer.pass_tuner()
     drive(tuner, {s: 1.0 / s if s <= 4 else 1.0 for s in tuner.sizes})  # 4 fastest
     assert tuner.chosen_ == 4
@@ -151,7 +154,7 @@ def test_the_scorer_runs_the_size_chosen_and_finds_it_in_the_cache(transformer_w
     scorer.score(_candidates(wb.scorer.pool, 10))
     assert [p // n for p in scorer.passes] == [4, 4, 2]
     pass_sizes._TUNERS.clear()  # as a new process would start
-    again = MaskedScorer(wb.surrogate, wb.val, device="cpu", cache_dir=tmp_path)
+    again = MaskedScorer(wb.surrogate, wb.val, device="cpu")
     assert again.pass_tuner().chosen_ == 4
     fixed = _Passes(wb.surrogate, wb.val, device="cpu", windows_per_pass=3 * n)
     fixed.passes = []

@@ -9,7 +9,7 @@ from placement.core.candidates import Candidate
 from placement.scorers.retrain import RetrainScorer
 from surrogates.training import TrainConfig
 from tests.conftest import SIGNAL_NET
-from tests.helpers import signal_dataset
+from tests.helpers import signal_dataset, uncached
 
 CFG = TrainConfig(epochs=25, batch_size=8, patience=25)
 
@@ -20,20 +20,16 @@ def windows():
     return tr.windows(24, 24), va.windows(24, 24)
 
 
-def test_retrain_scores_the_signal_sites_best_and_caches_on_disk(windows, tmp_path):
+def test_retrain_scores_the_signal_sites_best_and_caches_on_disk(windows, tmp_cache):
     train, val = windows
-    scorer = RetrainScorer(
-        train, val, "transformer", surrogate_params=SIGNAL_NET, train_config=CFG, cache_dir=tmp_path
-    )
+    scorer = RetrainScorer(train, val, "transformer", surrogate_params=SIGNAL_NET, train_config=CFG)
     good = Candidate.from_sites(scorer.pool, ["left_wrist", "right_knee"])
     bad = Candidate.from_sites(scorer.pool, ["pelvis", "head"])
     s_good, s_bad = scorer.score([good, bad])
     assert s_good["loc_rot_err"] < 0.5 * s_bad["loc_rot_err"]
     assert scorer.cost.trainings == 2 and scorer.cost.evaluations == 2
-    assert len(list((tmp_path / "retrain").glob("*.json"))) == 2
-    again = RetrainScorer(
-        train, val, "transformer", surrogate_params=SIGNAL_NET, train_config=CFG, cache_dir=tmp_path
-    )
+    assert len(list((tmp_cache / "retrain").glob("*.json"))) == 2
+    again = RetrainScorer(train, val, "transformer", surrogate_params=SIGNAL_NET, train_config=CFG)
     assert again.score([good])[0] == s_good
     assert again.cost.trainings == 0  # read back from disk: nothing retrained
     other = RetrainScorer(
@@ -42,12 +38,13 @@ def test_retrain_scores_the_signal_sites_best_and_caches_on_disk(windows, tmp_pa
         "transformer",
         surrogate_params=SIGNAL_NET,
         train_config=TrainConfig(epochs=2),
-        cache_dir=tmp_path,
     )
     assert other.key(good) != scorer.key(good)
 
 
-def test_a_batch_stopped_part_way_keeps_the_trainings_that_finished(windows, tmp_path, monkeypatch):
+def test_a_batch_stopped_part_way_keeps_the_trainings_that_finished(
+    windows, tmp_cache, monkeypatch
+):
     """The second of three trainings fails (a lost job): the first was stored as it came,
     so the rerun trains only the two that did not finish."""
     import placement.scorers.retrain as retrain
@@ -67,12 +64,12 @@ def test_a_batch_stopped_part_way_keeps_the_trainings_that_finished(windows, tmp
 
     def scorer():
         return RetrainScorer(train, val, "transformer", surrogate_params=SIGNAL_NET,
-                             train_config=cfg, cache_dir=tmp_path)  # fmt: skip
+                             train_config=cfg)  # fmt: skip
 
     first = scorer()
     with pytest.raises(RuntimeError, match="the worker was lost"):
         first.score([Candidate.from_sites(first.pool, c) for c in cands])
-    assert len(list((tmp_path / "retrain").glob("*.json"))) == 1  # the finished one
+    assert len(list((tmp_cache / "retrain").glob("*.json"))) == 1  # the finished one
     again = scorer()
     again.score([Candidate.from_sites(again.pool, c) for c in cands])
     assert again.cost.trainings == 2 and len(calls) == 4  # the first one was not retrained
@@ -83,14 +80,15 @@ def test_retrain_in_parallel_processes_matches_serial(windows, tmp_path):
     cands = [["left_wrist", "right_knee"], ["pelvis", "head"], ["left_wrist", "head"]]
     results = {}
     for n_jobs in (1, 2):
-        scorer = RetrainScorer(
-            train,
-            val,
-            "birnn",
-            surrogate_params={"hidden": 16, "layers": 1},
-            train_config=TrainConfig(epochs=2, batch_size=8),
-            cache_dir="",
-            n_jobs=n_jobs,
+        scorer = uncached(
+            lambda n_jobs=n_jobs: RetrainScorer(
+                train,
+                val,
+                "birnn",
+                surrogate_params={"hidden": 16, "layers": 1},
+                train_config=TrainConfig(epochs=2, batch_size=8),
+                n_jobs=n_jobs,
+            )
         )
         results[n_jobs] = scorer.score([Candidate.from_sites(scorer.pool, c) for c in cands])
         assert scorer.cost.trainings == 3
@@ -99,13 +97,11 @@ def test_retrain_in_parallel_processes_matches_serial(windows, tmp_path):
 
 
 @pytest.mark.slow
-def test_backward_with_the_retrain_scorer(windows, tmp_path):
+def test_backward_with_the_retrain_scorer(windows, tmp_cache):
     from strategies.greedy import ForwardStrategy
 
     train, val = windows
-    scorer = RetrainScorer(
-        train, val, "transformer", surrogate_params=SIGNAL_NET, train_config=CFG, cache_dir=tmp_path
-    )
+    scorer = RetrainScorer(train, val, "transformer", surrogate_params=SIGNAL_NET, train_config=CFG)
     sel = ForwardStrategy().select(scorer, 1, pool=["pelvis", "left_wrist", "head"])
     assert sel.sites == ("left_wrist",)
     assert sel.cost["trainings"] == 3 and sel.config["scorer"]["name"] == "retrain"
