@@ -1,10 +1,10 @@
 """Benchmark configuration: the grid, made of the run configuration's own sections.
 
 A grid is a :class:`BenchmarkConfig`: dataset entries (:class:`DatasetEntry`, each a
-:class:`~placement.config.DataConfig` with its groups and optional extra training and real
-test data), strategies (:class:`~placement.config.StrategyConfig` or strategy instances),
+:class:`~placement.run.config.DataConfig` with its groups and optional extra training and real
+test data), strategies (:class:`~placement.run.config.StrategyConfig` or strategy instances),
 architectures with their networks and training (:meth:`BenchmarkConfig.surrogate` gives each
-as a :class:`~placement.config.SurrogateConfig`), and the budgets shared by every run.  Built in
+as a :class:`~placement.run.config.SurrogateConfig`), and the budgets shared by every run.  Built in
 Python or read from TOML (:func:`load_config`), it is checked the same way, before the first
 run; errors name the TOML field (``datasets[0].params.n_subjectz``, ``strategies[2].params``).
 
@@ -24,7 +24,11 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
-from placement.config import (
+from placement.core.errors import ConfigError
+from placement.core.io import content_hash
+from placement.core.sites import PRESETS
+from placement.data.windows import required_sites
+from placement.run.config import (
     DataConfig,
     RunConfig,
     ScorerConfig,
@@ -33,10 +37,6 @@ from placement.config import (
     section,
     unknown_field,
 )
-from placement.core.errors import ConfigError
-from placement.core.io import content_hash
-from placement.core.sites import PRESETS
-from placement.data.windows import required_sites
 
 if sys.version_info >= (3, 11):
     import tomllib

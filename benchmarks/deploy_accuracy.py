@@ -82,9 +82,9 @@ def bundles(args) -> dict[str, Any]:
 def test_recordings(bundle) -> list[tuple[str, np.ndarray, np.ndarray]]:
     """``(sequence, features (T, S*12), true rotations (T, 24, 3, 3))`` of each held-out
     recording, split as the bundle's training split them."""
-    from placement.api import load_data
-    from placement.config import RunConfig
     from placement.deploy.predict import features
+    from placement.run.api import load_data
+    from placement.run.config import RunConfig
 
     config = RunConfig.from_dict(bundle.run)
     seed = config.problem.seed

@@ -26,7 +26,6 @@ from tqdm.auto import tqdm
 
 import placement
 from placement import runtime
-from placement.api import load_data, split_data
 from placement.core.candidates import Candidate
 from placement.core.constraints import Constraints
 from placement.core.io import atomic_write_text, json_default
@@ -34,6 +33,7 @@ from placement.data.windows import Windows
 from placement.evaluation.near_best import near_best
 from placement.executors import job_threads, run_jobs
 from placement.metrics import per_window_errors
+from placement.run.api import load_data, split_data
 from placement.scorers import MaskedScorer
 from placement.scorers.retrain import RetrainScorer
 from surrogates.evaluation import model_device, predict_batched

@@ -20,7 +20,7 @@ import time
 import numpy as np
 import torch
 
-from placement.api import prepare
+from placement.run.api import prepare
 
 BATCH = 64
 

@@ -22,10 +22,10 @@ from benchmarks.config import from_dict
 from benchmarks.harness import _validate_job
 from benchmarks.strategy_quality import _one_run
 from placement.compute import torch_threads
-from placement.config import ComputeConfig, RunConfig, SearchProblem, StrategyConfig
 from placement.evaluation.nested import _best_of_size
 from placement.evaluation.stability import _one_resample
 from placement.executors import _store_shared
+from placement.run.config import ComputeConfig, RunConfig, SearchProblem, StrategyConfig
 from placement.scorers.retrain import RetrainScorer, _train_and_score
 from placement.testing import interacting_scorer
 from strategies.ablation import AblationStrategy

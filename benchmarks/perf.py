@@ -64,11 +64,11 @@ import torch
 from scipy.spatial.transform import Rotation
 
 from placement import compute, runtime
-from placement.api import prepare
 from placement.core import registry
 from placement.core.candidates import Candidate
 from placement.core.io import atomic_write_text, json_default
 from placement.core.sites import SMPL_SITES
+from placement.run.api import prepare
 from placement.runtime import Runtime
 from placement.scorers import MaskedScorer
 from surrogates.evaluation import predict_batched
@@ -507,8 +507,8 @@ def data_cache(table: Table, quick: bool) -> None:
     dataset, and the windows cut from it."""
     import tempfile
 
-    from placement.api import load_data, split_data
-    from placement.config import DataConfig
+    from placement.run.api import load_data, split_data
+    from placement.run.config import DataConfig
 
     data = DataConfig(params={"n_subjects": 4} if quick else {})
     with tempfile.TemporaryDirectory() as tmp:

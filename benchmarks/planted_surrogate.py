@@ -15,9 +15,9 @@ import argparse
 import tempfile
 import time
 
-from placement.api import prepare
 from placement.core import registry
 from placement.core.candidates import Candidate
+from placement.run.api import prepare
 from placement.scorers import MaskedScorer
 from placement.testing import INTERACTING_SIGNAL, interacting_dataset
 

@@ -9,7 +9,7 @@ import time
 import numpy as np
 import torch
 
-from placement.api import Workbench, prepare
+from placement.run.api import Workbench, prepare
 from placement.scorers.finetune import FinetuneScorer
 from surrogates.training import TrainConfig
 

@@ -17,9 +17,9 @@ from __future__ import annotations
 import argparse
 
 from placement import runtime
-from placement.api import load_data, split_data
-from placement.config import DataConfig
 from placement.core.candidates import Candidate
+from placement.run.api import load_data, split_data
+from placement.run.config import DataConfig
 from placement.scorers.retrain import RetrainScorer
 from placement.stats import paired_difference
 from surrogates.training import TrainConfig

@@ -14,9 +14,9 @@ from __future__ import annotations
 import argparse
 import time
 
-from placement.api import prepare
 from placement.core.candidates import Candidate
 from placement.evaluation.near_best import near_best
+from placement.run.api import prepare
 from placement.scorers import MaskedScorer
 from strategies.greedy import ForwardStrategy
 

@@ -30,11 +30,11 @@ from pathlib import Path
 from benchmarks.figures import body_diagram, error_vs_k
 from benchmarks.setups import DATA, NET
 from benchmarks.stats import fmt_paired
-from placement.api import prepare
 from placement.core import registry
 from placement.core.candidates import Candidate
 from placement.core.io import atomic_write_text, json_default
 from placement.core.sites import PRESETS
+from placement.run.api import prepare
 from placement.scorers import MaskedScorer
 from placement.stats import mean_interval, paired_difference
 

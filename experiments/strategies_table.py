@@ -13,8 +13,8 @@ import argparse
 import json
 import time
 
-from placement.api import prepare
 from placement.core import registry
+from placement.run.api import prepare
 from placement.scorers import MaskedScorer
 
 DEFAULT_PARAMS = {"fixed": {"sites": "dip6"}, "optuna": {"n_trials": 100}}

@@ -27,12 +27,12 @@ from pathlib import Path
 
 from benchmarks.setups import DATA, NET
 from benchmarks.stats import fmt_paired
-from placement.api import prepare
 from placement.body.pools import zone_constraints
 from placement.core import registry
 from placement.core.candidates import Candidate
 from placement.core.constraints import Constraints
 from placement.core.io import atomic_write_text, json_default
+from placement.run.api import prepare
 from placement.scorers.retrain import RetrainScorer
 from placement.stats import mean_interval, paired_difference
 from surrogates.training import TrainConfig

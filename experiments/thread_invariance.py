@@ -11,10 +11,10 @@ from __future__ import annotations
 
 import torch
 
-from placement.api import prepare
 from placement.compute import command_threads
 from placement.core.candidates import Candidate
 from placement.data.synthetic import synthetic_dataset
+from placement.run.api import prepare
 
 DATA = {"n_subjects": 5, "trials": 1, "duration": 3.0,
         "activities": ["walk", "squat", "waving", "kicks"]}  # fmt: skip

@@ -16,8 +16,8 @@ import argparse
 
 import numpy as np
 
-from placement.api import load_data, split_data
-from placement.config import DataConfig
+from placement.run.api import load_data, split_data
+from placement.run.config import DataConfig
 from surrogates.model import build_surrogate
 from surrogates.training import TrainConfig, evaluate_loss, fit
 

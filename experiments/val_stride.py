@@ -28,8 +28,8 @@ from scipy import stats
 from benchmarks.fidelity import DATA, correlation_interval, spearman_difference
 from benchmarks.setups import NET
 from placement import runtime
-from placement.api import prepare
 from placement.core.candidates import Candidate
+from placement.run.api import prepare
 from placement.scorers import MaskedScorer
 from placement.scorers.retrain import RetrainScorer
 from strategies.greedy import ForwardStrategy

@@ -17,10 +17,10 @@ import importlib
 __version__ = "0.1.0"
 
 _LAZY = {
-    "select_sensors": "placement.api",
-    "prepare": "placement.api",
-    "load_dataset": "placement.api",
-    "stability": "placement.api",
+    "select_sensors": "placement.run.api",
+    "prepare": "placement.run.api",
+    "load_dataset": "placement.run.api",
+    "stability": "placement.run.api",
     "Windows": "placement.data.windows",
     "FinetuneScorer": "placement.scorers.finetune",
     "RetrainScorer": "placement.scorers.retrain",

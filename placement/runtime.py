@@ -185,7 +185,7 @@ def settings(**changes) -> Iterator[Runtime]:
 @contextlib.contextmanager
 def using(resolved: Runtime) -> Iterator[Runtime]:
     """Put a resolved runtime in force for the block (an entry point's
-    :meth:`ComputeConfig.resolve <placement.config.ComputeConfig.resolve>`)."""
+    :meth:`ComputeConfig.resolve <placement.run.config.ComputeConfig.resolve>`)."""
     token = _CURRENT.set(resolved)
     try:
         yield resolved

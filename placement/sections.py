@@ -1,13 +1,13 @@
-"""The run's sections that the layers below a run receive: the data, the surrogate, the scorer
-and where the run computes.
+"""The run's sections that the layers below a run receive: the data, the surrogate, the scorer,
+where the run computes, and the budgets of a verification.
 
 Each is a frozen dataclass whose fields are documented on it and whose ``__post_init__``
 checks every value that can be checked without the data, refusing a wrong one with its field
 path and the fix (``data.params.n_subjectz: unknown field; did you mean n_subjects?``).
-:mod:`placement.config` composes them, with the search problem, the strategy and the
-verification, into a :class:`~placement.config.RunConfig`, and re-exports them; they live
-here, below the scorers, so that a scorer is built from them
-(:class:`~placement.scorers.ScorerSetup`).
+:mod:`placement.run.config` composes them, with the search problem and the strategy, into a
+:class:`~placement.run.config.RunConfig`, and re-exports them; they live here, below the
+scorers and the evaluations, so that a scorer is built from them
+(:class:`~placement.scorers.ScorerSetup`) and a verification reads its budgets.
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ from typing import Any, ClassVar
 from placement.core.errors import ConfigError, InputError
 from placement.runtime import Runtime
 
-__all__ = ["ComputeConfig", "DataConfig", "ScorerConfig", "SurrogateConfig"]
+__all__ = ["ComputeConfig", "DataConfig", "ScorerConfig", "SurrogateConfig", "VerifyConfig"]
 
 #: TrainConfig fields another section owns: set there, not in ``surrogate.train``.
 _TRAIN_OWNED = {
@@ -590,3 +590,71 @@ class ComputeConfig:
         except InputError as exc:
             _reraise("compute.cache_dir", exc)
         return replace(rt, progress=self.progress, cache_dir=self.cache_dir, executor=self.executor)
+
+
+@dataclass(frozen=True)
+class VerifyConfig:
+    """Budgets of a verification (recorded with its results).
+
+    Parameters
+    ----------
+    n : int
+        Candidates taken from the search (the first rung's width).
+    eta : float
+        Each rung keeps the best ``1/eta``.
+    finetune_epochs : int
+        Fine-tuning epochs per candidate (0 skips the rung).
+    supernet_epochs : int or None
+        Epochs of the any-subset supernet the fine-tuning starts from (``None``: those of
+        the main surrogate's training).
+    retrain_epochs : int
+        Epochs of every retraining (the retrain rung and the final comparison).
+    seeds : sequence of int or None
+        Retraining seeds of the final comparison; ``None``: the run's seed and the next.  The
+        retrain rung trains with the run's seed, and its models' test errors are reused.
+    references : sequence of str
+        Presets compared with the winner (``"all"``: the whole pool).
+    n_jobs : int
+        Retrainings in parallel processes.
+    """
+
+    n: int = 8
+    eta: float = 2.0
+    finetune_epochs: int = 1
+    supernet_epochs: int | None = None
+    retrain_epochs: int = 3
+    seeds: Sequence[int] | None = None
+    references: Sequence[str] = ("dip6", "all")
+    n_jobs: int = 1
+
+    def __post_init__(self) -> None:
+        def whole(value: Any) -> bool:
+            return isinstance(value, int) and not isinstance(value, bool)
+
+        if not whole(self.n) or self.n < 2:
+            raise ConfigError(
+                "verify.n", f"verify needs n >= 2 candidates (winner and runner-up); got {self.n!r}"
+            )
+        if isinstance(self.eta, bool) or not isinstance(self.eta, (int, float)) or self.eta <= 1:
+            raise ConfigError("verify.eta", f"must be a number > 1; got {self.eta!r}")
+        for name, low in (("finetune_epochs", 0), ("retrain_epochs", 1), ("n_jobs", 1)):
+            value = getattr(self, name)
+            if not whole(value) or value < low:
+                raise ConfigError(f"verify.{name}", f"must be an integer >= {low}; got {value!r}")
+        s = self.supernet_epochs
+        if s is not None and (not whole(s) or s < 1):
+            raise ConfigError("verify.supernet_epochs", f"must be a positive integer; got {s!r}")
+        if self.seeds is not None:
+            if isinstance(self.seeds, str) or not all(whole(x) and x >= 0 for x in self.seeds):
+                raise ConfigError(
+                    "verify.seeds", f"must be a list of non-negative integers; got {self.seeds!r}"
+                )
+            if not len(self.seeds):
+                raise ConfigError("verify.seeds", "verify needs at least one retraining seed")
+        refs = self.references
+        if (
+            isinstance(refs, str)
+            or not isinstance(refs, Sequence)
+            or not all(isinstance(r, str) for r in refs)
+        ):
+            raise ConfigError("verify.references", f"must be a list of names; got {refs!r}")

@@ -14,12 +14,12 @@ from placement.core.errors import ConfigError, InputError
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
-    from placement.config import RunConfig
     from placement.deploy import train_bundle
+    from placement.run.config import RunConfig
 
     run, sites = {}, args.sites
     if args.source is not None:
-        from placement.runfile import read_run_file
+        from placement.run.runfile import read_run_file
 
         try:
             run = read_run_file(args.source)

@@ -53,9 +53,9 @@ FLAG_FIELDS = {
 
 
 def run_config_from_args(args: argparse.Namespace):
-    """The :class:`~placement.config.RunConfig` of a ``select``/``config`` command line:
+    """The :class:`~placement.run.config.RunConfig` of a ``select``/``config`` command line:
     ``--config``, then each ``--set``, then the flags given."""
-    from placement.runfile import load_run
+    from placement.run.runfile import load_run
 
     fields = {path: getattr(args, flag) for flag, path in FLAG_FIELDS.items()}
     fields = {path: value for path, value in fields.items() if value is not None}

@@ -20,15 +20,15 @@ from placement.core.io import atomic_write_text
 
 
 def _cmd_config(args: argparse.Namespace) -> int:
-    from placement.runfile import resolved_toml
+    from placement.run.runfile import resolved_toml
 
     print(resolved_toml(run_config_from_args(args)), end="")
     return 0
 
 
 def _cmd_select(args: argparse.Namespace) -> int:
-    from placement.api import run
-    from placement.runfile import resolved_toml
+    from placement.run.api import run
+    from placement.run.runfile import resolved_toml
 
     config = run_config_from_args(args)
     out = _writable_folder(args.out)
@@ -148,8 +148,8 @@ def _near_best_figure(sel, png: Path, arch: str) -> None:
 
 
 def _cmd_stability(args: argparse.Namespace) -> int:
-    from placement.api import stability
     from placement.plotting import importance_bars
+    from placement.run.api import stability
 
     out = _writable_folder(args.out)
     config = run_config_from_args(args)
@@ -185,7 +185,7 @@ def _cmd_stability(args: argparse.Namespace) -> int:
 def _refuse_unused_by_stability(config) -> None:
     """A setting ``imuopt stability`` would ignore is refused rather than dropped: it
     resamples the training subjects and searches with the masked scorer on ideal signals."""
-    from placement.config import ScorerConfig, SearchProblem
+    from placement.run.config import ScorerConfig, SearchProblem
 
     unused = {
         "verify": config.verify is not None,

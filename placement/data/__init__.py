@@ -2,7 +2,7 @@
 TotalCapture and DeepMimic loaders.
 
 Each source is registered in the ``imuoptimize.datasets`` entry-point group (see
-:func:`placement.api.load_dataset`); heavy loaders are imported only when used, and so are the
+:func:`placement.run.api.load_dataset`); heavy loaders are imported only when used, and so are the
 names below (:mod:`placement.core.lazy`).
 """
 

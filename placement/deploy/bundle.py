@@ -339,8 +339,8 @@ def train_bundle(
     InputError
         For a site the data does not have, or a bad setting (named).
     """
-    from placement.api import load_data, split_data
-    from placement.config import RunConfig
+    from placement.run.api import load_data, split_data
+    from placement.run.config import RunConfig
     from surrogates.model import build_surrogate
     from surrogates.training import TrainConfig, fit
 

@@ -2,6 +2,6 @@
 stability over resampled subjects (:mod:`.stability`), near-best placements and sensitivity to
 the surrogate (:mod:`.near_best`), and the error against k (:mod:`.nested`).
 
-Each module receives the run's sections (:mod:`placement.config`) and the scorers; none
+Each module receives the run's sections (:mod:`placement.run.config`) and the scorers; none
 imports another (the import contract says so).
 """

@@ -13,17 +13,20 @@ from __future__ import annotations
 from collections import Counter
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field, replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from tqdm.auto import tqdm
 
 from placement import runtime
-from placement.config import DataConfig, RunConfig
 from placement.core.constraints import Constraints
 from placement.core.errors import InputError
 from placement.data.windows import Windows
 from placement.scorers import MaskedScorer, ScorerSetup
+from placement.sections import DataConfig
+
+if TYPE_CHECKING:  # the run's type, one floor up: a run is handed down, never built here
+    from placement.run.config import RunConfig
 
 __all__ = ["StabilityResult", "bootstrap_subjects", "selection_stability"]
 
@@ -106,7 +109,7 @@ def _one_resample(b: int, run: RunConfig, train: Windows, val: Windows) -> list[
 
 
 def selection_stability(
-    run: RunConfig | Mapping[str, Any],
+    run: RunConfig,
     train: Windows,
     val: Windows,
     *,
@@ -121,11 +124,12 @@ def selection_stability(
 
     Parameters
     ----------
-    run : RunConfig or mapping
-        The selection to repeat: its ``problem`` (k, pool, constraints, seed), ``strategy``,
-        ``surrogate`` (how each resample's surrogate is trained) and ``compute`` (where: the
-        device, the cache, the executor each resample is one job of; the answer is the same
-        wherever they run).
+    run : RunConfig
+        The selection to repeat (``RunConfig.from_dict`` makes one from a mapping; or call
+        :func:`placement.api.stability`, which takes sections): its ``problem`` (k, pool,
+        constraints, seed), ``strategy``, ``surrogate`` (how each resample's surrogate is
+        trained) and ``compute`` (where: the device, the cache, the executor each resample is
+        one job of; the answer is the same wherever they run).
     train, val : Windows
         The main path's training and validation windows.
     resamples : int
@@ -143,8 +147,11 @@ def selection_stability(
     """
     from placement.executors import run_jobs
 
-    if not isinstance(run, RunConfig):
-        run = RunConfig.from_dict(run)
+    if isinstance(run, Mapping):
+        raise InputError(
+            "selection_stability takes a RunConfig: make one from a mapping with "
+            "placement.config.RunConfig.from_dict(...), or call placement.api.stability"
+        )
     if isinstance(resamples, bool) or not isinstance(resamples, int) or resamples < 2:
         raise InputError(f"resamples must be an integer >= 2; got {resamples!r}")
     if not 0 < threshold <= 1:

@@ -30,7 +30,6 @@ from typing import Any
 from tqdm.auto import tqdm
 
 from placement import runtime
-from placement.config import VerifyConfig
 from placement.conventions import CONVENTIONS
 from placement.core.candidates import Candidate
 from placement.core.constraints import Constraints
@@ -41,6 +40,7 @@ from placement.core.selection import Selection
 from placement.core.sites import site_list
 from placement.data.windows import Windows
 from placement.scorers.setup import ScorerSetup
+from placement.sections import VerifyConfig
 from placement.stats import PairedComparison, mean_interval, paired_difference
 
 __all__ = ["Rung", "VerifyConfig", "candidates_from_selection", "successive_halving", "verify"]

@@ -27,7 +27,7 @@ _MOVED = {
 
 @dataclass
 class ScorerSetup:
-    """Everything :func:`placement.api.prepare` hands a scorer plug-in's ``from_setup``: the
+    """Everything :func:`placement.run.api.prepare` hands a scorer plug-in's ``from_setup``: the
     windows and the run's sections, as the run file gives them.
 
     Parameters

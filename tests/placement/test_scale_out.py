@@ -267,6 +267,7 @@ def test_a_verification_on_a_dask_cluster_is_the_local_one(scheduler, tmp_path, 
 
 
 def test_stability_resamples_on_a_dask_cluster_are_the_local_ones(scheduler, monkeypatch):
+    from placement.config import RunConfig
     from placement.evaluation.stability import selection_stability
     from placement.testing import signal_dataset
     from tests.conftest import SIGNAL_NET, SIGNAL_TRAIN
@@ -279,7 +280,7 @@ def test_stability_resamples_on_a_dask_cluster_are_the_local_ones(scheduler, mon
         run = {"problem": {"k": 2}, "strategy": {"name": "forward"},
                "surrogate": {"network": SIGNAL_NET, "train": train},
                "compute": {"cache_dir": "", "executor": executor}}  # fmt: skip
-        res = selection_stability(run, train_w, val_w, resamples=2)
+        res = selection_stability(RunConfig.from_dict(run), train_w, val_w, resamples=2)
         found[executor.split(":")[0]] = (res.placements, res.frequencies)
     assert found["dask"] == found["local"]
 

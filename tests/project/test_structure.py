@@ -100,3 +100,19 @@ def test_no_function_in_placement_is_too_long_to_read():
             if lines > MAX_LINES:
                 long.append(f"{path.relative_to(ROOT)}:{node.lineno} {node.name} ({lines})")
     assert not long, "\n".join(long)
+
+
+def test_the_first_paths_of_the_run_modules_are_the_modules_themselves():
+    """``placement.api``, ``placement.config`` and ``placement.runfile`` are what users
+    import; they are ``placement.run``'s modules, so a patch on one is seen by the other."""
+    import importlib
+
+    for name in ("api", "config", "runfile"):
+        first = importlib.import_module(f"placement.{name}")
+        assert first is importlib.import_module(f"placement.run.{name}"), name
+    from placement.api import select_sensors
+    from placement.config import RunConfig, VerifyConfig
+    from placement.sections import VerifyConfig as section
+
+    assert select_sensors.__module__ == "placement.run.api" and VerifyConfig is section
+    assert RunConfig.__module__ == "placement.run.config"

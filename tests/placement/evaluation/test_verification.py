@@ -10,6 +10,7 @@ import pytest
 
 from placement.api import select_sensors
 from placement.cli import main
+from placement.config import RunConfig
 from placement.core.candidates import Candidate
 from placement.core.errors import InputError
 from placement.core.scoring import Scorer
@@ -265,7 +266,9 @@ def test_stability_where_two_sites_carry_the_pose():
         "surrogate": {"network": SIGNAL_NET, "train": SIGNAL_TRAIN},
         "compute": {"cache_dir": ""},
     }
-    res = selection_stability(run, train_w, val_w, resamples=3)
+    with pytest.raises(InputError, match="selection_stability takes a RunConfig"):
+        selection_stability(run, train_w, val_w, resamples=3)
+    res = selection_stability(RunConfig.from_dict(run), train_w, val_w, resamples=3)
     assert res.frequencies["left_wrist"] == res.frequencies["right_knee"] == 1.0
     assert sorted(res.core) == ["left_wrist", "right_knee"] and res.stable
     assert sum(res.frequencies.values()) == pytest.approx(2.0)
