@@ -25,8 +25,8 @@ posed each way, and the frames are scored in blocks of 32 consecutive frames:
 - ``offline, 40 epochs``: the old default's model.
 
 Each comparison is paired on the same blocks (the sign-flip test over sequences and its
-inverted interval, :func:`placement.stats.paired_difference`).  Results go to ``--out`` as JSON with
-the learning curves (validation loss per epoch).
+inverted interval, :func:`placement.evaluation.stats.paired_difference`).  Results go to
+``--out`` as JSON with the learning curves (validation loss per epoch).
 """
 
 from __future__ import annotations
@@ -150,7 +150,7 @@ def block_errors(models: dict[str, Any]) -> tuple[dict[str, np.ndarray], list[st
 
 
 def compare(errors: dict[str, np.ndarray], sequences: list[str]) -> list[dict[str, Any]]:
-    from placement.stats import mean_interval, paired_difference
+    from placement.evaluation.stats import mean_interval, paired_difference
 
     rows = []
     for way, e in errors.items():

@@ -8,7 +8,7 @@ from collections.abc import Sequence
 import numpy as np
 from scipy import stats
 
-from placement.stats import paired_difference
+from placement.evaluation.stats import paired_difference
 
 
 def mean_ci(values: Sequence[float], level: float = 0.95) -> tuple[float, float, int]:
@@ -42,7 +42,7 @@ def fmt_ci(mean: float, half: float, digits: int = 2) -> str:
 
 
 def paired(errors: dict, a: tuple, b: tuple, metric: str = "loc_rot_err"):
-    """:func:`placement.stats.paired_difference` of placement ``a`` minus ``b`` over the
+    """:func:`placement.evaluation.stats.paired_difference` of placement ``a`` minus ``b`` over the
     seeds both were retrained with, or ``None`` without per-window errors for both."""
     ea, eb = errors.get(a, {}), errors.get(b, {})
     seeds = sorted(set(ea) & set(eb))

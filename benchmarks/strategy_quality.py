@@ -20,10 +20,10 @@ planted problem and on the built-in data, then the placements retrained.
 
 Strategies that draw no random numbers (ablation, backward, forward, fixed; the shipped
 determinism check holds them to it) run once and stand for every seed.  Intervals over seeds
-are bootstrap intervals of the mean (:func:`placement.stats.mean_interval`).  Every number
-comes from this one run.  With ``--executor`` each strategy run of parts 1 and 2 and each
-retraining of part 4 is a job there (the answers are the same; the seconds are then each
-worker's, beside the others).
+are bootstrap intervals of the mean (:func:`placement.evaluation.stats.mean_interval`).
+Every number comes from this one run.  With ``--executor`` each strategy run of parts 1 and 2
+and each retraining of part 4 is a job there (the answers are the same; the seconds are then
+each worker's, beside the others).
 """
 
 from __future__ import annotations
@@ -39,9 +39,9 @@ from placement import runtime
 from placement.core import registry
 from placement.core.candidates import Candidate
 from placement.core.scoring import Scorer
+from placement.evaluation.stats import mean_interval, paired_difference
 from placement.executors import check_executor, executor_forms, run_jobs
 from placement.scorers import MaskedScorer, RetrainScorer
-from placement.stats import mean_interval, paired_difference
 from placement.testing import INTERACTING_SIGNAL, interacting_scorer
 from strategies.base import Budget
 from strategies.helpers.refine import build_strategy

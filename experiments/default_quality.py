@@ -8,7 +8,7 @@ This is the quality guard of a change of defaults: ``--a`` is the new default's 
 ``--b`` the old one's.  Each is retrained with the same seeds and network (the default
 surrogate) and scored window by window on the test subjects; the paired difference ``a - b``
 of ``loc_rot_err`` (degrees) comes with its interval and p-value over test sequences
-(:func:`placement.stats.paired_difference`).  An interval that holds 0 or lies below it
+(:func:`placement.evaluation.stats.paired_difference`).  An interval that holds 0 or lies below it
 means the new choice is not shown worse.
 """
 
@@ -18,10 +18,10 @@ import argparse
 
 from placement import runtime
 from placement.core.candidates import Candidate
+from placement.evaluation.stats import paired_difference
 from placement.run.api import load_data, split_data
 from placement.run.config import DataConfig
 from placement.scorers.retrain import RetrainScorer
-from placement.stats import paired_difference
 from surrogates.training import TrainConfig
 
 

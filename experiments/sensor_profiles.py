@@ -34,9 +34,9 @@ from placement.core import registry
 from placement.core.candidates import Candidate
 from placement.core.io import atomic_write_text, json_default
 from placement.core.sites import PRESETS
+from placement.evaluation.stats import mean_interval, paired_difference
 from placement.run.api import prepare
 from placement.scorers import MaskedScorer
-from placement.stats import mean_interval, paired_difference
 
 PROFILE_ORDER = ("ideal", "xsens", "watch", "phone_pocket", "earbud")
 QUICK = {"data": {"params": DATA}, "surrogate": {"network": NET, "train": {"epochs": 3}}}

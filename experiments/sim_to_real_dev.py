@@ -37,8 +37,8 @@ from placement.body.skeleton import Skeleton
 from placement.data import deepmimic
 from placement.data.datasets import from_motions
 from placement.data.windows import Windows
+from placement.evaluation.stats import paired_difference
 from placement.metrics import per_window_errors
-from placement.stats import paired_difference
 from surrogates.evaluation import predict_batched
 from surrogates.model import build_surrogate
 from surrogates.training import TrainConfig, fit

@@ -25,8 +25,8 @@ from benchmarks.harness import extra_and_real_windows
 from benchmarks.sim_to_real import gap_ratio
 from benchmarks.stats import fmt_paired
 from experiments.common import errors_json, load_entry
+from placement.evaluation.stats import paired_difference
 from placement.metrics import per_window_errors
-from placement.stats import paired_difference
 from surrogates.evaluation import predict_batched
 from surrogates.model import build_surrogate
 from surrogates.training import TrainConfig, fit

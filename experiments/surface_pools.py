@@ -32,9 +32,9 @@ from placement.core import registry
 from placement.core.candidates import Candidate
 from placement.core.constraints import Constraints
 from placement.core.io import atomic_write_text, json_default
+from placement.evaluation.stats import mean_interval, paired_difference
 from placement.run.api import prepare
 from placement.scorers.retrain import RetrainScorer
-from placement.stats import mean_interval, paired_difference
 from surrogates.training import TrainConfig
 
 STRATEGIES = {

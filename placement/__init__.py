@@ -3,7 +3,7 @@
 Subpackages: :mod:`placement.core` (sites, candidates, constraints, selection, the scorer
 contract, the registry), :mod:`placement.body` (body models, motion, IMU synthesis),
 :mod:`placement.data` (datasets and sources), :mod:`placement.scorers`; at the top,
-:mod:`placement.metrics`, :mod:`placement.stats`, :mod:`placement.plotting`,
+:mod:`placement.metrics`, :mod:`placement.evaluation.stats`, :mod:`placement.plotting`,
 :mod:`placement.evaluation` (verification, stability, near-best, nested), :mod:`placement.testing`
 and the API.
 
@@ -24,7 +24,7 @@ _LAZY = {
     "Windows": "placement.data.windows",
     "FinetuneScorer": "placement.scorers.finetune",
     "RetrainScorer": "placement.scorers.retrain",
-    "paired_difference": "placement.stats",
+    "paired_difference": "placement.evaluation.stats",
     "Site": "placement.core.sites",
     "SitePool": "placement.core.sites",
     "SMPL_SITES": "placement.core.sites",

@@ -294,8 +294,8 @@ def _load_check(path: Path) -> np.ndarray | None:
 
 def _test_summary(model, test, subjects) -> dict[str, Any]:
     """Every metric of ``model`` on the held-out windows: mean and interval per sequence."""
+    from placement.evaluation.stats import mean_interval
     from placement.metrics import per_window_errors
-    from placement.stats import mean_interval
     from surrogates.evaluation import predict_batched
 
     per = per_window_errors(predict_batched(model, test.flat), test.y, fps=test.fps)

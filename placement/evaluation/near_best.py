@@ -4,11 +4,11 @@ choice, and which sites are then core and which interchangeable.
 A search returns the placement with the lowest estimated error, but the estimate has noise:
 the validation windows are a sample of motion.  Every other placement of ``k`` sites that the
 search scored is compared with the chosen one on the same validation windows, paired and
-clustered by sequence (:func:`placement.stats.paired_difference`, the procedure verification
-uses on the test subjects).  A placement whose difference's interval holds 0 is *near-best*:
-this estimate cannot tell it from the choice.  The sites in every near-best placement are
-*core*; the chosen sites that are not are *interchangeable*, with the sites that replace them
-in the other near-best placements as their *alternatives*.
+clustered by sequence (:func:`placement.evaluation.stats.paired_difference`, the procedure
+verification uses on the test subjects).  A placement whose difference's interval holds 0 is
+*near-best*: this estimate cannot tell it from the choice.  The sites in every near-best
+placement are *core*; the chosen sites that are not are *interchangeable*, with the sites that
+replace them in the other near-best placements as their *alternatives*.
 
 Nothing is trained: the masked scorer keeps the per-window errors of the best placements it
 scored, so only a placement it did not keep is scored again (one forward pass each).  Each
@@ -28,7 +28,7 @@ import numpy as np
 from placement.core.candidates import Candidate
 from placement.core.scoring import Scorer
 from placement.core.selection import Selection
-from placement.stats import PairedComparison, min_sequences, paired_difference
+from placement.evaluation.stats import PairedComparison, min_sequences, paired_difference
 
 __all__ = [
     "TOP",
@@ -71,7 +71,7 @@ def near_best(
         ``chosen`` (the search's choice, which every runner-up is compared with),
         ``evaluated`` (other k-site placements the search scored), ``compared`` (one entry per
         runner-up: ``sites``, ``objective``, ``difference`` = runner-up - chosen as a
-        :class:`~placement.stats.PairedComparison` dict, ``near``), ``placements`` (the
+        :class:`~placement.evaluation.stats.PairedComparison` dict, ``near``), ``placements`` (the
         near-best ones, the chosen first), ``core``, ``interchangeable``, ``alternatives``,
         ``tie``, ``n_sequences``, ``level``, ``rescored`` (placements scored again),
         ``seconds`` and a ``note`` when no comparison could be made.

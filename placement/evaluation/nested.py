@@ -18,7 +18,7 @@ from placement.core.candidates import Candidate
 from placement.core.constraints import Constraints
 from placement.core.errors import InputError
 from placement.core.scoring import Scorer
-from placement.stats import paired_difference
+from placement.evaluation.stats import paired_difference
 
 
 def nested_path(

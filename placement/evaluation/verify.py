@@ -12,7 +12,7 @@ each (at least two, so there is always a runner-up):
    (:class:`~placement.scorers.retrain.RetrainScorer`), scored on the validation subjects;
 3. the winner, the runner-up and the references are retrained with every seed and scored
    window by window on the held-out *test* subjects; each reference is compared with the
-   winner by :func:`placement.stats.paired_difference`.
+   winner by :func:`placement.evaluation.stats.paired_difference`.
 
 Rungs compare different scorers, not epochs of one training, so the synchronous halving is
 written out here (a dozen lines) rather than driven through Optuna's per-epoch pruners, which
@@ -39,9 +39,9 @@ from placement.core.scoring import Scorer
 from placement.core.selection import Selection
 from placement.core.sites import site_list
 from placement.data.windows import Windows
+from placement.evaluation.stats import PairedComparison, mean_interval, paired_difference
 from placement.scorers.setup import ScorerSetup
 from placement.sections import VerifyConfig
-from placement.stats import PairedComparison, mean_interval, paired_difference
 
 __all__ = ["Rung", "VerifyConfig", "candidates_from_selection", "successive_halving", "verify"]
 

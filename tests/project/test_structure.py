@@ -102,14 +102,18 @@ def test_no_function_in_placement_is_too_long_to_read():
     assert not long, "\n".join(long)
 
 
-def test_the_first_paths_of_the_run_modules_are_the_modules_themselves():
-    """``placement.api``, ``placement.config`` and ``placement.runfile`` are what users
-    import; they are ``placement.run``'s modules, so a patch on one is seen by the other."""
+def test_the_first_paths_of_moved_modules_are_the_modules_themselves():
+    """``placement.api``, ``placement.config``, ``placement.runfile`` and ``placement.stats``
+    are what users import; they are the moved modules themselves, so a patch on one is seen
+    by the other."""
     import importlib
 
     for name in ("api", "config", "runfile"):
         first = importlib.import_module(f"placement.{name}")
         assert first is importlib.import_module(f"placement.run.{name}"), name
+    assert importlib.import_module("placement.stats") is importlib.import_module(
+        "placement.evaluation.stats"
+    )
     from placement.api import select_sensors
     from placement.config import RunConfig, VerifyConfig
     from placement.sections import VerifyConfig as section
