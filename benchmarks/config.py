@@ -154,7 +154,7 @@ class DatasetEntry:
                 raise unknown_field("", key, known)
         if "name" not in table:
             raise ConfigError("", "has no name; give every entry a name")
-        data = {f.name: getattr(base, f.name) for f in fields(DataConfig) if f.name != "SECTION"}
+        data = {f.name: getattr(base, f.name) for f in fields(DataConfig)}
         data.update({k: table[k] for k in ENTRY_DATA_FIELDS if k in table})
         entry = {k: table[k] for k in own if k in table}
         norm = data.get("normalization", "global")
@@ -227,8 +227,8 @@ BASE_FIELDS = {"surrogate": ("size", "train"), "problem": ("constraints",),
                "compute": ("device", "executor")}  # fmt: skip
 BASE_CONSTRAINTS = ("required", "site_cost")
 AXES = {"surrogate.architecture": "architectures", "surrogate.network": "surrogate_params",
-        "surrogate.any_subset": "architectures", "problem.k": "k", "problem.seed": "seeds",
-        "strategy": "strategies", "problem.references": "references"}  # fmt: skip
+        "problem.k": "k", "problem.seed": "seeds", "strategy": "strategies",
+        "problem.references": "references"}  # fmt: skip
 #: top-level keys of a grid file that are its base run's fields (the form before ``[base]``)
 FLAT_BASE = {"window": ("data", "window"), "stride": ("data", "stride"),
              "size": ("surrogate", "size"), "train": ("surrogate", "train"),
@@ -421,7 +421,16 @@ class BenchmarkConfig:
         """The base run as the grid file's ``[base]`` tables: the fields a grid uses (the
         data fields its entries do not carry themselves, the surrogate's size and training,
         the constraints, the device and executor)."""
-        data = {k: _plain(getattr(self.base.data, k)) for k in ("window", "stride")}
+        given, default = self.base.data, DataConfig()
+        data = {
+            f.name: _plain(getattr(given, f.name))
+            for f in fields(DataConfig)
+            if f.name in ("window", "stride")
+            or (
+                f.name not in ENTRY_DATA_FIELDS
+                and getattr(given, f.name) != getattr(default, f.name)
+            )
+        }
         out: dict[str, Any] = {"data": data}
         for section_name, names in BASE_FIELDS.items():
             section_ = getattr(self.base, section_name)
