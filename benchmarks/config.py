@@ -616,9 +616,10 @@ def from_dict(raw: Mapping[str, Any]) -> BenchmarkConfig:
             raise ConfigError(key, f"is also set as base.{'.'.join(FLAT_BASE[key])}; set it once")
         where[last] = raw.pop(key)
     if flat:
+        are = "is a field" if len(flat) == 1 else "are fields"
         warnings.warn(
-            f"benchmark grid {raw.get('name', '')!r}: {', '.join(flat)} at the top are the base "
-            f"run's fields now; write them under [base] ("
+            f"benchmark grid {raw.get('name', '')!r}: {', '.join(flat)} at the top {are} of "
+            f"the base run now; write them under [base] ("
             + ", ".join(f"{k} as base.{'.'.join(FLAT_BASE[k])}" for k in flat)
             + ")",
             DeprecationWarning,

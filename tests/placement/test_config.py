@@ -272,7 +272,7 @@ def test_a_bad_benchmark_entry_is_refused_by_name(entry, fragment, tmp_path, cap
         ('strategies = [{ name = "optuna", params = { n_trails = 3 } }]',
          "strategies[0].params.n_trails: unknown field; did you mean n_trials?"),
         ('strategies = ["ablation", "ablation"]', "strategies: strategy names must differ"),
-        ("window = 0", "window: must be a positive integer"),
+        ("[base]\ndata = { window = 0 }", "base.data.window: must be a positive integer"),
         ('architectures = ["gru"]', "architectures: unknown surrogate 'gru'"),
         ("[surrogate_params]\ntransformer = { layers = -1 }",
          "surrogate_params.transformer.layers"),
