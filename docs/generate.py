@@ -167,7 +167,8 @@ def benchmark_files_page() -> str:
         "A field the axes set (`base.problem.k`) is refused naming the axis; one a grid does "
         "not use (a budget, another scorer, bf16) is refused too. The shared fields' first "
         "names at the top (`window`, `stride`, `size`, `train`, `required`, `site_cost`, "
-        "`device`, `executor`) are still read into `[base]`, with a deprecation warning.\n"
+        "`device`, `executor`) are still read into `[base]`, with a deprecation warning "
+        "(`imuopt benchmark` prints it as a note that says where each goes).\n"
     )
     out.append("\n## `[[datasets]]` entries\n\n" + TABLE_HEAD)
     docs = field_docs(DatasetEntry)

@@ -250,11 +250,23 @@ def _cmd_convert(args: argparse.Namespace) -> int:
 
 
 def _cmd_benchmark(args: argparse.Namespace) -> int:
+    import sys
+    import warnings
+
     from benchmarks.config import load_config
     from benchmarks.harness import run_benchmark
     from benchmarks.report import write_results
 
-    config = load_config(args.config)
+    # a grid in an older form still runs; the command says how to write it now (Python
+    # shows a library's DeprecationWarning to nobody by default)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", DeprecationWarning)
+        config = load_config(args.config)
+    for w in caught:
+        if issubclass(w.category, DeprecationWarning):
+            print(f"imuopt: note: {w.message}", file=sys.stderr)
+        else:
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
     if args.device not in (None, "auto"):
         from placement.compute import resolve_device
 

@@ -384,3 +384,24 @@ def test_every_option_of_every_command_has_help_and_states_its_default():
             ):
                 missing.append(f"{name} {action.option_strings}: default {action.default!r}")
     assert not missing, missing
+
+
+def test_a_grid_in_the_older_flat_form_gets_a_note_on_how_to_write_it(tmp_path, capsys):
+    """The shared fields at the top still read; the command says where they go now.  A
+    device this machine lacks stops it right after, before any data is made."""
+    flat = GRID.replace("[base]\nsurrogate = { train = { epochs = 1, batch_size = 16 } }\n",
+                        "train = { epochs = 1, batch_size = 16 }\n")  # fmt: skip
+    assert flat != GRID
+    (tmp_path / "grid.toml").write_text(flat)
+    import torch
+
+    missing = f"cuda:{torch.cuda.device_count() + 7}"  # no machine has this one
+    argv = ["benchmark", str(tmp_path / "grid.toml"), "--out", str(tmp_path / "res"),
+            "--device", missing]  # fmt: skip
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[0] == (
+        "imuopt: note: benchmark grid 'bad': train at the top is a field of the base run now; "
+        "write them under [base] (train as base.surrogate.train)"
+    )
+    assert err[1].startswith("imuopt: error: ") and len(err) == 2
