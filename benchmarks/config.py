@@ -16,6 +16,7 @@ own (``name``, ``group_by``, ``groups``, ``train_sensors``, ``train_extra``, ``r
 
 from __future__ import annotations
 
+import functools
 import json
 import sys
 import warnings
@@ -376,12 +377,6 @@ class BenchmarkConfig:
                     f"unknown reference {ref!r}; use 'all', 'random', 'random:N' or a named "
                     f"preset ({', '.join(PRESETS)})",
                 )
-        for site, cost in self.site_cost.items():
-            if isinstance(cost, bool) or not isinstance(cost, (int, float)) or not cost >= 0:
-                raise ConfigError(
-                    f"base.problem.constraints.site_cost.{site}",
-                    f"must be a number >= 0; got {cost!r}",
-                )
 
     def _check_required(self) -> None:
         # root-relative features are relative to the pelvis sensor: a placement without it
@@ -485,6 +480,12 @@ class BenchmarkConfig:
         return content_hash(_plain(d), 12)
 
 
+@functools.cache
+def _default_run() -> dict[str, Any]:
+    """A default run's fields, read only (made once: building a run loads its strategy)."""
+    return RunConfig().to_dict()
+
+
 def _base_run(value: Any) -> RunConfig:
     """The grid's base run from itself or a mapping of run-file sections, refusing what the
     grid varies or does not use (errors named under ``base.``)."""
@@ -492,7 +493,7 @@ def _base_run(value: Any) -> RunConfig:
         if not isinstance(value, Mapping):
             raise ConfigError("base", "must be a RunConfig or a mapping of run-file sections")
         value = _under("base.", RunConfig.from_dict, value)
-    got, default = value.to_dict(), RunConfig().to_dict()
+    got, default = value.to_dict(), _default_run()
     for section_name, fields_ in got.items():
         if section_name == "data":
             continue  # every field: the entries' defaults
@@ -601,7 +602,7 @@ def from_dict(raw: Mapping[str, Any]) -> BenchmarkConfig:
     for key in raw:
         if key not in known and key not in FLAT_BASE:
             raise unknown_field("", key, known)
-    base = _copy_tables(raw.pop("base", {}))
+    base = _plain(raw.pop("base", {}))  # a copy: the parsed file is the caller's
     if not isinstance(base, Mapping):
         raise ConfigError("base", "must be a table of run-file sections ([base.data], ...)")
     flat = [key for key in FLAT_BASE if key in raw]
@@ -636,13 +637,6 @@ def from_dict(raw: Mapping[str, Any]) -> BenchmarkConfig:
         for i, t in enumerate(tables)
     ]
     return BenchmarkConfig(datasets=entries, base=run, **raw)
-
-
-def _copy_tables(value: Any) -> Any:
-    """Nested tables copied (the parsed file is the caller's)."""
-    if isinstance(value, Mapping):
-        return {k: _copy_tables(v) for k, v in value.items()}
-    return value
 
 
 def _entry(value: Any) -> DatasetEntry:

@@ -138,71 +138,56 @@ def run_benchmark(
     if not isinstance(config, BenchmarkConfig):
         config = load_config(config)
     store = ResultStore(out)
+    digest = config.digest()
     atomic_write_text(
         Path(out) / "config.json",
-        json.dumps({**config.to_dict(), "digest": config.digest()}, indent=1, default=json_default),
+        json.dumps({**config.to_dict(), "digest": digest}, indent=1, default=json_default),
     )
+    start = time.perf_counter()
+    counts = {"done": 0, "skipped": 0}
     # the grid's cache holds its surrogates and retrainings; its executor runs the
     # validation retrainings
     with runtime.settings(cache_dir=Path(out) / "cache", executor=config.executor):
-        start = time.perf_counter()
-        counts = {"done": 0, "skipped": 0}
         for ds in config.datasets:
-            data, (train_w, val_w, test_w) = entry_windows(config, ds)
-            train_w, val_w, real_w = extra_and_real_windows(config, ds, train_w, val_w, log)
-            pool = data.pool
-            if real_w is not None and real_w.pool.names != pool.names:
-                pool, (train_w, val_w, test_w, real_w) = on_real_sites(
-                    ds, pool, (train_w, val_w, test_w, real_w), log
-                )
-            for note in check_against_pool(config, ds, pool):  # before anything trains on it
-                log(f"[{ds.name}] note: {note}")
-            if ds.data.sensors is not None:  # real sensors' readings to search and test on
-                val_w = val_w.with_errors(ds.data.sensors, ds.data.draws, seed=0)
-                test_w = test_w.with_errors(ds.data.sensors, ds.data.draws, seed=1)
-            train_cfg = dict(config.train)
-            if ds.train_sensors is not None:
-                train_cfg["sensors"] = ds.train_sensors
-            log(
-                f"[{ds.name}] {len(data)} recordings; windows train/val/test "
-                f"{len(train_w)}/{len(val_w)}/{len(test_w)}"
-            )
-            for arch in config.architectures:
-                model = _surrogate(config, arch, train_w, val_w, train_cfg, progress)
-                common = {"dataset": ds.name, "arch": arch, "config": config.digest()}
-                _search(config, ds, store, model, val_w, arch, common, counts, progress)
-                _validate(
-                    config,
-                    ds,
-                    store,
-                    pool,
-                    train_w,
-                    val_w,
-                    test_w,
-                    arch,
-                    common,
-                    counts,
-                    progress,
-                    real_w=real_w,
-                )
-                if config.fidelity_candidates:
-                    _fidelity(
-                        config,
-                        store,
-                        pool,
-                        train_w,
-                        val_w,
-                        arch,
-                        model,
-                        common,
-                        counts,
-                        progress,
-                    )
+            _run_entry(config, ds, store, digest, counts, progress, log)
     log(
         f"benchmark {config.name!r}: {counts['done']} runs done, {counts['skipped']} already "
         f"finished, {time.perf_counter() - start:.0f} s"
     )
     return store
+
+
+def _run_entry(config, ds, store, digest, counts, progress, log) -> None:
+    """Every phase of dataset entry ``ds``: its searches, validations and fidelity, per
+    architecture."""
+    data, (train_w, val_w, test_w) = entry_windows(config, ds)
+    train_w, val_w, real_w = extra_and_real_windows(config, ds, train_w, val_w, log)
+    pool = data.pool
+    if real_w is not None and real_w.pool.names != pool.names:
+        pool, (train_w, val_w, test_w, real_w) = on_real_sites(
+            ds, pool, (train_w, val_w, test_w, real_w), log
+        )
+    for note in check_against_pool(config, ds, pool):  # before anything trains on it
+        log(f"[{ds.name}] note: {note}")
+    if ds.data.sensors is not None:  # real sensors' readings to search and test on
+        val_w = val_w.with_errors(ds.data.sensors, ds.data.draws, seed=0)
+        test_w = test_w.with_errors(ds.data.sensors, ds.data.draws, seed=1)
+    train_cfg = dict(config.train)
+    if ds.train_sensors is not None:
+        train_cfg["sensors"] = ds.train_sensors
+    log(
+        f"[{ds.name}] {len(data)} recordings; windows train/val/test "
+        f"{len(train_w)}/{len(val_w)}/{len(test_w)}"
+    )
+    for arch in config.architectures:
+        model = _surrogate(config, arch, train_w, val_w, train_cfg, progress)
+        common = {"dataset": ds.name, "arch": arch, "config": digest}
+        _search(config, ds, store, model, val_w, arch, common, counts, progress)
+        _validate(config, ds, store, pool, train_w, val_w, test_w, arch, common, counts,
+                  progress, real_w=real_w)  # fmt: skip
+        if config.fidelity_candidates:
+            _fidelity(config, store, pool, train_w, val_w, arch, model, common, counts,
+                      progress)  # fmt: skip
 
 
 def _base(kind: str, common: dict) -> dict:
