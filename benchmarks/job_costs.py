@@ -26,7 +26,7 @@ from placement.evaluation.nested import _best_of_size
 from placement.evaluation.stability import _one_resample
 from placement.executors import _store_shared
 from placement.run.config import ComputeConfig, RunConfig, SearchProblem, StrategyConfig
-from placement.scorers.retrain import RetrainScorer, _train_and_score
+from placement.scorers.retrain import _train_and_score
 from placement.testing import interacting_scorer
 from strategies.ablation import AblationStrategy
 
@@ -37,9 +37,9 @@ def job_costs(wb, sites: list[str], epochs: int) -> list[tuple[str, float, float
     """``(kind, seconds, MB carried whole, MB carried shared)`` for one job of each kind on
     ``wb``'s data, trainings of ``epochs`` epochs, placements of ``sites`` (six of them) and
     searches for ``K`` sites."""
-    s = wb.setup.surrogate
+    s = wb.sections["surrogate"]
     arch, net = s.architecture, dict(s.network)
-    retrain = RetrainScorer.from_setup(wb.setup, epochs=epochs)
+    retrain = wb.build_scorer("retrain", epochs=epochs)
     run = RunConfig(
         surrogate=replace(s, train={"epochs": epochs}), problem=SearchProblem(k=K),
         strategy=StrategyConfig("ablation"), compute=ComputeConfig(device="cpu", cache_dir=""),

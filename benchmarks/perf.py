@@ -970,7 +970,6 @@ def executors(table: Table, quick: bool) -> None:
     from distributed import LocalCluster
 
     from placement.executors import run_jobs
-    from placement.scorers.retrain import RetrainScorer
 
     from .job_costs import job_costs
 
@@ -1001,13 +1000,10 @@ def executors(table: Table, quick: bool) -> None:
         secs = {}
         for label, kw in (("one after another", {"n_jobs": 1}), ("2 local", {"n_jobs": 2}),
                           ("2 Dask", {"executor": dask})):  # fmt: skip
-            compute = replace(
-                wb.setup.compute,
-                cache_dir="",
-                **({"executor": kw.pop("executor")} if "executor" in kw else {}),
+            where = replace(
+                wb.runtime, cache_dir="", executor=kw.pop("executor", wb.runtime.executor)
             )
-            setup = replace(wb.setup, compute=compute)
-            scorer = RetrainScorer.from_setup(setup, epochs=epochs, **kw)
+            scorer = replace(wb, runtime=where).build_scorer("retrain", epochs=epochs, **kw)
             _, secs[label] = timed(lambda scorer=scorer: scorer.score(cands))
         for label in ("2 local", "2 Dask"):
             table.add("executors", f"retrain rung, 4 trainings of {epochs} epochs: {label} "

@@ -1,7 +1,8 @@
 """What a run settles once at its entry point and every layer below reads, instead of
-parameters threaded through each call: where tensors are computed, at which precision,
-whether progress bars are shown, where trained models and made datasets are cached, and where
-batches of independent jobs run.
+parameters threaded through each call: where tensors are computed, at which precision and
+with how many CPU threads, whether progress bars are shown, where trained models and made
+datasets are cached, where batches of independent jobs run, and the seeds of its random
+streams.
 
 A :class:`Runtime` is resolved from what a user writes (``device="auto"``,
 ``precision="bf16"``) once, by :meth:`Runtime.resolve`, which is where this machine is
@@ -10,13 +11,14 @@ checked (a GPU it lacks, fp16 on a CPU).  Code that computes holds one and asks 
 :attr:`~Runtime.metric_dtype` for kinematics, the :meth:`~Runtime.host` signature a timing is
 valid for.
 
-The bars, the cache and the executor are held in a context, as scikit-learn's
-``config_context``: ``placement.api.run`` and ``prepare`` set them from the run's ``compute``
-section.  The public entry points that take ``progress=`` (a strategy's ``select``,
-``train_surrogate``, ``fit``, ``verify``, ``selection_stability``, ``nested_path``,
-``train_bundle``) or ``cache_dir=`` (``train_surrogate``, ``load_dataset`` and the built-in
-and AMASS loaders) set it for their own call.  Anything else follows the settings around it:
-a scorer made on its own, a loader, a nested path::
+The runtime in force is held in a context, as scikit-learn's ``config_context``:
+``placement.api.run`` and ``prepare`` put the run's ``compute`` section, resolved, in force
+with the run's seed streams (:class:`Seeds`) and the command's thread count
+(:func:`command`).  The public entry points that take ``progress=`` (a strategy's
+``select``, ``train_surrogate``, ``fit``, ``verify``, ``selection_stability``,
+``nested_path``, ``train_bundle``) or ``cache_dir=`` (``train_surrogate``, ``load_dataset``
+and the built-in and AMASS loaders) set it for their own call.  Anything else follows the
+settings around it: a scorer made on its own, a loader, a nested path::
 
     from placement import runtime
 
@@ -26,9 +28,10 @@ a scorer made on its own, a loader, a nested path::
         scorer = RetrainScorer(train, val)  # caches there, trains on the Dask cluster
 
 The setting is a :class:`contextvars.ContextVar`, so it holds per thread and per task; work
-sent to other processes (executors) runs with the defaults, without bars.  The device is not
-taken from the context: an object that computes is given its runtime (a scorer, a training
-run), so where its tensors go is visible where it is made.
+sent to other processes (executors) runs with the defaults, without bars, unless the job puts
+a runtime of its own in force (the stability and sensitivity jobs do).  An object that
+computes keeps the runtime in force when it is made (a scorer's :attr:`runtime`), so where
+its tensors go does not change when the context does.
 """
 
 from __future__ import annotations
@@ -46,7 +49,75 @@ import torch
 from placement import compute
 from placement.core.errors import InputError
 
-__all__ = ["Runtime", "bars", "current", "settings", "using"]
+__all__ = ["Runtime", "Seeds", "bars", "command", "current", "settings", "using"]
+
+
+@dataclass(frozen=True)
+class Seeds:
+    """The random streams of one run, each derived from the run's seed in one named place.
+
+    Every stream is recorded with a selection (``config.resolved.seeds``), so the seed a
+    result depends on can be read rather than reconstructed.
+
+    Parameters
+    ----------
+    seed : int
+        The run's seed (``problem.seed``; ``prepare(seed=...)``).
+    search_seed : int, optional
+        The search's own seed where it differs from the data's and surrogate's: a run on a
+        workbench prepared with another seed searches with its ``problem.seed`` on the
+        workbench's surrogate.
+    """
+
+    seed: int = 0
+    search_seed: int | None = None
+
+    @property
+    def data(self) -> int:
+        """Data synthesis and the train/validation/test split."""
+        return self.seed
+
+    @property
+    def training(self) -> int:
+        """The whole-pool surrogate's initialisation and batch order, and each of a scorer's
+        own trainings (a retrained or fine-tuned candidate)."""
+        return self.seed
+
+    @property
+    def search(self) -> int:
+        """The strategy's own randomness."""
+        return self.seed if self.search_seed is None else self.search_seed
+
+    @property
+    def draws(self) -> int:
+        """The sensor error model's draws on the validation windows."""
+        return self.seed
+
+    @property
+    def test_draws(self) -> int:
+        """The error model's draws on the test windows (a stream apart from validation's)."""
+        return self.seed + 1
+
+    @property
+    def verification(self) -> tuple[int, int]:
+        """The training seeds each verified placement is retrained with."""
+        return (self.seed, self.seed + 1)
+
+    def resample(self, b: int) -> Seeds:
+        """The streams of the ``b``-th bootstrap resample: a run of its own (its subjects'
+        draw, its surrogate and its search)."""
+        return Seeds(self.seed + b)
+
+    def surrogate(self, i: int) -> Seeds:
+        """The streams of the ``i``-th extra surrogate of a sensitivity analysis (0: the
+        run's own); only its training differs, the search keeps the run's seed."""
+        return Seeds(self.seed + i)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Each stream's seed, by name."""
+        return {"seed": self.seed, "data": self.data, "training": self.training,
+                "search": self.search, "draws": self.draws, "test_draws": self.test_draws,
+                "verification": list(self.verification)}  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -73,6 +144,12 @@ class Runtime:
     executor : str
         Where batches of independent jobs run (:mod:`placement.executors`): ``"local"``,
         ``"dask://HOST:PORT"``, ``"submitit:FOLDER"`` or a registered plug-in's spec.
+    threads : int or None
+        torch's intra-op CPU threads, as the command resolved them once
+        (:func:`placement.compute.command_threads`); ``None``: not set by a command, torch's
+        own count.
+    seeds : Seeds
+        The run's random streams.
     """
 
     progress: bool = False
@@ -80,6 +157,8 @@ class Runtime:
     precision: str = "fp32"
     cache_dir: str | Path | None = None
     executor: str = "local"
+    threads: int | None = None
+    seeds: Seeds = field(default_factory=Seeds)
 
     @classmethod
     def resolve(
@@ -145,9 +224,12 @@ class Runtime:
 
     def host(self) -> dict[str, Any]:
         """What this process computes on: the CPU's model name, usable cores, torch's
-        version and threads, the device (and the GPU's name).  Speed measurements are valid
-        for one such signature; two hosts of the same kind share it."""
+        version and threads (the command's count, else torch's own), the device (and the
+        GPU's name).  Speed measurements are valid for one such signature; two hosts of the
+        same kind share it."""
         out = {**compute.cpu_signature(), "device": str(self.device)}
+        if self.threads is not None:
+            out["threads"] = self.threads
         if self.device.type == "cuda":
             out["gpu"] = torch.cuda.get_device_name(self.device)
         return out
@@ -191,6 +273,15 @@ def using(resolved: Runtime) -> Iterator[Runtime]:
         yield resolved
     finally:
         _CURRENT.reset(token)
+
+
+@contextlib.contextmanager
+def command(threads: int | str | None = "auto") -> Iterator[Runtime]:
+    """One command's thread count in force for the block: resolved once
+    (:func:`placement.compute.command_threads`: ``threads``, else ``$IMUOPT_THREADS``, else
+    every usable core), set for torch and held as :attr:`Runtime.threads`."""
+    with compute.command_threads(threads) as n, settings(threads=n) as rt:
+        yield rt
 
 
 def bars(progress: bool | None = None) -> bool:

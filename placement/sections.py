@@ -7,7 +7,7 @@ path and the fix (``data.params.n_subjectz: unknown field; did you mean n_subjec
 :mod:`placement.run.config` composes them, with the search problem and the strategy, into a
 :class:`~placement.run.config.RunConfig`, and re-exports them; they live here, below the
 scorers and the evaluations, so that a scorer is built from them
-(:class:`~placement.scorers.ScorerSetup`) and a verification reads its budgets.
+(:mod:`placement.scorers.build`) and a verification reads its budgets.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any, ClassVar
 
 from placement.core.errors import ConfigError, InputError
-from placement.runtime import Runtime
+from placement.runtime import Runtime, Seeds
 
 __all__ = ["ComputeConfig", "DataConfig", "ScorerConfig", "SurrogateConfig", "VerifyConfig"]
 
@@ -476,11 +476,15 @@ class ScorerConfig:
     def _check_options(self, cls, options: Mapping[str, Any]) -> None:
         from surrogates.training import TrainConfig
 
-        sig = inspect.signature(cls.from_setup)
+        # the builder's own options: what the run fills in (windows, sections; the earlier
+        # contract's setup) and the verification's holdout are not options
+        builder = getattr(cls, "from_sections", None) or cls.from_setup
+        sig = inspect.signature(builder)
+        filled = {"train", "val", "data", "surrogate", "scorer", "setup", "holdout"}
         named = {
             n: p
-            for n, p in list(sig.parameters.items())[1:]
-            if p.kind not in (p.VAR_KEYWORD, p.VAR_POSITIONAL) and n != "holdout"
+            for n, p in sig.parameters.items()
+            if p.kind not in (p.VAR_KEYWORD, p.VAR_POSITIONAL) and n not in filled
         }
         takes_train = any(p.kind is p.VAR_KEYWORD for p in sig.parameters.values())
         train_fields = [n for n in TrainConfig.__dataclass_fields__ if n not in _TRAIN_OWNED]
@@ -563,10 +567,13 @@ class ComputeConfig:
         except InputError as exc:
             _reraise("compute.executor", exc)
 
-    def resolve(self) -> Runtime:
+    def resolve(self, seed: int | None = None) -> Runtime:
         """The runtime these settings give on this machine: the device resolved (``"auto"``:
         CUDA, then MPS, else the CPU), the precision checked against it, the cache folder
-        checked, with the bars and the executor; called where a run starts, before any data.
+        checked, with the bars, the executor, the thread count in force
+        (:func:`placement.runtime.command`) and, given a ``seed``, the run's seed streams
+        (:class:`~placement.runtime.Seeds`; else those in force); called where a run starts,
+        before any data.
 
         Raises
         ------
@@ -589,7 +596,8 @@ class ComputeConfig:
             resolve_cache_dir(self.cache_dir)
         except InputError as exc:
             _reraise("compute.cache_dir", exc)
-        return replace(rt, progress=self.progress, cache_dir=self.cache_dir, executor=self.executor)
+        rt = replace(rt, progress=self.progress, cache_dir=self.cache_dir, executor=self.executor)
+        return rt if seed is None else replace(rt, seeds=Seeds(seed))
 
 
 @dataclass(frozen=True)

@@ -36,6 +36,7 @@ import numpy as np
 import torch
 from scipy.spatial.transform import Rotation
 
+from placement import runtime
 from placement.compute import seeded_cpu_rng
 from placement.core import registry
 from placement.core.candidates import Candidate
@@ -46,8 +47,8 @@ from placement.core.scoring import Scorer
 from placement.core.sites import N_JOINTS, SMPL_SITES, SitePool
 from placement.data.datasets import PoseDataset, from_arrays
 from placement.data.windows import Windows
+from placement.runtime import Runtime
 from placement.scorers.masked import MaskedScorer
-from placement.scorers.setup import ScorerSetup
 from placement.sections import ComputeConfig, SurrogateConfig
 from strategies.base import Budget, BudgetExhausted, Strategy
 from strategies.helpers.refine import build_strategy
@@ -831,36 +832,60 @@ def check_scorer(scorer: str | type | Callable[[], Scorer], params: dict | None 
     Parameters
     ----------
     scorer : str, Scorer subclass or callable
-        A registered scorer name or a scorer class: each check builds it with
-        ``from_setup(setup, **params)`` on :func:`scorer_setup` (a tiny transformer on
-        :func:`signal_dataset`, 1 training epoch).  Or a factory that returns a fresh scorer
-        over a pool of at least 3 sites (then ``params`` must be empty).
+        A registered scorer name or a scorer class: each check builds it from
+        :func:`scorer_sections` (a tiny transformer on :func:`signal_dataset`, 1 training
+        epoch) with :func:`placement.scorers.kinds.build_scorer`, in :func:`scorer_runtime`.
+        Or a factory that returns a fresh scorer over a pool of at least 3 sites (then
+        ``params`` must be empty).
     params : dict, optional
-        The scorer's ``from_setup`` options (for ``retrain``, ``{"epochs": 1}`` keeps it quick).
+        The scorer's options (for ``retrain``, ``{"epochs": 1}`` keeps it quick).
     """
     for check in scorer_checks():
         check(scorer, params)
 
 
-def scorer_setup() -> ScorerSetup:
-    """What a registered scorer is built from in the checks: :func:`signal_dataset`'s windows,
-    a tiny transformer trained for one epoch, no cache, on the CPU."""
+def scorer_sections() -> dict[str, Any]:
+    """What a registered scorer is built from in the checks: :func:`signal_dataset`'s windows
+    as ``train`` and ``val``, and a ``surrogate`` section of a tiny transformer trained for one
+    epoch (the other sections their defaults)."""
     w = signal_dataset(n=30, t=12).windows(12, 12)
     surrogate = SurrogateConfig(
         "transformer", network={"d_model": 16, "layers": 1, "heads": 2, "ff": 32},
         train={"epochs": 1, "batch_size": 16},
     )  # fmt: skip
+    return {"train": w, "val": w, "surrogate": surrogate}
+
+
+def scorer_runtime() -> Runtime:
+    """The runtime the checks build scorers in: the CPU, no cache, no bars, seed 0."""
+    return ComputeConfig(device="cpu", cache_dir="", progress=False).resolve(seed=0)
+
+
+def scorer_setup():
+    """The earlier contract's :class:`~placement.scorers.setup.ScorerSetup` over
+    :func:`scorer_sections` (deprecated: making one warns)."""
+    from placement.scorers.setup import ScorerSetup
+
+    s = scorer_sections()
     compute = ComputeConfig(device="cpu", cache_dir="", progress=False)
-    return ScorerSetup(w, w, surrogate=surrogate, compute=compute)
+    return ScorerSetup(s["train"], s["val"], surrogate=s["surrogate"], compute=compute)
 
 
 def _scorer_factory(scorer, params: dict | None) -> Callable[[], Scorer]:
     """A fresh-scorer factory from a name, a class or a factory (see :func:`check_scorer`)."""
+    from placement.scorers.kinds import build_scorer
+
     if isinstance(scorer, str):
         scorer = registry.load("scorer", scorer)
     if isinstance(scorer, type):
         cls, options = scorer, dict(params or {})
-        return lambda: cls.from_setup(scorer_setup(), **options)
+
+        def make() -> Scorer:
+            s = scorer_sections()
+            with runtime.using(scorer_runtime()):
+                return build_scorer(cls, s.pop("train"), s.pop("val"), **s, **options)
+
+        return make
     if params:
         raise TypeError("params are for a scorer name or class; a factory takes none")
     return scorer

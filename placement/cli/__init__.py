@@ -89,9 +89,9 @@ def main(argv: list[str] | None = None) -> int:
         if hasattr(args, "threads"):
             # one count for the whole command, resolved once: --threads, else $IMUOPT_THREADS,
             # else every usable core (a fixed count: the answer must not follow the load)
-            from placement.compute import command_threads
+            from placement import runtime
 
-            with command_threads(args.threads):
+            with runtime.command(args.threads):
                 return args.func(args)
         return args.func(args)
     except USER_ERRORS as exc:

@@ -21,7 +21,7 @@ from __future__ import annotations
 import time
 from collections import Counter
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -29,6 +29,10 @@ from placement.core.candidates import Candidate
 from placement.core.scoring import Scorer
 from placement.core.selection import Selection
 from placement.evaluation.stats import PairedComparison, min_sequences, paired_difference
+
+if TYPE_CHECKING:
+    from placement.data.windows import Windows
+    from placement.sections import ComputeConfig, SurrogateConfig
 
 __all__ = [
     "TOP",
@@ -240,19 +244,26 @@ def site_shares(placements: Sequence[Sequence[str]], pool: Sequence[str]) -> dic
     return {s: sum(s in p for p in placements) / n for s in pool}
 
 
-def _sensitivity_job(setup, windows, strategy, k, search: Mapping[str, Any]) -> dict[str, Any]:
-    """One more surrogate (the setup's seed), the same search on it, and its near-best
+def _sensitivity_job(
+    train, val, surrogate, compute, seeds, windows, strategy, k, search: Mapping[str, Any]
+) -> dict[str, Any]:
+    """One more surrogate (trained with ``seeds``), the same search on it, and its near-best
     placements (a module-level function: executors pickle it)."""
+    from dataclasses import replace
+
     from placement import runtime
     from placement.scorers import MaskedScorer
+    from placement.scorers.build import whole_pool_surrogate
 
-    with runtime.using(setup.runtime):  # the run's cache and device in this job's process
-        model, info = setup.train_surrogate()
-        scorer = MaskedScorer(model, windows, **setup.masked_options())
-        sel = strategy.select(scorer, k, progress=False, **search)
+    # the run's device and cache, resolved in this job's process, with this surrogate's seeds
+    with runtime.using(replace(compute.resolve(), seeds=seeds)) as rt:
+        model, info = whole_pool_surrogate(surrogate, train, val)
+        scorer = MaskedScorer(model, windows, objective=search["objective"], device=rt.device,
+                              precision=rt.precision)  # fmt: skip
+        sel = strategy.select(scorer, k, progress=False, **search["search"])
         found = near_best(sel, scorer)
     return {
-        "seed": setup.seed,
+        "seed": seeds.training,
         "sites": list(sel.sites),
         "objective": sel.score[scorer.objective],
         "placements": found["placements"],
@@ -263,12 +274,15 @@ def _sensitivity_job(setup, windows, strategy, k, search: Mapping[str, Any]) -> 
 
 def surrogate_sensitivity(
     selection: Selection,
-    setup: Any,
-    windows: Any,
+    train: Windows,
+    val: Windows,
+    windows: Windows,
     strategy_factory: Any,
     n: int,
     *,
     search: Mapping[str, Any],
+    surrogate: SurrogateConfig,
+    compute: ComputeConfig,
 ) -> dict[str, Any]:
     """Repeat a search on ``n - 1`` more surrogates and say which sites survive a new model.
 
@@ -276,9 +290,11 @@ def surrogate_sensitivity(
     ----------
     selection : Selection
         The run's own result, with :attr:`~placement.core.selection.Selection.near_best`.
-    setup : ScorerSetup
-        How the run's surrogate was trained; the others take the seeds after its own, each
-        one job on its compute section's executor (:mod:`placement.executors`).
+    train, val : Windows
+        The windows the run's surrogate was trained on; the others are trained on them too,
+        with the seed streams after the run's (:meth:`Seeds.surrogate
+        <placement.runtime.Seeds.surrogate>` of the seeds in force), each one job on
+        ``compute``'s executor (:mod:`placement.executors`).
     windows : Windows
         The validation windows the run scored on (the same for every surrogate).
     strategy_factory : callable
@@ -288,6 +304,10 @@ def surrogate_sensitivity(
     search : mapping
         ``pool``, ``constraints``, ``budget`` and ``seed`` of the run's search (the search
         seed stays the run's: only the surrogate changes).
+    surrogate : SurrogateConfig
+        How the run's surrogate was built and trained.
+    compute : ComputeConfig
+        The run's compute section, resolved in each job's process (bars off).
 
     Returns
     -------
@@ -300,23 +320,26 @@ def surrogate_sensitivity(
     """
     from dataclasses import replace
 
+    from placement import runtime
     from placement.executors import run_jobs
 
+    seeds = runtime.current().seeds
     first = {
-        "seed": setup.seed,
+        "seed": seeds.training,
         "sites": list(selection.sites),
         "objective": selection.score[selection.objective],
         "placements": selection.near_best["placements"],
         "core": selection.near_best["core"],
         "cached": None,
     }
+    quiet = replace(compute, progress=False)
+    job_search = {"objective": selection.objective, "search": dict(search)}
     jobs = [
-        (replace(setup, seed=setup.seed + i, compute=replace(setup.compute, progress=False)),
-         windows, strategy_factory(),
-         selection.k, dict(search))
+        (train, val, surrogate, quiet, seeds.surrogate(i), windows, strategy_factory(),
+         selection.k, job_search)
         for i in range(1, n)
     ]  # fmt: skip
-    runs = [first, *run_jobs(_sensitivity_job, jobs, executor=setup.compute.executor)]
+    runs = [first, *run_jobs(_sensitivity_job, jobs, executor=compute.executor)]
     pool = selection.pool
     pooled = [p for r in runs for p in r["placements"]]
     modal, count = Counter(frozenset(r["sites"]) for r in runs).most_common(1)[0]

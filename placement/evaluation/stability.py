@@ -22,7 +22,7 @@ from placement import runtime
 from placement.core.constraints import Constraints
 from placement.core.errors import InputError
 from placement.data.windows import Windows
-from placement.scorers import MaskedScorer, ScorerSetup
+from placement.scorers import MaskedScorer
 from placement.sections import DataConfig
 
 if TYPE_CHECKING:  # the run's type, one floor up: a run is handed down, never built here
@@ -93,17 +93,19 @@ def bootstrap_subjects(windows: Windows, seed: int) -> Windows:
 def _one_resample(b: int, run: RunConfig, train: Windows, val: Windows) -> list[str]:
     """Resample ``b``'s placement: a surrogate trained on the b-th bootstrap of the training
     subjects, searched with the masked scorer (a module-level function: executors pickle it)."""
-    seed = run.problem.seed + b
-    setup = ScorerSetup(
-        bootstrap_subjects(train, seed), val, surrogate=run.surrogate, scorer=run.scorer,
-        compute=replace(run.compute, progress=False), seed=seed,
-    )  # fmt: skip
+    from placement.scorers.build import whole_pool_surrogate
+
     problem = run.problem
-    with runtime.using(setup.runtime):  # the run's cache and device in this job's process
-        model, _ = setup.train_surrogate()
+    rt = run.compute.resolve(seed=problem.seed)  # the run's device and cache, in this process
+    rt = replace(rt, progress=False, seeds=rt.seeds.resample(b))
+    with runtime.using(rt):
+        seeds = rt.seeds
+        model, _ = whole_pool_surrogate(run.surrogate, bootstrap_subjects(train, seeds.data), val)
+        scorer = MaskedScorer(model, val, objective=run.scorer.objective, device=rt.device,
+                              precision=rt.precision)  # fmt: skip
         sel = run.strategy_instance().select(
-            MaskedScorer(model, val, **setup.masked_options()), problem.k, pool=problem.pool,
-            constraints=Constraints.from_dict(problem.constraints), seed=seed,
+            scorer, problem.k, pool=problem.pool,
+            constraints=Constraints.from_dict(problem.constraints), seed=seeds.search,
         )  # fmt: skip
     return list(sel.sites)
 
@@ -119,8 +121,9 @@ def selection_stability(
 ) -> StabilityResult:
     """Re-run a run's selection on ``resamples`` bootstrap resamples of the training subjects.
 
-    Each resample trains its own surrogate (seed ``problem.seed + b``; cached like any
-    training) and searches with the masked scorer on the fixed validation windows.
+    Each resample trains its own surrogate (the seed streams of ``problem.seed + b``,
+    :meth:`Seeds.resample <placement.runtime.Seeds.resample>`; cached like any training) and
+    searches with the masked scorer on the fixed validation windows.
 
     Parameters
     ----------

@@ -40,8 +40,7 @@ from placement.core.selection import Selection
 from placement.core.sites import site_list
 from placement.data.windows import Windows
 from placement.evaluation.stats import PairedComparison, mean_interval, paired_difference
-from placement.scorers.setup import ScorerSetup
-from placement.sections import VerifyConfig
+from placement.sections import DataConfig, ScorerConfig, SurrogateConfig, VerifyConfig
 
 __all__ = ["Rung", "VerifyConfig", "candidates_from_selection", "successive_halving", "verify"]
 
@@ -129,29 +128,41 @@ def candidates_from_selection(
 
 def verify(
     selection: Selection,
-    setup: ScorerSetup,
     cheap: Scorer,
     test: Windows,
     config: VerifyConfig | None = None,
     *,
+    train: Windows,
+    val: Windows,
+    data: DataConfig,
+    surrogate: SurrogateConfig,
+    scorer: ScorerConfig,
     constraints: Constraints | None = None,
     progress: bool | None = None,
 ) -> dict[str, Any]:
     """Promote a search's best placements through rising fidelities and compare the winner
     with references on held-out test windows.
 
+    The fine-tune and retrain scorers are built from the run's sections in the runtime in
+    force (:mod:`placement.runtime`: device, cache, executor; the retraining seeds are
+    :attr:`Seeds.verification <placement.runtime.Seeds.verification>` unless
+    ``config.seeds`` names them).
+
     Parameters
     ----------
     selection : Selection
         What the search returned (its trace supplies the candidates).
-    setup : ScorerSetup
-        The main path's windows and surrogate settings (for the fine-tune and retrain
-        scorers).
     cheap : Scorer
         The search's scorer (to score top-up candidates).
     test : Windows
         Held-out test windows over the same pool.
     config : VerifyConfig, optional
+    train, val : Windows
+        The main path's training and validation windows (the fine-tune and retrain scorers
+        train on them).
+    data, surrogate, scorer : DataConfig, SurrogateConfig, ScorerConfig
+        The run's sections: the sensors scored on, how surrogates are built and trained, the
+        objective.
     constraints : Constraints, optional
         The search's constraints (top-up candidates keep them).
     progress : bool, optional
@@ -166,10 +177,12 @@ def verify(
         ``search_choice``, ``cost``.
     """
     config = config or VerifyConfig()
-    seeds = list(config.seeds) if config.seeds is not None else [setup.seed, setup.seed + 1]
+    streams = runtime.current().seeds
+    seeds = list(config.seeds) if config.seeds is not None else list(streams.verification)
     pool = cheap.pool
     cands = candidates_from_selection(selection, cheap, config.n, constraints)
-    rungs = _rungs(setup, config, test)
+    sections = {"data": data, "surrogate": surrogate, "scorer": scorer}
+    rungs = _rungs(train, val, sections, config, test)
     retrain = rungs[-1].scorer
     with runtime.settings(progress=progress):
         survivors, history = successive_halving(cands, rungs, eta=config.eta, min_keep=2)
@@ -215,7 +228,9 @@ def _recorded(config: VerifyConfig, seeds: list[int], skipped: list[str]) -> dic
     }
 
 
-def _rungs(setup: ScorerSetup, config: VerifyConfig, test: Windows) -> list[Rung]:
+def _rungs(
+    train: Windows, val: Windows, sections: dict[str, Any], config: VerifyConfig, test: Windows
+) -> list[Rung]:
     """The fidelities a verification climbs: fine-tuning (unless 0 epochs), then retraining
     (the last rung; its models' test errors wait for the final round)."""
     from placement.scorers.finetune import FinetuneScorer
@@ -223,15 +238,15 @@ def _rungs(setup: ScorerSetup, config: VerifyConfig, test: Windows) -> list[Rung
 
     rungs = []
     if config.finetune_epochs:
-        supernet = setup
+        supernet = sections
         if config.supernet_epochs is not None:
-            train = {**setup.surrogate.train, "epochs": config.supernet_epochs}
-            supernet = replace(setup, surrogate=replace(setup.surrogate, train=train))
-        rungs.append(
-            Rung("finetune", FinetuneScorer.from_setup(supernet, epochs=config.finetune_epochs))
-        )
-    retrain = RetrainScorer.from_setup(
-        setup, epochs=config.retrain_epochs, n_jobs=config.n_jobs, holdout=test
+            s = sections["surrogate"]
+            train_opts = {**s.train, "epochs": config.supernet_epochs}
+            supernet = {**sections, "surrogate": replace(s, train=train_opts)}
+        fine = FinetuneScorer.from_sections(train, val, **supernet, epochs=config.finetune_epochs)
+        rungs.append(Rung("finetune", fine))
+    retrain = RetrainScorer.from_sections(
+        train, val, **sections, epochs=config.retrain_epochs, n_jobs=config.n_jobs, holdout=test
     )
     rungs.append(Rung("retrain", retrain))
     return rungs

@@ -11,12 +11,10 @@ import inspect
 import os
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 from placement import runtime
-from placement.compute import command_threads
-from placement.core import registry
 from placement.core.candidates import Candidate
 from placement.core.constraints import Constraints
 from placement.core.errors import ConfigError, InputError
@@ -35,6 +33,7 @@ from placement.run.config import (
     SurrogateConfig,
     section,
 )
+from placement.runtime import Runtime
 from strategies.base import Budget
 
 
@@ -157,9 +156,48 @@ class Workbench:
     scorer: Scorer
     training: dict[str, Any]
     config: dict[str, Any] = field(default_factory=dict)
-    #: what scorers of other fidelities are built from (verification)
-    setup: Any = None
     sections: dict[str, Any] = field(default_factory=dict)
+    #: the runtime it was prepared in (the compute section resolved, the seed's streams)
+    runtime: Runtime | None = None
+
+    @property
+    def setup(self):
+        """The earlier :class:`~placement.scorers.setup.ScorerSetup` over this workbench
+        (deprecated: scorers are built from :attr:`sections`,
+        :func:`placement.scorers.kinds.build_scorer`)."""
+        from placement.scorers.setup import ScorerSetup
+
+        s, seed = self.sections, self.runtime.seeds.seed if self.runtime else 0
+        return ScorerSetup(self.train, self.val, s["data"], s["surrogate"], s["scorer"],
+                           s["compute"], seed)  # fmt: skip
+
+    def scorer_sections(self) -> dict[str, Any]:
+        """The ``data``, ``surrogate`` and ``scorer`` sections other scorers of this workbench
+        are built from (a verification's fine-tune and retrain scorers).
+
+        Raises
+        ------
+        InputError
+            For a workbench not made by :func:`prepare` (it holds no sections).
+        """
+        missing = [n for n in ("data", "surrogate", "scorer") if n not in self.sections]
+        if missing:
+            raise InputError(
+                f"this workbench holds no {'/'.join(missing)} section: make it with prepare()"
+            )
+        return {n: self.sections[n] for n in ("data", "surrogate", "scorer")}
+
+    def build_scorer(self, kind: str, **options: Any) -> Scorer:
+        """A scorer of another ``kind`` over this workbench's windows and sections, in the
+        runtime it was prepared in (its cache, device and seeds), e.g.
+        ``wb.build_scorer("retrain", epochs=1)``; ``options`` replace the scorer section's."""
+        from placement.scorers.kinds import build_scorer
+
+        own = self.scorer_sections()
+        objective = own["scorer"].objective
+        sections = {**own, "scorer": ScorerConfig(kind, objective=objective, options=options)}
+        with runtime.using(self.runtime or runtime.current()):
+            return build_scorer(kind, self.train, self.val, **sections)
 
 
 #: What a selection's scores are, by scorer kind: printed and recorded with them.
@@ -209,9 +247,10 @@ def prepare(
     scorer_cfg = section(ScorerConfig, scorer, "kind")
     compute_cfg = section(ComputeConfig, compute)
     check_seed_value(seed)
-    with runtime.using(compute_cfg.resolve()):  # this machine checked before any data
-        dataset = load_data(data_cfg, seed)
-        return _prepare_loaded(dataset, data_cfg, surrogate_cfg, scorer_cfg, seed, compute_cfg)
+    # this machine checked before any data; the seed's streams and the threads in force
+    with runtime.command(compute_cfg.threads), runtime.using(compute_cfg.resolve(seed=seed)):
+        dataset = load_data(data_cfg, runtime.current().seeds.data)
+        return _prepare_loaded(dataset, data_cfg, surrogate_cfg, scorer_cfg, compute_cfg)
 
 
 def load_data(
@@ -275,26 +314,31 @@ def _prepare_loaded(
     data: DataConfig,
     surrogate: SurrogateConfig,
     scorer: ScorerConfig,
-    seed: int,
     compute: ComputeConfig,
 ) -> Workbench:
-    from placement.scorers.setup import ScorerSetup
+    """The workbench over a loaded dataset, in the runtime in force (its seed streams split
+    the data and train the surrogate)."""
+    from placement.scorers.kinds import build_scorer
     from surrogates.training import TrainConfig
 
+    rt = runtime.current()
+    seed = rt.seeds.data
     train_w, val_w, test_w, subjects = split_data(dataset, data, seed)
     if val_w is None:
         raise InputError(
             f"no validation windows: the search scores placements on them; give the validation "
             f"split a share (--set data.split=[0.2,{data.split[1]:g}])"
         )
-    setup = ScorerSetup(train_w, val_w, data, surrogate, scorer, compute, seed)
-    device = setup.device
-    the_scorer = registry.load("scorer", scorer.kind).from_setup(setup, **scorer.options)
+    device = str(rt.device)
+    the_scorer = build_scorer(
+        scorer.kind, train_w, val_w, data=data, surrogate=surrogate, scorer=scorer
+    )
     model = getattr(the_scorer, "model", None)
     info = getattr(the_scorer, "training", {}) or {}
     tcfg = TrainConfig.from_dict(
-        setup.train_config, seed=seed, any_subset=surrogate.any_subset, device=device
-    )
+        {"precision": rt.precision, **surrogate.train}, seed=rt.seeds.training,
+        any_subset=surrogate.any_subset, device=device,
+    )  # fmt: skip
     label = data.source if isinstance(data.source, str) else dataset.name
     config = {
         "dataset": label,
@@ -322,9 +366,7 @@ def _prepare_loaded(
         "data_notes": list(dataset.notes) + _split_notes(data),
     }
     sections = {"data": data, "surrogate": surrogate, "scorer": scorer, "compute": compute}
-    return Workbench(
-        dataset, train_w, val_w, test_w, model, the_scorer, info, config, setup, sections
-    )
+    return Workbench(dataset, train_w, val_w, test_w, model, the_scorer, info, config, sections, rt)
 
 
 def check_seed_value(seed: Any) -> None:
@@ -477,9 +519,15 @@ def run(config: RunConfig | Mapping, *, workbench: Workbench | None = None) -> S
             if getattr(config, name) != value:
                 raise ConfigError(name, "differs from the workbench's; drop the workbench")
     # threads resolved as the CLI resolves them: the same count for the same run file
-    compute = config.compute
-    with command_threads(compute.threads), runtime.using(config.resolve()):
-        return _run(config, workbench)
+    with runtime.command(config.compute.threads):
+        resolved = config.resolve()
+        if workbench is not None and workbench.runtime is not None:
+            # the workbench's data and surrogate streams, searched with the run's own seed
+            made = workbench.runtime.seeds
+            if made.seed != config.problem.seed:
+                resolved = replace(resolved, seeds=replace(made, search_seed=config.problem.seed))
+        with runtime.using(resolved):
+            return _run(config, workbench)
 
 
 def _run(config: RunConfig, workbench: Workbench | None) -> Selection:
@@ -489,7 +537,7 @@ def _run(config: RunConfig, workbench: Workbench | None) -> Selection:
         known = generated_pool(config.data, problem.synthesised_pool)
         if known is not None:  # the built-in data's pool is known before it is made
             _problem_on_pool(problem, known, required_sites(config.data.normalization))
-        dataset = load_data(config.data, problem.seed, problem.synthesised_pool)
+        dataset = load_data(config.data, runtime.current().seeds.data, problem.synthesised_pool)
         data_seconds = time.perf_counter() - start
         full_pool = dataset.pool
         needed = required_sites(config.data.normalization)
@@ -499,7 +547,7 @@ def _run(config: RunConfig, workbench: Workbench | None) -> Selection:
     the_pool, constraints = _problem_on_pool(problem, full_pool, needed)
     if workbench is None:
         workbench = _prepare_loaded(
-            dataset, config.data, config.surrogate, config.scorer, problem.seed, config.compute
+            dataset, config.data, config.surrogate, config.scorer, config.compute
         )
     strat = config.strategy_instance()
     sel = strat.select(
@@ -508,7 +556,7 @@ def _run(config: RunConfig, workbench: Workbench | None) -> Selection:
         pool=the_pool,
         constraints=constraints,
         budget=Budget(**problem.budget) if problem.budget else None,
-        seed=problem.seed,
+        seed=runtime.current().seeds.search,
     )
     _score_references(sel, workbench.scorer, problem.references)
     _near_best_into(sel, workbench.scorer)
@@ -547,19 +595,18 @@ def _sensitivity_into(sel: Selection, wb: Workbench, config: RunConfig, pool, co
     cost."""
     from placement.evaluation.near_best import surrogate_sensitivity
 
-    if wb.setup is None:
-        raise InputError("surrogates > 1 needs a workbench made by prepare() (it holds the setup)")
+    sections = wb.scorer_sections()
     problem = config.problem
     search = {
         "pool": pool,
         "constraints": constraints,
         "budget": Budget(**problem.budget) if problem.budget else None,
-        "seed": problem.seed,
+        "seed": runtime.current().seeds.search,
     }
     start = time.perf_counter()
     sel.sensitivity = surrogate_sensitivity(
-        sel, wb.setup, wb.scorer.windows, config.strategy_instance, config.surrogates,
-        search=search,
+        sel, wb.train, wb.val, wb.scorer.windows, config.strategy_instance, config.surrogates,
+        search=search, surrogate=sections["surrogate"], compute=config.compute,
     )  # fmt: skip
     trained = sum(r["cached"] is False for r in sel.sensitivity["surrogates"])
     sel.cost["trainings"] = sel.cost.get("trainings", 0) + trained
@@ -574,7 +621,8 @@ def _resolved(search: Mapping[str, Any], wb: Workbench, compute: ComputeConfig) 
     """What a run resolved its configuration to, beside ``RunConfig.to_dict()`` (which holds
     what was asked, once): the search's parameters with their defaults, pool, constraints
     (zones applied) and budget; the scorer; the dataset's label, splits and notes; the
-    surrogate's network and training; the device and host."""
+    surrogate's network and training; the device and host; the seed of each random
+    stream."""
     main = wb.config
     # the training's seed, device and any-subset flag are the run's (problem.seed, the
     # device below, surrogate.any_subset): recorded there, once
@@ -586,6 +634,7 @@ def _resolved(search: Mapping[str, Any], wb: Workbench, compute: ComputeConfig) 
         "surrogate": {"network": main["surrogate_config"], "train": train},
         "device": main["device"],
         "host": _host_record(compute, main),
+        "seeds": runtime.current().seeds.to_dict(),
     }
 
 
@@ -596,7 +645,8 @@ def _host_record(compute: ComputeConfig, main: Mapping[str, Any]) -> dict[str, A
     same record (docs/reproducibility.md)."""
     import torch
 
-    host = runtime.Runtime(device=torch.device(main.get("device", "cpu"))).host()
+    # the command's thread count in force (runtime.command), on the scorer's device
+    host = replace(runtime.current(), device=torch.device(main.get("device", "cpu"))).host()
     return {**host, "threads_setting": compute.threads or "auto"}
 
 
@@ -656,7 +706,7 @@ def _nested_into(sel, wb, strat, the_pool, constraints, problem) -> None:
         strat,
         pool=the_pool,
         constraints=constraints,
-        seed=problem.seed,
+        seed=runtime.current().seeds.search,
     )
     here = wb.scorer.cost.evaluations - before
     # searches on a cluster evaluated on their own copies of the scorer
@@ -690,9 +740,10 @@ def stability(
         strategy=section(StrategyConfig, strategy, "name"),
         compute=section(ComputeConfig, compute),
     )
-    with runtime.using(run.resolve()):
-        dataset = load_data(run.data, seed)
-        train_w, val_w, _, _ = split_data(dataset, run.data, seed)
+    with runtime.command(run.compute.threads), runtime.using(run.resolve()):
+        seeds = runtime.current().seeds
+        dataset = load_data(run.data, seeds.data)
+        train_w, val_w, _, _ = split_data(dataset, run.data, seeds.data)
         return selection_stability(run, train_w, val_w, resamples=resamples, threshold=threshold)
 
 
@@ -726,8 +777,7 @@ def _with_zones(constraints: Constraints, full_pool, zones) -> Constraints:
 def _verify_into(sel: Selection, wb: Workbench, config, constraints) -> None:
     from placement.evaluation.verify import verify
 
-    if wb.setup is None:
-        raise InputError("verification needs a workbench made by prepare() (it holds the setup)")
+    sections = wb.scorer_sections()
     if wb.test is wb.val:
         raise ConfigError(
             "data.split",
@@ -735,11 +785,12 @@ def _verify_into(sel: Selection, wb: Workbench, config, constraints) -> None:
             "none; give the test split a share (split = [val, test] with test > 0)",
         )
     start = time.perf_counter()
-    test, setup = wb.test, wb.setup
-    sensors = setup.data.sensors
+    test, data = wb.test, sections["data"]
+    sensors = data.sensors
     if sensors is not None:  # tested on real sensors' readings, like the search
-        test = test.with_errors(sensors, setup.data.draws, setup.seed + 1)
-    result = verify(sel, setup, wb.scorer, test, config, constraints=constraints)
+        test = test.with_errors(sensors, data.draws, runtime.current().seeds.test_draws)
+    result = verify(sel, wb.scorer, test, config, train=wb.train, val=wb.val, **sections,
+                    constraints=constraints)  # fmt: skip
     result["test"]["sensors"] = sensors
     result["test"]["draws"] = test.draws
     result["cost"]["seconds"] = round(time.perf_counter() - start, 3)

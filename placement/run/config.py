@@ -421,7 +421,8 @@ class RunConfig:
     def resolve(self) -> Runtime:
         """Check the run against this machine before any work: the files its data section
         names (:meth:`DataConfig.resolve`), then the device, precision and cache
-        (:meth:`ComputeConfig.resolve`, whose runtime it returns).  Building a run checks
+        (:meth:`ComputeConfig.resolve`, whose runtime it returns, with the seed streams of
+        ``problem.seed``).  Building a run checks
         only what can be checked anywhere, so a run file for a GPU machine or a cluster's
         paths is written here.
 
@@ -431,7 +432,7 @@ class RunConfig:
             Naming the field, as building does.
         """
         self.data.resolve()
-        return self.compute.resolve()
+        return self.compute.resolve(seed=self.problem.seed)
 
     def to_dict(self) -> dict[str, Any]:
         """Every field, resolved, as plain values (JSON- and TOML-friendly but for ``None``)."""

@@ -27,8 +27,10 @@ from placement.core.io import atomic_write_text, content_hash, read_json
 from placement.core.metric_names import EVERY_ROBUST
 from placement.core.scoring import Scorer
 from placement.data.windows import Windows
+from placement.scorers import build
 from placement.scorers.robust import robust_objective
-from placement.scorers.setup import ScorerSetup
+from placement.scorers.setup import FromSetup
+from placement.sections import DataConfig, ScorerConfig, SurrogateConfig
 from surrogates.evaluation import evaluate
 from surrogates.model import PoseSurrogate
 from surrogates.training import TRAINING_VERSION, TrainConfig, fit
@@ -41,7 +43,7 @@ def _weights_hash(model: PoseSurrogate) -> str:
     return h.hexdigest()[:16]
 
 
-class FinetuneScorer(Scorer):
+class FinetuneScorer(FromSetup, Scorer):
     """Score a candidate by fine-tuning a copy of an any-subset surrogate on its sites.
 
     Parameters
@@ -98,23 +100,26 @@ class FinetuneScorer(Scorer):
         self._train_dev: Windows | None = None
 
     @classmethod
-    def from_setup(cls, setup: ScorerSetup, **train_options: Any) -> FinetuneScorer:
+    def from_sections(
+        cls, train: Windows, val: Windows, *, data: DataConfig, surrogate: SurrogateConfig,
+        scorer: ScorerConfig, **train_options: Any,
+    ) -> FinetuneScorer:  # fmt: skip
         """Train (or load) the any-subset supernet, then fine-tune per candidate
-        (``train_options``: the fine-tuning TrainConfig, 2 epochs unless given)."""
-        base, info = setup.train_surrogate(any_subset=True)
-        with runtime.using(setup.runtime):  # the setup's cache
-            scorer = cls(
-                base,
-                setup.train,
-                setup.scoring_windows(),
-                train_config=setup.training(train_options, epochs=2, patience=2),
-                objective=setup.objective,
-                base_key=info.get("key"),
-            )
-        scorer.training = info
+        (``train_options``: the fine-tuning TrainConfig, 2 epochs unless given), in the
+        runtime in force."""
+        base, info = build.whole_pool_surrogate(surrogate, train, val, any_subset=True)
+        made = cls(
+            base,
+            train,
+            build.scoring_windows(val, data),
+            train_config=build.own_training(train_options, epochs=2, patience=2),
+            objective=scorer.objective,
+            base_key=info.get("key"),
+        )
+        made.training = info
         if not info.get("cached"):
-            scorer.cost.trainings += 1
-        return scorer
+            made.cost.trainings += 1
+        return made
 
     def describe(self) -> dict:
         return {**super().describe(), "train": asdict(self.train_config), "base": self._key}

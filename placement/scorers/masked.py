@@ -18,12 +18,13 @@ from placement.core.scoring import ModelScorer, PoseModel
 from placement.data.windows import Windows
 from placement.metrics import needs_kinematics, per_window_errors, truth_kinematics
 from placement.runtime import Runtime
-from placement.scorers import objectives
-from placement.scorers.setup import ScorerSetup
+from placement.scorers import build, objectives
+from placement.scorers.setup import FromSetup
+from placement.sections import DataConfig, ScorerConfig, SurrogateConfig
 from surrogates.evaluation import inference_copy, predict_batched
 
 
-class MaskedScorer(ModelScorer):
+class MaskedScorer(FromSetup, ModelScorer):
     """One trained surrogate; a candidate's absent sites are replaced by the zero baseline.
 
     Candidates are scored together: the masked inputs of several candidates are stacked
@@ -110,7 +111,7 @@ class MaskedScorer(ModelScorer):
         self._x: torch.Tensor | None = None  # the windows' features on the device
         self._truth = None  # ground-truth kinematics on the device, computed on first use
         self._infer: PoseModel | None = None  # the model at the scorer's precision
-        #: how the surrogate was obtained (set by :meth:`from_setup`)
+        #: how the surrogate was obtained (set by :meth:`from_sections`)
         self.training: dict[str, Any] = {}
         # members -> (objective, its (N,) per-window values), the best few evaluated
         self._window_errors: dict[frozenset[str], tuple[float, np.ndarray]] = {}
@@ -131,18 +132,23 @@ class MaskedScorer(ModelScorer):
         return {**self.__dict__, "_x": None, "_truth": None, "_infer": None}
 
     @classmethod
-    def from_setup(cls, setup: ScorerSetup, batch_size: int = 64) -> MaskedScorer:
-        """Train (or load from the cache) one surrogate on the whole pool and score with it."""
-        model, info = setup.train_surrogate()
-        with runtime.using(setup.runtime):  # the setup's cache for the pass sizes
-            scorer = cls(
-                model, setup.scoring_windows(), batch_size=batch_size, **setup.masked_options()
-            )
-        scorer.sensors = setup.data.sensors
-        scorer.training = info
+    def from_sections(
+        cls, train: Windows, val: Windows, *, data: DataConfig, surrogate: SurrogateConfig,
+        scorer: ScorerConfig, batch_size: int = 64,
+    ) -> MaskedScorer:  # fmt: skip
+        """Train (or load from the cache) one surrogate on the whole pool and score with it,
+        in the runtime in force (:mod:`placement.scorers.build`)."""
+        model, info = build.whole_pool_surrogate(surrogate, train, val)
+        rt = runtime.current()
+        made = cls(
+            model, build.scoring_windows(val, data), objective=scorer.objective,
+            batch_size=batch_size, device=rt.device, precision=rt.precision,
+        )  # fmt: skip
+        made.sensors = data.sensors
+        made.training = info
         if not info.get("cached"):
-            scorer.cost.trainings += 1
-        return scorer
+            made.cost.trainings += 1
+        return made
 
     @property
     def surrogate_kind(self) -> str:

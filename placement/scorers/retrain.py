@@ -25,8 +25,10 @@ from placement.core.metric_names import EVERY_ROBUST
 from placement.core.scoring import Scorer
 from placement.data.windows import Windows
 from placement.metrics import per_window_errors
+from placement.scorers import build
 from placement.scorers.robust import robust_objective
-from placement.scorers.setup import ScorerSetup
+from placement.scorers.setup import FromSetup
+from placement.sections import DataConfig, ScorerConfig, SurrogateConfig
 from surrogates.evaluation import evaluate, predict_batched
 from surrogates.model import build_surrogate
 from surrogates.training import TRAINING_VERSION, TrainConfig, fit, torch_threads
@@ -112,7 +114,7 @@ def _train_lane(jobs: Sequence[tuple]) -> list[tuple]:
     return [_train_and_score(*job) for job in jobs]
 
 
-class RetrainScorer(Scorer):
+class RetrainScorer(FromSetup, Scorer):
     """Score a candidate by training a fresh surrogate on only its sites.
 
     Parameters
@@ -180,29 +182,25 @@ class RetrainScorer(Scorer):
         self._data_key = content_hash([train.fingerprint(), val.fingerprint()])
 
     @classmethod
-    def from_setup(
-        cls,
-        setup: ScorerSetup,
-        *,
-        n_jobs: int = 1,
-        holdout: Windows | None = None,
+    def from_sections(
+        cls, train: Windows, val: Windows, *, data: DataConfig, surrogate: SurrogateConfig,
+        scorer: ScorerConfig, n_jobs: int = 1, holdout: Windows | None = None,
         **train_options: Any,
-    ) -> RetrainScorer:
-        """From the main path's windows; ``train_options`` are each candidate's
+    ) -> RetrainScorer:  # fmt: skip
+        """From the main path's windows, in the runtime in force (its cache, executor,
+        device, precision and training seed); ``train_options`` are each candidate's
         :class:`TrainConfig` fields (5 epochs unless given)."""
-        s = setup.surrogate
-        with runtime.using(setup.runtime):  # the setup's cache and executor
-            return cls(
-                setup.train,
-                setup.scoring_windows(),
-                s.architecture,
-                size=s.size,
-                surrogate_params=dict(s.network),
-                train_config=setup.training(train_options, epochs=5),  # at the run's precision
-                objective=setup.objective,
-                n_jobs=n_jobs,
-                holdout=holdout,
-            )
+        return cls(
+            train,
+            build.scoring_windows(val, data),
+            surrogate.architecture,
+            size=surrogate.size,
+            surrogate_params=dict(surrogate.network),
+            train_config=build.own_training(train_options, epochs=5),
+            objective=scorer.objective,
+            n_jobs=n_jobs,
+            holdout=holdout,
+        )
 
     def describe(self) -> dict:
         return {

@@ -1,4 +1,9 @@
-"""What a scorer plug-in is built from: the main path's windows and the run's sections."""
+"""The earlier scorer contract, kept for plug-ins written to it: ``from_setup(setup,
+**options)`` with a :class:`ScorerSetup` holding the windows, the sections and the seed.
+
+Scorers are now built from the sections in the runtime in force
+(:mod:`placement.scorers.build`); the earlier contract still works, with a
+:class:`DeprecationWarning`."""
 
 from __future__ import annotations
 
@@ -6,8 +11,10 @@ import warnings
 from dataclasses import dataclass, field
 from typing import Any
 
+from placement import runtime
 from placement.data.windows import Windows
 from placement.runtime import Runtime
+from placement.scorers import build
 from placement.sections import ComputeConfig, DataConfig, ScorerConfig, SurrogateConfig
 
 #: the flat names of earlier versions -> where the sections hold them
@@ -27,8 +34,8 @@ _MOVED = {
 
 @dataclass
 class ScorerSetup:
-    """Everything :func:`placement.run.api.prepare` hands a scorer plug-in's ``from_setup``: the
-    windows and the run's sections, as the run file gives them.
+    """What a scorer plug-in's ``from_setup`` was handed before scorers were built from the
+    sections (:func:`placement.scorers.kinds.build_scorer`); making one warns.
 
     Parameters
     ----------
@@ -51,7 +58,8 @@ class ScorerSetup:
 
     Notes
     -----
-    The flat attributes of earlier versions (``setup.arch``, ``setup.objective``,
+    Its methods are :mod:`placement.scorers.build`'s functions inside :attr:`runtime`.  The
+    flat attributes of earlier versions (``setup.arch``, ``setup.objective``,
     ``setup.cache_dir``, ...) still read, with a :class:`DeprecationWarning` naming the
     section field that holds each.
     """
@@ -64,6 +72,25 @@ class ScorerSetup:
     compute: ComputeConfig = field(default_factory=ComputeConfig)
     seed: int = 0
 
+    def __post_init__(self) -> None:
+        warnings.warn(
+            "ScorerSetup is deprecated: a scorer is built from the sections in the runtime in "
+            "force, cls.from_sections(train, val, data=, surrogate=, scorer=) or "
+            "placement.scorers.kinds.build_scorer (placement.runtime: device, cache, seeds)",
+            DeprecationWarning,
+            stacklevel=3,
+        )
+
+    @classmethod
+    def in_runtime(cls, train, val, data, surrogate, scorer, rt: Runtime) -> ScorerSetup:
+        """The setup of an earlier plug-in built in the runtime ``rt``: its compute section
+        and seed are the runtime's."""
+        compute = ComputeConfig(
+            device=str(rt.device), precision=rt.precision, threads=rt.threads,
+            cache_dir=rt.cache_dir, progress=rt.progress, executor=rt.executor,
+        )  # fmt: skip
+        return cls(train, val, data, surrogate, scorer, compute, rt.seeds.seed)
+
     def __getattr__(self, name: str) -> Any:
         if name not in _MOVED:  # (also what pickle and copy probe for)
             raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
@@ -75,10 +102,11 @@ class ScorerSetup:
 
     @property
     def runtime(self) -> Runtime:
-        """The compute section resolved on this machine (once per section)."""
+        """The compute section resolved on this machine, with the seed's streams (once per
+        section)."""
         cached = self.__dict__.get("_runtime")
-        if cached is None or cached[0] is not self.compute:
-            cached = (self.compute, self.compute.resolve())
+        if cached is None or cached[0] != (self.compute, self.seed):
+            cached = ((self.compute, self.seed), self.compute.resolve(seed=self.seed))
             self.__dict__["_runtime"] = cached
         return cached[1]
 
@@ -99,54 +127,44 @@ class ScorerSetup:
         return {"precision": self.compute.precision, **self.surrogate.train}
 
     def training(self, options: dict[str, Any], **defaults: Any):
-        """The :class:`~surrogates.training.TrainConfig` of a scorer's own trainings (one per
-        candidate, or a fine-tuning): ``options`` over ``defaults``, with the setup's seed,
-        device and precision."""
-        from surrogates.training import TrainConfig
-
-        return TrainConfig.from_dict(
-            options, **defaults, seed=self.seed, device=self.device,
-            precision=self.compute.precision,
-        )  # fmt: skip
+        """:func:`placement.scorers.build.own_training` in this setup's runtime."""
+        with runtime.using(self.runtime):
+            return build.own_training(options, **defaults)
 
     def masked_options(self) -> dict[str, Any]:
         """The keyword arguments of a :class:`~placement.scorers.MaskedScorer` over these
-        settings: objective, device and precision (make it inside ``runtime.using(setup.runtime)``
-        for the cache of its pass sizes)."""
+        settings: objective, device and precision."""
         return {"objective": self.objective, "device": self.device,
                 "precision": self.compute.precision}  # fmt: skip
 
     def scoring_windows(self) -> Windows:
-        """The validation windows as the scorer sees them: with ``data.draws`` error-model
-        draws of ``data.sensors`` (seeded by the setup's seed), or as they are without sensors.
-
-        Drawn once per setup: every scorer built from it (verification builds several) scores
-        the same readings."""
-        sensors, draws = self.data.sensors, self.data.draws
-        if sensors is None:
-            return self.val
-        key = (repr(sensors), draws, self.seed, id(self.val))
-        cached = self.__dict__.get("_scoring")
-        if cached is None or cached[0] != key:
-            cached = (key, self.val.with_errors(sensors, draws, self.seed))
-            self.__dict__["_scoring"] = cached
-        return cached[1]
+        """:func:`placement.scorers.build.scoring_windows` in this setup's runtime."""
+        with runtime.using(self.runtime):
+            return build.scoring_windows(self.val, self.data)
 
     def train_surrogate(self, any_subset: bool | None = None) -> tuple[Any, dict[str, Any]]:
-        """Train (or load from the cache) the whole-pool surrogate these settings describe;
-        ``any_subset`` overrides the section's (the fine-tune scorer needs a supernet)."""
-        from surrogates.training import train_surrogate
+        """:func:`placement.scorers.build.whole_pool_surrogate` in this setup's runtime."""
+        with runtime.using(self.runtime):
+            return build.whole_pool_surrogate(
+                self.surrogate, self.train, self.val, any_subset=any_subset
+            )
 
-        s = self.surrogate
-        return train_surrogate(
-            s.architecture,
-            self.train,
-            self.val,
-            size=s.size,
-            any_subset=s.any_subset if any_subset is None else any_subset,
-            surrogate_params=dict(s.network),
-            train={**self.train_config, "device": self.device},
-            seed=self.seed,
-            cache_dir=self.compute.cache_dir,
-            progress=self.compute.progress,
+
+class FromSetup:
+    """The earlier ``from_setup`` builder on a scorer that has ``from_sections``."""
+
+    @classmethod
+    def from_setup(cls, setup: ScorerSetup, **options: Any):
+        """``from_sections`` on the setup's windows and sections, in its runtime
+        (deprecated)."""
+        warnings.warn(
+            f"{cls.__name__}.from_setup(setup) is {cls.__name__}.from_sections(train, val, "
+            f"data=, surrogate=, scorer=) in the runtime in force (placement.runtime)",
+            DeprecationWarning,
+            stacklevel=2,
         )
+        with runtime.using(setup.runtime):
+            return cls.from_sections(
+                setup.train, setup.val, data=setup.data, surrogate=setup.surrogate,
+                scorer=setup.scorer, **options,
+            )  # fmt: skip

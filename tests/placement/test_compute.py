@@ -8,14 +8,17 @@ import dataclasses
 import pytest
 import torch
 
-from placement import compute
+from placement import compute, runtime
 from placement.api import prepare, select_sensors
 from placement.cli import main
 from placement.core.candidates import Candidate
 from placement.core.errors import InputError
-from placement.runtime import Runtime
+from placement.core.metric_names import METRICS
+from placement.run.config import ComputeConfig, RunConfig
+from placement.runtime import Runtime, Seeds
 from placement.scorers import MaskedScorer
 from placement.scorers.finetune import FinetuneScorer
+from placement.scorers.kinds import build_scorer
 from placement.scorers.retrain import RetrainScorer
 from placement.testing import oracle_scorer, signal_dataset
 from surrogates.model import PoseSurrogate, build_surrogate
@@ -101,10 +104,10 @@ def test_every_scorer_and_the_api_take_device_cpu(tiny_dataset, cache_dir):
         3, "ablation", data=data, surrogate=net, compute=compute, problem={"references": ()}
     )
     assert sel.config["resolved"]["device"] == "cpu" and len(sel.sites) == 3
-    retrain = RetrainScorer.from_setup(wb.setup, epochs=1)
+    retrain = wb.build_scorer("retrain", epochs=1)
     assert retrain.train_config.device == "cpu"
     anys = prepare(data, {**net, "any_subset": True}, compute=compute)
-    fine = FinetuneScorer.from_setup(anys.setup, epochs=1)
+    fine = anys.build_scorer("finetune", epochs=1)
     assert fine.train_config.device == "cpu"
     assert MaskedScorer(wb.surrogate, wb.val, device="cpu").device.type == "cpu"
 
@@ -304,31 +307,76 @@ def test_seeded_builds_and_searches_leave_every_generator_alone(monkeypatch):
 
 
 def test_precision_reaches_every_scorer_or_is_refused(transformer_workbench):
-    setup = transformer_workbench.setup
+    wb = transformer_workbench
     with pytest.raises(InputError, match="'fp16' needs a GPU"):  # fp16 on the CPU, refused
-        MaskedScorer(transformer_workbench.surrogate, transformer_workbench.val, precision="fp16")
-    bf16 = dataclasses.replace(setup, compute=dataclasses.replace(setup.compute, precision="bf16"))
-    assert RetrainScorer.from_setup(bf16, epochs=1).train_config.precision == "bf16"
-    assert RetrainScorer.from_setup(setup, epochs=1).train_config.precision == "fp32"
-    supernet = dataclasses.replace(setup.surrogate, any_subset=True, train={"epochs": 1})
-    anys = dataclasses.replace(bf16, surrogate=supernet)
-    assert FinetuneScorer.from_setup(anys, epochs=1).train_config.precision == "bf16"
+        MaskedScorer(wb.surrogate, wb.val, precision="fp16")
+    sections = wb.scorer_sections()
+    bf16 = dataclasses.replace(wb.runtime, precision="bf16")
+    with runtime.using(bf16):
+        made = RetrainScorer.from_sections(wb.train, wb.val, **sections, epochs=1)
+        assert made.train_config.precision == "bf16"
+        supernet = dataclasses.replace(sections["surrogate"], any_subset=True, train={"epochs": 1})
+        fine = FinetuneScorer.from_sections(
+            wb.train, wb.val, **{**sections, "surrogate": supernet}, epochs=1
+        )
+        assert fine.train_config.precision == "bf16"
+    assert wb.build_scorer("retrain", epochs=1).train_config.precision == "fp32"
 
 
-def test_a_scorer_setup_holds_the_runs_sections_and_reads_its_old_names(transformer_workbench):
+def test_a_scorer_is_built_from_the_sections_in_the_runtime_in_force(transformer_workbench):
+    """No setup object: the device, cache, executor and seed come from the runtime."""
+    wb = transformer_workbench
+    sections = wb.scorer_sections()
+    assert set(sections) == {"data", "surrogate", "scorer"}
+    assert wb.runtime.seeds == Seeds(0) and wb.runtime.cache_dir == wb.sections["compute"].cache_dir
+    with runtime.using(dataclasses.replace(wb.runtime, seeds=Seeds(5), executor="local")):
+        retrain = build_scorer("retrain", wb.train, wb.val, **sections, epochs=2)
+    assert retrain.train_config.seed == 5 and retrain.train_config.epochs == 2
+    assert wb.build_scorer("retrain").train_config.seed == 0  # the workbench's own runtime
+    with pytest.raises(InputError, match="holds no data/surrogate/scorer section"):
+        dataclasses.replace(wb, sections={}).scorer_sections()
+
+
+def test_the_earlier_from_setup_contract_still_builds_with_a_warning(transformer_workbench):
+    """A plug-in written to ``from_setup(setup)`` and code that makes a ScorerSetup still
+    work, each warning once with the new spelling."""
     import pickle
 
-    setup = transformer_workbench.setup
-    assert setup.surrogate is transformer_workbench.sections["surrogate"]
-    assert setup.compute is transformer_workbench.sections["compute"]
+    from placement.scorers import Scorer, ScorerSetup
+
+    wb = transformer_workbench
+    with pytest.warns(DeprecationWarning, match="ScorerSetup is deprecated"):
+        setup = wb.setup
+    assert setup.surrogate is wb.sections["surrogate"] and setup.seed == 0
     with pytest.warns(DeprecationWarning, match="ScorerSetup.arch is ScorerSetup.surrogate"):
         assert setup.arch == setup.surrogate.architecture
-    with pytest.warns(DeprecationWarning, match="compute.cache_dir"):
-        assert setup.cache_dir == setup.compute.cache_dir
     with pytest.raises(AttributeError, match="no attribute 'archh'"):
         setup.archh  # noqa: B018
     again = pickle.loads(pickle.dumps(setup))  # as executors send it
     assert again.surrogate == setup.surrogate and again.device == setup.device == "cpu"
+    with pytest.warns(DeprecationWarning, match=r"from_sections\(train, val"):
+        old = RetrainScorer.from_setup(setup, epochs=1)
+    assert old.train_config == wb.build_scorer("retrain", epochs=1).train_config
+
+    class OldScorer(Scorer):  # the earlier contract only
+        name = "old"
+
+        def __init__(self, setup: ScorerSetup, scale: float = 1.0):
+            super().__init__(setup.train.pool)
+            self.setup, self.scale = setup, scale
+
+        @classmethod
+        def from_setup(cls, setup, scale: float = 1.0):
+            return cls(setup, scale)
+
+        def _evaluate(self, candidates):
+            return [{m: self.scale * len(c) for m in METRICS} for c in candidates]
+
+    with runtime.using(dataclasses.replace(wb.runtime, seeds=Seeds(4))):
+        with pytest.warns(DeprecationWarning, match="OldScorer is built with from_setup"):
+            made = build_scorer(OldScorer, wb.train, wb.val, **wb.scorer_sections(), scale=2.0)
+    assert made.scale == 2.0 and made.setup.seed == 4
+    assert made.setup.compute.cache_dir == wb.runtime.cache_dir
 
 
 def test_the_device_type_joins_training_cache_keys_only_off_the_cpu(monkeypatch):
@@ -366,3 +414,44 @@ def test_each_gpu_gets_one_worker_lane_of_its_own_trainings():
     assert gpu_lanes(devices) == {"cuda:0": [0, 3], "cuda:1": [1, 4], "cuda:2": [2]}
     assert gpu_lanes(["cpu", "cpu"]) is None and gpu_lanes(["cuda:0", "cuda:0"]) is None
     assert gpu_lanes(["cuda:0", "cpu"]) is None  # a CPU training among them: the plain pool
+
+
+def test_a_command_holds_its_thread_count_in_the_runtime(monkeypatch):
+    """The count is resolved once per command and read from the runtime, not the load."""
+    monkeypatch.delenv(compute.THREADS_ENV, raising=False)
+    before = torch.get_num_threads()
+    assert runtime.current().threads is None
+    with runtime.command(1) as rt:
+        assert rt.threads == runtime.current().threads == torch.get_num_threads() == 1
+        inside = ComputeConfig(device="cpu", cache_dir="").resolve()  # a run resolved inside
+        assert inside.threads == 1 and inside.host()["threads"] == 1
+        monkeypatch.setattr(compute, "free_cores", lambda sample_s=0.2: 0.2)
+        with runtime.command(1) as inner:  # the same setting inside: the same count
+            assert inner.threads == 1
+    assert runtime.current().threads is None and torch.get_num_threads() == before
+
+
+def test_seed_streams_are_named_derivations_of_the_runs_seed():
+    s = Seeds(7)
+    assert (s.data, s.training, s.search, s.draws, s.test_draws) == (7, 7, 7, 7, 8)
+    assert s.verification == (7, 8)
+    assert s.resample(2) == Seeds(9) and s.surrogate(1).training == 8
+    assert Seeds(7, search_seed=3).search == 3 and Seeds(7, search_seed=3).training == 7
+    assert s.to_dict() == {"seed": 7, "data": 7, "training": 7, "search": 7, "draws": 7,
+                           "test_draws": 8, "verification": [7, 8]}  # fmt: skip
+    cpu = ComputeConfig(device="cpu", cache_dir="")
+    assert cpu.resolve(seed=7).seeds == s
+    with runtime.settings(seeds=Seeds(4)):
+        assert cpu.resolve().seeds == Seeds(4)  # no seed given: the streams in force
+    assert RunConfig(problem={"seed": 7}, compute=cpu).resolve().seeds == s
+
+
+def test_a_selection_records_its_seed_streams_and_the_commands_threads(transformer_workbench):
+    sel = select_sensors(3, "forward", workbench=transformer_workbench)
+    resolved = sel.config["resolved"]
+    assert resolved["seeds"] == Seeds(0).to_dict()
+    assert resolved["host"]["threads"] == compute.resolve_threads("auto")
+    # a workbench prepared with seed 0, searched with seed 2: the record says which is which
+    again = select_sensors(3, "forward", workbench=transformer_workbench, seed=2)
+    assert again.config["resolved"]["seeds"]["training"] == 0
+    assert again.config["resolved"]["seeds"]["search"] == 2

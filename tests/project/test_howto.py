@@ -201,3 +201,26 @@ def test_the_api_pages_runtime_example_makes_a_scorer_that_keeps_both(tmp_path):
     assert scorer.executor == "dask://10.0.0.5:8786"
     assert scorer.cache_root == tmp_path / "retrain"
     assert runtime.current().executor == "local"  # the setting ended with the block
+
+
+def test_the_api_pages_workbench_example_builds_a_scorer_in_its_runtime(tiny_dataset, tmp_path):
+    """docs/api.md's scorers block, on the tiny dataset: the retrain scorer is built from the
+    workbench's sections, with its seed and cache, after prepare has returned."""
+    from placement import runtime
+    from tests.conftest import TINY_NET, TINY_TRAIN
+
+    (block,) = [b for b in blocks(DOCS / "api.md", "python") if "build_scorer" in b]
+    small = block.replace(
+        'prepare("synthetic", "transformer", seed=0)', "prepare(DATA, NET, seed=3, compute=COMPUTE)"
+    ).replace("epochs=5", "epochs=1")
+    assert small != block
+    space: dict = {
+        "DATA": {"source": tiny_dataset, "window": 32, "stride": 16},
+        "NET": {"network": TINY_NET["transformer"], "train": TINY_TRAIN},
+        "COMPUTE": {"cache_dir": str(tmp_path), "progress": False, "device": "cpu"},
+    }
+    exec(small, space)
+    retrain = space["retrain"]
+    assert retrain.name == "retrain" and retrain.train_config.epochs == 1
+    assert retrain.train_config.seed == 3 and retrain.cache_root == tmp_path / "retrain"
+    assert runtime.current().seeds.seed == 0  # the workbench's runtime ended with the call
