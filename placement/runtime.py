@@ -29,9 +29,10 @@ settings around it: a scorer made on its own, a loader, a nested path::
 
 The setting is a :class:`contextvars.ContextVar`, so it holds per thread and per task; work
 sent to other processes (executors) runs with the defaults, without bars, unless the job puts
-a runtime of its own in force (the stability and sensitivity jobs do).  An object that
-computes keeps the runtime in force when it is made (a scorer's :attr:`runtime`), so where
-its tensors go does not change when the context does.
+a runtime of its own in force (the stability and sensitivity jobs do).  A scorer keeps what
+it reads of the runtime in force when it is made (the masked scorer its whole
+:attr:`~placement.scorers.MaskedScorer.runtime`, the retrain scorer its cache and executor),
+so where its tensors go does not change when the context does.
 """
 
 from __future__ import annotations

@@ -422,9 +422,8 @@ class RunConfig:
         """Check the run against this machine before any work: the files its data section
         names (:meth:`DataConfig.resolve`), then the device, precision and cache
         (:meth:`ComputeConfig.resolve`, whose runtime it returns, with the seed streams of
-        ``problem.seed``).  Building a run checks
-        only what can be checked anywhere, so a run file for a GPU machine or a cluster's
-        paths is written here.
+        ``problem.seed``).  Building a run checks only what can be checked anywhere, so a
+        run file for a GPU machine or a cluster's paths is written here.
 
         Raises
         ------
