@@ -145,7 +145,9 @@ class Workbench:
 
     ``sections`` holds the :class:`~placement.run.config.DataConfig`,
     :class:`~placement.run.config.SurrogateConfig`, :class:`~placement.run.config.ScorerConfig` and
-    :class:`~placement.run.config.ComputeConfig` it was prepared from (what a run on it records).
+    :class:`~placement.run.config.ComputeConfig` it was prepared from (what a run on it records),
+    and ``runtime`` the runtime it was prepared in; :meth:`build_scorer` builds a scorer of
+    another kind from both.
     """
 
     dataset: PoseDataset
