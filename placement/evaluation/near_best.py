@@ -245,8 +245,9 @@ def site_shares(placements: Sequence[Sequence[str]], pool: Sequence[str]) -> dic
 
 
 def _sensitivity_job(
-    train, val, surrogate, compute, seeds, windows, strategy, k, search: Mapping[str, Any]
-) -> dict[str, Any]:
+    train, val, surrogate, compute, seeds, windows, strategy, k, objective: str,
+    search: Mapping[str, Any],
+) -> dict[str, Any]:  # fmt: skip
     """One more surrogate (trained with ``seeds``), the same search on it, and its near-best
     placements (a module-level function: executors pickle it)."""
     from dataclasses import replace
@@ -256,11 +257,10 @@ def _sensitivity_job(
     from placement.scorers.build import whole_pool_surrogate
 
     # the run's device and cache, resolved in this job's process, with this surrogate's seeds
-    with runtime.using(replace(compute.resolve(), seeds=seeds)) as rt:
+    with runtime.using(replace(compute.resolve(), seeds=seeds)):
         model, info = whole_pool_surrogate(surrogate, train, val)
-        scorer = MaskedScorer(model, windows, objective=search["objective"], device=rt.device,
-                              precision=rt.precision)  # fmt: skip
-        sel = strategy.select(scorer, k, progress=False, **search["search"])
+        scorer = MaskedScorer.in_runtime(model, windows, objective=objective)
+        sel = strategy.select(scorer, k, progress=False, **search)
         found = near_best(sel, scorer)
     return {
         "seed": seeds.training,
@@ -333,23 +333,26 @@ def surrogate_sensitivity(
         "cached": None,
     }
     quiet = replace(compute, progress=False)
-    job_search = {"objective": selection.objective, "search": dict(search)}
     jobs = [
         (train, val, surrogate, quiet, seeds.surrogate(i), windows, strategy_factory(),
-         selection.k, job_search)
+         selection.k, selection.objective, dict(search))
         for i in range(1, n)
     ]  # fmt: skip
     runs = [first, *run_jobs(_sensitivity_job, jobs, executor=compute.executor)]
-    pool = selection.pool
+    return _across_surrogates(runs, selection.pool)
+
+
+def _across_surrogates(runs: list[dict[str, Any]], pool) -> dict[str, Any]:
+    """What the searches on each surrogate agree on: each site's share of the chosen and the
+    near-best placements, the sites core under every surrogate, the modal placement."""
     pooled = [p for r in runs for p in r["placements"]]
     modal, count = Counter(frozenset(r["sites"]) for r in runs).most_common(1)[0]
-    core = [s for s in pool if all(s in r["core"] for r in runs)]
     return {
-        "n": n,
+        "n": len(runs),
         "surrogates": runs,
         "chosen": site_shares([r["sites"] for r in runs], pool),
         "near_best": site_shares(pooled, pool),
-        "core": core,
+        "core": [s for s in pool if all(s in r["core"] for r in runs)],
         "modal": [s for s in pool if s in modal],
         "modal_share": count / len(runs),
     }

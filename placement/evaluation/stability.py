@@ -101,8 +101,7 @@ def _one_resample(b: int, run: RunConfig, train: Windows, val: Windows) -> list[
     with runtime.using(rt):
         seeds = rt.seeds
         model, _ = whole_pool_surrogate(run.surrogate, bootstrap_subjects(train, seeds.data), val)
-        scorer = MaskedScorer(model, val, objective=run.scorer.objective, device=rt.device,
-                              precision=rt.precision)  # fmt: skip
+        scorer = MaskedScorer.in_runtime(model, val, objective=run.scorer.objective)
         sel = run.strategy_instance().select(
             scorer, problem.k, pool=problem.pool,
             constraints=Constraints.from_dict(problem.constraints), seed=seeds.search,

@@ -181,8 +181,7 @@ def verify(
     seeds = list(config.seeds) if config.seeds is not None else list(streams.verification)
     pool = cheap.pool
     cands = candidates_from_selection(selection, cheap, config.n, constraints)
-    sections = {"data": data, "surrogate": surrogate, "scorer": scorer}
-    rungs = _rungs(train, val, sections, config, test)
+    rungs = _rungs(train, val, dict(data=data, surrogate=surrogate, scorer=scorer), config, test)
     retrain = rungs[-1].scorer
     with runtime.settings(progress=progress):
         survivors, history = successive_halving(cands, rungs, eta=config.eta, min_keep=2)
@@ -190,8 +189,7 @@ def verify(
         final, skipped = _final_placements(pool, winner, runner_up, config.references)
         unique = list(dict.fromkeys(final.values()))
         errors = dict(zip(unique, retrain.per_window(unique, test, seeds)))
-    seqs = test.sequences
-    placements, comparisons = _compare(final, errors, seqs)
+    placements, comparisons = _compare(final, errors, test.sequences)
     return {
         "winner": list(winner.sites),
         "runner_up": list(runner_up.sites) if runner_up is not None else None,
@@ -200,16 +198,21 @@ def verify(
         "rungs": history,
         "placements": placements,
         "comparisons": comparisons,
-        "test": {
-            "windows": len(test),
-            "subjects": sorted(set(test.subjects.tolist())),
-            "sequences": len(set(seqs.tolist())),
-        },
+        "test": _test_record(test),
         "config": _recorded(config, seeds, skipped),
         "cost": {
             "candidates": len(cands),
             "trainings": sum(r.scorer.cost.trainings for r in rungs),
         },
+    }
+
+
+def _test_record(test: Windows) -> dict[str, Any]:
+    """How much held-out data the comparison stands on: windows, subjects, sequences."""
+    return {
+        "windows": len(test),
+        "subjects": sorted(set(test.subjects.tolist())),
+        "sequences": len(set(test.sequences.tolist())),
     }
 
 

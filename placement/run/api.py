@@ -320,6 +320,7 @@ def _prepare_loaded(
 ) -> Workbench:
     """The workbench over a loaded dataset, in the runtime in force (its seed streams split
     the data and train the surrogate)."""
+    from placement.scorers.build import surrogate_training
     from placement.scorers.kinds import build_scorer
     from surrogates.training import TrainConfig
 
@@ -338,9 +339,8 @@ def _prepare_loaded(
     model = getattr(the_scorer, "model", None)
     info = getattr(the_scorer, "training", {}) or {}
     tcfg = TrainConfig.from_dict(
-        {"precision": rt.precision, **surrogate.train}, seed=rt.seeds.training,
-        any_subset=surrogate.any_subset, device=device,
-    )  # fmt: skip
+        surrogate_training(surrogate), seed=rt.seeds.training, any_subset=surrogate.any_subset
+    )
     label = data.source if isinstance(data.source, str) else dataset.name
     config = {
         "dataset": label,

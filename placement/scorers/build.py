@@ -26,7 +26,7 @@ if TYPE_CHECKING:
     from placement.sections import DataConfig, SurrogateConfig
     from surrogates.training import TrainConfig
 
-__all__ = ["own_training", "scoring_windows", "whole_pool_surrogate"]
+__all__ = ["own_training", "scoring_windows", "surrogate_training", "whole_pool_surrogate"]
 
 
 def whole_pool_surrogate(
@@ -53,19 +53,23 @@ def whole_pool_surrogate(
     """
     from surrogates.training import train_surrogate
 
-    rt = runtime.current()
-    return train_surrogate(
+    return train_surrogate(  # its cache and bars: those in force
         surrogate.architecture,
         train,
         val,
         size=surrogate.size,
         any_subset=surrogate.any_subset if any_subset is None else any_subset,
         surrogate_params=dict(surrogate.network),
-        train={"precision": rt.precision, **surrogate.train, "device": str(rt.device)},
-        seed=rt.seeds.training,
-        cache_dir=rt.cache_dir,
-        progress=rt.progress,
+        train=surrogate_training(surrogate),
+        seed=runtime.current().seeds.training,
     )
+
+
+def surrogate_training(surrogate: SurrogateConfig) -> dict[str, Any]:
+    """The :class:`~surrogates.training.TrainConfig` fields the whole-pool surrogate is
+    trained with: the section's ``train`` at the runtime's precision, on its device."""
+    rt = runtime.current()
+    return {"precision": rt.precision, **surrogate.train, "device": str(rt.device)}
 
 
 def own_training(options: dict[str, Any], **defaults: Any) -> TrainConfig:

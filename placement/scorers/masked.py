@@ -139,16 +139,24 @@ class MaskedScorer(FromSetup, ModelScorer):
         """Train (or load from the cache) one surrogate on the whole pool and score with it,
         in the runtime in force (:mod:`placement.scorers.build`)."""
         model, info = build.whole_pool_surrogate(surrogate, train, val)
-        rt = runtime.current()
-        made = cls(
-            model, build.scoring_windows(val, data), objective=scorer.objective,
-            batch_size=batch_size, device=rt.device, precision=rt.precision,
-        )  # fmt: skip
+        made = cls.in_runtime(
+            model,
+            build.scoring_windows(val, data),
+            objective=scorer.objective,
+            batch_size=batch_size,
+        )
         made.sensors = data.sensors
         made.training = info
         if not info.get("cached"):
             made.cost.trainings += 1
         return made
+
+    @classmethod
+    def in_runtime(cls, model: PoseModel, windows: Windows, **options: Any) -> MaskedScorer:
+        """A scorer on the device and at the precision of the runtime in force
+        (:mod:`placement.runtime`); ``options`` as the constructor's."""
+        rt = runtime.current()
+        return cls(model, windows, device=rt.device, precision=rt.precision, **options)
 
     @property
     def surrogate_kind(self) -> str:
